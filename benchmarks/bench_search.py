@@ -29,7 +29,7 @@ from sklearn.model_selection import GridSearchCV
 
 from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
 from skrbf._core._bootstrap import draw_bootstrap
-from skrbf._core._fit import normalise
+from skrbf._core._fit import normalize
 from skrbf._core._kernel import polynomial_matrix, polynomial_powers, tps_kernel
 from skrbf._core._path import Grouped, bootstrap_paths, decompose, path_coefficients
 from skrbf.datasets import load_bunny, make_franke
@@ -122,7 +122,7 @@ def paper_configuration(B, quick):
         powers = polynomial_powers(2, 1)
         for X, y in hoods:
             Xu, inv = np.unique(X, axis=0, return_inverse=True)
-            norm = normalise(Xu)
+            norm = normalize(Xu)
             Xn = norm.apply(Xu)
             K, P = tps_kernel(Xn), polynomial_matrix(Xn, powers)
             w = np.ones(len(y))
@@ -165,7 +165,7 @@ def paper_configuration(B, quick):
 
 def loo_gcv(n, n_rhos):
     X, y = make_franke(n, noise=0.1, random_state=1)
-    M = tps_kernel(normalise(X).apply(X))
+    M = tps_kernel(normalize(X).apply(X))
     t_eigh, _ = timed(lambda: linalg.eigh(M))
     t_ours, cv = timed(lambda: ThinPlateSplineCV(n_rhos, criterion="gcv").fit(X, y))
     rhos = cv.rhos_

@@ -13,7 +13,7 @@ from ._core._fit import (
     check_unisolvent,
     fit_tps,
     merge_duplicates,
-    normalise,
+    normalize,
     poly_coef_in_original_coordinates,
 )
 from ._core._kernel import DEFAULT_CHUNK_BYTES, evaluate_tps, polynomial_powers
@@ -187,7 +187,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
 
     def _fit_distinct(self, Xu, yu, wu, y_1d):
         """Fit on already validated, distinct points (2-D targets)."""
-        norm = normalise(Xu)
+        norm = normalize(Xu)
         Xn = norm.apply(Xu)
         check_unisolvent(Xn, self.degree)
         powers = polynomial_powers(Xn.shape[1], self.degree)

@@ -20,7 +20,7 @@ from ._core._bootstrap import (
     no_information_error,
     summarise,
 )
-from ._core._fit import check_unisolvent, group_sums, normalise, unique_rows
+from ._core._fit import check_unisolvent, group_sums, normalize, unique_rows
 from ._core._kernel import polynomial_matrix, polynomial_powers, tps_kernel
 from ._core._path import (
     Grouped,
@@ -315,7 +315,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         fitted = wg > 0
         if not fitted.any():
             raise ValueError("sample_weight is zero for every sample; one must be positive.")
-        norm = normalise(Xu[fitted])
+        norm = normalize(Xu[fitted])
         Xn = norm.apply(Xu)
         check_unisolvent(Xn[fitted], self.degree)
         powers = polynomial_powers(X.shape[1], self.degree)

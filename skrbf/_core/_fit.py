@@ -1,4 +1,4 @@
-"""One thin plate spline smoothing fit: merge, normalise, project, solve.
+"""One thin plate spline smoothing fit: merge, normalize, project, solve.
 
 Plain numpy in, numpy out; the estimators call these functions.
 """
@@ -24,13 +24,13 @@ from ._linalg import (
 )
 
 __all__ = [
-    "Normalisation",
+    "Normalization",
     "TPSFit",
     "check_unisolvent",
     "fit_tps",
     "group_sums",
     "merge_duplicates",
-    "normalise",
+    "normalize",
     "poly_coef_in_original_coordinates",
     "unique_rows",
 ]
@@ -39,8 +39,8 @@ __all__ = [
 RCOND_WARN = 1e-12
 
 
-class Normalisation(NamedTuple):
-    """Isotropic shift and scale: ``x_normalised = (x - shift) / scale``."""
+class Normalization(NamedTuple):
+    """Isotropic shift and scale: ``x_normalized = (x - shift) / scale``."""
 
     shift: np.ndarray
     scale: float
@@ -49,7 +49,7 @@ class Normalisation(NamedTuple):
         return (np.asarray(X, dtype=float) - self.shift) / self.scale
 
 
-def normalise(X):
+def normalize(X):
     """Shift to the centroid and scale by the largest distance from it.
 
     One scale for all axes keeps the kernel radial (a per-axis scale would
@@ -60,7 +60,7 @@ def normalise(X):
     scale = float(np.sqrt(((X - shift) ** 2).sum(axis=1).max())) if X.shape[0] else 1.0
     if not np.isfinite(scale) or scale <= 0.0:
         scale = 1.0
-    return Normalisation(shift, scale)
+    return Normalization(shift, scale)
 
 
 def unique_rows(X):
@@ -131,10 +131,10 @@ def check_unisolvent(Xn, degree, *, what="points"):
 
 
 class TPSFit(NamedTuple):
-    """Coefficients of one fit, in normalised coordinates.
+    """Coefficients of one fit, in normalized coordinates.
 
     ``s(x) = poly_coef^T p(xn) + sum_j coef_j phi(|xn - centers_j|)`` with
-    ``xn`` the normalised query.
+    ``xn`` the normalized query.
     """
 
     coef: np.ndarray  # (n, t)
@@ -144,17 +144,17 @@ class TPSFit(NamedTuple):
 
 
 def fit_tps(Xn, y, w, rho_n, powers, K=None):
-    """Solve the weighted smoothing system on distinct, normalised points.
+    """Solve the weighted smoothing system on distinct, normalized points.
 
     Parameters
     ----------
     Xn : ndarray of shape (n, d)
-        Distinct centres, already normalised.
+        Distinct centres, already normalized.
     y : ndarray of shape (n, t)
     w : ndarray of shape (n,)
         Positive weights.
     rho_n : float
-        Smoothing parameter in normalised units (``rho / scale**2``).
+        Smoothing parameter in normalized units (``rho / scale**2``).
     powers : ndarray of shape (m, d)
     K : ndarray of shape (n, n), optional
         Precomputed kernel matrix of ``Xn``.

@@ -180,7 +180,7 @@ def tps_kernel(X, Y=None, *, n_threads=None):
 
 def _evaluate_chunk(Xq, centers, sq_centers, coef, poly_coef, powers):
     # Squared distances by expansion (one BLAS call); rounding can only
-    # perturb them by ~1e-16 in the normalised coordinates used here.
+    # perturb them by ~1e-16 in the normalized coordinates used here.
     d2 = Xq @ centers.T
     d2 *= -2.0
     d2 += np.einsum("ij,ij->i", Xq, Xq)[:, None]

@@ -9,7 +9,7 @@ batched rho-path engine.
 import numpy as np
 
 from ._bootstrap import losses_per_column
-from ._fit import group_sums, normalise, unique_rows
+from ._fit import group_sums, normalize, unique_rows
 from ._kernel import blas_context, polynomial_matrix, polynomial_powers, tps_kernel
 from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
 from ._path import (
@@ -35,7 +35,7 @@ def make_problem(X, y, degree):
     y = np.asarray(y, dtype=float).reshape(X.shape[0], -1)
     Xu, inv = unique_rows(X)
     trivial = Xu.shape[0] == X.shape[0]
-    norm = normalise(Xu)
+    norm = normalize(Xu)
     Xn = norm.apply(Xu)
     powers = polynomial_powers(X.shape[1], degree)
     data = Grouped(
