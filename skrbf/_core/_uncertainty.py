@@ -1,0 +1,250 @@
+r"""Posterior standard deviation of a thin plate smoothing spline.
+
+Plain numpy in, numpy out.
+
+The Bayesian reading (Wahba 1978, 1983)
+---------------------------------------
+Observe ``y_i = s(x_i) + e_i`` with ``e_i ~ N(0, sigma^2 / w_i)``
+independent, and give ``s = p + g`` the partially improper prior: a flat
+prior on the coefficients of the polynomial ``p`` and, for ``g``, the
+zero-mean Gaussian intrinsic random function with generalised covariance
+``b phi(|x - x'|)``, ``phi(r) = r^2 log r`` (conditionally positive definite
+of order 2). With ``b = sigma^2 / rho`` the posterior mean of ``s`` is the
+smoothing spline of the paper's Eq. 5, and the posterior variance of
+``s(x)`` is the universal-kriging variance of ``s(x)``:
+
+.. math::
+
+    \operatorname{Var}[s(x) \mid y] = b\,\min_{l:\,P^T l = p(x)}
+        \left( l^T (A + \rho W^{-1}) l - 2\, l^T k(x) \right),
+
+``k(x)_j = phi(|x - x_j|)``, ``p(x)`` the monomials at ``x``; the minimiser
+``l(x)`` is the spline's equivalent kernel (``s_hat(x) = l(x)^T y``). At the
+data sites this is ``sigma^2 H W^{-1}`` (``H`` the hat matrix), not the
+frequentist ``sigma^2 H W^{-1} H^T``: the Bayesian variance includes the
+smoothing bias.
+
+Projected form (the one the core uses)
+--------------------------------------
+With ``D = W^(1/2)``, ``A~ = D A D``, ``P~ = D P = Q1 R`` and ``Q2`` an
+orthonormal basis of the null space of ``P~^T`` (the fit's Householder
+factors), write ``l = D (Q1 v + Q2 c)`` with ``v = R^-T p(x)`` (this
+satisfies the constraint for every ``c``). Let
+``[h1; h2] = Q^T D k(x)``, ``G11 = Q1^T A~ Q1``, ``G21 = Q2^T A~ Q1``,
+``G = Q2^T A~ Q2`` and ``G + rho I = U^T U`` (Cholesky). Minimising over
+``c`` gives
+
+.. math::
+
+    \operatorname{Var}[s(x) \mid y] = \frac{\sigma^2}{\rho} \Big(
+        v^T G_{11} v + \rho\, v^T v - 2\, v^T h_1
+        - \| U^{-T} (h_2 - G_{21} v) \|^2 \Big):
+
+one triangular solve per chunk of queries. The polynomial part enters
+through ``v`` (its flat prior makes the first three terms), the data
+through the last one.
+
+The noise variance is estimated by ``sigma^2 = RSS_w / (N - tr H)`` with
+``tr H = N - rho tr((G + rho I)^-1)`` and ``RSS_w = rho^2 |mu|^2``
+(``mu = D^-1 lam``), the residual-based estimate of fields' ``shat.GCV``.
+The variance treats ``rho`` as fixed (the uncertainty of choosing it is not
+included). At ``rho = 0`` the spline interpolates, ``N = tr H`` and the
+prior variance ``b = sigma^2 / rho`` is infinite: no posterior variance
+exists.
+
+Everything is invariant under the estimators' normalisation
+``x_n = (x - shift) / scale`` (with ``rho_n = rho / scale^2``): the variance
+is computed in normalised coordinates and needs no change of units.
+"""
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy import linalg
+from scipy.linalg import lapack
+
+from ._kernel import (
+    DEFAULT_CHUNK_BYTES,
+    blas_context,
+    polynomial_matrix,
+    run_chunks,
+    tps_kernel,
+)
+from ._linalg import nullspace, project_vector
+
+__all__ = [
+    "PosteriorFactor",
+    "noise_variance",
+    "posterior_factor",
+    "posterior_variance",
+    "weighted_rss",
+]
+
+
+def noise_variance(rss, n_samples, trace_hat):
+    """Residual noise variance ``rss / (n_samples - trace_hat)`` per target.
+
+    Stand-in with the documented signature of the shared estimator of
+    :mod:`skrbf._core._criteria` (issue 13); replaced by it once that lands.
+    """
+    dof = float(n_samples) - float(trace_hat)
+    if not dof > 0:
+        raise ValueError(
+            "The noise variance RSS / (N - tr H) does not exist at this fit: "
+            f"N - tr H = {dof:.3g} (the spline interpolates, rho = 0). Give "
+            "noise_std or fit with rho > 0."
+        )
+    return np.asarray(rss, dtype=float) / dof
+
+
+class PosteriorFactor(NamedTuple):
+    """What :func:`posterior_variance` needs from one fit (O(N^2) memory).
+
+    Attributes
+    ----------
+    centers : ndarray of shape (n, d)
+    sqrt_w : ndarray of shape (n,)
+    powers : ndarray of shape (m, d)
+    rho : float
+        Smoothing parameter in the coordinates of ``centers``.
+    ns : NullSpace
+        Householder factors of ``W^(1/2) P``.
+    U : ndarray of shape (n - m, n - m)
+        Upper Cholesky factor of ``G + rho I``.
+    G11 : ndarray of shape (m, m)
+    G21 : ndarray of shape (n - m, m)
+    trace_hat : float
+        ``tr H = n - rho tr((G + rho I)^-1)``.
+    """
+
+    centers: np.ndarray
+    sqrt_w: np.ndarray
+    powers: np.ndarray
+    rho: float
+    ns: tuple
+    U: np.ndarray
+    G11: np.ndarray
+    G21: np.ndarray
+    trace_hat: float
+
+
+def _check_rho(rho):
+    if not rho > 0:
+        raise ValueError(
+            "The posterior standard deviation needs rho > 0: at rho = 0 the spline "
+            "interpolates, the prior variance sigma^2 / rho of the Bayesian reading is "
+            "infinite and N - tr H = 0, so neither the variance nor the noise estimate "
+            "exists. Fit with rho > 0 (e.g. chosen by ThinPlateSplineCV)."
+        )
+
+
+def posterior_factor(centers, w, rho, powers, K=None):
+    """Factor one fit for :func:`posterior_variance` (``O(n^3)``, once).
+
+    Parameters
+    ----------
+    centers : ndarray of shape (n, d)
+        Distinct, normalised centres of the fit.
+    w : ndarray of shape (n,)
+        Positive weights of the fit.
+    rho : float
+        Smoothing parameter in the coordinates of ``centers``; must be > 0.
+    powers : ndarray of shape (m, d)
+    K : ndarray of shape (n, n), optional
+        Kernel matrix of ``centers``.
+
+    Returns
+    -------
+    PosteriorFactor
+    """
+    _check_rho(rho)
+    centers = np.asarray(centers, dtype=float)
+    n = centers.shape[0]
+    m = powers.shape[0]
+    d = np.sqrt(np.asarray(w, dtype=float))
+    with blas_context(n):
+        if K is None:
+            K = tps_kernel(centers)
+        Kt = K * d[:, None] * d[None, :]
+        ns = nullspace(polynomial_matrix(centers, powers) * d[:, None])
+        # Q^T K~ Q from two one-sided applications (K~ symmetric).
+        QtK = np.vstack(project_vector(ns, Kt))
+        del Kt
+        QtKQ = np.vstack(project_vector(ns, np.ascontiguousarray(QtK.T)))
+        del QtK
+        G11 = QtKQ[:m, :m].copy()
+        G21 = QtKQ[m:, :m].copy()
+        B = np.array(QtKQ[m:, m:], order="F")
+        del QtKQ
+        B.flat[:: n - m + 1] += rho
+        U, info = lapack.dpotrf(B, lower=0, overwrite_a=1, clean=1)
+        if info != 0:
+            raise ValueError(
+                f"The smoothing system at rho={rho:g} (normalised units) is numerically "
+                "singular: the posterior variance cannot be computed. Use a larger rho "
+                "or merge near-duplicate points."
+            )
+        Uinv, info = lapack.dtrtri(U, lower=0)
+        trace_inv = float(np.einsum("ij,ij->", Uinv, Uinv))
+        del Uinv
+    trace_hat = float(n - rho * trace_inv)
+    return PosteriorFactor(centers, d, np.asarray(powers), float(rho), ns, U, G11, G21, trace_hat)
+
+
+def weighted_rss(coef, w, rho):
+    """Weighted residual sum of squares of a fit, per target.
+
+    ``sum_i w_i (y_i - s(x_i))^2 = rho^2 sum_i coef_i^2 / w_i`` on distinct
+    points, from the smoothing equations (``lam = rho W (y - s)``).
+    """
+    coef = np.asarray(coef, dtype=float)
+    return float(rho) ** 2 * ((coef**2) / np.asarray(w, dtype=float)[:, None]).sum(axis=0)
+
+
+def posterior_variance(factor, Xq, *, chunk_bytes=DEFAULT_CHUNK_BYTES, n_threads=None):
+    """Posterior variance of ``s(x)`` divided by ``sigma^2``, in chunks.
+
+    Parameters
+    ----------
+    factor : PosteriorFactor
+    Xq : ndarray of shape (n_queries, d)
+        Queries, in the coordinates of ``factor.centers``.
+    chunk_bytes : int
+        Scratch memory per chunk (about three ``n_chunk x n`` float arrays).
+    n_threads : int or None
+        Threads over chunks; ``None`` means one per CPU, at most 4.
+
+    Returns
+    -------
+    ndarray of shape (n_queries,)
+        ``Var[s(x) | y] / sigma^2`` (the same for every target, which share
+        the hat matrix); clipped at 0 against rounding.
+    """
+    Xq = np.asarray(Xq, dtype=float)
+    n_q = Xq.shape[0]
+    n = factor.centers.shape[0]
+    out = np.empty(n_q)
+    if n_q == 0:
+        return out
+    rho = factor.rho
+    rows = max(1, int(chunk_bytes // (8 * 3 * max(n, 1))))
+
+    def work(start):
+        stop = min(start + rows, n_q)
+        xq = Xq[start:stop]
+        kt = tps_kernel(factor.centers, xq, n_threads=1) * factor.sqrt_w[:, None]  # (n, q)
+        h1, h2 = project_vector(factor.ns, kt)
+        del kt
+        v = linalg.solve_triangular(
+            factor.ns.R, polynomial_matrix(xq, factor.powers).T, trans="T", check_finite=False
+        )  # (m, q)
+        h2 -= factor.G21 @ v
+        z = linalg.solve_triangular(factor.U, h2, trans="T", check_finite=False)
+        val = (
+            np.einsum("iq,iq->q", v, factor.G11 @ v + rho * v - 2.0 * h1)
+            - np.einsum("iq,iq->q", z, z)
+        ) / rho
+        out[start:stop] = np.maximum(val, 0.0)
+
+    run_chunks(work, list(range(0, n_q, rows)), n_threads)
+    return out
