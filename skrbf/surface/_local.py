@@ -26,6 +26,38 @@ DEFAULT_RHOS = np.concatenate([[0.0], np.geomspace(1e-3, 1e4, 22)])
 _CRITERIA = {"bootstrap_loo": "bootstrap_loo_error", "loo": "loo_error", "gcv": "gcv"}
 
 
+def _distinct_points(X):
+    """Distinct rows of ``X`` in order of first occurrence.
+
+    Returns ``(Xd, row_of, first)``: ``Xd = X[first]`` and ``X == Xd[row_of]``
+    row by row. Without duplicates ``Xd`` is ``X`` and both maps are the
+    identity.
+    """
+    n = X.shape[0]
+    _, first, inverse = np.unique(X, axis=0, return_index=True, return_inverse=True)
+    if first.size == n:
+        return X, np.arange(n), np.arange(n)
+    order = np.argsort(first)
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    return X[first[order]], rank[inverse.reshape(-1)], first[order]
+
+
+def _check_surface(local, idx):
+    """Raise ``ValueError`` if some neighbourhood spans no surface (collinear)."""
+    uv = local[:, :, :2] - local[:, :, :2].mean(axis=1, keepdims=True)
+    ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", uv, uv))  # ascending
+    flat = ev[:, 0] <= 1e-20 * ev[:, 1]  # singular values 1e-10 apart
+    if np.any(flat):
+        i = int(np.flatnonzero(flat)[0])
+        raise ValueError(
+            f"{int(flat.sum())} of {flat.size} neighborhoods (the first around distinct "
+            f"point {int(idx[i, 0])}) are collinear: their points lie on a line, so no "
+            "surface passes through them; use a larger n_neighbors or a cloud that "
+            "samples a surface."
+        )
+
+
 def _self_first(idx):
     """Make every point the first member of its own neighbourhood.
 
@@ -60,6 +92,10 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     the same way) or ``"local"`` (each neighbourhood its own). The bootstrap
     fits of all neighbourhoods go through the batched small-system engine
     of :class:`~skrbf.ThinPlateSplineCV`, in chunks of bounded memory.
+
+    Exact duplicate points are merged: the distinct points are smoothed
+    and every row gets the result of its point, so :meth:`fit_transform`
+    returns one row per input row.
 
     Read more in the :ref:`User Guide <surface>`.
 
@@ -143,7 +179,9 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     curves_ : ndarray of shape (n_points, n_degrees, n_rhos)
         Local mode with ``store_curves``: each point's criterion curves.
     neighbors_ : ndarray of shape (n_points, n_neighbors)
-        Neighbourhoods of the kept pass (each point first).
+        Neighbourhoods of the kept pass (each point first), as row indices
+        of the fitted points; a repeated point is represented by its first
+        occurrence.
     pass_scores_ : list of float
         The pooled criterion of each pass (world units; lower is better).
     n_passes_ : int
@@ -232,6 +270,17 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             )
         return X
 
+    def _check_distinct(self, X):
+        """Distinct points of ``X`` (see :func:`_distinct_points`), enough of them."""
+        Xd, row_of, first = _distinct_points(X)
+        if Xd.shape[0] < self.n_neighbors:
+            raise ValueError(
+                f"n_neighbors={self.n_neighbors} needs at least that many distinct points; "
+                f"got {Xd.shape[0]} distinct among {X.shape[0]} (exact duplicates are merged)."
+                + (" All points are identical: they span no surface." if Xd.shape[0] == 1 else "")
+            )
+        return Xd, row_of, first
+
     def _degrees(self):
         if self.degree == "auto":
             return (1, 2) if self.n_neighbors >= 15 else (1,)
@@ -248,6 +297,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         rhos = np.asarray(self.rhos, dtype=float).reshape(-1)
         if rhos.size == 0 or not np.all(np.isfinite(rhos)) or np.any(rhos < 0):
             raise ValueError(f"rhos must be finite values >= 0; got {self.rhos!r}.")
+        if self.criterion == "gcv" and not np.any(rhos > 0):
+            raise ValueError(
+                "criterion='gcv' is undefined at rho = 0 (the fit interpolates, so GCV's "
+                f"denominator vanishes): rhos must contain a positive value; got {self.rhos!r}."
+            )
         return rhos
 
     def _log(self, msg):
@@ -340,6 +394,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         flip = orient_normals(frame_points, basis[:, 2], idx)
         basis[flip, 1:] *= -1  # flip normal and e2: the frame stays right-handed
         local = to_local(X, idx, origin, basis, radius)
+        _check_surface(local, idx)
         (rho_pp, deg_pp, degree, rho), score, curves = self._select(local, radius, rhos, rng)
         coef = np.zeros(idx.shape)
         poly = np.zeros((idx.shape[0], 6))
@@ -392,13 +447,17 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         ------
         ValueError
             For points of the wrong shape, with NaN or infinity, or fewer
-            than ``n_neighbors`` of them; for ``degree=2`` with fewer than
-            10 neighbours; for negative rhos.
+            than ``n_neighbors`` distinct ones; for a neighborhood whose
+            points are collinear (no surface); for ``degree=2`` with fewer
+            than 10 neighbours; for negative rhos, and for
+            ``criterion="gcv"`` without a positive rho.
         """
         X = self._check_points(points, fitting=True)
         if self.degree == "average":
             return self._fit_average(X)
         rhos = self._grid()
+        X_all = X
+        X, row_of, first = self._check_distinct(X_all)
         rng = check_random_state(self.random_state)
         t0 = time.perf_counter()
         auto = self.n_iter == "auto"
@@ -421,15 +480,17 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                     break  # PCA frames are reliable at this noise: one pass
             frame_points = result["smoothed"]
         self.rhos_ = rhos
-        self.smoothed_points_ = best["smoothed"]
-        self.rho_ = best["rho"]
-        self.degree_ = best["degree"]
+        self.smoothed_points_ = best["smoothed"][row_of]
+        self.rho_ = best["rho"] if self.selection == "pooled" else best["rho"][row_of]
+        self.degree_ = best["degree"] if self.selection == "pooled" else best["degree"][row_of]
         if self.selection == "pooled":
             self.selection_curves_ = best["curves"]
         elif self.store_curves:
-            self.curves_ = best["curves"]
-        self.normals_ = best["frames"][1][:, 2].copy()
-        self.neighbors_ = best["idx"]
+            self.curves_ = best["curves"][row_of]
+        self.normals_ = best["frames"][1][row_of, 2]
+        self.neighbors_ = first[best["idx"]][row_of]
+        self._idx = best["idx"]
+        self._row_of = row_of
         self._frames = best["frames"]
         self._local = best["local"]
         self._coef = best["coef"]
@@ -528,10 +589,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         Parameters
         ----------
         index : int
-            The point whose neighbourhood to evaluate.
+            The point (a row of the fitted points, ``0 <= index < n_points``)
+            whose neighbourhood to evaluate.
         grid_size : int, default=25
-            Grid points per side, over the neighbourhood's extent in its
-            tangent plane.
+            Grid points per side (at least 2), over the neighbourhood's
+            extent in its tangent plane.
 
         Returns
         -------
@@ -540,6 +602,13 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             3)``; ``"local_grid"``: the same in the frame's ``(u, v, w)``
             (radius-scaled); ``"points"``: the neighbourhood's points
             ``(k, 3)`` (world) and ``"local_points"`` (frame).
+
+        Raises
+        ------
+        TypeError
+            If ``index`` or ``grid_size`` is not an integer.
+        ValueError
+            If ``index`` is out of range or ``grid_size < 2``.
         """
         check_is_fitted(self, "smoothed_points_")
         if isinstance(self.degree_, str):  # degree="average"
@@ -548,7 +617,16 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             out["grid"] = 0.5 * (parts[0]["grid"] + parts[1]["grid"])
             out["local_grid"] = 0.5 * (parts[0]["local_grid"] + parts[1]["local_grid"])
             return out
-        i = int(index)
+        n = self._row_of.size
+        if isinstance(index, (bool, np.bool_)) or not isinstance(index, Integral):
+            raise TypeError(f"index must be an integer point index; got {index!r}.")
+        if not 0 <= index < n:
+            raise ValueError(f"index must be in [0, {n}) (a row of the fitted points): {index}.")
+        if isinstance(grid_size, (bool, np.bool_)) or not isinstance(grid_size, Integral):
+            raise TypeError(f"grid_size must be an integer >= 2; got {grid_size!r}.")
+        if grid_size < 2:
+            raise ValueError(f"grid_size must be an integer >= 2; got {grid_size}.")
+        i = int(self._row_of[index])
         L = self._local[i]
         u = np.linspace(L[:, 0].min(), L[:, 0].max(), grid_size)
         v = np.linspace(L[:, 1].min(), L[:, 1].max(), grid_size)
@@ -561,7 +639,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         return {
             "grid": world.reshape(grid_size, grid_size, 3),
             "local_grid": local_grid,
-            "points": self._data_points[self.neighbors_[i]],
+            "points": self._data_points[self._idx[i]],
             "local_points": L,
         }
 
