@@ -44,9 +44,11 @@ one triangular solve per chunk of queries. The polynomial part enters
 through ``v`` (its flat prior makes the first three terms), the data
 through the last one.
 
-The noise variance is estimated by ``sigma^2 = RSS_w / (N - tr H)`` with
-``tr H = N - rho tr((G + rho I)^-1)`` and ``RSS_w = rho^2 |mu|^2``
-(``mu = D^-1 lam``), the residual-based estimate of fields' ``shat.GCV``.
+The noise variance is estimated by ``sigma^2 = RSS_w / (N - tr H)``
+(:func:`skrbf._core._criteria.noise_variance`, the one estimator; fields'
+``tauHat.GCV``) with ``tr H = n - rho tr((G + rho I)^-1)`` and, on the
+``n`` distinct sites, ``RSS_w = rho^2 |mu|^2`` (``mu = D^-1 lam``) plus the
+pure error of merged duplicates; ``N`` counts the samples.
 The variance treats ``rho`` as fixed (the uncertainty of choosing it is not
 included). At ``rho = 0`` the spline interpolates, ``N = tr H`` and the
 prior variance ``b = sigma^2 / rho`` is infinite: no posterior variance
@@ -63,6 +65,7 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import lapack
 
+from ._criteria import noise_variance
 from ._kernel import (
     DEFAULT_CHUNK_BYTES,
     blas_context,
@@ -74,27 +77,56 @@ from ._linalg import nullspace, project_vector
 
 __all__ = [
     "PosteriorFactor",
-    "noise_variance",
+    "fit_rss",
+    "noise_std",
     "posterior_factor",
     "posterior_variance",
-    "weighted_rss",
 ]
 
 
-def noise_variance(rss, n_samples, trace_hat):
-    """Residual noise variance ``rss / (n_samples - trace_hat)`` per target.
+def noise_std(coef, w, rho, trace_hat, *, n_samples=None, pure_error=0.0):
+    """Noise standard deviation ``sqrt(RSS_w / (N - tr H))`` of one fit, per target.
 
-    Stand-in with the documented signature of the shared estimator of
-    :mod:`skrbf._core._criteria` (issue 13); replaced by it once that lands.
+    The estimator is :func:`skrbf._core._criteria.noise_variance` (the one
+    definition); the residual sum of squares comes from the fit's
+    coefficients (:func:`fit_rss`) plus the pure error of merged duplicate
+    sites.
+
+    Parameters
+    ----------
+    coef : ndarray of shape (n, t)
+        RBF coefficients of the fit on distinct sites.
+    w : ndarray of shape (n,)
+        Summed weights of the distinct sites.
+    rho : float
+        Smoothing parameter (coordinates of the fit).
+    trace_hat : float
+        ``tr H`` (:attr:`PosteriorFactor.trace_hat`).
+    n_samples : int, optional
+        Samples with positive weight, duplicates included (default ``n``).
+    pure_error : float or ndarray of shape (t,), default=0.0
+        Pure-error sum of squares of the duplicates
+        (:func:`skrbf._core._criteria.pure_error`).
+
+    Returns
+    -------
+    ndarray of shape (t,)
+
+    Raises
+    ------
+    ValueError
+        When ``N - tr H`` is not positive (``rho = 0`` interpolates).
     """
-    dof = float(n_samples) - float(trace_hat)
-    if not dof > 0:
+    n = coef.shape[0] if n_samples is None else int(n_samples)
+    rss = fit_rss(coef, w, rho) + np.asarray(pure_error, dtype=float)
+    var = noise_variance(rss[None, :], n, np.array([trace_hat]))[0]
+    if not np.isfinite(var).all():
         raise ValueError(
-            "The noise variance RSS / (N - tr H) does not exist at this fit: "
-            f"N - tr H = {dof:.3g} (the spline interpolates, rho = 0). Give "
+            "The noise estimate RSS / (N - tr H) does not exist at this fit: "
+            f"N - tr H = {n - trace_hat:.3g} (the spline interpolates). Give "
             "noise_std or fit with rho > 0."
         )
-    return np.asarray(rss, dtype=float) / dof
+    return np.sqrt(var)
 
 
 class PosteriorFactor(NamedTuple):
@@ -191,7 +223,7 @@ def posterior_factor(centers, w, rho, powers, K=None):
     return PosteriorFactor(centers, d, np.asarray(powers), float(rho), ns, U, G11, G21, trace_hat)
 
 
-def weighted_rss(coef, w, rho):
+def fit_rss(coef, w, rho):
     """Weighted residual sum of squares of a fit, per target.
 
     ``sum_i w_i (y_i - s(x_i))^2 = rho^2 sum_i coef_i^2 / w_i`` on distinct

@@ -12,10 +12,10 @@ import pytest
 from skrbf._core._fit import fit_tps
 from skrbf._core._kernel import evaluate_tps, polynomial_matrix, polynomial_powers, tps_kernel
 from skrbf._core._uncertainty import (
-    noise_variance,
+    fit_rss,
+    noise_std,
     posterior_factor,
     posterior_variance,
-    weighted_rss,
 )
 
 
@@ -97,12 +97,17 @@ def test_weighted_rss_and_noise_variance():
     rho, powers = 0.05, polynomial_powers(2, 1)
     fit = fit_tps(X, y, w, rho, powers)
     resid = y - evaluate_tps(X, X, fit.coef, fit.poly_coef, powers)
-    rss = weighted_rss(fit.coef, w, rho)
+    rss = fit_rss(fit.coef, w, rho)
     np.testing.assert_allclose(rss, (w[:, None] * resid**2).sum(axis=0), rtol=1e-10)
     trace = posterior_factor(X, w, rho, powers).trace_hat
-    np.testing.assert_allclose(noise_variance(rss, 40, trace), rss / (40 - trace))
+    np.testing.assert_allclose(noise_std(fit.coef, w, rho, trace) ** 2, rss / (40 - trace))
+    pe = np.array([0.5, 0.25])
+    np.testing.assert_allclose(
+        noise_std(fit.coef, w, rho, trace, n_samples=45, pure_error=pe) ** 2,
+        (rss + pe) / (45 - trace),
+    )
     with pytest.raises(ValueError, match="does not exist"):
-        noise_variance(rss, 40, 40.0)
+        noise_std(fit.coef, w, rho, 40.0)
 
 
 def test_rho_zero_is_refused():
@@ -124,7 +129,7 @@ def test_zero_noise_limit_at_the_data_sites():
     for rho in [1e-2, 1e-4, 1e-6]:
         fit = fit_tps(X, y, w, rho, powers)
         factor = posterior_factor(X, w, rho, powers)
-        s2 = noise_variance(weighted_rss(fit.coef, w, rho), 40, factor.trace_hat)[0]
+        s2 = noise_std(fit.coef, w, rho, factor.trace_hat)[0] ** 2
         site_std.append(np.sqrt(s2 * posterior_variance(factor, X)).max())
         off_std.append(np.sqrt(s2 * posterior_variance(factor, Xq)).max())
     assert site_std[1] < site_std[0] / 5 and site_std[2] < site_std[1] / 5
@@ -182,7 +187,7 @@ def test_ratio_to_fields_predictSE_is_one_constant(tmp_path):
     pred = evaluate_tps(Xq, X, fit.coef, fit.poly_coef, powers)[:, 0]
     np.testing.assert_allclose(pred, pred_r, rtol=0, atol=1e-8)  # the same fit
     factor = posterior_factor(X, w, rho, powers)
-    sigma2 = noise_variance(weighted_rss(fit.coef, w, rho), 60, factor.trace_hat)[0]
+    sigma2 = noise_std(fit.coef, w, rho, factor.trace_hat)[0] ** 2
     se = np.sqrt(sigma2 * posterior_variance(factor, Xq))
     ratio = se / se_r
     np.testing.assert_allclose(ratio, ratio.mean(), rtol=1e-7)
