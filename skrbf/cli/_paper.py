@@ -18,6 +18,7 @@ from sklearn.utils import check_random_state
 from .._core._bootstrap import draw_bootstrap
 from .._core._multi import make_problem, many_path_errors
 from .._core._path import decompose, rho_grid_from_spectrum
+from .._files import atomic_write
 from .._tps import ThinPlateSplineRegressor
 from ..datasets import add_noise, load_bunny, mean_nn_distance
 from ..exceptions import ConditioningWarning
@@ -250,13 +251,14 @@ def write_outputs(results, outdir, progress=print):
                 ),
             ]
             csv = outdir / f"errors_noise{lv['level']}_{name}.csv"
-            np.savetxt(
-                csv,
-                np.column_stack([g["rhos"], g["training_error"], g["bootstrap_loo_error"]]),
-                delimiter=",",
-                header="rho,training_error,bootstrap_loo_error",
-                comments="",
-            )
+            with atomic_write(csv) as f:
+                np.savetxt(
+                    f,
+                    np.column_stack([g["rhos"], g["training_error"], g["bootstrap_loo_error"]]),
+                    delimiter=",",
+                    header="rho,training_error,bootstrap_loo_error",
+                    comments="",
+                )
             written.append(csv)
     md += [
         "",
@@ -272,7 +274,8 @@ def write_outputs(results, outdir, progress=print):
             + " |"
         )
     tables = outdir / "tables.md"
-    tables.write_text("\n".join(md) + "\n")
+    with atomic_write(tables) as f:
+        f.write("\n".join(md) + "\n")
     written.append(tables)
     try:
         import matplotlib
@@ -285,6 +288,15 @@ def write_outputs(results, outdir, progress=print):
     written.append(_figure_curves(results, outdir, plt))
     written += _figure_surfaces(results, outdir, plt)
     return written
+
+
+def _save_figure(fig, path, plt):
+    """Save a PNG atomically (and close the figure even when the write fails)."""
+    try:
+        with atomic_write(path, "wb") as f:
+            fig.savefig(f, format="png", dpi=110)
+    finally:
+        plt.close(fig)
 
 
 def _figure_curves(results, outdir, plt):
@@ -304,8 +316,7 @@ def _figure_curves(results, outdir, plt):
     fig.suptitle("Fig. 2: errors against rho (paper grid)")
     fig.tight_layout()
     path = outdir / "fig2_error_curves.png"
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    _save_figure(fig, path, plt)
     return path
 
 
@@ -344,7 +355,6 @@ def _figure_surfaces(results, outdir, plt):
         fig.suptitle(f"Figs. 3-10: local surfaces at noise {lv['level']} (rho = 0 vs chosen)")
         fig.tight_layout()
         path = outdir / f"fig_surfaces_noise{lv['level']}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        _save_figure(fig, path, plt)
         written.append(path)
     return written

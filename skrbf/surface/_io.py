@@ -1,8 +1,11 @@
 """Reading and writing point clouds: ``.xyz`` text and ``.ply``."""
 
+import warnings
 from pathlib import Path
 
 import numpy as np
+
+from .._files import atomic_write
 
 __all__ = ["read_point_cloud", "write_point_cloud"]
 
@@ -47,8 +50,15 @@ def read_point_cloud(path):
     Raises
     ------
     ValueError
-        For an unknown file type, or a file without three coordinates per
-        point.
+        For an unknown file type; a file with no points; a line (``.xyz``)
+        with fewer than three numbers, a field that is not a number, or a
+        non-finite coordinate (the message names the file and line); a
+        ``.ply`` file that cannot be parsed or whose ``vertex`` element has
+        no ``x``, ``y``, ``z`` (or a non-finite one).
+    OSError
+        When the file is missing or cannot be read.
+    ImportError
+        For ``.ply`` without the optional ``plyfile`` package.
 
     Examples
     --------
@@ -62,22 +72,102 @@ def read_point_cloud(path):
            [0., 0., 1.]])
     """
     suffix = _suffix(path)
+    name = str(path)
     if suffix == ".ply":
-        data = _plyfile().PlyData.read(str(path))
-        if "vertex" not in [e.name for e in data.elements]:
-            raise ValueError(f"{str(path)!r} has no 'vertex' element.")
-        v = data["vertex"]
-        return np.column_stack([np.asarray(v[c], dtype=np.float64) for c in ("x", "y", "z")])
-    pts = np.loadtxt(path, comments="#", ndmin=2)
-    if pts.shape[1] < 3:
+        return _read_ply(path, name)
+    return _read_xyz(path, name)
+
+
+def _read_ply(path, name):
+    plyfile = _plyfile()
+    try:
+        data = plyfile.PlyData.read(str(path))
+    except (plyfile.PlyParseError, ValueError, EOFError) as exc:
+        raise ValueError(f"{name!r} is not a readable PLY file: {exc}") from exc
+    if "vertex" not in [e.name for e in data.elements]:
+        raise ValueError(f"{name!r} has no 'vertex' element.")
+    v = data["vertex"]
+    have = [p.name for p in v.properties]
+    missing = [c for c in ("x", "y", "z") if c not in have]
+    if missing:
         raise ValueError(
-            f"{str(path)!r} needs at least three numbers (x y z) per line; got {pts.shape[1]}."
+            f"{name!r}: the 'vertex' element has no {', '.join(missing)} property "
+            f"(it has {', '.join(have) or 'none'})."
         )
-    return np.ascontiguousarray(pts[:, :3], dtype=np.float64)
+    pts = np.column_stack([np.asarray(v[c], dtype=np.float64) for c in ("x", "y", "z")])
+    if pts.shape[0] == 0:
+        raise ValueError(f"{name!r} contains no points.")
+    bad = ~np.isfinite(pts)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        raise ValueError(
+            f"{name!r}: vertex {i} has a non-finite {'xyz'[j]} ({pts[i, j]!r}); "
+            "points must be finite."
+        )
+    return pts
+
+
+def _xyz_lines(path):
+    """``(line_number, fields)`` of the data lines of a text file."""
+    with open(path, encoding="utf-8", errors="strict") as f:
+        for no, line in enumerate(f, start=1):
+            text = line.split("#", 1)[0].strip()
+            if text:
+                yield no, text.split()
+
+
+def _locate_xyz_problem(path, name):
+    """Raise a ``ValueError`` naming the first bad line of a text point cloud."""
+    try:
+        for no, fields in _xyz_lines(path):
+            if len(fields) < 3:
+                raise ValueError(
+                    f"{name!r}, line {no}: needs at least three numbers (x y z); "
+                    f"got {len(fields)} field(s)."
+                )
+            for j, field in enumerate(fields[:3]):
+                try:
+                    value = float(field)
+                except ValueError:
+                    raise ValueError(
+                        f"{name!r}, line {no}: {'xyz'[j]} is {field!r}, not a number."
+                    ) from None
+                if not np.isfinite(value):
+                    raise ValueError(
+                        f"{name!r}, line {no}: {'xyz'[j]} is {field!r}; points must be finite."
+                    )
+    except UnicodeDecodeError as exc:
+        raise ValueError(
+            f"{name!r} is not a text point cloud (not UTF-8 text: {exc.reason} at byte "
+            f"{exc.start})."
+        ) from None
+
+
+def _read_xyz(path, name):
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
+            pts = np.loadtxt(path, comments="#", ndmin=2, usecols=(0, 1, 2), encoding="utf-8")
+    except ValueError:  # also UnicodeDecodeError: find the line and say what is wrong
+        _locate_xyz_problem(path, name)
+        raise  # pragma: no cover - the scan finds what loadtxt did not accept
+    if pts.shape[0] == 0:
+        raise ValueError(f"{name!r} contains no points (no non-comment lines).")
+    if not np.all(np.isfinite(pts)):
+        _locate_xyz_problem(path, name)
+    return np.ascontiguousarray(pts, dtype=np.float64)
 
 
 def write_point_cloud(path, points, normals=None):
     """Write points (and optionally normals) to ``.xyz``/``.txt`` or ``.ply``.
+
+    The file is written atomically: to a temporary file in the same
+    directory, which then replaces ``path`` in one rename. A failed write
+    (disk full, file size limit, interruption) leaves ``path`` as it was and
+    no temporary file behind, so writing over the file the points were read
+    from is safe. ``.xyz`` holds each coordinate as its shortest round-trip
+    decimal (Python's ``repr``), so :func:`read_point_cloud` gives back the
+    same float64 values bit for bit.
 
     Parameters
     ----------
@@ -91,7 +181,13 @@ def write_point_cloud(path, points, normals=None):
     Raises
     ------
     ValueError
-        For an unknown file type or arrays of the wrong shape.
+        For an unknown file type, arrays of the wrong shape, or NaN or
+        infinite values.
+    OSError
+        When the directory does not exist or the write fails; ``path`` is
+        then unchanged.
+    ImportError
+        For ``.ply`` without the optional ``plyfile`` package.
 
     Examples
     --------
@@ -100,7 +196,11 @@ def write_point_cloud(path, points, normals=None):
     >>> path = os.path.join(tempfile.mkdtemp(), "cloud.xyz")
     >>> write_point_cloud(path, np.zeros((2, 3)))
     >>> open(path).read().splitlines()
-    ['0 0 0', '0 0 0']
+    ['0.0 0.0 0.0', '0.0 0.0 0.0']
+    >>> P = np.array([[4.5e6 + 0.1, 5.2e6 / 3, 123.456789012345678]])
+    >>> write_point_cloud(path, P)
+    >>> bool(np.array_equal(read_point_cloud(path), P))
+    True
     """
     suffix = _suffix(path)
     P = np.asarray(points, dtype=np.float64)
@@ -111,6 +211,8 @@ def write_point_cloud(path, points, normals=None):
         N = np.asarray(normals, dtype=np.float64)
         if N.shape != P.shape:
             raise ValueError(f"normals must have shape {P.shape}; got {N.shape}.")
+    if not (np.all(np.isfinite(P)) and (N is None or np.all(np.isfinite(N)))):
+        raise ValueError("points and normals must be finite (no NaN or infinity).")
     if suffix == ".ply":
         plyfile = _plyfile()
         names = ["x", "y", "z"] + (["nx", "ny", "nz"] if N is not None else [])
@@ -120,7 +222,17 @@ def write_point_cloud(path, points, normals=None):
         if N is not None:
             for j, n in enumerate(("nx", "ny", "nz")):
                 arr[n] = N[:, j]
-        plyfile.PlyData([plyfile.PlyElement.describe(arr, "vertex")]).write(str(path))
+        ply = plyfile.PlyData([plyfile.PlyElement.describe(arr, "vertex")])
+        with atomic_write(path, "wb") as f:
+            ply.write(f)
         return
     table = P if N is None else np.hstack([P, N])
-    np.savetxt(path, table, fmt="%.9g")
+    with atomic_write(path) as f:
+        _write_xyz(f, table)
+
+
+def _write_xyz(f, table, chunk=20000):
+    """Rows of shortest round-trip reprs: each float reads back bit-identical."""
+    for start in range(0, table.shape[0], chunk):
+        rows = table[start : start + chunk].tolist()
+        f.write("".join(" ".join(map(repr, row)) + "\n" for row in rows))

@@ -282,3 +282,52 @@ def test_write_outputs_without_matplotlib(small, tmp_path, monkeypatch):
     files = write_outputs(small[0], tmp_path, progress=messages.append)
     assert {p.suffix for p in files} == {".md", ".csv"}
     assert any("matplotlib is not installed" in m for m in messages)
+
+
+@pytest.mark.parametrize("fail_at", ["csv", "tables", "png"])
+def test_failed_write_keeps_previous_outputs(small, tmp_path, monkeypatch, fail_at):
+    # issue 10, item 1: every file is written atomically; a failure part-way
+    # leaves the earlier run's files byte-identical and no temporary file
+    pytest.importorskip("matplotlib")
+    from matplotlib.figure import Figure
+
+    res = dict(small[0], levels=small[0]["levels"][:1])  # one level: fewer figures
+    write_outputs(res, tmp_path, progress=None)
+    before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    res2 = dict(res, h_clean=2 * res["h_clean"])  # changes tables.md if it gets written
+    real_savetxt, real_savefig = np.savetxt, Figure.savefig
+
+    def savetxt(f, *args, **kwargs):
+        if fail_at == "csv":
+            f.write("0.1,0.2")
+            raise OSError(28, "No space left on device")
+        return real_savetxt(f, *args, **kwargs)
+
+    def savefig(self, f, *args, **kwargs):
+        if fail_at == "png":
+            f.write(b"\x89PNG partial")
+            raise OSError(27, "File too large")
+        return real_savefig(self, f, *args, **kwargs)
+
+    monkeypatch.setattr(paper.np, "savetxt", savetxt)
+    monkeypatch.setattr(Figure, "savefig", savefig)
+    if fail_at == "tables":
+        real_atomic = paper.atomic_write
+
+        def atomic(path, *args, **kwargs):
+            if path.name == "tables.md":
+                raise OSError(13, "Permission denied")
+            return real_atomic(path, *args, **kwargs)
+
+        monkeypatch.setattr(paper, "atomic_write", atomic)
+    with pytest.raises(OSError):
+        write_outputs(res2, tmp_path, progress=None)
+    after = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
+    assert after.keys() == before.keys()  # no temporary file left
+    if fail_at == "png":
+        # the tables were complete before the first figure failed; the figure is the old one
+        assert after["fig2_error_curves.png"] == before["fig2_error_curves.png"]
+        assert after["tables.md"].endswith(before["tables.md"][-40:])  # complete
+        assert after["tables.md"] != before["tables.md"]
+    else:
+        assert after == before

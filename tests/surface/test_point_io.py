@@ -1,11 +1,21 @@
 """Point-cloud files: .xyz/.txt text and binary .ply."""
 
+import os
+import subprocess
+import sys
+import textwrap
+
 import numpy as np
 import pytest
 
+import skrbf.surface._io as io_module
 from skrbf.surface import read_point_cloud, write_point_cloud
 
-plyfile = pytest.importorskip("plyfile")
+try:
+    import plyfile
+except ImportError:  # the .xyz tests run without it
+    plyfile = None
+needs_plyfile = pytest.mark.skipif(plyfile is None, reason="needs the optional plyfile")
 
 
 @pytest.fixture
@@ -20,7 +30,7 @@ def test_text_round_trip(tmp_path, points, suffix):
     write_point_cloud(path, points)
     back = read_point_cloud(path)
     assert back.shape == points.shape and back.dtype == np.float64
-    np.testing.assert_allclose(back, points, rtol=1e-8)
+    np.testing.assert_array_equal(back, points)  # bit-identical
     lines = path.read_text().splitlines()
     assert len(lines) == 57 and all(len(line.split()) == 3 for line in lines)
 
@@ -55,6 +65,7 @@ def test_single_point_file(tmp_path):
     np.testing.assert_array_equal(read_point_cloud(path), [[1.0, 2.0, 3.0]])
 
 
+@needs_plyfile
 @pytest.mark.parametrize("with_normals", [False, True])
 def test_ply_round_trip(tmp_path, points, with_normals):
     normals = points / np.linalg.norm(points, axis=1, keepdims=True) if with_normals else None
@@ -72,6 +83,7 @@ def test_ply_round_trip(tmp_path, points, with_normals):
         np.testing.assert_array_equal(np.column_stack([v["nx"], v["ny"], v["nz"]]), normals)
 
 
+@needs_plyfile
 def test_read_ascii_ply_with_faces(tmp_path):
     path = tmp_path / "mesh.ply"
     vertex = np.array(
@@ -87,6 +99,7 @@ def test_read_ascii_ply_with_faces(tmp_path):
     np.testing.assert_array_equal(back, [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
 
 
+@needs_plyfile
 def test_ply_without_vertex_element(tmp_path):
     path = tmp_path / "nothing.ply"
     el = np.array([(1.0,)], dtype=[("a", "f8")])
@@ -119,3 +132,166 @@ def test_write_bad_shapes(tmp_path, points):
         write_point_cloud(tmp_path / "a.ply", points.ravel())
     with pytest.raises(ValueError, match="normals must have shape"):
         write_point_cloud(tmp_path / "a.xyz", points, normals=points[:-1])
+
+
+# ------------------------------------------------ exact text round trips (issue 10, item 2)
+def test_xyz_round_trip_is_bit_identical_at_utm_coordinates(tmp_path):
+    # 9 significant digits lost ~0.005 at 4.5e6; shortest repr loses nothing
+    rng = np.random.default_rng(3)
+    P = np.column_stack(
+        [
+            4.5e6 + rng.uniform(0, 1e3, 500),
+            5.3e6 + rng.uniform(0, 1e3, 500),
+            rng.uniform(100, 200, 500),
+        ]
+    )
+    P[0] = [np.nextafter(4.5e6, 5e6), -0.0, 5e-324]  # neighbours, signed zero, subnormal
+    normals = rng.normal(size=P.shape)
+    path = tmp_path / "utm.xyz"
+    write_point_cloud(path, P, normals=normals)
+    back = read_point_cloud(path)
+    assert np.array_equal(back, P)
+    assert back.tobytes() == P.tobytes()  # bit for bit, the sign of zero included
+    assert np.array_equal(np.loadtxt(path)[:, 3:], normals)
+
+
+# ------------------------------------------------ clear read errors (issue 10)
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("", r"'.*empty\.xyz' contains no points"),
+        ("# only a comment\n\n   \n", "contains no points"),
+        ("1 2 3\n4 5 6\n7 8 nine\n", r"line 3: z is 'nine', not a number"),
+        ("1 2 3\n# c\n4 5\n", r"line 3: needs at least three numbers \(x y z\); got 2"),
+        ("1 2 3\n4 nan 6\n", r"line 2: y is 'nan'; points must be finite"),
+        ("1 2 3\n4 5 6\n-inf 1 1\n", r"line 3: x is '-inf'; points must be finite"),
+    ],
+)
+def test_bad_text_files_name_file_and_line(tmp_path, text, match):
+    path = tmp_path / "empty.xyz"
+    path.write_text(text)
+    with pytest.raises(ValueError, match=match) as exc:
+        read_point_cloud(path)
+    assert str(path) in str(exc.value)
+
+
+def test_binary_garbage_as_xyz(tmp_path):
+    path = tmp_path / "noise.xyz"
+    path.write_bytes(bytes(range(128, 256)) * 4)
+    with pytest.raises(ValueError, match="is not a text point cloud"):
+        read_point_cloud(path)
+
+
+def test_missing_file_is_an_oserror(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        read_point_cloud(tmp_path / "nope.xyz")
+
+
+@needs_plyfile
+def test_bad_ply_files(tmp_path):
+    garbage = tmp_path / "garbage.ply"
+    garbage.write_bytes(b"\x00\xff not a ply header" * 20)
+    with pytest.raises(ValueError, match="is not a readable PLY file"):
+        read_point_cloud(garbage)
+    truncated = tmp_path / "truncated.ply"
+    truncated.write_bytes(
+        b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+        b"property float z\nend_header\n0 0 0\n1 1\n"
+    )
+    with pytest.raises(ValueError, match="is not a readable PLY file"):
+        read_point_cloud(truncated)
+    flat = tmp_path / "flat.ply"
+    el = np.array([(1.0, 2.0)], dtype=[("x", "f8"), ("y", "f8")])
+    plyfile.PlyData([plyfile.PlyElement.describe(el, "vertex")]).write(str(flat))
+    with pytest.raises(ValueError, match="no z property"):
+        read_point_cloud(flat)
+    nan = tmp_path / "nan.ply"
+    el = np.array([(1.0, 2.0, 3.0), (1.0, np.nan, 3.0)], dtype=[(c, "f8") for c in "xyz"])
+    plyfile.PlyData([plyfile.PlyElement.describe(el, "vertex")]).write(str(nan))
+    with pytest.raises(ValueError, match="vertex 1 has a non-finite y"):
+        read_point_cloud(nan)
+
+
+def test_write_rejects_non_finite(tmp_path, points):
+    bad = points.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="must be finite"):
+        write_point_cloud(tmp_path / "a.xyz", bad)
+    assert not list(tmp_path.iterdir())
+
+
+# ------------------------------------------------ atomic writes (issue 10, item 1)
+def _snapshot(folder):
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+@pytest.mark.parametrize("suffix", [".xyz", pytest.param(".ply", marks=needs_plyfile)])
+def test_failed_write_keeps_the_original(tmp_path, points, monkeypatch, suffix):
+    path = tmp_path / f"cloud{suffix}"
+    write_point_cloud(path, points)
+    before = _snapshot(tmp_path)
+
+    def fail_mid_write(f, *args, **kwargs):
+        f.write("0.5 0.25 " if suffix == ".xyz" else b"ply\nformat binary")
+        raise OSError(28, "No space left on device")
+
+    if suffix == ".xyz":
+        monkeypatch.setattr(io_module, "_write_xyz", fail_mid_write)
+    else:
+        monkeypatch.setattr(plyfile.PlyData, "write", lambda self, f: fail_mid_write(f))
+    with pytest.raises(OSError, match="No space left"):
+        write_point_cloud(path, points + 1.0)
+    assert _snapshot(tmp_path) == before  # byte-identical, and no temporary file
+
+
+def test_write_into_missing_directory(tmp_path, points):
+    with pytest.raises(FileNotFoundError):
+        write_point_cloud(tmp_path / "missing" / "cloud.xyz", points)
+    assert not list(tmp_path.iterdir())
+
+
+_FSIZE_CHILD = textwrap.dedent(
+    """
+    import resource, signal, sys
+    import numpy as np
+    from skrbf.surface import read_point_cloud, write_point_cloud
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write then raises EFBIG
+    resource.setrlimit(resource.RLIMIT_FSIZE, (8192, 8192))  # as `ulimit -f 8`
+    path = sys.argv[1]
+    points = read_point_cloud(path)
+    try:
+        write_point_cloud(path, points * 2.0)
+    except OSError as exc:
+        print("failed:", exc.strerror)
+    else:
+        print("written")
+    """
+)
+
+
+@pytest.mark.skipif(not hasattr(os, "fork") or sys.platform == "darwin", reason="POSIX rlimits")
+@pytest.mark.parametrize("suffix", [".xyz", pytest.param(".ply", marks=needs_plyfile)])
+def test_file_size_limit_leaves_input_intact(tmp_path, suffix):
+    # The issue's reproduction: writing over the input under `ulimit -f 8`
+    path = tmp_path / f"cloud{suffix}"
+    rng = np.random.default_rng(0)
+    write_point_cloud(path, 4.5e6 + rng.uniform(size=(800, 3)))
+    before = _snapshot(tmp_path)
+    assert len(before[path.name]) > 8192
+    env = dict(os.environ, PYTHONPATH=_package_root())
+    proc = subprocess.run(
+        [sys.executable, "-c", _FSIZE_CHILD, str(path)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "failed: File too large"
+    assert _snapshot(tmp_path) == before
+
+
+def _package_root():
+    import skrbf
+
+    return os.path.dirname(os.path.dirname(os.path.abspath(skrbf.__file__)))
