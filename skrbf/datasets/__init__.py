@@ -17,10 +17,23 @@ mean_nn_distance
     The mean nearest-neighbour distance ``h`` of a point set.
 add_noise
     Gaussian noise of standard deviation ``level * h`` on every coordinate.
+classic_function, make_classic
+    The classic truth-known test functions of Franke (1979) / Renka & Brown
+    (1999), a 1-D curve and a 3-D Franke function, and a sampler with
+    Gaussian or heavy-tailed noise at uniform or clustered sites.
 """
 
 from ._bunny import load_bunny
 from ._franke import franke, make_franke
 from ._noise import add_noise, mean_nn_distance
+from ._test_functions import classic_function, make_classic
 
-__all__ = ["add_noise", "franke", "load_bunny", "make_franke", "mean_nn_distance"]
+__all__ = [
+    "add_noise",
+    "classic_function",
+    "franke",
+    "load_bunny",
+    "make_classic",
+    "make_franke",
+    "mean_nn_distance",
+]

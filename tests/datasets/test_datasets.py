@@ -51,8 +51,10 @@ def test_datasets_imports_nothing_from_rest_of_skrbf():
 def test_public_api():
     assert sorted(skrbf.datasets.__all__) == [
         "add_noise",
+        "classic_function",
         "franke",
         "load_bunny",
+        "make_classic",
         "make_franke",
         "mean_nn_distance",
     ]
