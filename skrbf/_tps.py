@@ -2,21 +2,21 @@
 
 import warnings
 from numbers import Integral, Real
+from typing import NamedTuple
 
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
-from sklearn.utils._param_validation import Interval
-from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
+from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ._core._fit import (
-    RCOND_WARN,
     check_unisolvent,
     fit_tps,
-    merge_duplicates,
     normalize,
     poly_coef_in_original_coordinates,
 )
 from ._core._kernel import DEFAULT_CHUNK_BYTES, evaluate_tps, polynomial_powers
+from ._core._tolerances import RCOND_WARN
+from ._input import NumberInterval, prepare_fit_input
 from .exceptions import ConditioningWarning
 
 __all__ = ["ThinPlateSplineRegressor"]
@@ -37,23 +37,19 @@ def conditioning_message(rcond, rho):
     )
 
 
-def validate_fit_input(estimator, X, y, sample_weight):
-    """Validate ``X``, ``y`` and weights; drop zero weights; merge duplicates.
+class _Fitted(NamedTuple):
+    """Everything one fit computes (2-D coefficients), before assignment."""
 
-    Returns the distinct points (original coordinates), their weight-averaged
-    targets as a 2-D array, their summed weights, and whether ``y`` was 1-D.
-    """
-    X, y = validate_data(estimator, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
-    w = _check_sample_weight(sample_weight, X, dtype=np.float64, ensure_non_negative=True)
-    y_1d = y.ndim == 1
-    y2 = y.reshape(-1, 1) if y_1d else y
-    keep = w > 0
-    if not keep.any():
-        raise ValueError("sample_weight is zero for every sample; at least one must be positive.")
-    if not keep.all():
-        X, y2, w = X[keep], y2[keep], w[keep]
-    Xu, yu, wu, _ = merge_duplicates(X, y2, w)
-    return Xu, yu, wu, y_1d
+    centers_n: np.ndarray  # centres in normalized coordinates
+    coef_n: np.ndarray  # RBF weights in normalized units (n, t)
+    poly_coef_n: np.ndarray  # polynomial in normalized coordinates (m, t)
+    centers: np.ndarray
+    shift: np.ndarray
+    scale: float
+    powers: np.ndarray
+    rcond: float
+    rbf_coef: np.ndarray  # in the units of X (n, t)
+    poly_coef: np.ndarray  # monomials of X (m, t)
 
 
 class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
@@ -146,8 +142,8 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
     """
 
     _parameter_constraints: dict = {
-        "rho": [Interval(Real, 0, None, closed="left")],
-        "degree": [Interval(Integral, 1, 2, closed="both")],
+        "rho": [NumberInterval(Real, 0, None, closed="left")],
+        "degree": [NumberInterval(Integral, 1, 2, closed="both")],
     }
 
     def __init__(self, rho=0.0, *, degree=1):
@@ -181,12 +177,15 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         TypeError
             For sparse input.
         """
-        Xu, yu, wu, y_1d = validate_fit_input(self, X, y, sample_weight)
-        self._fit_distinct(Xu, yu, wu, y_1d)
+        inp = prepare_fit_input(self, X, y, sample_weight)
+        fitted = self._fit_centers(inp.centers, inp.y_centers, inp.w_centers)
+        # Every fitted attribute is assigned here, after all computation:
+        # a failed refit leaves no mixture of old and new state.
+        self._set_fitted(fitted, inp.y_1d)
         return self
 
-    def _fit_distinct(self, Xu, yu, wu, y_1d):
-        """Fit on already validated, distinct points (2-D targets)."""
+    def _fit_centers(self, Xu, yu, wu):
+        """Fit on validated, distinct points with 2-D targets; returns a _Fitted."""
         norm = normalize(Xu)
         Xn = norm.apply(Xu)
         check_unisolvent(Xn, self.degree)
@@ -197,22 +196,24 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             warnings.warn(
                 conditioning_message(fit.rcond, self.rho), ConditioningWarning, stacklevel=3
             )
-        self._set_fitted(Xu, Xn, norm, powers, fit, y_1d)
-
-    def _set_fitted(self, Xu, Xn, norm, powers, fit, y_1d):
-        self._centers_n = Xn
-        self._coef_n = fit.coef
-        self._poly_coef_n = fit.poly_coef
-        self._y_1d = y_1d
-        self.centers_ = Xu
-        self.shift_ = norm.shift
-        self.scale_ = norm.scale
-        self.poly_powers_ = powers
-        self.condition_rcond_ = fit.rcond
         rbf = fit.coef / norm.scale**2
         poly = poly_coef_in_original_coordinates(fit, Xn, norm, powers)
-        self.rbf_coef_ = rbf[:, 0] if y_1d else rbf
-        self.poly_coef_ = poly[:, 0] if y_1d else poly
+        return _Fitted(
+            Xn, fit.coef, fit.poly_coef, Xu, norm.shift, norm.scale, powers, fit.rcond, rbf, poly
+        )
+
+    def _set_fitted(self, fitted, y_1d):
+        self._centers_n = fitted.centers_n
+        self._coef_n = fitted.coef_n
+        self._poly_coef_n = fitted.poly_coef_n
+        self._y_1d = y_1d
+        self.centers_ = fitted.centers
+        self.shift_ = fitted.shift
+        self.scale_ = fitted.scale
+        self.poly_powers_ = fitted.powers
+        self.condition_rcond_ = fitted.rcond
+        self.rbf_coef_ = fitted.rbf_coef[:, 0] if y_1d else fitted.rbf_coef
+        self.poly_coef_ = fitted.poly_coef[:, 0] if y_1d else fitted.poly_coef
 
     def predict(self, X):
         """Evaluate the fitted spline.

@@ -294,3 +294,42 @@ def test_pipeline_clone_gridsearch_pickle():
     again = pickle.loads(pickle.dumps(reg))
     np.testing.assert_array_equal(again.predict(Xq), reg.predict(Xq))
     assert reg.score(X, y) > 0.9
+
+
+# ------------------------------------------- issue 10: obscure messages made clear
+@pytest.mark.parametrize("param", ["rho", "degree"])
+@pytest.mark.parametrize("value", [True, False, np.True_])
+def test_bool_is_not_a_number_for_rho_or_degree(param, value):
+    X, y, _ = _data(20, 2)
+    with pytest.raises(ValueError, match=f"'{param}' parameter"):
+        ThinPlateSplineRegressor(**{param: value}).fit(X, y)
+
+
+def test_numeric_string_y_gets_a_clear_error():
+    X, y, _ = _data(20, 2)
+    y_str = np.array([f"{v}" for v in y])  # dtype '<U..', formerly UFuncTypeError
+    reg = ThinPlateSplineRegressor(rho=0.1).fit(X, y_str)
+    np.testing.assert_allclose(
+        reg.predict(X), ThinPlateSplineRegressor(rho=0.1).fit(X, y).predict(X)
+    )
+    with pytest.raises(ValueError, match="y must be numeric"):
+        ThinPlateSplineRegressor().fit(X, np.array(["a"] * 20))
+
+
+def test_sparse_y_is_rejected_clearly():
+    X, y, _ = _data(20, 2)
+    with pytest.raises(TypeError, match="[Ss]parse y"):
+        ThinPlateSplineRegressor().fit(X, sp.csr_matrix(y[:, None]))
+
+
+def test_refit_replaces_every_fitted_attribute():
+    X, y, _ = _data(30, 2, n_targets=2)
+    reg = ThinPlateSplineRegressor(rho=0.1).fit(X, y)
+    assert reg.rbf_coef_.shape == (30, 2)
+    X2, y2, Xq = _data(25, 2, seed=3)
+    reg.fit(X2, y2)
+    fresh = ThinPlateSplineRegressor(rho=0.1).fit(X2, y2)
+    for name in vars(fresh):
+        if name.endswith("_") and not name.startswith("__"):
+            np.testing.assert_array_equal(getattr(reg, name), getattr(fresh, name))
+    np.testing.assert_array_equal(reg.predict(Xq), fresh.predict(Xq))

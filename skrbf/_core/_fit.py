@@ -22,8 +22,10 @@ from ._linalg import (
     projected_system,
     solve_projected,
 )
+from ._tolerances import RCOND_WARN, UNISOLVENT_RTOL
 
 __all__ = [
+    "RCOND_WARN",
     "Normalization",
     "TPSFit",
     "check_unisolvent",
@@ -35,8 +37,7 @@ __all__ = [
     "unique_rows",
 ]
 
-#: Below this estimated reciprocal condition number a fit warns.
-RCOND_WARN = 1e-12
+# RCOND_WARN is defined in ._tolerances (re-exported here for the estimators).
 
 
 class Normalization(NamedTuple):
@@ -119,7 +120,7 @@ def check_unisolvent(Xn, degree, *, what="points"):
         )
     P = polynomial_matrix(Xn, polynomial_powers(d, degree))
     s = np.linalg.svd(P, compute_uv=False)
-    if s[-1] <= 1e-10 * s[0]:
+    if s[-1] <= UNISOLVENT_RTOL * s[0]:
         shape = "on a line or plane" if degree == 1 else "on a conic or quadric"
         raise ValueError(
             f"The {n} distinct {what} do not determine a polynomial of degree "

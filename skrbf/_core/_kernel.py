@@ -14,6 +14,8 @@ import numpy as np
 from scipy.spatial.distance import cdist
 from threadpoolctl import ThreadpoolController
 
+from ._tolerances import TINY_SQDIST
+
 __all__ = [
     "blas_context",
     "evaluate_tps",
@@ -27,7 +29,6 @@ __all__ = [
 
 #: Default scratch memory for one evaluation chunk, in bytes.
 DEFAULT_CHUNK_BYTES = 32 * 2**20
-_TINY_SQDIST = 1e-300
 #: Below this many kernel entries, threads cost more than they save.
 _PARALLEL_MIN_ENTRIES = 1_000_000
 
@@ -72,7 +73,7 @@ def tps_from_sqdist(d2, out=None):
     1e-297. ``out`` may be ``d2`` itself (one temporary of the same size is
     used).
     """
-    t = np.maximum(d2, _TINY_SQDIST)
+    t = np.maximum(d2, TINY_SQDIST)
     out = np.log(t, out=out)
     out *= t
     out *= 0.5

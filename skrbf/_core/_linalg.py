@@ -28,6 +28,8 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import blas, lapack
 
+from ._tolerances import singular_tolerance
+
 __all__ = [
     "NullSpace",
     "lift",
@@ -191,14 +193,13 @@ def solve_projected(make_G, b, rho):
         return ProjectedSolve(np.zeros_like(b), 1.0, "cholesky")
     M.flat[:: k + 1] += rho
     anorm = lapack.dlantr("1", M) + lapack.dlantr("I", M)
-    eps = np.finfo(float).eps
     c, info = lapack.dpotrf(M, lower=0, overwrite_a=1, clean=0)
     rcond = 0.0
     if info == 0:
         rcond, info = lapack.dpocon(c, anorm)
         if info != 0 or not np.isfinite(rcond):  # pragma: no cover - LAPACK error
             rcond = 0.0
-    if rcond > k * eps:
+    if rcond > singular_tolerance(k):
         x, info = lapack.dpotrs(c, b, lower=0)
         return ProjectedSolve(x, rcond, "cholesky")
     # Numerically singular: minimum-norm solution from the eigendecomposition,
@@ -206,7 +207,7 @@ def solve_projected(make_G, b, rho):
     M = make_G()
     M.flat[:: k + 1] += rho
     w, V = linalg.eigh(M, lower=False, check_finite=False, overwrite_a=True)
-    tol = k * eps * max(np.abs(w).max(), np.finfo(float).tiny)
+    tol = singular_tolerance(k, np.abs(w).max())
     keep = w > tol
     c = V[:, keep] @ ((V[:, keep].T @ b) / w[keep, None])
     return ProjectedSolve(c, 0.0, "eigh")

@@ -1,0 +1,74 @@
+"""skrbf._input: the one input preparation and the rhos check."""
+
+from numbers import Integral, Real
+
+import numpy as np
+import pytest
+
+from skrbf import ThinPlateSplineRegressor
+from skrbf._input import ZERO_WEIGHT_MESSAGE, NumberInterval, check_rhos, prepare_fit_input
+
+
+def test_prepare_fit_input_drops_zero_weights_and_merges_duplicates():
+    X = [[0, 0], [1, 0], [0, 0], [0, 1]]
+    y = [1.0, 2.0, 5.0, 7.0]
+    w = [1.0, 1.0, 3.0, 0.0]
+    inp = prepare_fit_input(ThinPlateSplineRegressor(), X, y, w)
+    assert inp.X.shape == (3, 2) and inp.y.shape == (3, 1) and inp.y_1d
+    np.testing.assert_array_equal(inp.centers, [[0, 0], [1, 0]])
+    np.testing.assert_allclose(inp.w_centers, [4.0, 1.0])
+    np.testing.assert_allclose(inp.y_centers[:, 0], [(1 + 15) / 4, 2.0])
+    np.testing.assert_array_equal(inp.centers[inp.group_of], inp.X)
+    assert not inp.trivial
+
+
+def test_prepare_fit_input_keeps_zero_weights_on_request():
+    X = [[0, 0], [1, 0], [0, 1], [2, 2]]
+    inp = prepare_fit_input(
+        ThinPlateSplineRegressor(), X, [1.0, 2, 3, 4], [1.0, 1, 1, 0], keep_zero_weight=True
+    )
+    assert inp.X.shape == (4, 2)
+    np.testing.assert_allclose(inp.w_centers, [1, 1, 1, 0])
+    np.testing.assert_allclose(inp.y_centers[:, 0], [1, 2, 3, 4])
+
+
+def test_prepare_fit_input_trivial_when_distinct_and_unit_weights():
+    inp = prepare_fit_input(ThinPlateSplineRegressor(), [[0, 0], [1, 0], [0, 1]], [1, 2, 3], None)
+    assert inp.trivial
+    np.testing.assert_array_equal(inp.group_of, [0, 1, 2])
+
+
+@pytest.mark.parametrize("keep", [False, True])
+def test_all_zero_weights_one_message(keep):
+    with pytest.raises(ValueError, match=ZERO_WEIGHT_MESSAGE):
+        prepare_fit_input(
+            ThinPlateSplineRegressor(),
+            [[0, 0], [1, 0], [0, 1]],
+            [1, 2, 3],
+            [0, 0, 0],
+            keep_zero_weight=keep,
+        )
+
+
+def test_number_interval_rejects_bool():
+    c = NumberInterval(Real, 0, None, closed="left")
+    assert c.is_satisfied_by(0.0) and c.is_satisfied_by(3) and c.is_satisfied_by(np.float32(2))
+    assert not c.is_satisfied_by(True) and not c.is_satisfied_by(np.bool_(False))
+    d = NumberInterval(Integral, 1, 2, closed="both")
+    assert d.is_satisfied_by(2) and d.is_satisfied_by(np.int64(1)) and not d.is_satisfied_by(True)
+
+
+def test_check_rhos():
+    np.testing.assert_array_equal(check_rhos([1.0, 0.0, 1.0]), [1.0, 0.0, 1.0])
+    np.testing.assert_array_equal(check_rhos([1.0, 0.0, 1.0], sort=True), [0.0, 1.0])
+    np.testing.assert_array_equal(check_rhos(0.5), [0.5])
+    np.testing.assert_array_equal(check_rhos(np.array([1, 2])), [1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [[], [np.nan], [np.inf], [-1.0, 1.0], [[0.1, 1.0]], ["a"], [True, False], np.array([True])],
+)
+def test_check_rhos_rejects(bad):
+    with pytest.raises(ValueError, match="rhos"):
+        check_rhos(bad)
