@@ -1,0 +1,669 @@
+"""Rank-reduced thin plate splines: k basis functions, streamed, every rho at once.
+
+Plain numpy in, numpy out; the estimators call these functions.
+
+The model
+---------
+With ``n_c`` centres ``C`` (normalised coordinates), their polynomial matrix
+``P_c`` (``n_c x m``) and an orthonormal basis ``Q2`` of the null space of
+``P_c^T``, the spline ``s(x) = p(x) + sum_j lam_j phi(|x - c_j|)`` with the
+side conditions ``P_c^T lam = 0`` is ``lam = Q2 c``. Its bending energy is
+``lam^T K_cc lam = c^T (Q2^T K_cc Q2) c``. Diagonalising
+``Q2^T K_cc Q2 = U diag(e) U^T`` (``e`` descending) and keeping the leading
+``r`` eigenvectors gives the basis
+
+    z(x) = [phi(x, C) Q2 U_r,  p(x)]          (k = r + m functions)
+
+with the diagonal penalty ``S = diag(e_r, 0_m)``. ``r = n_c - m`` is the
+thin plate spline restricted to the centres ("knots"); ``r < n_c - m`` is
+Wood's (2003) eigen-truncated thin plate regression spline on them (the
+leading eigenvectors are the smoothest functions, the ones the penalty
+suppresses least). With the centres equal to the distinct data points and
+no truncation the model is the exact smoothing spline (the representer
+theorem puts its minimiser in this span).
+
+The fit minimises ``sum_i w_i (y_i - z(x_i)^T theta)^2 + rho theta^T S theta``.
+
+The data factor
+---------------
+The rows ``[w_i^(1/2) z(x_i), w_i^(1/2) y_i]`` are generated in chunks of
+bounded memory and folded into one ``(k + t) x (k + t)`` triangular factor
+by QR updates (LAPACK ``tpqrt``; TSQR): ``[[R, f], [0, T]]`` with
+``R^T R = Z^T W Z``, ``f = Q^T W^(1/2) y`` and the squared column norms of
+``T`` the residual sums of squares outside the span. The Gram matrix is
+never formed, so its condition number is not squared.
+
+One decomposition for every rho
+-------------------------------
+``[R; (alpha S)^(1/2)] = Q L^T`` gives ``L L^T = R^T R + alpha S`` without
+squaring (``alpha`` balances the two terms; singular ``R^T R``, e.g. a
+bootstrap set with fewer distinct points than ``k``, is covered). With
+``C1 = R L^-T`` and ``C2 = (alpha S)^(1/2) L^-T`` (``C1^T C1 + C2^T C2 = I``)
+the SVD ``C2 = W diag(sigma) V^T`` diagonalises the pencil: with
+``theta = L^-T V u``, ``F = C1 V`` (orthogonal columns), ``b_j = |F_j|^2``,
+``s_j = sigma_j^2`` and ``g = F^T f``
+
+    u_j(rho) = g_j / (b_j + rho s_j / alpha),
+    RSS(rho) = |f - F u|^2 + r0,    trace H = sum_j b_j / (b_j + rho s_j / alpha),
+
+so every rho costs ``O(k t)``. The hat diagonal at the rows is
+``h_i = w_i sum_j (z_i^T L^-T V)_j^2 / (b_j + rho s_j / alpha)`` (a second
+streamed pass, ``O(N k)`` per rho), which gives exact leave-one-out.
+"""
+
+import warnings
+from typing import NamedTuple
+
+import numpy as np
+from scipy import linalg
+from scipy.linalg import lapack
+from scipy.spatial.distance import cdist
+
+from ..exceptions import ConditioningWarning
+from ._kernel import (
+    DEFAULT_CHUNK_BYTES,
+    blas_context,
+    default_n_threads,
+    polynomial_matrix,
+    run_chunks,
+    single_blas_thread,
+    tps_from_sqdist,
+    tps_kernel,
+)
+
+__all__ = [
+    "Basis",
+    "Factor",
+    "LowRankPath",
+    "Pencil",
+    "RowSource",
+    "accumulate",
+    "chunk_rows",
+    "design_rows",
+    "gcv_from_path",
+    "loo_predictions",
+    "lowrank_bootstrap",
+    "make_basis",
+    "path",
+    "path_criteria",
+    "pencil",
+    "rho_grid",
+    "row_path",
+    "select_centers",
+    "spline_coefficients",
+]
+
+#: Eigenvalues of the projected centre kernel at or below this fraction of
+#: the largest are numerically zero (functions that vanish at the centres).
+_EIG_DROP = 1e-13
+#: Below this reciprocal condition number (of the pencil at one rho) a fit warns.
+RCOND_WARN = 1e-12
+#: Number of independent TSQR accumulators (fixed, so the result does not
+#: depend on the number of threads).
+_N_GROUPS = 4
+
+
+# --------------------------------------------------------------------------
+# Centres and the basis
+# --------------------------------------------------------------------------
+def select_centers(Xn, n_centers, rng, *, oversample=8):
+    """Space-filling centres chosen from the rows of ``Xn``.
+
+    A random subsample of ``oversample * n_centers`` distinct rows (all rows
+    if fewer), then greedy farthest-point selection from its first point:
+    each new centre is the candidate farthest from the centres chosen so
+    far. Deterministic given ``rng`` (a ``numpy.random.RandomState``) and
+    independent of any chunking of the data.
+
+    Parameters
+    ----------
+    Xn : ndarray of shape (n, d)
+        The points (distinct rows).
+    n_centers : int
+        Number of centres, ``<= n``.
+    rng : numpy.random.RandomState
+
+    Returns
+    -------
+    ndarray of shape (n_centers,)
+        Row indices into ``Xn``.
+    """
+    n = Xn.shape[0]
+    pool_size = min(n, max(int(oversample) * int(n_centers), int(n_centers)))
+    pool = np.sort(rng.choice(n, size=pool_size, replace=False)) if pool_size < n else None
+    Xp = Xn if pool is None else Xn[pool]
+    chosen = np.empty(n_centers, dtype=np.intp)
+    start = int(rng.randint(Xp.shape[0]))
+    chosen[0] = start
+    d2 = ((Xp - Xp[start]) ** 2).sum(axis=1)
+    for j in range(1, n_centers):
+        nxt = int(np.argmax(d2))
+        chosen[j] = nxt
+        np.minimum(d2, ((Xp - Xp[nxt]) ** 2).sum(axis=1), out=d2)
+    idx = chosen if pool is None else pool[chosen]
+    return np.sort(idx)
+
+
+class Basis(NamedTuple):
+    """A rank-reduced thin plate spline basis.
+
+    ``z(x) = [phi(x, centers) @ M, p(x)]``: ``centers (n_c, d)`` in
+    normalised coordinates, ``M (n_c, r)`` (orthonormal columns satisfying
+    the side conditions), ``penalty (r,)`` the bending energy of each column
+    (the penalty is ``diag(penalty, 0_m)``), ``powers (m, d)``.
+    """
+
+    centers: np.ndarray
+    M: np.ndarray
+    penalty: np.ndarray
+    powers: np.ndarray
+
+    @property
+    def n_basis(self):
+        return self.M.shape[1] + self.powers.shape[0]
+
+
+def make_basis(Cn, powers, n_basis=None):
+    """The basis on centres ``Cn``; ``n_basis < len(Cn)`` truncates (Wood 2003).
+
+    Eigen-directions of the projected centre kernel that are numerically
+    zero (near-duplicate centres) are dropped with a
+    :class:`~skrbf.exceptions.ConditioningWarning`.
+
+    Returns
+    -------
+    Basis
+    """
+    with blas_context(Cn.shape[0]):
+        return _make_basis(Cn, powers, n_basis)
+
+
+def _make_basis(Cn, powers, n_basis):
+    n_c = Cn.shape[0]
+    m = powers.shape[0]
+    P = polynomial_matrix(Cn, powers)
+    Q, _ = linalg.qr(P, mode="full", check_finite=False)
+    Q2 = Q[:, m:]
+    G = Q2.T @ tps_kernel(Cn) @ Q2
+    G = 0.5 * (G + G.T)
+    e, U = linalg.eigh(G, check_finite=False)
+    e, U = e[::-1], U[:, ::-1]
+    r = n_c - m if n_basis is None else int(n_basis) - m
+    e, U = e[:r], U[:, :r]
+    top = float(e[0]) if e.size else 1.0
+    keep = e > _EIG_DROP * max(top, np.finfo(float).tiny) * max(n_c, 1)
+    if not keep.all():
+        warnings.warn(
+            f"{int((~keep).sum())} of the {r} penalised basis functions vanish "
+            "numerically at the centres (near-duplicate centres) and were dropped; "
+            f"the basis has {int(keep.sum()) + m} functions. Use distinct, "
+            "well-separated centres.",
+            ConditioningWarning,
+            stacklevel=4,
+        )
+        e, U = e[keep], U[:, keep]
+    return Basis(np.ascontiguousarray(Cn), Q2 @ U, e, powers)
+
+
+def design_rows(basis, Xc, out=None):
+    """Basis functions at the rows of ``Xc``: shape ``(rows, k)``."""
+    rows = Xc.shape[0]
+    r = basis.M.shape[1]
+    if out is None:
+        out = np.empty((rows, basis.n_basis), order="F")
+    phi = cdist(Xc, basis.centers, "sqeuclidean")
+    tps_from_sqdist(phi, out=phi)
+    out[:, :r] = phi @ basis.M
+    out[:, r:] = polynomial_matrix(Xc, basis.powers)
+    return out
+
+
+def chunk_rows(basis, n_targets=1, chunk_bytes=DEFAULT_CHUNK_BYTES):
+    """Rows per chunk so that one chunk's scratch stays within ``chunk_bytes``."""
+    per_row = 8 * (basis.centers.shape[0] + 2 * (basis.n_basis + n_targets))
+    return max(16, int(chunk_bytes // per_row))
+
+
+# --------------------------------------------------------------------------
+# The streamed data factor (TSQR)
+# --------------------------------------------------------------------------
+class Factor(NamedTuple):
+    """``R^T R = Z^T W Z`` and the weighted data in its frame.
+
+    ``R (k, k)`` upper triangular, ``f (k, t) = Q^T W^(1/2) y``, ``r0 (t,)``
+    the weighted residual sums of squares outside the span of ``Z``,
+    ``n`` the number of rows with positive weight.
+    """
+
+    R: np.ndarray
+    f: np.ndarray
+    r0: np.ndarray
+    n: int
+
+
+def _fold(A, B):
+    """QR update of the upper triangle ``A`` with the rows ``B`` (both overwritten)."""
+    if B.shape[0] == 0:
+        return A
+    nb = max(1, min(32, A.shape[0]))
+    A, _, _, info = lapack.dtpqrt(0, nb, A, B, overwrite_a=1, overwrite_b=1)
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise RuntimeError(f"LAPACK dtpqrt failed (info={info}).")
+    return A
+
+
+class RowSource:
+    """Rows of the design, computed in chunks or held when they fit.
+
+    ``Xn (N, d)`` normalised points, ``y (N, t)``, ``w (N,)``. With
+    ``hold=True`` the whole ``N x k`` design is computed once and kept
+    (the caller checks the memory budget); otherwise every pass
+    recomputes the kernel chunk by chunk.
+    """
+
+    def __init__(self, basis, Xn, y, w, *, chunk_bytes=DEFAULT_CHUNK_BYTES, hold=False):
+        self.basis = basis
+        self.Xn = Xn
+        self.y = y
+        self.w = w
+        self.rows = chunk_rows(basis, y.shape[1], chunk_bytes)
+        self.Z = None
+        if hold:
+            Z = np.empty((Xn.shape[0], basis.n_basis))
+
+            def work(start):
+                stop = min(start + self.rows, Xn.shape[0])
+                Z[start:stop] = design_rows(basis, Xn[start:stop])
+
+            run_chunks(work, list(range(0, Xn.shape[0], self.rows)))
+            self.Z = Z
+
+    @property
+    def n(self):
+        return self.Xn.shape[0]
+
+    def block(self, idx):
+        """Design rows for ``idx`` (a slice or an index array)."""
+        if self.Z is not None:
+            return self.Z[idx]
+        return design_rows(self.basis, self.Xn[idx], out=None)
+
+    def index_chunks(self, idx=None):
+        """The rows ``idx`` (default all) as a list of chunks (slices or arrays)."""
+        if idx is None:
+            return [slice(s, min(s + self.rows, self.n)) for s in range(0, self.n, self.rows)]
+        idx = np.asarray(idx)
+        return [idx[s : s + self.rows] for s in range(0, idx.size, self.rows)]
+
+
+def accumulate(source, idx=None, *, n_threads=None):
+    """TSQR of the weighted rows ``idx`` (default all) of ``source``.
+
+    The chunks are split into a fixed number of contiguous groups; each
+    group folds its chunks into its own triangle (threads over groups), and
+    the group triangles are folded in order. Zero-weight rows are skipped.
+
+    Returns
+    -------
+    Factor
+    """
+    k = source.basis.n_basis
+    t = source.y.shape[1]
+    chunks = source.index_chunks(idx)
+    n_groups = max(1, min(_N_GROUPS, len(chunks)))
+    bounds = np.linspace(0, len(chunks), n_groups + 1).round().astype(int)
+    tri = [None] * n_groups
+    counts = [0] * n_groups
+
+    def work(g):
+        A = np.zeros((k + t, k + t), order="F")
+        n_pos = 0
+        for c in chunks[bounds[g] : bounds[g + 1]]:
+            w = source.w[c]
+            pos = w > 0
+            if not pos.all():
+                c = (np.arange(source.n)[c] if isinstance(c, slice) else c)[pos]
+                w = w[pos]
+            n_pos += int(w.size)
+            if w.size == 0:
+                continue
+            d = np.sqrt(w)
+            B = np.empty((w.size, k + t), order="F")
+            B[:, :k] = source.block(c)
+            B[:, k:] = source.y[c]
+            B *= d[:, None]
+            A = _fold(A, B)
+        tri[g] = A
+        counts[g] = n_pos
+
+    with single_blas_thread():
+        run_chunks(work, list(range(n_groups)), n_threads)
+        A = tri[0]
+        for g in range(1, n_groups):
+            A = _fold(A, np.asfortranarray(np.triu(tri[g])))
+    A = np.triu(A)
+    # tpqrt leaves a triangle with possibly negative diagonal: fine for R.
+    return Factor(A[:k, :k].copy(), A[:k, k:].copy(), (A[k:, k:] ** 2).sum(axis=0), sum(counts))
+
+
+# --------------------------------------------------------------------------
+# The pencil: one decomposition for every rho
+# --------------------------------------------------------------------------
+class Pencil(NamedTuple):
+    """The pencil ``(R^T R, S)`` diagonalised (see the module docstring).
+
+    ``b (k,)``, ``s (k,)`` data and penalty eigenvalues (``b + s = 1``),
+    ``T (k, k)`` with ``theta = T u``, ``F (k, k)``, ``g (k, t)``, the
+    factor's ``f`` and ``r0``, ``alpha`` the penalty scale (per-rho
+    denominators are ``b + rho s / alpha``), ``n_unpenalised`` the number
+    of directions with ``s = 0`` and ``rcond`` the reciprocal condition
+    number of ``L``.
+    """
+
+    b: np.ndarray
+    s: np.ndarray
+    T: np.ndarray
+    F: np.ndarray
+    g: np.ndarray
+    f: np.ndarray
+    r0: np.ndarray
+    alpha: float
+    n_unpenalised: int
+    rcond: float
+    n: int
+
+
+def pencil(factor, basis):
+    """Diagonalise the pencil of ``factor`` and ``basis``'s penalty."""
+    with blas_context(factor.R.shape[0]):
+        return _pencil(factor, basis)
+
+
+def _pencil(factor, basis):
+    R = factor.R
+    k = R.shape[0]
+    r = basis.M.shape[1]
+    pen = basis.penalty
+    alpha = float((R * R).sum() / max(pen.sum(), np.finfo(float).tiny)) if r else 1.0
+    if not np.isfinite(alpha) or alpha <= 0:
+        alpha = 1.0
+    Sh = np.zeros((r, k))
+    Sh[np.arange(r), np.arange(r)] = np.sqrt(alpha * pen)
+    Lt = linalg.qr(np.vstack([R, Sh]), mode="r", check_finite=False)[0][:k]
+    diag = np.abs(np.diag(Lt))
+    rcond = 0.0
+    if diag.size and diag.min() > 0:
+        rcond, _ = lapack.dtrcon(np.asfortranarray(Lt), norm="1", uplo="U", diag="N")
+        rcond = float(rcond)
+    if rcond < np.finfo(float).eps * k:
+        # L is numerically singular (the centres do not determine the
+        # polynomial on these rows): regularise the zero pivots.
+        warnings.warn(
+            "The rank-reduced system is numerically singular (the rows do not "
+            "determine every basis function); a minimum-norm solution is used.",
+            ConditioningWarning,
+            stacklevel=4,
+        )
+        tiny = np.finfo(float).eps * k * max(diag.max(), np.finfo(float).tiny)
+        Lt[np.arange(k), np.arange(k)] = np.where(diag < tiny, tiny, Lt.diagonal())
+    Li = linalg.solve_triangular(Lt, np.eye(k), lower=False, check_finite=False)  # L^-T
+    C2 = Sh @ Li
+    _, sigma, Vt = linalg.svd(C2, full_matrices=True, check_finite=False)
+    V = Vt.T
+    s = np.zeros(k)
+    s[: sigma.size] = sigma**2
+    F = (R @ Li) @ V
+    b = (F * F).sum(axis=0)
+    g = F.T @ factor.f
+    n_unpen = int(np.sum(s <= np.finfo(float).eps * k))
+    return Pencil(b, s, Li @ V, F, g, factor.f, factor.r0, alpha, n_unpen, rcond, factor.n)
+
+
+def _denominators(pc, rhos_n):
+    """``b + rho s / alpha`` of shape ``(k, R)``."""
+    return pc.b[:, None] + (np.asarray(rhos_n, dtype=float) / pc.alpha)[None, :] * pc.s[:, None]
+
+
+def _inverse(den):
+    """``1 / den`` with numerically zero entries (per column) dropped."""
+    k = den.shape[0]
+    tol = k * np.finfo(float).eps * np.maximum(den.max(axis=0, keepdims=True), 1e-300)
+    ok = den > tol
+    return np.where(ok, 1.0 / np.where(ok, den, 1.0), 0.0)
+
+
+class LowRankPath(NamedTuple):
+    """Per-rho results of the ``O(k)`` path.
+
+    ``u (k, R, t)`` rotated coefficients, ``theta (k, R, t)`` basis
+    coefficients, ``rss (R, t)`` weighted residual sums of squares,
+    ``dof (R,)`` trace of the hat matrix, ``inv (k, R)`` the inverse
+    denominators, ``rcond (R,)`` reciprocal condition numbers.
+    """
+
+    u: np.ndarray
+    theta: np.ndarray
+    rss: np.ndarray
+    dof: np.ndarray
+    inv: np.ndarray
+    rcond: np.ndarray
+
+
+def path(pc, rhos_n):
+    """Coefficients, RSS and trace(H) for every rho in ``O(k^2)`` each."""
+    rhos_n = np.atleast_1d(np.asarray(rhos_n, dtype=float))
+    den = _denominators(pc, rhos_n)
+    inv = _inverse(den)
+    u = pc.g[:, None, :] * inv[:, :, None]  # (k, R, t)
+    k, R, t = u.shape
+    resid = pc.f[:, None, :] - (pc.F @ u.reshape(k, R * t)).reshape(k, R, t)
+    rss = (resid * resid).sum(axis=0) + pc.r0[None, :]
+    dof = (pc.b[:, None] * inv).sum(axis=0)
+    theta = (pc.T @ u.reshape(k, R * t)).reshape(k, R, t)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rcond = np.where(inv > 0, den, 0.0).min(axis=0) / den.max(axis=0)
+    rcond = np.nan_to_num(rcond * pc.rcond**2, nan=0.0)
+    return LowRankPath(u, theta, rss, dof, inv, rcond)
+
+
+def spline_coefficients(basis, theta):
+    """Kernel weights at the centres and polynomial coefficients.
+
+    ``theta`` ``(k, ...)``; returns ``(lam (n_c, ...), a (m, ...))``.
+    """
+    r = basis.M.shape[1]
+    lam = np.tensordot(basis.M, theta[:r], axes=(1, 0))
+    return lam, theta[r:]
+
+
+def row_path(source, pc, pf, idx=None, *, want_hat=True, n_threads=None):
+    """Fitted values (and hat factors) at the rows ``idx`` for every rho.
+
+    Returns ``fitted (n_rows, R, t)`` and ``q (n_rows, R)`` with
+    ``q_i = sum_j (z_i^T T)_j^2 inv_j`` (the hat diagonal is ``w_i q_i``),
+    computed chunk by chunk (threads over chunks).
+    """
+    chunks = source.index_chunks(idx)
+    n_rows = source.n if idx is None else int(np.asarray(idx).size)
+    k, R, t = pf.u.shape
+    fitted = np.empty((n_rows, R, t))
+    q = np.empty((n_rows, R)) if want_hat else None
+    offsets = np.cumsum([0] + [_chunk_len(c) for c in chunks])
+    U = pf.u.reshape(k, R * t)
+
+    def work(j):
+        E = source.block(chunks[j]) @ pc.T
+        a, b = offsets[j], offsets[j + 1]
+        fitted[a:b] = (E @ U).reshape(b - a, R, t)
+        if want_hat:
+            E *= E
+            q[a:b] = E @ pf.inv
+
+    with single_blas_thread():
+        run_chunks(work, list(range(len(chunks))), n_threads)
+    return fitted, q
+
+
+def _chunk_len(c):
+    return c.stop - c.start if isinstance(c, slice) else int(c.size)
+
+
+def loo_predictions(y, w, group_of, fitted, q):
+    """Exact leave-one-out predictions, a location left out with all its copies.
+
+    ``y (N, t)``, ``w (N,)`` sample weights, ``group_of (N,)`` the sample's
+    distinct location, ``fitted (N, R, t)`` and ``q (N, R)`` from
+    :func:`row_path`. For location ``g`` with summed weight ``w_g`` and
+    weighted mean target ``ybar_g`` the leave-out prediction is
+    ``ybar_g - (ybar_g - s_g) / (1 - w_g q_g)``; zero-weight locations are
+    predicted by the fit.
+    """
+    n_groups = int(group_of.max()) + 1 if group_of.size else 0
+    wg = np.bincount(group_of, weights=w, minlength=n_groups)
+    yg = np.zeros((n_groups, y.shape[1]))
+    np.add.at(yg, group_of, w[:, None] * y)
+    pos = wg > 0
+    yg[pos] /= wg[pos, None]
+    ws = wg[group_of]
+    ys = yg[group_of][:, None, :]
+    one_minus_h = 1.0 - ws[:, None] * q
+    with np.errstate(divide="ignore", invalid="ignore"):
+        loo = ys - (ys - fitted) / one_minus_h[:, :, None]
+    return np.where((ws > 0)[:, None, None], loo, fitted)
+
+
+# --------------------------------------------------------------------------
+# Bootstrap sets
+# --------------------------------------------------------------------------
+def _split_losses(source, basis, train, test, rhos_n, loss):
+    from ._bootstrap import losses_per_column
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConditioningWarning)
+        pc = pencil(accumulate(source, train, n_threads=1), basis)
+    pf = path(pc, rhos_n)
+    fitted, _ = row_path(source, pc, pf, test, want_hat=False, n_threads=1)
+    return losses_per_column(loss, source.y[test], fitted)
+
+
+def lowrank_bootstrap(source, basis, splits, rhos_n, loss, *, size_scaling=False, n_jobs=None):
+    """Out-of-bag losses of every bootstrap split for every rho.
+
+    Each split's factor is accumulated from its in-bag rows (the unique
+    drawn samples, with their weights) and diagonalised on its own; the
+    out-of-bag rows are then predicted for every rho. With
+    ``size_scaling`` split ``b`` is fitted with ``rho * len(train_b) / N``.
+    ``n_jobs=None`` runs the splits on threads of this process; an int uses
+    joblib (any backend). BLAS runs on one thread per split, so the result
+    does not depend on ``n_jobs``.
+
+    Returns
+    -------
+    list of (test, losses (len(test), R))
+    """
+    from sklearn.utils.parallel import Parallel, delayed
+
+    N = source.n
+    tasks = []
+    for train, test in splits:
+        r = rhos_n * (len(train) / N) if size_scaling else rhos_n
+        tasks.append((np.asarray(train), np.asarray(test), r))
+    if n_jobs is None:
+        out = [None] * len(tasks)
+
+        def work(j):
+            train, test, r = tasks[j]
+            out[j] = _split_losses(source, basis, train, test, r, loss)
+
+        with single_blas_thread():
+            run_chunks(work, list(range(len(tasks))), default_n_threads())
+    else:
+
+        def one(train, test, r):
+            with single_blas_thread():
+                return _split_losses(source, basis, train, test, r, loss)
+
+        out = Parallel(n_jobs=n_jobs)(delayed(one)(train, test, r) for train, test, r in tasks)
+    return [(test, losses) for (_, test, _), losses in zip(tasks, out, strict=True)]
+
+
+def rho_grid(pc, n_rhos=30):
+    """A log-spaced rho grid from near interpolation to the polynomial fit.
+
+    The penalised directions switch off at ``rho ~ alpha b_j / s_j``; the
+    grid runs from a tenth of the smallest such value to 100 times the
+    largest, with ``0`` prepended (normalised units).
+    """
+    pen = pc.s > np.finfo(float).eps * pc.s.size
+    ratio = pc.alpha * pc.b[pen] / pc.s[pen]
+    top = float(ratio.max()) if ratio.size else 1.0
+    if not np.isfinite(top) or top <= 0:
+        top = 1.0
+    positive = ratio[ratio > top * 1e-12]
+    low = float(positive.min()) if positive.size else top * 1e-12
+    return np.concatenate([[0.0], np.geomspace(low / 10.0, top * 100.0, n_rhos - 1)])
+
+
+def gcv_from_path(pf, n):
+    """GCV ``n RSS / (n - trace H)^2`` per rho, averaged over targets.
+
+    ``n`` is the number of rows with positive weight; NaN where
+    ``n - trace H`` is numerically zero (interpolation).
+    """
+    resid_dof = n - pf.dof
+    ok = resid_dof > 1e-8 * n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = n * pf.rss.mean(axis=1) / np.where(ok, resid_dof, 1.0) ** 2
+    return np.where(ok, out, np.nan)
+
+
+def path_criteria(source, pc, pf, loss, group_of=None, *, rows=True, n_threads=None):
+    """Every full-data criterion of the rank-reduced path.
+
+    Parameters
+    ----------
+    source : RowSource
+    pc : Pencil
+    pf : LowRankPath
+    loss : str or callable
+    group_of : ndarray of shape (N,), optional
+        Each sample's distinct location (exact duplicates share one), for
+        leave-one-out that leaves a location out with all its copies;
+        ``None`` means all rows are distinct.
+    rows : bool
+        Make the second pass over the rows (training error, exact LOO,
+        no-information error); otherwise those are NaN.
+
+    Returns
+    -------
+    dict
+        ``training_error``, ``no_information_error``, ``loo_error``,
+        ``gcv``, ``effective_dof`` (each ``(R,)``), and ``fitted_values``
+        ``(N, R, t)`` (``None`` without the row pass).
+    """
+    from ._bootstrap import losses_per_column, no_information_error
+
+    R = pf.dof.size
+    out = {"gcv": gcv_from_path(pf, pc.n), "effective_dof": pf.dof.copy()}
+    nan = np.full(R, np.nan)
+    if not rows:
+        out.update(
+            training_error=nan,
+            no_information_error=nan.copy(),
+            loo_error=nan.copy(),
+            fitted_values=None,
+        )
+        return out
+    fitted, q = row_path(source, pc, pf, n_threads=n_threads)
+    y = source.y
+    if group_of is None:
+        group_of = np.arange(source.n)
+    loo = loo_predictions(y, source.w, group_of, fitted, q)
+    gamma = no_information_error(loss, y, np.transpose(fitted, (0, 2, 1)))
+    out.update(
+        training_error=losses_per_column(loss, y, fitted).mean(axis=0),
+        no_information_error=np.atleast_1d(gamma),
+        loo_error=losses_per_column(loss, y, loo).mean(axis=0),
+        fitted_values=fitted,
+    )
+    return out

@@ -1,0 +1,282 @@
+"""The rank-reduced engine against the exact spline and naive refits.
+
+Points lie in [-1, 1]^d, so a rho given to the engine and to the regressor
+means the same (the regressor's normalisation is exactly equivariant).
+"""
+
+import numpy as np
+import pytest
+from scipy.interpolate import RBFInterpolator
+
+from skrbf import ThinPlateSplineRegressor
+from skrbf._core import _lowrank as lr
+from skrbf._core._bootstrap import draw_bootstrap
+from skrbf._core._fit import unique_rows
+from skrbf._core._kernel import evaluate_tps, polynomial_powers
+from skrbf.exceptions import ConditioningWarning
+
+RHOS = np.array([0.0, 1e-4, 1e-2, 1.0, 100.0])
+
+
+def points(n, d=2, seed=0, t=2):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(-1.0, 1.0, size=(n, d))
+    y = np.column_stack([np.sin(2.0 * X.sum(axis=1)), np.cos(3.0 * X[:, 0]) * X[:, -1]])[:, :t]
+    return X, y + 0.05 * rng.normal(size=y.shape)
+
+
+def assert_rel(actual, expected, rtol, err_msg=""):
+    """Agreement relative to the largest entry of ``expected``."""
+    actual, expected = np.asarray(actual), np.asarray(expected)
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(actual, expected, rtol=rtol, atol=rtol * scale, err_msg=err_msg)
+
+
+def engine(X, y, w, centers, degree, rhos, n_basis=None, **kw):
+    powers = polynomial_powers(X.shape[1], degree)
+    basis = lr.make_basis(centers, powers, n_basis)
+    src = lr.RowSource(basis, X, y, w, **kw)
+    pc = lr.pencil(lr.accumulate(src), basis)
+    return basis, src, pc, lr.path(pc, rhos)
+
+
+def predict(basis, theta, Xq):
+    lam, a = lr.spline_coefficients(basis, theta)
+    return evaluate_tps(Xq, basis.centers, lam, a, basis.powers)
+
+
+def naive_fit(Z, w, y, S, rho):
+    """``(Z^T W Z + rho S) theta = Z^T W y`` solved directly."""
+    A = Z.T @ (w[:, None] * Z) + rho * S
+    return np.linalg.solve(A, Z.T @ (w[:, None] * y))
+
+
+def penalty(basis):
+    return np.diag(np.concatenate([basis.penalty, np.zeros(basis.powers.shape[0])]))
+
+
+# --------------------------------------------------------------------------
+# Centres = all distinct points: the exact spline
+# --------------------------------------------------------------------------
+@pytest.mark.parametrize("degree", [1, 2])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_all_points_is_the_exact_spline(degree, weighted):
+    X, y = points(60, seed=degree)
+    w = np.random.default_rng(5).uniform(0.5, 2.0, 60) if weighted else np.ones(60)
+    Xq = np.random.default_rng(7).uniform(-1.0, 1.0, size=(40, 2))
+    basis, src, pc, pf = engine(X, y, w, X, degree, RHOS)
+    fitted, _ = lr.row_path(src, pc, pf)
+    for j, rho in enumerate(RHOS):
+        ref = ThinPlateSplineRegressor(rho=rho, degree=degree).fit(X, y, sample_weight=w)
+        assert ref.condition_rcond_ >= 1e-8
+        assert_rel(predict(basis, pf.theta[:, j], Xq), ref.predict(Xq), 1e-8)
+        assert_rel(fitted[:, j], ref.predict(X), 1e-8)
+        if not weighted:
+            sp = RBFInterpolator(X, y, kernel="thin_plate_spline", degree=degree, smoothing=rho)
+            assert_rel(predict(basis, pf.theta[:, j], Xq), sp(Xq), 1e-8)
+    assert pf.dof[0] == pytest.approx(60.0, rel=1e-8)
+
+
+def test_all_points_3d_single_target():
+    X, y = points(50, d=3, seed=3, t=1)
+    basis, _src, _pc, pf = engine(X, y, np.ones(50), X, 1, RHOS[1:])
+    Xq = np.random.default_rng(1).uniform(-1, 1, size=(20, 3))
+    for j, rho in enumerate(RHOS[1:]):
+        ref = ThinPlateSplineRegressor(rho=rho).fit(X, y[:, 0])
+        assert_rel(predict(basis, pf.theta[:, j], Xq)[:, 0], ref.predict(Xq), 1e-8)
+
+
+# --------------------------------------------------------------------------
+# Criteria against naive refits with the same centres
+# --------------------------------------------------------------------------
+def small_problem(degree, seed=0):
+    X, y = points(45, seed=seed)
+    X = np.vstack([X, X[:5], X[:2]])  # duplicate sites
+    y = np.vstack([y, y[:5] + 0.1, y[:2] - 0.05])
+    w = np.random.default_rng(seed + 1).uniform(0.5, 2.0, X.shape[0])
+    w[3] = 0.0  # a zero weight: predicted, never fitted
+    Xu, _ = unique_rows(X)
+    centers = Xu[lr.select_centers(Xu, 14, np.random.RandomState(seed))]
+    return X, y, w, centers
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+def test_full_criteria_match_naive(degree):
+    X, y, w, centers = small_problem(degree)
+    rhos = np.array([0.0, 1e-3, 1e-1, 10.0])
+    basis, src, pc, pf = engine(X, y, w, centers, degree, rhos)
+    _, group_of = unique_rows(X)
+    res = lr.path_criteria(src, pc, pf, "squared", group_of)
+    Z = lr.design_rows(basis, X)
+    S = penalty(basis)
+    n_pos = int(np.sum(w > 0))
+    for j, rho in enumerate(rhos):
+        theta = naive_fit(Z, w, y, S, rho)
+        assert_rel(pf.theta[:, j], theta, 1e-8)
+        fit = Z @ theta
+        assert_rel(res["fitted_values"][:, j], fit, 1e-8)
+        H = Z @ np.linalg.solve(Z.T @ (w[:, None] * Z) + rho * S, Z.T * w)
+        dof = np.trace(H)
+        assert res["effective_dof"][j] == pytest.approx(dof, rel=1e-8)
+        rss = (w[:, None] * (y - fit) ** 2).sum(axis=0)
+        assert_rel(pf.rss[j], rss, 1e-8)
+        gcv = n_pos * rss.mean() / (n_pos - dof) ** 2
+        assert res["gcv"][j] == pytest.approx(gcv, rel=1e-8)
+        assert res["training_error"][j] == pytest.approx(((y - fit) ** 2).mean(), rel=1e-8)
+        # exact LOO: leave out each location with all its copies
+        loo = np.empty_like(y)
+        for g in np.unique(group_of):
+            out = group_of == g
+            if w[out].sum() == 0:
+                loo[out] = fit[out]
+                continue
+            keep = ~out
+            th = naive_fit(Z[keep], w[keep], y[keep], S, rho)
+            loo[out] = Z[out] @ th
+        assert res["loo_error"][j] == pytest.approx(((y - loo) ** 2).mean(), rel=1e-8)
+
+
+@pytest.mark.parametrize("size_scaling", [False, True])
+@pytest.mark.parametrize("loss", ["absolute", "squared"])
+def test_bootstrap_criteria_match_naive(size_scaling, loss):
+    from skrbf._core._bootstrap import OOBAccumulator, summarise
+
+    X, y, w, centers = small_problem(1, seed=3)
+    rhos = np.array([1e-3, 1e-1, 10.0])
+    basis, src, pc, pf = engine(X, y, w, centers, 1, rhos)
+    _, group_of = unique_rows(X)
+    res = lr.path_criteria(src, pc, pf, loss, group_of)
+    splits = draw_bootstrap(X.shape[0], 12, np.random.RandomState(0))
+    pieces = lr.lowrank_bootstrap(src, basis, splits, rhos, loss, size_scaling=size_scaling)
+    Z = lr.design_rows(basis, X)
+    S = penalty(basis)
+    N = X.shape[0]
+    fn = (lambda a, b: np.abs(a - b)) if loss == "absolute" else (lambda a, b: (a - b) ** 2)
+    sums = np.zeros((N, rhos.size))
+    counts = np.zeros(N)
+    split_means = []
+    acc = OOBAccumulator(N, rhos.size)
+    for (train, test), (test2, losses) in zip(splits, pieces, strict=True):
+        np.testing.assert_array_equal(test, test2)
+        naive = np.empty((test.size, rhos.size))
+        for j, rho in enumerate(rhos):
+            r = rho * len(train) / N if size_scaling else rho
+            th = naive_fit(Z[train], w[train], y[train], S, r)
+            naive[:, j] = fn(y[test], Z[test] @ th).mean(axis=1)
+        assert_rel(losses, naive, 1e-8)
+        sums[test] += naive
+        counts[test] += 1
+        split_means.append(naive.mean(axis=0))
+        acc.add(test, losses)
+    s = summarise(acc, res["training_error"], res["no_information_error"])
+    tested = counts > 0
+    err1 = (sums[tested] / counts[tested, None]).mean(axis=0)
+    err = res["training_error"]
+    fit = res["fitted_values"]
+    gamma = np.array([fn(y[:, None, :], fit[None, :, j, :]).mean() for j in range(rhos.size)])
+    assert_rel(res["no_information_error"], gamma, 1e-8)
+    assert_rel(s["bootstrap_loo_error"], err1, 1e-8)
+    assert_rel(s["error_632"], 0.368 * err + 0.632 * err1, 1e-8)
+    assert_rel(s["split_mean_error"], np.mean(split_means, axis=0), 1e-8)
+    # .632+ (Efron & Tibshirani 1997, Eqs. 27-32)
+    e1p = np.minimum(err1, gamma)
+    R = np.where((err1 > err) & (gamma > err), (e1p - err) / (gamma - err), 0.0)
+    R = np.clip(R, 0, 1)
+    wgt = 0.632 / (1 - 0.368 * R)
+    assert_rel(s["error_632plus"], (1 - wgt) * err + wgt * e1p, 1e-8)
+
+
+def test_bootstrap_same_for_every_n_jobs():
+    X, y, w, centers = small_problem(1, seed=4)
+    rhos = np.array([1e-2, 1.0])
+    basis, src, _, _ = engine(X, y, w, centers, 1, rhos)
+    splits = draw_bootstrap(X.shape[0], 6, np.random.RandomState(1))
+    runs = [
+        lr.lowrank_bootstrap(src, basis, splits, rhos, "squared", n_jobs=n) for n in (None, 1, 2)
+    ]
+    for other in runs[1:]:
+        for (_, a), (_, b) in zip(runs[0], other, strict=True):
+            np.testing.assert_array_equal(a, b)
+
+
+def test_singular_gram_bootstrap_set():
+    """Fewer distinct rows than basis functions: rho > 0 still has one solution."""
+    X, y = points(40, seed=6)
+    centers = X[:25]
+    rhos = np.array([1e-2, 1.0])
+    train = np.arange(12)
+    basis, _src, _pc, pf = engine(X[train], y[train], np.ones(12), centers, 1, rhos)
+    Z = lr.design_rows(basis, X[train])
+    for j, rho in enumerate(rhos):
+        th = naive_fit(Z, np.ones(12), y[train], penalty(basis), rho)
+        assert_rel(Z @ pf.theta[:, j], Z @ th, 1e-7)
+        assert np.all(np.isfinite(pf.theta[:, j]))
+
+
+# --------------------------------------------------------------------------
+# Streaming
+# --------------------------------------------------------------------------
+def test_chunked_equals_unchunked():
+    X, y = points(3000, seed=8)
+    w = np.random.default_rng(2).uniform(0.5, 2.0, 3000)
+    rng = np.random.RandomState(0)
+    idx = lr.select_centers(X, 120, rng)
+    rhos = np.array([1e-4, 1e-2, 1.0])
+    Xq = X[:200]
+    ref = None
+    for kw in ({"chunk_bytes": 1 << 30}, {"chunk_bytes": 20_000}, {"hold": True}):
+        basis, src, _pc, pf = engine(X, y, w, X[idx], 1, rhos, n_basis=60, **kw)
+        got = np.stack([predict(basis, pf.theta[:, j], Xq) for j in range(rhos.size)])
+        if ref is None:
+            ref = got
+            assert len(src.index_chunks()) == 1
+        else:
+            assert_rel(got, ref, 1e-10)
+
+
+def test_centers_do_not_depend_on_order_of_chunks():
+    X, _ = points(5000, seed=9)
+    a = lr.select_centers(X, 50, np.random.RandomState(3))
+    b = lr.select_centers(X, 50, np.random.RandomState(3))
+    np.testing.assert_array_equal(a, b)
+    assert np.unique(a).size == 50
+
+
+def test_eigen_truncation_reduces_penalised_functions():
+    X, _ = points(200, seed=10)
+    powers = polynomial_powers(2, 1)
+    full = lr.make_basis(X, powers)
+    cut = lr.make_basis(X, powers, 40)
+    assert full.n_basis == 200 and cut.n_basis == 40
+    np.testing.assert_allclose(cut.penalty, full.penalty[:37], rtol=1e-10)
+    # side conditions: P_c^T M = 0
+    from skrbf._core._kernel import polynomial_matrix
+
+    assert np.abs(polynomial_matrix(X, powers).T @ cut.M).max() < 1e-12
+
+
+# --------------------------------------------------------------------------
+# Conditioning
+# --------------------------------------------------------------------------
+def test_near_duplicate_centres_warn_and_stay_finite():
+    X, y = points(100, seed=11)
+    centers = np.vstack([X[:20], X[:5] + 1e-13])
+    with pytest.warns(ConditioningWarning):
+        basis, _src, _pc, pf = engine(X, y, np.ones(100), centers, 1, RHOS)
+    assert basis.n_basis < 25
+    assert np.all(np.isfinite(pf.theta)) and np.all(np.isfinite(pf.rss))
+
+
+def test_near_duplicate_points_as_centres_warn_and_stay_finite():
+    """rho = 0 with k = N on near-duplicate points: the vanishing directions go."""
+    X, y = points(80, seed=12)
+    X = np.vstack([X, X[:3] + 1e-9])
+    y = np.vstack([y, y[:3] + 0.01])
+    with pytest.warns(ConditioningWarning, match="near-duplicate"):
+        basis, src, pc, pf = engine(X, y, np.ones(83), X, 1, np.array([0.0, 1e-2]))
+    assert basis.n_basis == 80
+    fitted, q = lr.row_path(src, pc, pf)
+    assert np.all(np.isfinite(fitted)) and np.all(np.isfinite(q))
+    # the distinct points are interpolated, each near-duplicate pair averaged
+    assert_rel(fitted[3:80, 0], y[3:80], 1e-6)
+    assert_rel(fitted[80:, 0], y[:3] + 0.005, 1e-6)
