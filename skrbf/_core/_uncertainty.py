@@ -66,9 +66,11 @@ from scipy import linalg
 from scipy.linalg import lapack
 
 from ._criteria import noise_variance
+from ._fit import check_unisolvent, fit_tps
 from ._kernel import (
     DEFAULT_CHUNK_BYTES,
     blas_context,
+    evaluate_tps,
     polynomial_matrix,
     run_chunks,
     tps_kernel,
@@ -77,6 +79,8 @@ from ._linalg import nullspace, project_vector
 
 __all__ = [
     "PosteriorFactor",
+    "bootstrap_counts",
+    "bootstrap_predictions",
     "fit_rss",
     "noise_std",
     "posterior_factor",
@@ -279,4 +283,60 @@ def posterior_variance(factor, Xq, *, chunk_bytes=DEFAULT_CHUNK_BYTES, n_threads
         out[start:stop] = np.maximum(val, 0.0)
 
     run_chunks(work, list(range(0, n_q, rows)), n_threads)
+    return out
+
+
+def bootstrap_counts(n, n_bootstraps, random_state):
+    """Bootstrap multiplicities of ``n`` sites: ``(n_bootstraps, n)`` ints.
+
+    ``random_state`` is a ``numpy.random.RandomState`` (as returned by
+    ``sklearn.utils.check_random_state``); each row sums to ``n``.
+    """
+    return random_state.multinomial(n, np.full(n, 1.0 / n), size=n_bootstraps)
+
+
+def bootstrap_predictions(centers, y, w, rho, powers, Xq, counts, K=None):
+    """Predictions of refits at a fixed ``rho`` with bootstrap weights.
+
+    Refit ``b`` solves the smoothing problem with weights ``w * counts[b]``
+    (sites with count 0 drop out), the weighted form of fitting the
+    bootstrap sample with its repeats, at the same ``rho``.
+
+    Parameters
+    ----------
+    centers : ndarray of shape (n, d)
+        Distinct, normalised sites of the original fit.
+    y : ndarray of shape (n, t)
+        Their (weight-averaged) targets.
+    w : ndarray of shape (n,)
+        Their weights.
+    rho : float
+        Smoothing parameter in the coordinates of ``centers``.
+    powers : ndarray of shape (m, d)
+    Xq : ndarray of shape (n_queries, d)
+        Queries in the coordinates of ``centers``.
+    counts : ndarray of shape (n_bootstraps, n)
+        Bootstrap multiplicities (:func:`bootstrap_counts`).
+    K : ndarray of shape (n, n), optional
+        Kernel matrix of ``centers`` (sliced for every refit).
+
+    Returns
+    -------
+    ndarray of shape (n_bootstraps, n_queries, t)
+
+    Raises
+    ------
+    ValueError
+        When a resample does not determine the polynomial part (too few
+        distinct sites drawn).
+    """
+    if K is None:
+        K = tps_kernel(centers)
+    out = np.empty((counts.shape[0], Xq.shape[0], y.shape[1]))
+    for b, c in enumerate(counts):
+        keep = np.flatnonzero(c > 0)
+        Xb = centers[keep]
+        check_unisolvent(Xb, int(powers.sum(axis=1).max()), what="distinct bootstrap sites")
+        fit = fit_tps(Xb, y[keep], w[keep] * c[keep], rho, powers, K=K[np.ix_(keep, keep)])
+        out[b] = evaluate_tps(Xq, Xb, fit.coef, fit.poly_coef, powers)
     return out

@@ -12,6 +12,8 @@ import pytest
 from skrbf._core._fit import fit_tps
 from skrbf._core._kernel import evaluate_tps, polynomial_matrix, polynomial_powers, tps_kernel
 from skrbf._core._uncertainty import (
+    bootstrap_counts,
+    bootstrap_predictions,
     fit_rss,
     noise_std,
     posterior_factor,
@@ -195,3 +197,20 @@ def test_ratio_to_fields_predictSE_is_one_constant(tmp_path):
     # tauHat.GCV (residual based); predictSE uses the likelihood pair tauHat.MLE.
     np.testing.assert_allclose(np.sqrt(sigma2), tau_gcv, rtol=1e-8)
     np.testing.assert_allclose(ratio.mean(), tau_gcv / tau_mle, rtol=1e-7)
+
+
+def test_bootstrap_refits_are_fits_of_the_resample_with_repeats():
+    from sklearn.utils import check_random_state
+
+    from skrbf import ThinPlateSplineRegressor
+
+    X, y, w = data(30, 2, seed=12, weights=False)
+    rho, powers = 0.01, polynomial_powers(2, 1)
+    counts = bootstrap_counts(30, 3, check_random_state(0))
+    assert counts.shape == (3, 30) and (counts.sum(axis=1) == 30).all()
+    Xq = np.random.default_rng(0).uniform(-1, 1, size=(7, 2))
+    preds = bootstrap_predictions(X, y, w, rho, powers, Xq, counts)
+    for b in range(3):
+        idx = np.repeat(np.arange(30), counts[b])
+        reg = ThinPlateSplineRegressor(rho=rho).fit(X[idx], y[idx])
+        np.testing.assert_allclose(preds[b], reg.predict(Xq), rtol=0, atol=1e-9)
