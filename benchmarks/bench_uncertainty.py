@@ -48,16 +48,17 @@ def one_run(name, n, noise, seed, Xg, n_boot, do_boot):
     cv = ThinPlateSplineCV(random_state=seed).fit(X, y)
     t_fit = time.perf_counter() - t0
     t0 = time.perf_counter()
-    pred, std = cv.predict(X, return_std=True)
+    best = cv.best_estimator_  # the refit at rho_
+    pred, std = best.predict(X, return_std=True)
     t_std_first = time.perf_counter() - t0
     t0 = time.perf_counter()
-    pred_g, std_g = cv.predict(Xg, return_std=True)
+    pred_g, std_g = best.predict(Xg, return_std=True)
     t_std_grid = time.perf_counter() - t0
     row = {
         "rho": cv.rho_,
         "design": np.mean(np.abs(pred - truth) <= Z95 * std),
         "grid": np.mean(np.abs(pred_g - truth_g) <= Z95 * std_g),
-        "sigma_ratio": float(cv.best_estimator_.noise_std_) / sd,
+        "sigma_ratio": float(best.noise_std_) / sd,
         "t_fit": t_fit,
         "t_std_first": t_std_first,
         "t_std_grid": t_std_grid,
@@ -65,7 +66,7 @@ def one_run(name, n, noise, seed, Xg, n_boot, do_boot):
     if do_boot:
         t0 = time.perf_counter()
         Xall = np.vstack([X, Xg])
-        lo, hi = cv.predict_interval(
+        lo, hi = best.predict_interval(
             Xall, kind="bootstrap", coverage=0.95, n_bootstraps=n_boot, random_state=seed
         )
         row["t_boot"] = time.perf_counter() - t0

@@ -5,9 +5,13 @@ from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
+from scipy.special import ndtri
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
+from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from ._core._criteria import pure_error
+from ._core._derivatives import CENTRE_TOL, evaluate_gradient, evaluate_hessian
 from ._core._fit import (
     check_unisolvent,
     fit_tps,
@@ -16,6 +20,13 @@ from ._core._fit import (
 )
 from ._core._kernel import DEFAULT_CHUNK_BYTES, evaluate_tps, polynomial_powers
 from ._core._tolerances import RCOND_WARN
+from ._core._uncertainty import (
+    bootstrap_counts,
+    bootstrap_predictions,
+    noise_std,
+    posterior_factor,
+    posterior_variance,
+)
 from ._input import NumberInterval, prepare_fit_input
 from .exceptions import ConditioningWarning
 
@@ -50,6 +61,24 @@ class _Fitted(NamedTuple):
     rcond: float
     rbf_coef: np.ndarray  # in the units of X (n, t)
     poly_coef: np.ndarray  # monomials of X (m, t)
+
+
+INTERVAL_KINDS = ("confidence", "prediction", "bootstrap")
+
+
+class _UQData(NamedTuple):
+    """What the posterior std and the bootstrap bands need from one fit (O(N))."""
+
+    w: np.ndarray  # summed weights of the distinct sites
+    y: np.ndarray  # their weight-averaged targets (n, t)
+    n_samples: int  # samples with positive weight, duplicates included
+    pure_error: np.ndarray  # pure-error sum of squares of the duplicates (t,)
+    rho_n: float  # rho in normalized units
+
+
+def _uq_data(inp, rho_n):
+    r0, n_samples = pure_error(inp.group_of, inp.w, inp.y, inp.centers.shape[0])
+    return _UQData(inp.w_centers, inp.y_centers, n_samples, r0, float(rho_n))
 
 
 class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
@@ -179,9 +208,12 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         """
         inp = prepare_fit_input(self, X, y, sample_weight)
         fitted = self._fit_centers(inp.centers, inp.y_centers, inp.w_centers)
+        uq = _uq_data(inp, float(self.rho) / fitted.scale**2)
         # Every fitted attribute is assigned here, after all computation:
         # a failed refit leaves no mixture of old and new state.
         self._set_fitted(fitted, inp.y_1d)
+        self._uq = uq
+        self.__dict__.pop("_posterior_cache", None)  # built on first use (issue 14)
         return self
 
     def _fit_centers(self, Xu, yu, wu):
@@ -215,23 +247,131 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         self.rbf_coef_ = fitted.rbf_coef[:, 0] if y_1d else fitted.rbf_coef
         self.poly_coef_ = fitted.poly_coef[:, 0] if y_1d else fitted.poly_coef
 
-    def predict(self, X):
-        """Evaluate the fitted spline.
+    def __getstate__(self):
+        state = super().__getstate__()
+        # The O(N^2) posterior factor is rebuilt on first use after unpickling.
+        state.pop("_posterior_cache", None)
+        return state
+
+    def _shape_out(self, out):
+        return out[..., 0] if self._y_1d else out
+
+    def _normalized_queries(self, X):
+        check_is_fitted(self)
+        X = validate_data(self, X, reset=False, dtype=np.float64)
+        return (X - self.shift_) / self.scale_
+
+    def _posterior(self):
+        """The cached posterior factor and noise estimate (``None`` at rho = 0)."""
+        post = self.__dict__.get("_posterior_cache")
+        if post is None:
+            uq = self._uq
+            factor = sigma = None
+            if uq.rho_n > 0:
+                factor = posterior_factor(self._centers_n, uq.w, uq.rho_n, self.poly_powers_)
+                try:
+                    sigma = noise_std(
+                        self._coef_n,
+                        uq.w,
+                        uq.rho_n,
+                        factor.trace_hat,
+                        n_samples=uq.n_samples,
+                        pure_error=uq.pure_error,
+                    )
+                except ValueError:
+                    sigma = None
+            post = (factor, sigma)
+            self._posterior_cache = post
+        return post
+
+    @property
+    def noise_std_(self):
+        """Estimated noise standard deviation ``sqrt(RSS_w / (N - tr H))``.
+
+        ``RSS_w`` is the weighted residual sum of squares over all samples
+        (the pure error of duplicates included), ``N`` the number of samples
+        with positive weight and ``H`` the hat matrix; with weights it
+        estimates ``sigma`` in ``var(e_i) = sigma^2 / w_i``. Computed on first
+        access and cached (it needs ``tr H``, an ``O(N^3)`` factorisation
+        that ``fit`` does not make). NaN at ``rho = 0``, where the spline
+        interpolates and no estimate exists. A float for 1-D ``y``, an array
+        of shape ``(n_targets,)`` otherwise.
+        """
+        check_is_fitted(self)
+        sigma = self._posterior()[1]
+        if sigma is None:
+            sigma = np.full(self._coef_n.shape[1], np.nan)
+        return float(sigma[0]) if self._y_1d else sigma.copy()
+
+    def _sigma(self, noise_std):
+        """Noise std per target: the user's ``noise_std`` or the estimate."""
+        t = self._coef_n.shape[1]
+        if noise_std is None:
+            sigma = self._posterior()[1]
+            if sigma is None:
+                raise ValueError(
+                    "The noise standard deviation cannot be estimated from this fit: "
+                    "at rho = 0 the spline interpolates (N - tr H = 0). Fit with rho > 0."
+                )
+            return sigma
+        sigma = np.asarray(noise_std, dtype=float)
+        if sigma.ndim == 0:
+            sigma = np.full(t, float(sigma))
+        if sigma.shape != (t,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
+            raise ValueError(
+                "noise_std must be a non-negative finite float or an array of shape "
+                f"(n_targets,) = ({t},); got {noise_std!r}."
+            )
+        return sigma
+
+    def _std_normalized(self, Xn, noise_std):
+        sigma = self._sigma(noise_std)
+        factor = self._posterior()[0]
+        if factor is None:
+            raise ValueError(
+                "The posterior standard deviation needs rho > 0: at rho = 0 the spline "
+                "interpolates and the prior variance sigma^2 / rho of its Bayesian "
+                "reading is infinite, so no posterior variance exists (also with "
+                "noise_std given). Fit with rho > 0."
+            )
+        var = posterior_variance(factor, Xn, chunk_bytes=DEFAULT_CHUNK_BYTES)
+        return np.sqrt(var)[:, None] * sigma[None, :], sigma
+
+    def predict(self, X, return_std=False, noise_std=None):
+        """Evaluate the fitted spline, optionally with its posterior std.
 
         Parameters
         ----------
         X : array-like of shape (n_queries, n_features)
             Query points. Evaluated in chunks of bounded memory (about
             32 MB of scratch per thread), threaded over the cores.
+        return_std : bool, default=False
+            Also return the posterior standard deviation of the fitted
+            *surface* ``s(x)`` under the Bayesian reading of the smoothing
+            spline (Wahba 1983), with ``rho`` treated as fixed. It does not
+            include the noise of a new observation: see
+            :meth:`predict_interval` with ``kind="prediction"``.
+        noise_std : float or array-like of shape (n_targets,), default=None
+            Noise standard deviation (of an observation of unit weight) to
+            use instead of the estimate :attr:`noise_std_`; only read with
+            ``return_std=True``.
 
         Returns
         -------
         y_pred : ndarray of shape (n_queries,) or (n_queries, n_targets)
             Predictions, 1-D when ``y`` was 1-D in ``fit``.
+        y_std : ndarray of the same shape, only with ``return_std=True``
+            The first call builds and caches an ``O(N^3)`` factor of the
+            fit (not pickled); then each chunk of queries costs one kernel
+            block and one triangular solve.
+
+        Raises
+        ------
+        ValueError
+            With ``return_std=True`` when ``rho = 0`` (no posterior variance
+            exists).
         """
-        check_is_fitted(self)
-        X = validate_data(self, X, reset=False, dtype=np.float64)
-        Xn = (X - self.shift_) / self.scale_
+        Xn = self._normalized_queries(X)
         out = evaluate_tps(
             Xn,
             self._centers_n,
@@ -240,7 +380,149 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             self.poly_powers_,
             chunk_bytes=DEFAULT_CHUNK_BYTES,
         )
-        return out[:, 0] if self._y_1d else out
+        if not return_std:
+            return self._shape_out(out)
+        std, _ = self._std_normalized(Xn, noise_std)
+        return self._shape_out(out), self._shape_out(std)
+
+    def predict_interval(
+        self,
+        X,
+        *,
+        kind="confidence",
+        coverage=0.95,
+        noise_std=None,
+        n_bootstraps=200,
+        random_state=None,
+    ):
+        """Pointwise intervals for the surface or for a new observation.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+        kind : {"confidence", "prediction", "bootstrap"}, default="confidence"
+            ``"confidence"``: Bayesian credible interval for the surface
+            ``s(x)``, ``y_pred -+ z std`` with ``std`` from
+            ``predict(X, return_std=True)``. ``"prediction"``: interval for a
+            new observation of unit weight at ``x``,
+            ``y_pred -+ z sqrt(std^2 + sigma^2)``. ``"bootstrap"``:
+            percentile interval of ``n_bootstraps`` refits at the fitted
+            ``rho`` with the bootstrap multiplicities of the distinct sites
+            as weights (an interval for ``s(x)``, like ``"confidence"``).
+        coverage : float, default=0.95
+            Nominal pointwise coverage, in (0, 1).
+        noise_std : float or array-like of shape (n_targets,), default=None
+            Noise standard deviation to use instead of :attr:`noise_std_`
+            (``"confidence"`` and ``"prediction"`` only).
+        n_bootstraps : int, default=200
+            Number of refits for ``kind="bootstrap"``.
+        random_state : int, RandomState instance or None, default=None
+            Draws of ``kind="bootstrap"``.
+
+        Returns
+        -------
+        lower, upper : ndarrays of shape (n_queries,) or (n_queries, n_targets)
+        """
+        if kind not in INTERVAL_KINDS:
+            raise ValueError(f"kind must be one of {INTERVAL_KINDS}; got {kind!r}.")
+        if not isinstance(coverage, Real) or not 0.0 < float(coverage) < 1.0:
+            raise ValueError(f"coverage must be a float in (0, 1); got {coverage!r}.")
+        Xn = self._normalized_queries(X)
+        if kind == "bootstrap":
+            if (
+                isinstance(n_bootstraps, bool)
+                or not isinstance(n_bootstraps, (int, np.integer))
+                or n_bootstraps < 2
+            ):
+                raise ValueError(f"n_bootstraps must be an int >= 2; got {n_bootstraps!r}.")
+            uq = self._uq
+            rng = check_random_state(random_state)
+            counts = bootstrap_counts(self._centers_n.shape[0], int(n_bootstraps), rng)
+            preds = bootstrap_predictions(
+                self._centers_n, uq.y, uq.w, uq.rho_n, self.poly_powers_, Xn, counts
+            )
+            alpha = 1.0 - float(coverage)
+            lower, upper = np.quantile(preds, [alpha / 2, 1.0 - alpha / 2], axis=0)
+            return self._shape_out(lower), self._shape_out(upper)
+        pred = evaluate_tps(Xn, self._centers_n, self._coef_n, self._poly_coef_n, self.poly_powers_)
+        std, sigma = self._std_normalized(Xn, noise_std)
+        if kind == "prediction":
+            std = np.sqrt(std**2 + sigma[None, :] ** 2)
+        half = ndtri(0.5 + float(coverage) / 2) * std
+        return self._shape_out(pred - half), self._shape_out(pred + half)
+
+    def predict_gradient(self, X):
+        """Gradient of the fitted spline, exact (also at the training points).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+
+        Returns
+        -------
+        ndarray of shape (n_queries, n_features) or (n_queries, n_features, n_targets)
+            In the units of ``y`` per unit of ``X``.
+        """
+        Xn = self._normalized_queries(X)
+        g = evaluate_gradient(
+            Xn, self._centers_n, self._coef_n, self._poly_coef_n, self.poly_powers_
+        )
+        return self._shape_out(g / self.scale_)
+
+    def _second_derivatives(self, X, laplacian_only):
+        Xn = self._normalized_queries(X)
+        out, near = evaluate_hessian(
+            Xn,
+            self._centers_n,
+            self._coef_n,
+            self._poly_coef_n,
+            self.poly_powers_,
+            laplacian_only=laplacian_only,
+        )
+        if near.any():
+            warnings.warn(
+                f"{int(near.sum())} of {near.size} queries lie within "
+                f"{CENTRE_TOL:g} * scale_ of a training point, where the second "
+                "derivatives of the thin plate spline are singular (log r): NaN "
+                "returned there.",
+                UserWarning,
+                stacklevel=3,
+            )
+        return self._shape_out(out / self.scale_**2)
+
+    def predict_hessian(self, X):
+        """Hessian of the fitted spline, away from the training points.
+
+        The second derivatives of ``r^2 log r`` are singular (like
+        ``log r``) at every centre: queries within ``1e-8 * scale_`` of a
+        training point get NaN and a ``UserWarning``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+
+        Returns
+        -------
+        ndarray of shape (n_queries, n_features, n_features) or
+            (n_queries, n_features, n_features, n_targets)
+        """
+        return self._second_derivatives(X, laplacian_only=False)
+
+    def predict_laplacian(self, X):
+        """Laplacian (trace of the Hessian) of the fitted spline.
+
+        NaN with a ``UserWarning`` within ``1e-8 * scale_`` of a training
+        point, as for :meth:`predict_hessian`.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+
+        Returns
+        -------
+        ndarray of shape (n_queries,) or (n_queries, n_targets)
+        """
+        return self._second_derivatives(X, laplacian_only=True)
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
