@@ -5,13 +5,12 @@ from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import ndtri
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils import check_random_state
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ._core._criteria import pure_error
-from ._core._derivatives import CENTRE_TOL, evaluate_gradient, evaluate_hessian
+from ._core._derivatives import evaluate_gradient, evaluate_hessian, near_centre_message
 from ._core._fit import (
     check_unisolvent,
     fit_tps,
@@ -21,9 +20,14 @@ from ._core._fit import (
 from ._core._kernel import DEFAULT_CHUNK_BYTES, evaluate_tps, polynomial_powers
 from ._core._tolerances import RCOND_WARN
 from ._core._uncertainty import (
+    NO_POSTERIOR_AT_RHO_ZERO,
     bootstrap_counts,
     bootstrap_predictions,
+    check_interval,
+    check_noise_std,
     noise_std,
+    normal_interval,
+    percentile_band,
     posterior_factor,
     posterior_variance,
 )
@@ -61,9 +65,6 @@ class _Fitted(NamedTuple):
     rcond: float
     rbf_coef: np.ndarray  # in the units of X (n, t)
     poly_coef: np.ndarray  # monomials of X (m, t)
-
-
-INTERVAL_KINDS = ("confidence", "prediction", "bootstrap")
 
 
 class _UQData(NamedTuple):
@@ -305,35 +306,18 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
 
     def _sigma(self, noise_std):
         """Noise std per target: the user's ``noise_std`` or the estimate."""
-        t = self._coef_n.shape[1]
-        if noise_std is None:
-            sigma = self._posterior()[1]
-            if sigma is None:
-                raise ValueError(
-                    "The noise standard deviation cannot be estimated from this fit: "
-                    "at rho = 0 the spline interpolates (N - tr H = 0). Fit with rho > 0."
-                )
-            return sigma
-        sigma = np.asarray(noise_std, dtype=float)
-        if sigma.ndim == 0:
-            sigma = np.full(t, float(sigma))
-        if sigma.shape != (t,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
-            raise ValueError(
-                "noise_std must be a non-negative finite float or an array of shape "
-                f"(n_targets,) = ({t},); got {noise_std!r}."
-            )
+        if noise_std is not None:
+            return check_noise_std(noise_std, self._coef_n.shape[1])
+        sigma = self._posterior()[1]
+        if sigma is None:
+            raise ValueError(NO_POSTERIOR_AT_RHO_ZERO)
         return sigma
 
     def _std_normalized(self, Xn, noise_std):
         sigma = self._sigma(noise_std)
         factor = self._posterior()[0]
         if factor is None:
-            raise ValueError(
-                "The posterior standard deviation needs rho > 0: at rho = 0 the spline "
-                "interpolates and the prior variance sigma^2 / rho of its Bayesian "
-                "reading is infinite, so no posterior variance exists (also with "
-                "noise_std given). Fit with rho > 0."
-            )
+            raise ValueError(NO_POSTERIOR_AT_RHO_ZERO)
         var = posterior_variance(factor, Xn, chunk_bytes=DEFAULT_CHUNK_BYTES)
         return np.sqrt(var)[:, None] * sigma[None, :], sigma
 
@@ -423,33 +407,24 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         -------
         lower, upper : ndarrays of shape (n_queries,) or (n_queries, n_targets)
         """
-        if kind not in INTERVAL_KINDS:
-            raise ValueError(f"kind must be one of {INTERVAL_KINDS}; got {kind!r}.")
-        if not isinstance(coverage, Real) or not 0.0 < float(coverage) < 1.0:
-            raise ValueError(f"coverage must be a float in (0, 1); got {coverage!r}.")
+        coverage = check_interval(kind, coverage, n_bootstraps)
         Xn = self._normalized_queries(X)
         if kind == "bootstrap":
-            if (
-                isinstance(n_bootstraps, bool)
-                or not isinstance(n_bootstraps, (int, np.integer))
-                or n_bootstraps < 2
-            ):
-                raise ValueError(f"n_bootstraps must be an int >= 2; got {n_bootstraps!r}.")
+            counts = bootstrap_counts(
+                self._centers_n.shape[0], int(n_bootstraps), check_random_state(random_state)
+            )
             uq = self._uq
-            rng = check_random_state(random_state)
-            counts = bootstrap_counts(self._centers_n.shape[0], int(n_bootstraps), rng)
             preds = bootstrap_predictions(
                 self._centers_n, uq.y, uq.w, uq.rho_n, self.poly_powers_, Xn, counts
             )
-            alpha = 1.0 - float(coverage)
-            lower, upper = np.quantile(preds, [alpha / 2, 1.0 - alpha / 2], axis=0)
-            return self._shape_out(lower), self._shape_out(upper)
-        pred = evaluate_tps(Xn, self._centers_n, self._coef_n, self._poly_coef_n, self.poly_powers_)
-        std, sigma = self._std_normalized(Xn, noise_std)
-        if kind == "prediction":
-            std = np.sqrt(std**2 + sigma[None, :] ** 2)
-        half = ndtri(0.5 + float(coverage) / 2) * std
-        return self._shape_out(pred - half), self._shape_out(pred + half)
+            lower, upper = percentile_band(preds, coverage)
+        else:
+            pred = evaluate_tps(
+                Xn, self._centers_n, self._coef_n, self._poly_coef_n, self.poly_powers_
+            )
+            std, sigma = self._std_normalized(Xn, noise_std)
+            lower, upper = normal_interval(pred, std, sigma, kind, coverage)
+        return self._shape_out(lower), self._shape_out(upper)
 
     def predict_gradient(self, X):
         """Gradient of the fitted spline, exact (also at the training points).
@@ -480,14 +455,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             laplacian_only=laplacian_only,
         )
         if near.any():
-            warnings.warn(
-                f"{int(near.sum())} of {near.size} queries lie within "
-                f"{CENTRE_TOL:g} * scale_ of a training point, where the second "
-                "derivatives of the thin plate spline are singular (log r): NaN "
-                "returned there.",
-                UserWarning,
-                stacklevel=3,
-            )
+            warnings.warn(near_centre_message(near.sum(), near.size), UserWarning, stacklevel=3)
         return self._shape_out(out / self.scale_**2)
 
     def predict_hessian(self, X):

@@ -33,11 +33,13 @@ second derivatives by ``scale**2`` (chain rule).
 import numpy as np
 
 from ._kernel import DEFAULT_CHUNK_BYTES, polynomial_matrix, run_chunks
+from ._tolerances import TINY_SQDIST
 
 __all__ = [
     "CENTRE_TOL",
     "evaluate_gradient",
     "evaluate_hessian",
+    "near_centre_message",
     "polynomial_derivative_matrix",
 ]
 
@@ -46,8 +48,6 @@ __all__ = [
 #: below which second derivatives are reported as NaN: the log singularity
 #: makes them meaningless there.
 CENTRE_TOL = 1e-8
-
-_TINY = 1e-300
 
 
 def polynomial_derivative_matrix(X, powers, axes):
@@ -120,7 +120,7 @@ def evaluate_gradient(
         stop = min(start + rows, n_q)
         xq = Xq[start:stop]
         diff, d2 = _differences(xq, centers)
-        L = np.log(np.maximum(d2, _TINY), out=d2)
+        L = np.log(np.maximum(d2, TINY_SQDIST), out=d2)
         L += 1.0  # (log t + 1); its product with diff = 0 is exactly 0
         for k in range(d):
             g = (L * diff[:, :, k]) @ coef
@@ -205,3 +205,12 @@ def evaluate_hessian(
 
     run_chunks(work, list(range(0, n_q, rows)), n_threads)
     return out, near
+
+
+def near_centre_message(n_near, n_queries):
+    """Text of the warning for second derivatives requested at a centre."""
+    return (
+        f"{int(n_near)} of {int(n_queries)} queries lie within {CENTRE_TOL:g} * scale_ "
+        "of a training point, where the second derivatives of the thin plate spline "
+        "are singular (like log r): NaN returned there."
+    )

@@ -64,6 +64,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy import linalg
 from scipy.linalg import lapack
+from scipy.special import ndtri
 
 from ._criteria import noise_variance
 from ._fit import check_unisolvent, fit_tps
@@ -78,11 +79,17 @@ from ._kernel import (
 from ._linalg import nullspace, project_vector
 
 __all__ = [
+    "INTERVAL_KINDS",
+    "NO_POSTERIOR_AT_RHO_ZERO",
     "PosteriorFactor",
     "bootstrap_counts",
     "bootstrap_predictions",
+    "check_interval",
+    "check_noise_std",
     "fit_rss",
     "noise_std",
+    "normal_interval",
+    "percentile_band",
     "posterior_factor",
     "posterior_variance",
 ]
@@ -340,3 +347,64 @@ def bootstrap_predictions(centers, y, w, rho, powers, Xq, counts, K=None):
         fit = fit_tps(Xb, y[keep], w[keep] * c[keep], rho, powers, K=K[np.ix_(keep, keep)])
         out[b] = evaluate_tps(Xq, Xb, fit.coef, fit.poly_coef, powers)
     return out
+
+
+#: The kinds of :meth:`~skrbf.ThinPlateSplineRegressor.predict_interval`.
+INTERVAL_KINDS = ("confidence", "prediction", "bootstrap")
+
+#: Why no posterior variance exists at rho = 0.
+NO_POSTERIOR_AT_RHO_ZERO = (
+    "The posterior standard deviation needs rho > 0: at rho = 0 the spline "
+    "interpolates, N - tr H = 0 (no noise estimate) and the prior variance "
+    "sigma^2 / rho of its Bayesian reading is infinite, so no posterior variance "
+    "exists (also with noise_std given). Fit with rho > 0."
+)
+
+
+def check_noise_std(noise_std, n_targets):
+    """A user's ``noise_std`` as an array of shape ``(n_targets,)``."""
+    sigma = np.asarray(noise_std, dtype=float)
+    if sigma.ndim == 0:
+        sigma = np.full(n_targets, float(sigma))
+    if sigma.shape != (n_targets,) or not np.all(np.isfinite(sigma)) or np.any(sigma < 0):
+        raise ValueError(
+            "noise_std must be a non-negative finite float or an array of shape "
+            f"(n_targets,) = ({n_targets},); got {noise_std!r}."
+        )
+    return sigma
+
+
+def check_interval(kind, coverage, n_bootstraps):
+    """Validate the arguments of ``predict_interval``; returns ``coverage``."""
+    if kind not in INTERVAL_KINDS:
+        raise ValueError(f"kind must be one of {INTERVAL_KINDS}; got {kind!r}.")
+    if isinstance(coverage, bool) or not isinstance(coverage, (int, float, np.floating)):
+        coverage = None
+    if coverage is None or not 0.0 < float(coverage) < 1.0:
+        raise ValueError(f"coverage must be a float in (0, 1); got {coverage!r}.")
+    if kind == "bootstrap" and (
+        isinstance(n_bootstraps, bool)
+        or not isinstance(n_bootstraps, (int, np.integer))
+        or n_bootstraps < 2
+    ):
+        raise ValueError(f"n_bootstraps must be an int >= 2; got {n_bootstraps!r}.")
+    return float(coverage)
+
+
+def normal_interval(pred, std, sigma, kind, coverage):
+    """``pred -+ z std`` (``"confidence"``) or ``-+ z sqrt(std^2 + sigma^2)``.
+
+    ``std`` and ``pred`` have shape ``(n, t)``, ``sigma`` shape ``(t,)``;
+    ``z`` is the normal quantile of ``(1 + coverage) / 2``.
+    """
+    if kind == "prediction":
+        std = np.sqrt(std**2 + sigma[None, :] ** 2)
+    half = ndtri(0.5 + coverage / 2.0) * std
+    return pred - half, pred + half
+
+
+def percentile_band(preds, coverage):
+    """Pointwise percentile interval of bootstrap predictions (axis 0)."""
+    alpha = 1.0 - coverage
+    lower, upper = np.quantile(preds, [alpha / 2.0, 1.0 - alpha / 2.0], axis=0)
+    return lower, upper
