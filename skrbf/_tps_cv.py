@@ -1,58 +1,27 @@
 """ThinPlateSplineCV: the whole rho path from one decomposition per fit."""
 
 import warnings
+from functools import partial
 from numbers import Integral
 
 import numpy as np
 from scipy.optimize import minimize_scalar
 from scipy.spatial import cKDTree
-from scipy.stats import rankdata
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
-from ._core._bootstrap import (
-    OOBAccumulator,
-    check_splits,
-    draw_bootstrap,
-    losses_per_column,
-    no_information_error,
-    summarise,
-)
-from ._core._fit import check_unisolvent, group_sums, normalize, unique_rows
-from ._core._kernel import polynomial_matrix, polynomial_powers, tps_kernel
-from ._core._path import (
-    Grouped,
-    bootstrap_path,
-    decompose,
-    gcv_score,
-    path_fit_criteria,
-    path_polynomial,
-    path_predict,
-    rho_grid_from_spectrum,
-)
+from ._core._bootstrap import check_splits, draw_bootstrap, warn_never_out_of_bag
+from ._core._rho_cv import CRITERIA, RhoPath, best_index, criterion_names, rank_errors
+from ._core._tolerances import RCOND_WARN
 from ._tps import ThinPlateSplineRegressor, conditioning_message
 from .exceptions import ConditioningWarning
 
 __all__ = ["ThinPlateSplineCV", "h_rho_grid"]
 
-#: criterion -> the cv_results_ column it ranks by
-CV_CRITERIA = {
-    "bootstrap_loo": "bootstrap_loo_error",
-    "632": "error_632",
-    "632plus": "error_632plus",
-    "split_mean": "split_mean_error",
-    "loo": "loo_error",
-    "gcv": "gcv",
-}
-BOOTSTRAP_COLUMNS = (
-    "bootstrap_loo_error",
-    "error_632",
-    "error_632plus",
-    "split_mean_error",
-    "relative_overfitting_rate",
-)
+#: ``criterion=`` values: every criterion of the core table that may choose rho.
+CV_CRITERIA = criterion_names()
 DEFAULT_N_RHOS = 30
 
 
@@ -98,12 +67,6 @@ def h_rho_grid(X, multipliers=(0.0, 0.05, 0.1, 0.5, 1.0, 5.0)):
     X = check_array(X, dtype=np.float64, ensure_min_samples=2)
     dist, _ = cKDTree(X).query(X, k=2)
     return np.asarray(multipliers, dtype=float) * float(dist[:, 1].mean())
-
-
-def _group_samples(X, w):
-    """Distinct locations of ``X`` and the sample -> location map."""
-    Xu, group_of = unique_rows(X)
-    return Xu, group_of, Xu.shape[0] == X.shape[0] and bool(np.all(w == 1.0))
 
 
 class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
@@ -310,49 +273,50 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         w = _check_sample_weight(sample_weight, X, dtype=np.float64, ensure_non_negative=True)
         y2 = y.reshape(-1, 1) if y.ndim == 1 else y
         user_rhos = self._user_rhos()
-        Xu, group_of, trivial = _group_samples(X, w)
-        wg = np.bincount(group_of, weights=w, minlength=Xu.shape[0])
-        fitted = wg > 0
-        if not fitted.any():
-            raise ValueError("sample_weight is zero for every sample; one must be positive.")
-        norm = normalize(Xu[fitted])
-        Xn = norm.apply(Xu)
-        check_unisolvent(Xn[fitted], self.degree)
-        powers = polynomial_powers(X.shape[1], self.degree)
-        data = Grouped(tps_kernel(Xn), polynomial_matrix(Xn, powers), group_of, y2, w, trivial)
-        full = _FullPath(data, wg, fitted)
+        criterion = CRITERIA[self.criterion]
+        path = RhoPath(X, y2, w, self.degree)
         if user_rhos is None:
-            n_rhos = DEFAULT_N_RHOS if self.rhos is None else int(self.rhos)
-            rhos_n = rho_grid_from_spectrum(full.sp.ev, n_rhos)
+            rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
         else:
-            rhos_n = user_rhos / norm.scale**2
-        self._warn_conditioning(full, rhos_n, norm)
-        results = self._evaluate(data, full, rhos_n, X, y2)
-        column = CV_CRITERIA[self.criterion]
-        values = results[column]
-        if np.all(np.isnan(values)):
-            raise ValueError(f"criterion {self.criterion!r} is undefined on every rho of the grid.")
-        self.best_index_ = int(np.nanargmin(values))
-        rho_n, best = rhos_n[self.best_index_], float(values[self.best_index_])
+            rhos = user_rhos
+        splits = self._splits(X, y2) if criterion.source == "bootstrap" else None
+        evaluate = partial(
+            path.evaluate,
+            loss=self.loss,
+            splits=splits,
+            size_scaling=self.scale_rho_by_size,
+            n_jobs=self.n_jobs,
+        )
+        res = evaluate(rhos)
+        warned_rho = warn_ill_conditioned(res, stacklevel=3)
+        if res.oob is not None:
+            warn_never_out_of_bag(res.oob.counts, stacklevel=3)
+        values = res.errors[criterion.column]
+        best_index_ = best_index(values, self.criterion)
+        rho, best = float(rhos[best_index_]), float(values[best_index_])
         if self.refine:
-            rho_n, best = self._refine(data, full, rhos_n, values, X, y2, rho_n, best)
-        self.rhos_ = user_rhos if user_rhos is not None else rhos_n * norm.scale**2
-        refined = rho_n != rhos_n[self.best_index_]
-        self.rho_ = float(rho_n * norm.scale**2 if refined else self.rhos_[self.best_index_])
+            rho, best = _refine(evaluate, rhos, best_index_, criterion.column, rho, best)
+        results = dict(res.errors)
+        results["effective_dof"] = res.effective_dof
+        results["param_rho"] = np.ma.MaskedArray(rhos.astype(object), mask=False)
+        results["params"] = [{"rho": float(r)} for r in rhos]
+        results["rho_scaled_by_size"] = np.full(rhos.size, res.size_scaled)
+        for c in CRITERIA.values():
+            results[f"rank_{c.column}"] = rank_errors(results[c.column])
+        best_estimator = None
+        if self.refit:
+            best_estimator = _refit(self.degree, rho, X, y, sample_weight, warned_rho)
+
+        self.rhos_ = rhos
+        self.rho_ = rho
+        self.best_index_ = best_index_
         self.best_error_ = best
         self.best_score_ = -best
-        results["param_rho"] = np.ma.MaskedArray(self.rhos_.astype(object), mask=False)
-        results["params"] = [{"rho": float(r)} for r in self.rhos_]
-        for key in ("training_error", "loo_error", "gcv", *BOOTSTRAP_COLUMNS[:4]):
-            v = results[key]
-            filled = np.where(np.isnan(v), np.inf, v)
-            results[f"rank_{key}"] = rankdata(filled, method="min").astype(np.int32)
         self.cv_results_ = results
-        if self.refit:
-            self.best_estimator_ = ThinPlateSplineRegressor(rho=self.rho_, degree=self.degree)
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ConditioningWarning)  # warned above
-                self.best_estimator_.fit(X, y, sample_weight=sample_weight)
+        self.bootstrap_computed_ = res.oob is not None
+        self.n_splits_ = res.n_splits
+        _set_or_clear(self, "point_errors_", res.point_errors)
+        _set_or_clear(self, "best_estimator_", best_estimator)
         return self
 
     def _user_rhos(self):
@@ -370,88 +334,6 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             rng = check_random_state(self.random_state)
             return draw_bootstrap(X.shape[0], self.n_bootstraps, rng)
         return check_splits(self.cv, X, y2)
-
-    def _warn_conditioning(self, full, rhos_n, norm):
-        ev = full.sp.ev
-        tol = ev.size * np.finfo(float).eps * max(np.abs(ev).max(initial=0.0), 1e-300)
-        low = rhos_n + ev.min(initial=np.inf) <= tol
-        if np.any(low):
-            rho = float(rhos_n[low].max() * norm.scale**2)
-            warnings.warn(conditioning_message(0.0, rho), ConditioningWarning, stacklevel=3)
-
-    def _evaluate(self, data, full, rhos_n, X, y2):
-        res = full.criteria(rhos_n, self.loss)
-        self._fitted_values = res.pop("fitted_values")
-        need_boot = self.criterion not in ("loo", "gcv")
-        self.bootstrap_computed_ = need_boot
-        self.n_splits_ = 0
-        nan = np.full(rhos_n.size, np.nan)
-        for key in BOOTSTRAP_COLUMNS:
-            res[key] = nan.copy()
-        if need_boot:
-            splits = self._splits(X, y2)
-            acc = self._bootstrap(data, splits, rhos_n)
-            s = summarise(acc, res["training_error"], res["no_information_error"])
-            for key in BOOTSTRAP_COLUMNS:
-                res[key] = s[key]
-            self.n_splits_ = len(splits)
-            self.point_errors_ = acc.point_errors()
-            self._oob = acc
-            self._cached_splits = splits
-        return res
-
-    def _bootstrap(self, data, splits, rhos_n):
-        pieces = bootstrap_path(
-            data,
-            splits,
-            rhos_n,
-            self.loss,
-            size_scaling=self.scale_rho_by_size,
-            n_jobs=self.n_jobs,
-        )
-        acc = OOBAccumulator(data.y.shape[0], rhos_n.size)
-        for test, losses in pieces:
-            acc.add(test, losses)
-        missing = int(np.sum(acc.counts == 0))
-        if missing:
-            warnings.warn(
-                f"{missing} of {acc.counts.size} points were in every bootstrap set and are "
-                "left out of the bootstrap leave-one-out mean (Eq. 7). Use more bootstrap sets.",
-                UserWarning,
-                stacklevel=4,
-            )
-        return acc
-
-    def _criterion_at(self, data, full, rho_n):
-        """The chosen criterion at one rho (normalised units)."""
-        r = np.array([rho_n])
-        res = full.criteria(r, self.loss)
-        res.pop("fitted_values")
-        column = CV_CRITERIA[self.criterion]
-        if column in res:
-            return float(res[column][0])
-        acc = self._bootstrap(data, self._cached_splits, r)
-        s = summarise(acc, res["training_error"], res["no_information_error"])
-        return float(s[column][0])
-
-    def _refine(self, data, full, rhos_n, values, X, y2, rho_n, best):
-        j = self.best_index_
-        positive = rhos_n > 0
-        lo = rhos_n[j - 1] if j > 0 and rhos_n[j - 1] > 0 else None
-        hi = rhos_n[j + 1] if j + 1 < rhos_n.size else None
-        if lo is None:
-            lo = (rhos_n[positive].min() if positive.any() else 1.0) * 1e-3
-        if hi is None:
-            hi = rhos_n[j] * 10.0 if rhos_n[j] > 0 else lo * 1e3
-        res = minimize_scalar(
-            lambda t: self._criterion_at(data, full, float(np.exp(t))),
-            bounds=(np.log(lo), np.log(hi)),
-            method="bounded",
-            options={"xatol": 1e-3},
-        )
-        if res.success and res.fun < best:
-            return float(np.exp(res.x)), float(res.fun)
-        return rho_n, best
 
     # -------------------------------------------------------------- predict
     def predict(self, X):
@@ -477,45 +359,73 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         return tags
 
 
-class _FullPath:
-    """The all-data decomposition and its criteria along a rho path."""
+def _set_or_clear(est, name, value):
+    """Set a fitted attribute, or remove a stale one when there is no value."""
+    if value is not None:
+        setattr(est, name, value)
+    elif name in vars(est):
+        delattr(est, name)
 
-    def __init__(self, data, wg, fitted):
-        self.data = data
-        self.wg = wg
-        self.fitted = fitted
-        idx = np.flatnonzero(fitted)
-        self.idx = idx
-        G = wg.size
-        self.yg = group_sums(data.group_of, data.w, data.y, G)[1][idx]
-        unit = bool(np.all(wg[idx] == 1.0))
-        self.d = np.ones(idx.size) if unit else np.sqrt(wg[idx])
-        K = data.K if idx.size == G else data.K[np.ix_(idx, idx)]
-        self.sp = decompose(K, data.P[idx], self.yg, None if unit else self.d)
 
-    def criteria(self, rhos_n, loss):
-        """Training error, gamma, exact LOO, GCV and dof for each rho."""
-        data = self.data
-        pf = path_fit_criteria(self.sp, self.yg, rhos_n)
-        G = self.wg.size
-        if self.idx.size == G:
-            S, L = pf.fitted, pf.loo
-        else:  # zero-weight locations: predicted by the fit, never left out
-            rest = np.flatnonzero(~self.fitted)
-            a = path_polynomial(self.sp, pf.coef)
-            Kq = data.K[np.ix_(rest, self.idx)]
-            S = np.empty((G,) + pf.fitted.shape[1:])
-            S[self.idx] = pf.fitted
-            S[rest] = path_predict(self.sp, pf.coef, a, Kq, data.P[rest])
-            L = S.copy()
-            L[self.idx] = pf.loo
-        pred = S[data.group_of]  # (N, R, t)
-        gamma = no_information_error(loss, data.y, np.transpose(pred, (0, 2, 1)))
-        return {
-            "training_error": losses_per_column(loss, data.y, pred).mean(axis=0),
-            "no_information_error": np.atleast_1d(gamma),
-            "loo_error": losses_per_column(loss, data.y, L[data.group_of]).mean(axis=0),
-            "gcv": gcv_score(data.y, pred, data.w, pf.dof, rhos_n),
-            "effective_dof": pf.dof,
-            "fitted_values": pred,
-        }
+def warn_ill_conditioned(result, *, stacklevel=2):
+    """One :class:`ConditioningWarning` for the ill-conditioned rhos of a path.
+
+    ``result`` is a :class:`~skrbf._core._rho_cv.RhoPathResult`. The
+    all-data system at ``rho`` is ill-conditioned when its reciprocal
+    condition number is below the regressor's threshold ``RCOND_WARN``; the
+    warning names the largest such rho (every smaller one is worse). Returns
+    that rho, or ``None`` when the whole grid is well conditioned.
+    """
+    bad = result.rcond < RCOND_WARN
+    if not np.any(bad):
+        return None
+    j = int(np.flatnonzero(bad)[np.argmax(result.rhos[bad])])
+    rho = float(result.rhos[j])
+    warnings.warn(
+        conditioning_message(float(result.rcond[j]), rho),
+        ConditioningWarning,
+        stacklevel=stacklevel + 1,
+    )
+    return rho
+
+
+def _refit(degree, rho, X, y, sample_weight, warned_rho):
+    """``ThinPlateSplineRegressor(rho)`` on all data.
+
+    A :class:`ConditioningWarning` of the refit that the grid already
+    reported (``rho <= warned_rho``) is not repeated; every other warning
+    passes through.
+    """
+    est = ThinPlateSplineRegressor(rho=rho, degree=degree)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        est.fit(X, y, sample_weight=sample_weight)
+    for w in caught:
+        repeated = (
+            issubclass(w.category, ConditioningWarning)
+            and warned_rho is not None
+            and rho <= warned_rho
+        )
+        if not repeated:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return est
+
+
+def _refine(evaluate, rhos, j, column, rho, best):
+    """Bounded Brent search over ``log(rho)`` between the grid neighbours of ``rhos[j]``."""
+    positive = rhos > 0
+    lo = rhos[j - 1] if j > 0 and rhos[j - 1] > 0 else None
+    hi = rhos[j + 1] if j + 1 < rhos.size else None
+    if lo is None:
+        lo = (rhos[positive].min() if positive.any() else 1.0) * 1e-3
+    if hi is None:
+        hi = rhos[j] * 10.0 if rhos[j] > 0 else lo * 1e3
+    res = minimize_scalar(
+        lambda t: float(evaluate(np.array([np.exp(t)])).errors[column][0]),
+        bounds=(np.log(lo), np.log(hi)),
+        method="bounded",
+        options={"xatol": 1e-3},
+    )
+    if res.success and res.fun < best:
+        return float(np.exp(res.x)), float(res.fun)
+    return rho, best

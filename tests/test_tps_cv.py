@@ -744,3 +744,104 @@ EXPECTED_FAILED_CHECKS = {
 )
 def test_sklearn_compatible_tps_cv(estimator, check):
     check(estimator)
+
+
+# ------------------------------- one path engine, one table, fresh state
+def near_duplicate_data():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(30, 2))
+    X = np.vstack([X, X[:5] + 1e-9])
+    y = np.sin(3 * X[:, 0]) + 0.1 * rng.normal(size=X.shape[0])
+    return X, y
+
+
+def caught_warnings(fn):
+    import warnings
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        fn()
+    return [(w.category, str(w.message)) for w in caught]
+
+
+def test_search_fast_path_lets_conditioning_warnings_through_once(monkeypatch):
+    from skrbf.exceptions import ConditioningWarning
+
+    X, y = near_duplicate_data()
+    grid = {"rho": [0.0, 1e-4, 1e-2]}
+    kw = {"n_bootstraps": 5, "random_state": 0}
+
+    def fast():
+        assert BootstrapLOOSearchCV(ThinPlateSplineRegressor(), grid, **kw).fit(X, y).fast_path_
+
+    fast_warnings = caught_warnings(fast)
+    monkeypatch.setattr(search_module, "_try_fast_path", lambda *args, **kwargs: None)
+    general = caught_warnings(
+        lambda: BootstrapLOOSearchCV(ThinPlateSplineRegressor(), grid, **kw).fit(X, y)
+    )
+    conditioning = [w for w in fast_warnings if w[0] is ConditioningWarning]
+    assert len(conditioning) == 1  # once, not silenced and not repeated by the refit
+    assert set(fast_warnings) == set(general)  # the same warnings as the general path
+    assert len(fast_warnings) == len(set(fast_warnings))  # no duplicates
+
+
+def test_tps_cv_warns_conditioning_once_and_refit_does_not_repeat_it():
+    from skrbf.exceptions import ConditioningWarning
+
+    X, y = near_duplicate_data()
+    cv = ThinPlateSplineCV([0.0], n_bootstraps=5, random_state=0)
+    got = caught_warnings(lambda: cv.fit(X, y))
+    assert [c for c, _ in got].count(ConditioningWarning) == 1
+    assert "rho=0" in next(m for c, m in got if c is ConditioningWarning)
+    # a well-conditioned grid warns nothing
+    X2, y2 = franke_data(30, seed=3)
+    ok = caught_warnings(
+        lambda: ThinPlateSplineCV([1e-3, 1e-2], n_bootstraps=30, random_state=0).fit(X2, y2)
+    )
+    assert not [c for c, _ in ok if c is ConditioningWarning]
+
+
+def test_refit_after_set_params_leaves_no_stale_state():
+    X, y = franke_data(40, seed=21)
+    cv = ThinPlateSplineCV(RHOS, n_bootstraps=5, random_state=0).fit(X, y)
+    assert cv.bootstrap_computed_ and cv.point_errors_.shape == (40, RHOS.size)
+    cv.set_params(criterion="loo").fit(X, y)
+    assert not cv.bootstrap_computed_ and cv.n_splits_ == 0
+    for name in ("point_errors_", "_oob", "_cached_splits", "_fitted_values"):
+        assert not hasattr(cv, name), name
+    fresh = ThinPlateSplineCV(RHOS, criterion="loo", n_bootstraps=5, random_state=0).fit(X, y)
+    assert sorted(vars(cv)) == sorted(vars(fresh))
+    cv.set_params(refit=False).fit(X, y)
+    assert not hasattr(cv, "best_estimator_")
+
+
+def test_one_criterion_table_serves_cv_and_search():
+    from skrbf._core._rho_cv import CRITERIA, rank_errors
+
+    cv_options = ThinPlateSplineCV._parameter_constraints["criterion"][0].options
+    search_options = BootstrapLOOSearchCV._parameter_constraints["criterion"][0].options
+    assert cv_options == {n for n, c in CRITERIA.items() if c.role == "select"}
+    assert search_options == {
+        n for n, c in CRITERIA.items() if c.role == "select" and c.source != "path"
+    }
+    assert cv_options == set(CRITERION_COLUMN)
+    assert {CRITERIA[n].column for n in CRITERION_COLUMN} == set(CRITERION_COLUMN.values())
+    # NaN ranks last, after every defined value, in both estimators
+    np.testing.assert_array_equal(rank_errors([np.nan, 2.0, 1.0, 2.0]), [4, 2, 1, 2])
+    X, y = franke_data(30, seed=22)
+    cv = ThinPlateSplineCV(RHOS, criterion="gcv", random_state=0).fit(X, y)
+    assert np.isnan(cv.cv_results_["gcv"][0])
+    assert cv.cv_results_["rank_gcv"][0] == RHOS.size
+    for c in CRITERIA.values():
+        assert f"rank_{c.column}" in cv.cv_results_
+
+
+def test_cv_results_records_the_rho_scaling():
+    X, y = franke_data(30, seed=23)
+    scaled = ThinPlateSplineCV(RHOS, n_bootstraps=3, random_state=0).fit(X, y)
+    plain = ThinPlateSplineCV(RHOS, n_bootstraps=3, random_state=0, scale_rho_by_size=False)
+    plain.fit(X, y)
+    assert scaled.cv_results_["rho_scaled_by_size"].tolist() == [True] * RHOS.size
+    assert plain.cv_results_["rho_scaled_by_size"].tolist() == [False] * RHOS.size
+    loo = ThinPlateSplineCV(RHOS, criterion="loo").fit(X, y)  # no bootstrap fits to scale
+    assert loo.cv_results_["rho_scaled_by_size"].tolist() == [False] * RHOS.size

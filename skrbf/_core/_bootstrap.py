@@ -9,9 +9,12 @@ Notation (Liew, Ramli & Majid 2016, Sect. 2.3; Efron & Tibshirani 1997):
 error (Eq. 7), ``gamma`` the no-information error rate.
 """
 
+import warnings
+
 import numpy as np
 
 __all__ = [
+    "BOOTSTRAP_COLUMNS",
     "BUILTIN_LOSSES",
     "OOBAccumulator",
     "check_splits",
@@ -20,8 +23,18 @@ __all__ = [
     "no_information_error",
     "pointwise_loss",
     "resolve_loss",
-    "summarise",
+    "summarize",
+    "warn_never_out_of_bag",
 ]
+
+#: The columns :func:`summarize` derives from out-of-bag losses.
+BOOTSTRAP_COLUMNS = (
+    "bootstrap_loo_error",
+    "error_632",
+    "error_632plus",
+    "split_mean_error",
+    "relative_overfitting_rate",
+)
 
 #: Efron's .632 weight, ``1 - 1/e`` rounded as in Efron & Tibshirani (1997).
 W632 = 0.632
@@ -107,7 +120,9 @@ class OOBAccumulator:
     """Sums of out-of-bag losses per point, for ``n_columns`` candidates.
 
     ``add(test, losses)`` with ``losses`` of shape ``(len(test), n_columns)``
-    (or ``(len(test),)`` for one column) records one split.
+    (or ``(len(test),)`` for one column) records one split. This is the one
+    definition of the paper's Eq. 7 aggregation (:meth:`bootstrap_loo_error`)
+    and of the per-split mean (:meth:`split_mean_error`).
     """
 
     def __init__(self, n_samples, n_columns=1):
@@ -125,6 +140,42 @@ class OOBAccumulator:
         """Mean out-of-bag loss per point (NaN where never out of bag)."""
         with np.errstate(invalid="ignore", divide="ignore"):
             return self.sums / self.counts[:, None]
+
+    def bootstrap_loo_error(self, points=None):
+        """Eq. 7 per column: per-point means, then the mean over points.
+
+        Points never out of bag are left out of the mean (never counted as
+        zero); ``points`` (an index, e.g. ``slice(0, k)``) restricts the mean
+        further.
+        """
+        tested = self.counts > 0
+        if points is not None:
+            keep = np.zeros_like(tested)
+            keep[points] = True
+            tested &= keep
+        return (self.sums[tested] / self.counts[tested, None]).mean(axis=0)
+
+    def split_mean_error(self):
+        """Mean of the per-split mean losses (what ``GridSearchCV`` reports)."""
+        return np.mean(np.vstack(self.split_errors), axis=0)
+
+
+def warn_never_out_of_bag(counts, *, stacklevel=2):
+    """Warn when points were in every bootstrap set; return their indices.
+
+    Such points have no out-of-bag loss and are left out of Eq. 7's mean
+    (never counted as zero).
+    """
+    missing = np.flatnonzero(np.asarray(counts) == 0)
+    if missing.size:
+        warnings.warn(
+            f"{missing.size} of {np.size(counts)} points were in every bootstrap set and "
+            "are left out of the bootstrap leave-one-out mean (Eq. 7). Use more "
+            "bootstrap sets (n_bootstraps).",
+            UserWarning,
+            stacklevel=stacklevel + 1,
+        )
+    return missing
 
 
 def no_information_error(loss, y, y_pred):
@@ -175,7 +226,7 @@ def no_information_error(loss, y, y_pred):
     return out if stacked else float(out[0])
 
 
-def summarise(acc, train_error, gamma):
+def summarize(acc, train_error, gamma):
     """Training error, Eq. 7, .632, .632+ and the split mean, per column.
 
     Parameters
@@ -196,8 +247,7 @@ def summarise(acc, train_error, gamma):
     """
     train_error = np.asarray(train_error, dtype=float)
     gamma = np.asarray(gamma, dtype=float)
-    tested = acc.counts > 0
-    err1 = acc.point_errors()[tested].mean(axis=0)
+    err1 = acc.bootstrap_loo_error()
     e632 = (1 - W632) * train_error + W632 * err1
     # .632+ (Efron & Tibshirani 1997, Sect. 3): Err1' = min(Err1, gamma) and
     # the relative overfitting rate R' in [0, 1].
@@ -209,7 +259,7 @@ def summarise(acc, train_error, gamma):
     # Eq. 32: .632 plus the relative-overfitting correction. With
     # Err1 <= gamma this equals (1 - w) err + w Err1, w = .632 / (1 - .368 R).
     e632p = e632 + (err1p - train_error) * (W632 * (1 - W632) * R) / (1 - (1 - W632) * R)
-    split_mean = np.mean(np.vstack(acc.split_errors), axis=0)
+    split_mean = acc.split_mean_error()
     return {
         "training_error": train_error,
         "bootstrap_loo_error": err1,
@@ -222,7 +272,7 @@ def summarise(acc, train_error, gamma):
 
 
 def check_splits(cv, X, y=None, *, name="cv"):
-    """Materialise ``cv`` into a list of ``(train, test)`` index arrays.
+    """Materialize ``cv`` into a list of ``(train, test)`` index arrays.
 
     ``cv`` is a splitter with a ``split(X, y)`` method or an iterable of
     ``(train, test)`` pairs. Every train and test set must be non-empty and

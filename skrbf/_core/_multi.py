@@ -8,18 +8,12 @@ batched rho-path engine.
 
 import numpy as np
 
-from ._bootstrap import losses_per_column
+from ._bootstrap import OOBAccumulator
 from ._fit import group_sums, normalize, unique_rows
 from ._kernel import blas_context, polynomial_matrix, polynomial_powers, tps_kernel
 from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
-from ._path import (
-    Grouped,
-    bootstrap_paths,
-    decompose,
-    gcv_score,
-    path_fit_criteria,
-    path_polynomial,
-)
+from ._path import Grouped, bootstrap_paths, decompose, path_fit_criteria, path_polynomial
+from ._rho_cv import CRITERIA, FullPathFit
 
 __all__ = ["make_problem", "many_path_errors", "stacked_fits"]
 
@@ -50,10 +44,29 @@ def _group_targets(data):
     return yg, (None if np.all(wg == 1.0) else np.sqrt(wg))
 
 
+def _take(batch, j):
+    """Problem ``j`` of a batched NamedTuple of arrays (nested, ``None`` kept)."""
+    fields = []
+    for v in batch:
+        if isinstance(v, tuple):
+            fields.append(_take(v, j))
+        elif v is None:
+            fields.append(None)
+        else:
+            fields.append(v[j])
+    return type(batch)(*fields)
+
+
+def _path_criteria():
+    return [c for c in CRITERIA.values() if c.compute is not None]
+
+
 def _full_errors(problems, rhos, loss, inner=None):
-    """Training error, exact LOO error and GCV per problem: ``(P, R)`` each."""
+    """The closed-form criteria of :data:`CRITERIA` per problem: ``(P, R)`` each."""
     P, R = len(problems), rhos.shape[1]
-    out = {k: np.empty((P, R)) for k in ("training_error", "loo_error", "gcv")}
+    criteria = _path_criteria()
+    out = {c.column: np.empty((P, R)) for c in criteria}
+    points = None if inner is None else slice(0, inner)
     keys = {}
     for p, data in enumerate(problems):
         key = (data.K.shape[0], data.y.shape[0], data.trivial) if data.trivial else ("one", p)
@@ -72,11 +85,20 @@ def _full_errors(problems, rhos, loss, inner=None):
         for j, p in enumerate(idx):
             data = problems[p]
             g = data.group_of
-            pred = pf.fitted[j][g]
-            sel = slice(None) if inner is None else slice(0, inner)
-            out["training_error"][p] = losses_per_column(loss, data.y, pred)[sel].mean(0)
-            out["loo_error"][p] = losses_per_column(loss, data.y, pf.loo[j][g])[sel].mean(0)
-            out["gcv"][p] = gcv_score(data.y, pred, data.w, pf.dof[j], rhos[p])
+            fit = FullPathFit(
+                y=data.y,
+                w=data.w,
+                fitted=pf.fitted[j][g],
+                loo=pf.loo[j][g],
+                dof=pf.dof[j],
+                rhos=rhos[p],
+                spectral=_take(sp, j),
+                y_groups=yg[j],
+                d=_take(sp, j).d,
+                points=points,
+            )
+            for c in criteria:
+                out[c.column][p] = c.compute(fit, loss)
     return out
 
 
@@ -114,9 +136,11 @@ def many_path_errors(
     Returns
     -------
     dict of ndarray of shape (P, R)
-        ``training_error``, ``loo_error``, ``gcv`` and, with ``splits``,
-        ``bootstrap_loo_error`` (Eq. 7 per problem: points never out of bag
-        are left out of the mean) and ``split_mean_error``.
+        One entry per all-data (``compute`` given) criterion column of
+        :data:`~._rho_cv.CRITERIA` (``training_error``, ``loo_error``,
+        ``gcv``, ...) and, with ``splits``, ``bootstrap_loo_error`` (Eq. 7
+        per problem: points never out of bag are left out of the mean) and
+        ``split_mean_error``.
     """
     rhos = np.asarray(rhos, dtype=float)
     if rhos.ndim == 1:
@@ -128,19 +152,13 @@ def many_path_errors(
     P, R = rhos.shape
     err1 = np.empty((P, R))
     split_mean = np.empty((P, R))
+    points = None if inner is None else slice(0, inner)
     for p, (data, plist) in enumerate(zip(problems, splits, strict=True)):
-        sums = np.zeros((data.y.shape[0], R))
-        counts = np.zeros(data.y.shape[0])
-        means = []
+        acc = OOBAccumulator(data.y.shape[0], R)
         for (_, test), L in zip(plist, losses[p], strict=True):
-            sums[test] += L
-            counts[test] += 1
-            means.append(L.mean(axis=0))
-        tested = counts > 0
-        if inner is not None:
-            tested[inner:] = False
-        err1[p] = (sums[tested] / counts[tested, None]).mean(axis=0)
-        split_mean[p] = np.mean(means, axis=0)
+            acc.add(test, L)
+        err1[p] = acc.bootstrap_loo_error(points)
+        split_mean[p] = acc.split_mean_error()
     out["bootstrap_loo_error"] = err1
     out["split_mean_error"] = split_mean
     return out

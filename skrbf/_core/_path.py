@@ -365,8 +365,52 @@ def _pack(problems):
     return _Pack(K, P, g, y)
 
 
+class FitArrays(NamedTuple):
+    """The arrays of one bootstrap fit, or of a stack of equal-size fits.
+
+    Shapes for a stack of ``g`` fits on ``n`` distinct training locations,
+    ``m`` polynomial terms, ``t`` targets, ``R`` rhos and at most ``q`` test
+    samples (a single fit has no leading ``g``):
+
+    K : (g, n, n)
+        Kernel matrix of the training locations.
+    P : (g, n, m)
+        Their polynomial matrix.
+    y : (g, n, t)
+        Their (weight-averaged) targets.
+    d : (g, n) or None
+        Square roots of their summed weights (``None``: all one).
+    rhos : (g, R)
+        The rhos each fit is solved for (normalised units).
+    Kq : (g, q, n)
+        Kernel between the test samples and the training locations.
+    Pq : (g, q, m)
+        Polynomial matrix of the test samples.
+    yq : (g, q, t)
+        Targets of the test samples.
+    sizes : (g,) or None
+        Number of real test samples of each fit (the rest is padding).
+    """
+
+    K: np.ndarray
+    P: np.ndarray
+    y: np.ndarray
+    d: np.ndarray | None
+    rhos: np.ndarray
+    Kq: np.ndarray
+    Pq: np.ndarray
+    yq: np.ndarray
+    sizes: np.ndarray | None = None
+
+    def stacked(self):
+        """This single fit as a stack of one."""
+        fields = {k: (None if v is None else v[None]) for k, v in self._asdict().items()}
+        fields["sizes"] = np.array([self.Kq.shape[0]])
+        return FitArrays(**fields)
+
+
 def _gather_stacked(pack, items):
-    """The arrays one batch of equal-size bootstrap fits needs (vectorised)."""
+    """The arrays one batch of equal-size bootstrap fits needs (vectorized)."""
     n = items[0].groups.size
     p = np.array([it.p for it in items])
     tg = np.stack([it.groups for it in items])  # (g, n)
@@ -379,32 +423,32 @@ def _gather_stacked(pack, items):
     qg = pack.group_of[p[:, None], Q]
     P = pack.P[p[:, None], tg]
     check_train_sets(P, n, [it.split for it in items])
-    return {
-        "K": pack.K[p[:, None, None], tg[:, :, None], tg[:, None, :]],
-        "P": P,
-        "y": np.stack([it.y for it in items]),
-        "d": (
+    return FitArrays(
+        K=pack.K[p[:, None, None], tg[:, :, None], tg[:, None, :]],
+        P=P,
+        y=np.stack([it.y for it in items]),
+        d=(
             np.stack([it.d if it.d is not None else np.ones(n) for it in items])
             if weighted
             else None
         ),
-        "rhos": np.stack([it.rhos for it in items]),
-        "Kq": pack.K[p[:, None, None], qg[:, :, None], tg[:, None, :]],
-        "Pq": pack.P[p[:, None], qg],
-        "yq": pack.y[p[:, None], Q],
-        "sizes": sizes,
-    }
+        rhos=np.stack([it.rhos for it in items]),
+        Kq=pack.K[p[:, None, None], qg[:, :, None], tg[:, None, :]],
+        Pq=pack.P[p[:, None], qg],
+        yq=pack.y[p[:, None], Q],
+        sizes=sizes,
+    )
 
 
 def _compute_stacked(arrs, loss):
     """Eigen path for a batch of equal-size fits: losses per fit."""
     from ._bootstrap import losses_per_column, resolve_loss
 
-    sp = decompose(arrs["K"], arrs["P"], arrs["y"], arrs["d"], with_U=False)
-    c = path_coefficients(sp, arrs["rhos"])
+    sp = decompose(arrs.K, arrs.P, arrs.y, arrs.d, with_U=False)
+    c = path_coefficients(sp, arrs.rhos)
     a = path_polynomial(sp, c)
-    F = path_predict(sp, c, a, arrs["Kq"], arrs["Pq"])  # (g, q, R, t)
-    yq, sizes = arrs["yq"], arrs["sizes"]
+    F = path_predict(sp, c, a, arrs.Kq, arrs.Pq)  # (g, q, R, t)
+    yq, sizes = arrs.yq, arrs.sizes
     if isinstance(loss, str):
         L = resolve_loss(loss)(yq[:, :, None, :], F).mean(axis=-1)
         return [L[b, :size] for b, size in enumerate(sizes)]
@@ -416,16 +460,21 @@ def _gather_single(data, item):
     tg = item.groups
     q = data.group_of[item.test]
     check_train_sets(data.P[tg], tg.size, [item.split])
-    return {
-        "K": data.K[np.ix_(tg, tg)],
-        "P": data.P[tg],
-        "y": item.y,
-        "d": item.d,
-        "rhos": item.rhos,
-        "Kq": data.K[np.ix_(q, tg)],
-        "Pq": data.P[q],
-        "yq": data.y[item.test],
-    }
+    return FitArrays(
+        K=data.K[np.ix_(tg, tg)],
+        P=data.P[tg],
+        y=item.y,
+        d=item.d,
+        rhos=item.rhos,
+        Kq=data.K[np.ix_(q, tg)],
+        Pq=data.P[q],
+        yq=data.y[item.test],
+    )
+
+
+#: LAPACK workspace per row/column for ``sytrd`` and ``ormqr`` (a block size
+#: comfortably above the optimal one, so no workspace query is needed).
+_LAPACK_BLOCK = 64
 
 
 def _compute_single(arrs, loss):
@@ -435,12 +484,12 @@ def _compute_single(arrs, loss):
     each rho is then a positive definite tridiagonal solve (``ptsv``) and
     the reflectors are applied to the solutions only (``ormqr``). Falls back
     to the eigen path (minimum-norm truncation) if ``T + rho I`` is not
-    numerically positive definite.
+    numerically positive definite, or when the projected system is smaller
+    than 3 (nothing to reduce).
     """
     from ._bootstrap import losses_per_column
 
-    K, P, y, d = arrs["K"], arrs["P"], arrs["y"], arrs["d"]
-    Kq, rhos = arrs["Kq"], arrs["rhos"]
+    K, P, y, d, Kq, rhos = arrs.K, arrs.P, arrs.y, arrs.d, arrs.Kq, arrs.rhos
     if d is not None:
         K = K * d[:, None] * d[None, :]
         P = P * d[:, None]
@@ -453,17 +502,15 @@ def _compute_single(arrs, loss):
     t, R, q = y.shape[1], rhos.size, Kq.shape[0]
 
     def eigen_fallback():
-        stacked = {key: (None if v is None else v[None]) for key, v in arrs.items()}
-        stacked["sizes"] = np.array([q])
-        return _compute_stacked(stacked, loss)[0]
+        return _compute_stacked(arrs.stacked(), loss)[0]
 
     if k < 3:
         return eigen_fallback()
-    cmat, diag, off, tau, info = lapack.dsytrd(G22, lower=1, lwork=64 * k)
+    cmat, diag, off, tau, info = lapack.dsytrd(G22, lower=1, lwork=_LAPACK_BLOCK * k)
     V = np.asfortranarray(cmat[1:, : k - 1])
     tau = tau[: k - 1]
     bz = b2.copy()
-    bz[1:] = lapack.dormqr("L", "T", V, tau, np.asfortranarray(b2[1:]), 64 * t)[0]
+    bz[1:] = lapack.dormqr("L", "T", V, tau, np.asfortranarray(b2[1:]), _LAPACK_BLOCK * t)[0]
     X = np.empty((k, R, t))
     for r, rho in enumerate(rhos):
         _, _, x, info = lapack.dptsv(diag + rho, off, bz)
@@ -472,41 +519,70 @@ def _compute_single(arrs, loss):
         X[:, r, :] = x
     X = X.reshape(k, R * t)
     W = X.copy()
-    W[1:] = lapack.dormqr("L", "N", V, tau, np.asfortranarray(X[1:]), 64 * R * t)[0]
+    W[1:] = lapack.dormqr("L", "N", V, tau, np.asfortranarray(X[1:]), _LAPACK_BLOCK * R * t)[0]
     # Coefficients in the null-space basis (mu = Q2 W) and the polynomial part.
     m = h1.shape[0]
     rhs = (h1[:, None, :] - (G12 @ W).reshape(m, R, t)).reshape(m, R * t)
     a = linalg_solve_triangular(ns.R, rhs)
-    F = kernel_times_q2(ns, Kq) @ W + arrs["Pq"] @ a
-    return losses_per_column(loss, arrs["yq"], F.reshape(q, R, t))
+    F = kernel_times_q2(ns, Kq) @ W + arrs.Pq @ a
+    return losses_per_column(loss, arrs.yq, F.reshape(q, R, t))
 
 
-def _run_task(kind, arrs, loss, limit_blas=True):
-    """Losses of one task: a stacked batch or a list of single fits."""
-    # One BLAS thread per task whatever the caller's setting: rounding then
-    # does not depend on how many workers run (n_jobs=1 and n_jobs=2 agree
-    # bit for bit); the cores are used by running tasks side by side.
-    if limit_blas:
-        with single_blas_thread():
-            return _run_task(kind, arrs, loss, limit_blas=False)
-    if kind == "stacked":
-        return _compute_stacked(arrs, loss)
-    return [_compute_single(a, loss) for a in arrs]
+def _run_task(kind, arrs, loss):
+    """Losses of one task: a stacked batch or a list of single fits.
+
+    BLAS and LAPACK run on one thread inside every task (threadpoolctl),
+    whoever calls: these are skrbf's own small systems, one thread is the
+    fastest for them, rounding then does not depend on how many workers run
+    (``n_jobs=1`` and ``n_jobs=2`` agree bit for bit), and joblib workers
+    never oversubscribe the cores.
+    """
+    with single_blas_thread():
+        if kind == "stacked":
+            return _compute_stacked(arrs, loss)
+        return [_compute_single(a, loss) for a in arrs]
+
+
+#: Bootstrap fits with at most this many distinct points are solved in
+#: stacked batches through numpy's batched LAPACK (``eigh`` of many small
+#: matrices at once); larger ones one at a time through a tridiagonal
+#: reduction, which is faster from about this size on (measured with
+#: ``benchmarks/bench_search.py``).
+BATCH_MAX_N = 96
+
+#: Problems with at most ``PACK_SIZE_FACTOR * batch_max_n`` distinct
+#: locations are padded into a pack (their bootstrap sets, ~63% of the
+#: points, then mostly fall under ``batch_max_n``); larger ones are gathered
+#: fit by fit from their own kernel matrix.
+PACK_SIZE_FACTOR = 2
+
+#: Memory for one pack of padded small problems (kernel matrices and
+#: targets), in bytes: bounds the peak memory of many-problem runs.
+PACK_BYTES = 64 * 2**20
+
+#: At most this many equal-size fits in one stacked task (512 fits of 96
+#: points hold ~38 MB of kernel matrices), so tasks stay small enough to
+#: ship to joblib workers and to balance over them.
+STACK_MAX_FITS = 512
+
+#: Large fits (solved one by one) per task: enough work per task to hide
+#: joblib's per-task overhead, few enough to balance over workers.
+SINGLE_FITS_PER_TASK = 4
 
 
 def bootstrap_paths(
-    problems, splits, rhos, loss, *, size_scaling=False, batch_max_n=96, n_jobs=None
+    problems, splits, rhos, loss, *, size_scaling=False, batch_max_n=BATCH_MAX_N, n_jobs=None
 ):
     """Out-of-bag losses of every split of every problem for every rho.
 
     Bootstrap fits with at most ``batch_max_n`` distinct points are grouped
     by size, across problems, and solved as stacked batches through numpy's
     batched LAPACK; larger ones one at a time through a tridiagonal
-    reduction. With ``n_jobs=None`` the work is spread over the cores with
-    threads (BLAS limited to one thread each); an int ``n_jobs`` uses joblib
-    (``1`` is sequential; any joblib backend, e.g. Dask, applies). Work
-    items and their order are fixed, so the result does not depend on
-    ``n_jobs``.
+    reduction. The tasks run through joblib: ``n_jobs`` is the number of
+    workers as in scikit-learn (``None`` means 1 unless a
+    ``joblib.parallel_config`` context says otherwise; any backend, Dask
+    included, applies). Inside every task BLAS runs on one thread. Work items
+    and their order are fixed, so the result does not depend on ``n_jobs``.
 
     Parameters
     ----------
@@ -519,6 +595,11 @@ def bootstrap_paths(
     loss : str or callable
     size_scaling : bool
         Fit split ``b`` with ``rho * len(train_b) / N``.
+    batch_max_n : int
+        The largest bootstrap fit solved in a stacked batch
+        (:data:`BATCH_MAX_N`).
+    n_jobs : int or None
+        joblib workers.
 
     Returns
     -------
@@ -532,11 +613,12 @@ def bootstrap_paths(
     out = [[None] * len(pl) for pl in splits]
     # Problems small enough to stack go through a padded pack, in chunks of
     # bounded memory; the others are solved fit by fit.
-    small = [p for p, d in enumerate(problems) if d.K.shape[0] <= 2 * batch_max_n]
+    pack_max = PACK_SIZE_FACTOR * batch_max_n
+    small = [p for p, d in enumerate(problems) if d.K.shape[0] <= pack_max]
     small_set = set(small)
     large = [p for p in range(len(problems)) if p not in small_set]
     # Packs hold problems of one polynomial size and target count, within
-    # a memory budget.
+    # the memory budget PACK_BYTES.
     by_shape = {}
     for p in small:
         by_shape.setdefault((problems[p].P.shape[1], problems[p].y.shape[1]), []).append(p)
@@ -545,7 +627,7 @@ def bootstrap_paths(
         current, used = [], 0
         for p in members:
             size = 8 * problems[p].K.shape[0] ** 2 + 8 * problems[p].y.size
-            if current and used + size > _PACK_BYTES:
+            if current and used + size > PACK_BYTES:
                 chunks.append(current)
                 current, used = [], 0
             current.append(p)
@@ -569,59 +651,52 @@ def bootstrap_paths(
     return out
 
 
-#: Memory for one pack of stacked small problems.
-_PACK_BYTES = 64 * 2**20
+def _plan(items, sub, stackable, batch_max_n):
+    """Group fits into tasks: ``[(kind, item indices)]`` in a fixed order.
+
+    Fits are stacked when they agree in size, polynomial terms and targets
+    (at most :data:`STACK_MAX_FITS` per task); larger fits go
+    :data:`SINGLE_FITS_PER_TASK` to a task.
+    """
+    shape_key = [(it.groups.size, sub[it.p].P.shape[1], it.y.shape[1]) for it in items]
+    keys = {k: j for j, k in enumerate(sorted(set(shape_key)))}
+    key_of = np.array([keys[k] for k in shape_key])
+    n_of = np.array([it.groups.size for it in items])
+    order = np.argsort(key_of, kind="stable")
+    plan = []
+    start = 0
+    while start < order.size:
+        n, key = n_of[order[start]], key_of[order[start]]
+        if stackable and n <= batch_max_n:
+            stop = start
+            while (
+                stop < order.size and key_of[order[stop]] == key and stop - start < STACK_MAX_FITS
+            ):
+                stop += 1
+            plan.append(("stacked", order[start:stop]))
+        else:
+            stop = min(start + SINGLE_FITS_PER_TASK, order.size)
+            plan.append(("single", order[start:stop]))
+        start = stop
+    return plan
 
 
 def _run_chunk(pack, sub, items, where, out, loss, batch_max_n, n_jobs):
     """Group the fits of one chunk into tasks, run them, store the losses."""
     from sklearn.utils.parallel import Parallel, delayed
 
-    from ._kernel import run_chunks
-
-    # Fits are stacked when they agree in size, polynomial terms and targets.
-    shape_key = [(it.groups.size, sub[it.p].P.shape[1], it.y.shape[1]) for it in items]
-    keys = {k: j for j, k in enumerate(sorted(set(shape_key)))}
-    key_of = np.array([keys[k] for k in shape_key])
-    n_of = np.array([it.groups.size for it in items])
-    order = np.argsort(key_of, kind="stable")
-    plan = []  # (kind, item indices)
-    start = 0
-    while start < order.size:
-        n, key = n_of[order[start]], key_of[order[start]]
-        if pack is not None and n <= batch_max_n:
-            stop = start
-            while stop < order.size and key_of[order[stop]] == key and stop - start < 512:
-                stop += 1
-            plan.append(("stacked", order[start:stop]))
-        else:  # large fits: a few per task, each solved on its own
-            stop = min(start + 4, order.size)
-            plan.append(("single", order[start:stop]))
-        start = stop
+    plan = _plan(items, sub, pack is not None, batch_max_n)
 
     def gather(kind, idx):
         if kind == "stacked":
             return _gather_stacked(pack, [items[i] for i in idx])
         return [_gather_single(sub[items[i].p], items[i]) for i in idx]
 
-    if n_jobs is None:
-        # Threads in this process, BLAS on one thread for the whole pool
-        # (threadpoolctl's limits are process-wide).
-        results = [None] * len(plan)
-
-        def work(j):
-            kind, idx = plan[j]
-            results[j] = _run_task(kind, gather(kind, idx), loss, limit_blas=False)
-
-        heavy = float(np.sum(n_of.astype(float) ** 3)) > 2e7
-        with single_blas_thread():
-            run_chunks(work, list(range(len(plan))), None if heavy else 1)
-    else:
-        # Each task ships only the arrays it needs (no shared state), so any
-        # joblib backend, Dask included, can run it anywhere.
-        results = Parallel(n_jobs=n_jobs)(
-            delayed(_run_task)(kind, gather(kind, idx), loss) for kind, idx in plan
-        )
+    # Each task ships only the arrays it needs (no shared state), so any
+    # joblib backend, Dask included, can run it anywhere.
+    results = Parallel(n_jobs=n_jobs)(
+        delayed(_run_task)(kind, gather(kind, idx), loss) for kind, idx in plan
+    )
     for (_, idx), res in zip(plan, results, strict=True):
         for i, losses in zip(idx, res, strict=True):
             p, b = where[i]

@@ -5,29 +5,43 @@ import warnings
 from numbers import Integral, Real
 
 import numpy as np
-from scipy.stats import rankdata
 from sklearn.base import BaseEstimator, MetaEstimatorMixin, _fit_context, clone
 from sklearn.model_selection import ParameterGrid
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.metaestimators import available_if
 from sklearn.utils.parallel import Parallel, delayed
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import check_is_fitted, check_X_y
 
-from .._core._bootstrap import OOBAccumulator, no_information_error, pointwise_loss, summarise
+from .._core._bootstrap import (
+    OOBAccumulator,
+    no_information_error,
+    pointwise_loss,
+    summarize,
+    warn_never_out_of_bag,
+)
+from .._core._rho_cv import (
+    CRITERIA,
+    GENERAL_SOURCES,
+    RhoPath,
+    best_index,
+    criterion_columns,
+    criterion_names,
+    rank_errors,
+)
 from .._tps import ThinPlateSplineRegressor
-from .._tps_cv import ThinPlateSplineCV
+from .._tps_cv import warn_ill_conditioned
+from ..exceptions import ConditioningWarning
 from ._split import BootstrapLOOSplitter, check_bootstrap_splits
-from ._validation import _fit_full, _fit_predict, _warn_never_oob, check_xy
+from ._validation import _fit_full, _fit_predict, check_xy
 
-__all__ = ["CRITERIA", "BootstrapLOOSearchCV"]
+__all__ = ["SEARCH_CRITERIA", "BootstrapLOOSearchCV"]
 
-#: criterion name -> cv_results_ column it ranks by
-CRITERIA = {
-    "bootstrap_loo": "bootstrap_loo_error",
-    "632": "error_632",
-    "632plus": "error_632plus",
-    "split_mean": "split_mean_error",
-}
+#: ``criterion=`` values: the criteria of the core table that any estimator
+#: has (bootstrap and all-data fits; LOO and GCV need a smoother's hat matrix).
+SEARCH_CRITERIA = criterion_names(sources=GENERAL_SOURCES)
+
+#: Ranked columns of ``cv_results_``.
+_RANKED_COLUMNS = criterion_columns(sources=GENERAL_SOURCES)
 
 _ERROR_COLUMNS = (
     "training_error",
@@ -68,8 +82,8 @@ def results_table(candidates, summary, split_errors, criterion_column, fit_time=
         results[key] = np.asarray(summary[key], dtype=float)
     for k, errs in enumerate(split_errors):
         results[f"split{k}_error"] = np.asarray(errs, dtype=float)
-    for key in ("training_error", *CRITERIA.values()):
-        results[f"rank_{key}"] = rankdata(results[key], method="min").astype(np.int32)
+    for key in _RANKED_COLUMNS:
+        results[f"rank_{key}"] = rank_errors(results[key])
     if fit_time is not None:
         results["mean_fit_time"] = np.asarray(fit_time, dtype=float)
     return results
@@ -178,7 +192,7 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         "param_grid": [dict, list],
         "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
         "cv": [None, HasMethods(["split"]), HasMethods(["__iter__"])],
-        "criterion": [StrOptions(set(CRITERIA))],
+        "criterion": [StrOptions(set(SEARCH_CRITERIA))],
         "loss": [StrOptions({"absolute", "squared"}), callable],
         "refit": ["boolean"],
         "n_jobs": [Integral, None],
@@ -256,14 +270,14 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
             acc, full_preds, full_fits = fast
         else:
             acc, full_preds, full_fits = self._general_path(X, y, y_arr, candidates, splits)
-        _warn_never_oob(acc.counts)
+        warn_never_out_of_bag(acc.counts, stacklevel=3)
         train_err = np.array([pointwise_loss(self.loss, y_arr, p).mean() for p in full_preds])
         gamma = np.array([no_information_error(self.loss, y_arr, p) for p in full_preds])
-        summary = summarise(acc, train_err, gamma)
+        summary = summarize(acc, train_err, gamma)
         split_errors = list(np.vstack(acc.split_errors))
-        column = CRITERIA[self.criterion]
+        column = CRITERIA[self.criterion].column
         self.cv_results_ = results_table(candidates, summary, split_errors, column)
-        self.best_index_ = int(np.argmin(self.cv_results_[column]))
+        self.best_index_ = best_index(self.cv_results_[column], self.criterion)
         self.best_params_ = candidates[self.best_index_]
         self.best_error_ = float(self.cv_results_[column][self.best_index_])
         self.best_score_ = -self.best_error_
@@ -354,7 +368,10 @@ def _try_fast_path(search, X, y, candidates, splits):
     Returns what the general path returns, ``(acc, full_preds, full_fit)``,
     or ``None`` when the fast path does not apply (another estimator, other
     parameters in the grid, or rho values the regressor would reject, which
-    the general path then reports).
+    the general path then reports). The bootstrap sets are fitted with the
+    rho of each candidate itself (no size scaling), as the general path's
+    clones are. The all-data system's :class:`ConditioningWarning` is
+    issued once, as :class:`~skrbf.ThinPlateSplineCV` issues it.
     """
     est = search.estimator
     if type(est) is not ThinPlateSplineRegressor or not candidates:
@@ -362,26 +379,29 @@ def _try_fast_path(search, X, y, candidates, splits):
     if any(set(c) != {"rho"} for c in candidates):
         return None
     rhos = [c["rho"] for c in candidates]
-    if not all(isinstance(r, Real) and not isinstance(r, bool) and r >= 0 for r in rhos):
+    if not all(
+        isinstance(r, Real) and not isinstance(r, bool) and np.isfinite(r) and r >= 0 for r in rhos
+    ):
         return None
-    path = ThinPlateSplineCV(
+    Xa, ya = check_X_y(X, y, multi_output=True, y_numeric=True, dtype=np.float64)
+    y2 = ya.reshape(-1, 1) if ya.ndim == 1 else ya
+    path = RhoPath(Xa, y2, np.ones(Xa.shape[0]), est.degree)
+    res = path.evaluate(
         np.asarray(rhos, dtype=float),
-        degree=est.degree,
-        criterion="bootstrap_loo",
-        cv=splits,
         loss=search.loss,
-        scale_rho_by_size=False,  # the general path refits with rho itself
-        refit=False,
+        splits=splits,
+        size_scaling=False,  # the general path refits with rho itself
         n_jobs=search.n_jobs,
     )
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)  # reported by the search
-        path.fit(X, y)
-    y_1d = np.ndim(y) == 1
-    fitted = path._fitted_values  # (n_samples, R, t)
+    warned_rho = warn_ill_conditioned(res, stacklevel=4)
+    fitted = res.fitted_values  # (n_samples, R, t)
+    y_1d = ya.ndim == 1
     full_preds = [fitted[:, r, 0] if y_1d else fitted[:, r, :] for r in range(len(rhos))]
 
     def full_fit(i):
-        return clone(est).set_params(rho=rhos[i]).fit(X, y)
+        with warnings.catch_warnings():
+            if warned_rho is not None and rhos[i] <= warned_rho:  # already reported
+                warnings.simplefilter("ignore", ConditioningWarning)
+            return clone(est).set_params(rho=rhos[i]).fit(X, y)
 
-    return path._oob, full_preds, full_fit
+    return res.oob, full_preds, full_fit

@@ -14,7 +14,8 @@ from .._core._bootstrap import (
     OOBAccumulator,
     no_information_error,
     pointwise_loss,
-    summarise,
+    summarize,
+    warn_never_out_of_bag,
 )
 from .._core._kernel import single_blas_thread
 from ._split import check_bootstrap_splits
@@ -90,21 +91,6 @@ class BootstrapLOOResult:
     point_counts: np.ndarray
     split_errors: np.ndarray
     never_out_of_bag: np.ndarray
-
-
-def _warn_never_oob(counts):
-    import warnings
-
-    missing = np.flatnonzero(counts == 0)
-    if missing.size:
-        warnings.warn(
-            f"{missing.size} of {counts.size} points were in every bootstrap set and "
-            "are left out of the bootstrap leave-one-out mean (Eq. 7). Use more "
-            "bootstrap sets (n_bootstraps).",
-            UserWarning,
-            stacklevel=3,
-        )
-    return missing
 
 
 def check_xy(X, y):
@@ -261,7 +247,7 @@ def bootstrap_loo_error(
     acc = OOBAccumulator(n, 1)
     for (_, test), pred in zip(splits, preds, strict=True):
         acc.add(test, pointwise_loss(loss, y_arr[test], pred))
-    missing = _warn_never_oob(acc.counts)
+    missing = warn_never_out_of_bag(acc.counts, stacklevel=2)
     if not return_details:
         return float(acc.point_errors()[acc.counts > 0, 0].mean())
     _, full_pred = _fit_full(estimator, X, y)
@@ -272,7 +258,7 @@ def _result_from(acc, y, full_pred, loss, missing, column):
     """Build a :class:`BootstrapLOOResult` for one column of ``acc``."""
     train_err = pointwise_loss(loss, y, full_pred).mean()
     gamma = no_information_error(loss, y, full_pred)
-    s = summarise(acc, [train_err] * acc.sums.shape[1], [gamma] * acc.sums.shape[1])
+    s = summarize(acc, [train_err] * acc.sums.shape[1], [gamma] * acc.sums.shape[1])
     return BootstrapLOOResult(
         bootstrap_loo_error=float(s["bootstrap_loo_error"][column]),
         training_error=float(s["training_error"][column]),
