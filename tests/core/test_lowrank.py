@@ -139,7 +139,7 @@ def test_full_criteria_match_naive(degree):
 @pytest.mark.parametrize("size_scaling", [False, True])
 @pytest.mark.parametrize("loss", ["absolute", "squared"])
 def test_bootstrap_criteria_match_naive(size_scaling, loss):
-    from skrbf._core._bootstrap import OOBAccumulator, summarise
+    from skrbf._core._bootstrap import OOBAccumulator, summarize
 
     X, y, w, centers = small_problem(1, seed=3)
     rhos = np.array([1e-3, 1e-1, 10.0])
@@ -168,7 +168,7 @@ def test_bootstrap_criteria_match_naive(size_scaling, loss):
         counts[test] += 1
         split_means.append(naive.mean(axis=0))
         acc.add(test, losses)
-    s = summarise(acc, res["training_error"], res["no_information_error"])
+    s = summarize(acc, res["training_error"], res["no_information_error"])
     tested = counts > 0
     err1 = (sums[tested] / counts[tested, None]).mean(axis=0)
     err = res["training_error"]
