@@ -113,6 +113,21 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         positive definite of order 2 in every dimension, so at least the
         linear polynomial is required. As ``rho`` grows the fit tends to the
         weighted least-squares polynomial of this degree.
+    n_basis : int or None, default=None
+        ``None``: the exact spline (one basis function per distinct point).
+        An int ``k``: the rank-reduced thin plate spline with ``k`` basis
+        functions (the polynomial included), fitted to all points by
+        penalised least squares in streamed chunks: Wood's (2003)
+        eigen-truncated basis on space-filling centres chosen from the data
+        (``min(4 k, max(k, 2000))`` candidates). More than the number of
+        distinct points is clipped to it with a warning. See
+        :ref:`large_n`.
+    centers : array-like of shape (n_centers, n_features), default=None
+        Fix the centres of the rank-reduced basis; ``n_basis`` then
+        defaults to their number, and a smaller ``n_basis`` truncates the
+        basis on them.
+    random_state : int, RandomState instance or None, default=None
+        Seeds the choice of centres (rank-reduced path only).
 
     Attributes
     ----------
@@ -134,6 +149,15 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
     condition_rcond_ : float
         Estimated reciprocal condition number (1-norm) of the projected
         system; 0 when it was numerically singular.
+    n_basis_ : int
+        Number of basis functions (the number of distinct points for the
+        exact spline).
+    effective_dof_ : float
+        Trace of the hat matrix (rank-reduced path only).
+    k_check_ : dict
+        mgcv-style check that ``n_basis`` was large enough (rank-reduced
+        path only): ``n_basis``, ``effective_dof``, ``k_index``,
+        ``p_value``, ``adequate``; see :ref:`large_n`.
     n_features_in_ : int
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (n_features_in_,)
@@ -174,11 +198,17 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
     _parameter_constraints: dict = {
         "rho": [NumberInterval(Real, 0, None, closed="left")],
         "degree": [NumberInterval(Integral, 1, 2, closed="both")],
+        "n_basis": [None, NumberInterval(Integral, 1, None, closed="left")],
+        "centers": [None, "array-like"],
+        "random_state": ["random_state"],
     }
 
-    def __init__(self, rho=0.0, *, degree=1):
+    def __init__(self, rho=0.0, *, degree=1, n_basis=None, centers=None, random_state=None):
         self.rho = rho
         self.degree = degree
+        self.n_basis = n_basis
+        self.centers = centers
+        self.random_state = random_state
 
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y, sample_weight=None):
@@ -207,6 +237,8 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         TypeError
             For sparse input.
         """
+        if self.n_basis is not None or self.centers is not None:
+            return self._fit_lowrank(X, y, sample_weight)
         inp = prepare_fit_input(self, X, y, sample_weight)
         fitted = self._fit_centers(inp.centers, inp.y_centers, inp.w_centers)
         uq = _uq_data(inp, float(self.rho) / fitted.scale**2)
@@ -215,6 +247,37 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         self._set_fitted(fitted, inp.y_1d)
         self._uq = uq
         self.__dict__.pop("_posterior_cache", None)  # built on first use (issue 14)
+        self.n_basis_ = fitted.centers.shape[0]
+        for name in ("effective_dof_", "k_check_"):
+            self.__dict__.pop(name, None)
+        return self
+
+    def _fit_lowrank(self, X, y, sample_weight):
+        """The rank-reduced path (``n_basis`` or ``centers`` given)."""
+        from ._lowrank_fit import (
+            NO_UNCERTAINTY,
+            fit_at_rho,
+            k_check,
+            prepare_lowrank,
+            validate_lowrank_input,
+            warn_conditioning,
+        )
+
+        X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight)
+        prob = prepare_lowrank(
+            X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
+            random_state=self.random_state,
+        )  # fmt: skip
+        res = fit_at_rho(prob, float(self.rho) / prob.norm.scale**2)
+        warn_conditioning(res["rcond"], self.rho, stacklevel=4)
+        check = k_check(prob, res["path"], 0, self.random_state)
+        fitted = _Fitted(**{f: res[f] for f in _Fitted._fields})
+        self._set_fitted(fitted, y_1d)
+        self.n_basis_ = prob.n_basis
+        self.effective_dof_ = res["effective_dof"]
+        self.k_check_ = check
+        self._uq = NO_UNCERTAINTY
+        self.__dict__.pop("_posterior_cache", None)
         return self
 
     def _fit_centers(self, Xu, yu, wu):

@@ -289,7 +289,13 @@ def test_pipeline_clone_gridsearch_pickle():
     assert search.best_params_["thinplatesplineregressor__rho"] in [0.0, 1e-3, 1e-2, 1e-1]
     reg = ThinPlateSplineRegressor(rho=0.01, degree=2).fit(X, y)
     twin = clone(reg)
-    assert twin.get_params() == {"rho": 0.01, "degree": 2}
+    assert twin.get_params() == {
+        "rho": 0.01,
+        "degree": 2,
+        "n_basis": None,
+        "centers": None,
+        "random_state": None,
+    }
     assert not hasattr(twin, "rbf_coef_")
     again = pickle.loads(pickle.dumps(reg))
     np.testing.assert_array_equal(again.predict(Xq), reg.predict(Xq))

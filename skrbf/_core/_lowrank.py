@@ -60,6 +60,7 @@ from scipy.linalg import lapack
 from scipy.spatial.distance import cdist
 
 from ..exceptions import ConditioningWarning
+from ._criteria import effective_dof, reml_criterion, spectral_from_pencil, weighted_rss
 from ._kernel import (
     DEFAULT_CHUNK_BYTES,
     blas_context,
@@ -87,6 +88,7 @@ __all__ = [
     "path",
     "path_criteria",
     "pencil",
+    "reml_from_path",
     "rho_grid",
     "row_path",
     "select_centers",
@@ -96,8 +98,6 @@ __all__ = [
 #: Eigenvalues of the projected centre kernel at or below this fraction of
 #: the largest are numerically zero (functions that vanish at the centres).
 _EIG_DROP = 1e-13
-#: Below this reciprocal condition number (of the pencil at one rho) a fit warns.
-RCOND_WARN = 1e-12
 #: Number of independent TSQR accumulators (fixed, so the result does not
 #: depend on the number of threads).
 _N_GROUPS = 4
@@ -356,8 +356,11 @@ class Pencil(NamedTuple):
     ``T (k, k)`` with ``theta = T u``, ``F (k, k)``, ``g (k, t)``, the
     factor's ``f`` and ``r0``, ``alpha`` the penalty scale (per-rho
     denominators are ``b + rho s / alpha``), ``n_unpenalised`` the number
-    of directions with ``s = 0`` and ``rcond`` the reciprocal condition
-    number of ``L``.
+    of directions with ``s = 0``, ``rcond`` the reciprocal condition
+    number of ``L``, ``n`` the rows with positive weight, and the spectral
+    form of :mod:`._criteria` in normalised rho units: ``ev`` (data-to-penalty
+    eigenvalues ``alpha b_j / s_j`` of the penalised directions) and ``q``
+    (the data in the data-orthonormal basis).
     """
 
     b: np.ndarray
@@ -371,6 +374,8 @@ class Pencil(NamedTuple):
     n_unpenalised: int
     rcond: float
     n: int
+    ev: np.ndarray
+    q: np.ndarray
 
 
 def pencil(factor, basis):
@@ -415,8 +420,16 @@ def _pencil(factor, basis):
     F = (R @ Li) @ V
     b = (F * F).sum(axis=0)
     g = F.T @ factor.f
-    n_unpen = int(np.sum(s <= np.finfo(float).eps * k))
-    return Pencil(b, s, Li @ V, F, g, factor.f, factor.r0, alpha, n_unpen, rcond, factor.n)
+    # The spectral form of _criteria: rotate to a data-orthonormal basis
+    # (u'_j = sqrt(b_j) u_j); directions the data do not see (b_j = 0) are
+    # fully penalised (ev = 0, q = 0).
+    seen = b > np.finfo(float).eps * k * max(float(b.max(initial=0.0)), np.finfo(float).tiny)
+    sb = np.where(seen, b, 1.0)
+    with np.errstate(divide="ignore"):
+        ratio = np.where(seen, s / (alpha * sb), np.inf)
+    qr = np.where(seen[:, None], g / np.sqrt(sb)[:, None], 0.0)
+    ev, q, n_unpen = spectral_from_pencil(ratio, qr)
+    return Pencil(b, s, Li @ V, F, g, factor.f, factor.r0, alpha, n_unpen, rcond, factor.n, ev, q)
 
 
 def _denominators(pc, rhos_n):
@@ -456,9 +469,8 @@ def path(pc, rhos_n):
     inv = _inverse(den)
     u = pc.g[:, None, :] * inv[:, :, None]  # (k, R, t)
     k, R, t = u.shape
-    resid = pc.f[:, None, :] - (pc.F @ u.reshape(k, R * t)).reshape(k, R, t)
-    rss = (resid * resid).sum(axis=0) + pc.r0[None, :]
-    dof = (pc.b[:, None] * inv).sum(axis=0)
+    rss = weighted_rss(pc.ev, pc.q, rhos_n, pc.r0)
+    dof = effective_dof(pc.ev, rhos_n, pc.n_unpenalised)
     theta = (pc.T @ u.reshape(k, R * t)).reshape(k, R, t)
     with np.errstate(divide="ignore", invalid="ignore"):
         rcond = np.where(inv > 0, den, 0.0).min(axis=0) / den.max(axis=0)
@@ -604,6 +616,12 @@ def rho_grid(pc, n_rhos=30):
     return np.concatenate([[0.0], np.geomspace(low / 10.0, top * 100.0, n_rhos - 1)])
 
 
+def reml_from_path(pc, rhos_n):
+    """REML (:func:`._criteria.reml_criterion`) per rho, averaged over targets."""
+    v = reml_criterion(pc.ev, pc.q, rhos_n, n_samples=pc.n, n_null=pc.n_unpenalised, r0=pc.r0)
+    return v.mean(axis=-1)
+
+
 def gcv_from_path(pf, n):
     """GCV ``n RSS / (n - trace H)^2`` per rho, averaged over targets.
 
@@ -617,7 +635,7 @@ def gcv_from_path(pf, n):
     return np.where(ok, out, np.nan)
 
 
-def path_criteria(source, pc, pf, loss, group_of=None, *, rows=True, n_threads=None):
+def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_threads=None):
     """Every full-data criterion of the rank-reduced path.
 
     Parameters
@@ -625,6 +643,8 @@ def path_criteria(source, pc, pf, loss, group_of=None, *, rows=True, n_threads=N
     source : RowSource
     pc : Pencil
     pf : LowRankPath
+    rhos_n : ndarray of shape (R,)
+        The rhos of ``pf`` (normalised units).
     loss : str or callable
     group_of : ndarray of shape (N,), optional
         Each sample's distinct location (exact duplicates share one), for
@@ -638,13 +658,18 @@ def path_criteria(source, pc, pf, loss, group_of=None, *, rows=True, n_threads=N
     -------
     dict
         ``training_error``, ``no_information_error``, ``loo_error``,
-        ``gcv``, ``effective_dof`` (each ``(R,)``), and ``fitted_values``
+        ``gcv``, ``reml`` (negative restricted log-likelihood),
+        ``effective_dof`` (each ``(R,)``), and ``fitted_values``
         ``(N, R, t)`` (``None`` without the row pass).
     """
     from ._bootstrap import losses_per_column, no_information_error
 
     R = pf.dof.size
-    out = {"gcv": gcv_from_path(pf, pc.n), "effective_dof": pf.dof.copy()}
+    out = {
+        "gcv": gcv_from_path(pf, pc.n),
+        "reml": reml_from_path(pc, rhos_n),
+        "effective_dof": pf.dof.copy(),
+    }
     nan = np.full(R, np.nan)
     if not rows:
         out.update(

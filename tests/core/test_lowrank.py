@@ -106,7 +106,7 @@ def test_full_criteria_match_naive(degree):
     rhos = np.array([0.0, 1e-3, 1e-1, 10.0])
     basis, src, pc, pf = engine(X, y, w, centers, degree, rhos)
     _, group_of = unique_rows(X)
-    res = lr.path_criteria(src, pc, pf, "squared", group_of)
+    res = lr.path_criteria(src, pc, pf, rhos, "squared", group_of)
     Z = lr.design_rows(basis, X)
     S = penalty(basis)
     n_pos = int(np.sum(w > 0))
@@ -145,7 +145,7 @@ def test_bootstrap_criteria_match_naive(size_scaling, loss):
     rhos = np.array([1e-3, 1e-1, 10.0])
     basis, src, pc, pf = engine(X, y, w, centers, 1, rhos)
     _, group_of = unique_rows(X)
-    res = lr.path_criteria(src, pc, pf, loss, group_of)
+    res = lr.path_criteria(src, pc, pf, rhos, loss, group_of)
     splits = draw_bootstrap(X.shape[0], 12, np.random.RandomState(0))
     pieces = lr.lowrank_bootstrap(src, basis, splits, rhos, loss, size_scaling=size_scaling)
     Z = lr.design_rows(basis, X)
@@ -280,3 +280,31 @@ def test_near_duplicate_points_as_centres_warn_and_stay_finite():
     # the distinct points are interpolated, each near-duplicate pair averaged
     assert_rel(fitted[3:80, 0], y[3:80], 1e-6)
     assert_rel(fitted[80:, 0], y[:3] + 0.005, 1e-6)
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_reml_matches_dense_restricted_likelihood(weighted):
+    """Differences over rho of -l_R equal the dense mixed-model REML."""
+    X, y = points(50, seed=13, t=1)
+    w = np.random.default_rng(3).uniform(0.5, 2.0, 50) if weighted else np.ones(50)
+    centers = X[lr.select_centers(X, 15, np.random.RandomState(0))]
+    rhos = np.array([1e-3, 1e-2, 1e-1, 1.0, 10.0])
+    basis, _src, pc, _pf = engine(X, y, w, centers, 1, rhos)
+    got = lr.reml_from_path(pc, rhos)
+    Z = lr.design_rows(basis, X)
+    r = basis.M.shape[1]
+    Zp, X0 = Z[:, :r], Z[:, r:]
+    N, m = Z.shape[0], X0.shape[1]
+    dense = []
+    for rho in rhos:
+        V = np.diag(1.0 / w) + (Zp / basis.penalty) @ Zp.T / rho
+        Vi = np.linalg.inv(V)
+        A = X0.T @ Vi @ X0
+        beta = np.linalg.solve(A, X0.T @ Vi @ y[:, 0])
+        res = y[:, 0] - X0 @ beta
+        sig2 = res @ Vi @ res / (N - m)
+        ll = (N - m) * np.log(sig2) + np.linalg.slogdet(V)[1] + np.linalg.slogdet(A)[1]
+        dense.append(0.5 * ll)
+    dense = np.array(dense)
+    np.testing.assert_allclose(got - got[0], dense - dense[0], rtol=1e-8, atol=1e-8)
+    assert np.isinf(lr.reml_from_path(pc, np.array([0.0]))[0])

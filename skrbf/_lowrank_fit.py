@@ -1,0 +1,398 @@
+"""Estimator-side glue of the rank-reduced thin plate spline (``n_basis=k``).
+
+:class:`~skrbf.ThinPlateSplineRegressor` and :class:`~skrbf.ThinPlateSplineCV`
+call these functions when ``n_basis`` or ``centers`` is given; the numerical
+work is in :mod:`skrbf._core._lowrank`.
+"""
+
+import warnings
+from numbers import Integral
+from typing import NamedTuple
+
+import numpy as np
+from scipy.spatial import cKDTree
+from sklearn.utils import check_array, check_random_state
+from sklearn.utils.validation import _check_sample_weight, validate_data
+
+from ._core import _lowrank as lr
+from ._core._fit import TPSFit, check_unisolvent, normalize, poly_coef_in_original_coordinates
+from ._core._fit import unique_rows as _unique_rows
+from ._core._kernel import n_polynomial_terms, polynomial_powers
+from ._core._tolerances import RCOND_WARN
+from ._input import _SAMPLE_WEIGHT_OPTIONS, ZERO_WEIGHT_MESSAGE, _check_y, _numeric_y
+from .exceptions import ConditioningWarning
+
+__all__ = [
+    "CANDIDATES_PER_BASIS",
+    "HOLD_DESIGN_BYTES",
+    "MAX_CANDIDATES",
+    "LowRankProblem",
+    "fit_at_rho",
+    "k_check",
+    "prepare_lowrank",
+    "validate_lowrank_input",
+]
+
+#: The N x k design is held in memory (for the second pass over the rows and
+#: the bootstrap sets) when it takes at most this many bytes; otherwise it is
+#: recomputed chunk by chunk.
+HOLD_DESIGN_BYTES = 256 * 2**20
+#: Candidate centres per basis function of the eigen-truncated basis ...
+CANDIDATES_PER_BASIS = 4
+#: ... and at most this many candidates (the eigendecomposition is cubic).
+MAX_CANDIDATES = 2000
+#: Rows used by the k-check (a random subsample beyond this).
+K_CHECK_ROWS = 5000
+
+
+def validate_lowrank_input(estimator, X, y, sample_weight):
+    """Validate ``(X, y, sample_weight)`` without merging duplicates.
+
+    The same checks and messages as :func:`skrbf._input.prepare_fit_input`
+    (duplicates need no merging here: repeated rows add the same terms to
+    the data factor). Returns ``X``, 2-D ``y``, ``w`` and whether ``y`` was
+    1-D; zero-weight samples are kept.
+    """
+    X, y = validate_data(
+        estimator, X, _check_y(y), multi_output=True, y_numeric=True, dtype=np.float64
+    )
+    y = _numeric_y(np.asarray(y))
+    w = _check_sample_weight(sample_weight, X, dtype=np.float64, **_SAMPLE_WEIGHT_OPTIONS)
+    if not np.any(w > 0):
+        raise ValueError(ZERO_WEIGHT_MESSAGE)
+    y_1d = y.ndim == 1
+    return X, (y.reshape(-1, 1) if y_1d else y), w, y_1d
+
+
+def _check_n_basis(n_basis, m, degree, d):
+    if n_basis is None:
+        return None
+    if not isinstance(n_basis, Integral) or isinstance(n_basis, bool) or n_basis <= m:
+        raise ValueError(
+            f"n_basis must be an integer greater than the {m} polynomial terms of "
+            f"degree={degree} in {d} dimension(s), or None for the exact spline; "
+            f"got n_basis={n_basis!r}."
+        )
+    return int(n_basis)
+
+
+def _distinct_pool(Xn, size, rng):
+    """Distinct rows of a random subsample of ``size`` rows (all rows if fewer)."""
+    n = Xn.shape[0]
+    if size >= n:
+        return _unique_rows(Xn)[0]
+    pool = np.sort(rng.choice(n, size=size, replace=False))
+    return _unique_rows(Xn[pool])[0]
+
+
+class LowRankProblem(NamedTuple):
+    """Everything one rank-reduced fit needs, built once per ``fit``."""
+
+    basis: lr.Basis
+    source: lr.RowSource
+    pencil: lr.Pencil
+    norm: object
+    powers: np.ndarray
+    centers: np.ndarray  # original coordinates
+    n_basis: int
+
+
+def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=None):
+    """Centres, basis, streamed factor and pencil of a rank-reduced fit.
+
+    ``X (N, d)``, ``y (N, t)``, ``w (N,)`` validated (zero weights allowed).
+    The normalisation and the centres are computed from the rows with
+    positive weight only, deterministically given ``random_state``.
+
+    Raises
+    ------
+    ValueError
+        For ``n_basis`` not above the polynomial size, ``centers`` of the
+        wrong shape or not determining the polynomial, more basis functions
+        than given centres, or data that do not determine the polynomial.
+    """
+    d = X.shape[1]
+    m = n_polynomial_terms(d, degree)
+    k = _check_n_basis(n_basis, m, degree, d)
+    powers = polynomial_powers(d, degree)
+    pos = w > 0
+    Xp = X if pos.all() else X[pos]
+    norm = normalize(Xp)
+    Xn = norm.apply(X)
+    Xpn = Xn if pos.all() else Xn[pos]
+    rng = check_random_state(random_state)
+    if centers is not None:
+        C = check_array(centers, dtype=np.float64, input_name="centers")
+        if C.shape[1] != d:
+            raise ValueError(
+                f"centers must have shape (n_centers, {d}) like X; got shape {C.shape}."
+            )
+        Cn = _unique_rows(norm.apply(C))[0]
+        if Cn.shape[0] < C.shape[0]:
+            warnings.warn(
+                f"centers has {C.shape[0] - Cn.shape[0]} duplicate rows; they were merged.",
+                UserWarning,
+                stacklevel=3,
+            )
+        check_unisolvent(Cn, degree, what="centers")
+        if k is None:
+            k = Cn.shape[0]
+        if k > Cn.shape[0]:
+            raise ValueError(
+                f"n_basis={k} is larger than the {Cn.shape[0]} distinct centers given; "
+                "use n_basis <= len(centers) (a smaller n_basis truncates the basis on them)."
+            )
+    else:
+        n_cand = max(k, min(CANDIDATES_PER_BASIS * k, MAX_CANDIDATES))
+        Xd = _distinct_pool(Xpn, 8 * n_cand, rng)
+        if Xd.shape[0] < n_cand:
+            Xd = _unique_rows(Xpn)[0]
+        check_unisolvent(Xd, degree)
+        if k > Xd.shape[0]:
+            warnings.warn(
+                f"n_basis={k} is larger than the {Xd.shape[0]} distinct points with "
+                f"positive weight; using n_basis={Xd.shape[0]} (the exact spline).",
+                UserWarning,
+                stacklevel=3,
+            )
+            k = Xd.shape[0]
+        n_cand = min(n_cand, Xd.shape[0])
+        Cn = Xd[lr.select_centers(Xd, n_cand, rng)]
+    basis = lr.make_basis(Cn, powers, k)
+    if hold is None:
+        hold = 8 * X.shape[0] * basis.n_basis <= HOLD_DESIGN_BYTES
+    source = lr.RowSource(basis, Xn, y, w, hold=hold)
+    pc = lr.pencil(lr.accumulate(source), basis)
+    C_orig = Cn * norm.scale + norm.shift
+    return LowRankProblem(basis, source, pc, norm, powers, C_orig, basis.n_basis)
+
+
+def fit_at_rho(prob, rho_n):
+    """The spline at one rho (normalised units) as regressor fields.
+
+    Returns a dict with the fields of the regressor's fitted state
+    (``centers_n``, ``coef_n``, ``poly_coef_n``, ``centers``, ``shift``,
+    ``scale``, ``powers``, ``rcond``, ``rbf_coef``, ``poly_coef``) and
+    ``effective_dof``.
+    """
+    pf = lr.path(prob.pencil, np.array([rho_n]))
+    lam, a = lr.spline_coefficients(prob.basis, pf.theta[:, 0, :])
+    fit = TPSFit(lam, a, float(pf.rcond[0]), "lowrank")
+    norm = prob.norm
+    poly = poly_coef_in_original_coordinates(fit, prob.basis.centers, norm, prob.powers)
+    return {
+        "centers_n": prob.basis.centers,
+        "coef_n": lam,
+        "poly_coef_n": a,
+        "centers": prob.centers,
+        "shift": norm.shift,
+        "scale": norm.scale,
+        "powers": prob.powers,
+        "rcond": float(pf.rcond[0]),
+        "rbf_coef": lam / norm.scale**2,
+        "poly_coef": poly,
+        "effective_dof": float(pf.dof[0]),
+        "path": pf,
+    }
+
+
+def warn_conditioning(rcond, rho, stacklevel=3):
+    """The rank-reduced :class:`ConditioningWarning` below ``RCOND_WARN``."""
+    if rcond < RCOND_WARN:
+        warnings.warn(
+            f"The rank-reduced thin plate spline system at rho={rho:g} is "
+            f"ill-conditioned (rcond ~ {rcond:.1e}); directions below the rounding "
+            "level were dropped (minimum-norm solution). Use rho > 0 or fewer basis "
+            "functions.",
+            ConditioningWarning,
+            stacklevel=stacklevel,
+        )
+
+
+def k_check(prob, pf, j, random_state=None, n_permutations=200):
+    """mgcv-style check that ``n_basis`` was large enough.
+
+    On at most ``K_CHECK_ROWS`` rows (a random subsample), the k-index is
+    the mean squared difference of the residuals of nearest-neighbour
+    points divided by twice their variance: about 1 when the residuals
+    hold no spatial pattern, below 1 when smooth structure was left in them
+    (``k`` too small or ``rho`` too large). The p-value is the fraction of
+    random permutations of the residuals with a k-index at or below it.
+    ``adequate`` is False when the effective dof exceeds 90% of ``n_basis``
+    while the k-index is below 1 with p < 0.05: then increase ``n_basis``
+    (e.g. double it) and compare.
+
+    Returns
+    -------
+    dict
+        ``n_basis``, ``effective_dof``, ``k_index``, ``p_value``,
+        ``adequate``.
+    """
+    src = prob.source
+    rng = check_random_state(random_state)
+    pos = np.flatnonzero(src.w > 0)
+    rows = pos if pos.size <= K_CHECK_ROWS else np.sort(rng.choice(pos, K_CHECK_ROWS, False))
+    sub = lr.LowRankPath(
+        pf.u[:, j : j + 1], pf.theta[:, j : j + 1], pf.rss[j : j + 1], pf.dof[j : j + 1],
+        pf.inv[:, j : j + 1], pf.rcond[j : j + 1],
+    )  # fmt: skip
+    fitted, _ = lr.row_path(src, prob.pencil, sub, rows, want_hat=False)
+    resid = (src.y[rows] - fitted[:, 0, :]).mean(axis=1)
+    X = src.Xn[rows]
+    nn = cKDTree(X).query(X, k=2)[1][:, 1]
+    var = np.mean((resid - resid.mean()) ** 2)
+    if var <= 0 or resid.size < 3:
+        kidx, p = np.nan, np.nan
+    else:
+        kidx = float(0.5 * np.mean((resid - resid[nn]) ** 2) / var)
+        perm = np.array(
+            [
+                0.5 * np.mean((r - r[nn]) ** 2) / var
+                for r in (rng.permutation(resid) for _ in range(n_permutations))
+            ]
+        )
+        p = float((1 + np.sum(perm <= kidx)) / (1 + n_permutations))
+    edf = float(pf.dof[j])
+    k = prob.n_basis
+    adequate = not (edf > 0.9 * k and np.isfinite(kidx) and kidx < 1.0 and p < 0.05)
+    return {"n_basis": k, "effective_dof": edf, "k_index": kidx, "p_value": p, "adequate": adequate}
+
+
+#: Criteria that need the bootstrap fits.
+BOOTSTRAP_CRITERIA = {
+    "bootstrap_loo": "bootstrap_loo_error",
+    "632": "error_632",
+    "632plus": "error_632plus",
+    "split_mean": "split_mean_error",
+}
+#: Every criterion of the rank-reduced path -> its column.
+LOWRANK_CRITERIA = {**BOOTSTRAP_CRITERIA, "loo": "loo_error", "gcv": "gcv", "reml": "reml"}
+_BOOT_COLUMNS = (
+    "bootstrap_loo_error",
+    "error_632",
+    "error_632plus",
+    "split_mean_error",
+    "relative_overfitting_rate",
+)
+
+
+class LowRankSearch:
+    """The rho path of one rank-reduced problem and its criteria.
+
+    ``evaluate(rhos_n)`` returns the ``cv_results_`` columns (normalised
+    rhos); the bootstrap columns are computed when the criterion needs
+    them, the row-pass columns (training error, exact LOO, no-information
+    error) when the criterion needs them or the design is held in memory
+    (otherwise NaN: they cost a second pass over the data).
+    """
+
+    def __init__(self, prob, X, *, criterion, loss, splits=None, size_scaling=True, n_jobs=None):
+        self.prob = prob
+        self.X = X
+        self.criterion = criterion
+        self.loss = loss
+        self.splits = splits
+        self.size_scaling = size_scaling
+        self.n_jobs = n_jobs
+        self.need_boot = criterion in BOOTSTRAP_CRITERIA
+        self.rows = criterion not in ("gcv", "reml") or prob.source.Z is not None
+        self._group_of = None
+        self.acc = None
+
+    def group_of(self):
+        if self._group_of is None:
+            self._group_of = _unique_rows(self.X)[1]
+        return self._group_of
+
+    def evaluate(self, rhos_n):
+        from ._core._bootstrap import OOBAccumulator, summarise
+
+        prob = self.prob
+        pf = lr.path(prob.pencil, rhos_n)
+        res = lr.path_criteria(
+            prob.source, prob.pencil, pf, rhos_n, self.loss,
+            self.group_of() if self.rows else None, rows=self.rows,
+        )  # fmt: skip
+        res.pop("fitted_values")
+        for key in _BOOT_COLUMNS:
+            res[key] = np.full(rhos_n.size, np.nan)
+        if self.need_boot:
+            pieces = lr.lowrank_bootstrap(
+                prob.source, prob.basis, self.splits, rhos_n, self.loss,
+                size_scaling=self.size_scaling, n_jobs=self.n_jobs,
+            )  # fmt: skip
+            acc = OOBAccumulator(prob.source.n, rhos_n.size)
+            for test, losses in pieces:
+                acc.add(test, losses)
+            s = summarise(acc, res["training_error"], res["no_information_error"])
+            for key in _BOOT_COLUMNS:
+                res[key] = s[key]
+            self.acc = acc
+        return res, pf
+
+
+def lowrank_search(prob, X, rhos_n, *, criterion, loss, splits=None, size_scaling=True,
+                   n_jobs=None, refine=False):  # fmt: skip
+    """Evaluate the rho path and choose rho (normalised units).
+
+    Returns ``(results, rhos_n, best_index, rho_n, best_value, search)``;
+    ``rho_n`` differs from ``rhos_n[best_index]`` after ``refine`` (a
+    bounded Brent search in ``log(rho)`` between the best grid point's
+    neighbours, as the exact path).
+    """
+    from scipy.optimize import minimize_scalar
+
+    search = LowRankSearch(
+        prob, X, criterion=criterion, loss=loss, splits=splits,
+        size_scaling=size_scaling, n_jobs=n_jobs,
+    )  # fmt: skip
+    res, _ = search.evaluate(rhos_n)
+    column = LOWRANK_CRITERIA[criterion]
+    values = res[column]
+    if np.all(np.isnan(values)):
+        raise ValueError(f"criterion {criterion!r} is undefined on every rho of the grid.")
+    j = int(np.nanargmin(values))
+    rho_n, best = float(rhos_n[j]), float(values[j])
+    if refine:
+        positive = rhos_n > 0
+        lo = rhos_n[j - 1] if j > 0 and rhos_n[j - 1] > 0 else None
+        hi = rhos_n[j + 1] if j + 1 < rhos_n.size else None
+        if lo is None:
+            lo = (rhos_n[positive].min() if positive.any() else 1.0) * 1e-3
+        if hi is None:
+            hi = rhos_n[j] * 10.0 if rhos_n[j] > 0 else lo * 1e3
+
+        def at(t):
+            v = search.evaluate(np.array([np.exp(t)]))[0][column][0]
+            return float(v) if np.isfinite(v) else np.inf
+
+        opt = minimize_scalar(
+            at, bounds=(np.log(lo), np.log(hi)), method="bounded", options={"xatol": 1e-3}
+        )
+        if opt.success and opt.fun < best:
+            rho_n, best = float(np.exp(opt.x)), float(opt.fun)
+    return res, rhos_n, j, rho_n, best, search
+
+
+class _NoUncertainty:
+    """Stands in for the exact path's uncertainty data on rank-reduced fits."""
+
+    def __getattr__(self, name):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        raise NotImplementedError(
+            "Uncertainty (predict(return_std=True), predict_interval, noise_std_) is "
+            "not available for the rank-reduced path (n_basis or centers given); fit "
+            "with n_basis=None and centers=None for it."
+        )
+
+    def __reduce__(self):
+        return (_no_uncertainty, ())
+
+
+def _no_uncertainty():
+    return NO_UNCERTAINTY
+
+
+#: The rank-reduced regressor's ``_uq``.
+NO_UNCERTAINTY = _NoUncertainty()

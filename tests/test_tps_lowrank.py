@@ -1,0 +1,178 @@
+"""ThinPlateSplineRegressor(n_basis=..., centers=...): the rank-reduced path."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
+from skrbf._lowrank_fit import lowrank_search, prepare_lowrank
+from skrbf.datasets import make_franke
+from skrbf.exceptions import ConditioningWarning
+
+
+def data(n=120, seed=0, t=1):
+    X, y = make_franke(n, noise=0.05, random_state=seed)
+    if t == 2:
+        y = np.column_stack([y, np.sin(3 * X[:, 0])])
+    return X, y
+
+
+def assert_rel(actual, expected, rtol):
+    scale = np.abs(expected).max()
+    np.testing.assert_allclose(actual, expected, rtol=rtol, atol=rtol * scale)
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+@pytest.mark.parametrize("t", [1, 2])
+def test_all_points_equals_exact(degree, t):
+    X, y = data(100, t=t)
+    w = np.random.default_rng(1).uniform(0.5, 2.0, 100)
+    Q = np.random.default_rng(2).uniform(size=(30, 2))
+    for rho in (1e-5, 1e-3, 1e-1):
+        exact = ThinPlateSplineRegressor(rho, degree=degree).fit(X, y, sample_weight=w)
+        low = ThinPlateSplineRegressor(rho, degree=degree, n_basis=100).fit(X, y, sample_weight=w)
+        given = ThinPlateSplineRegressor(rho, degree=degree, centers=X).fit(X, y, sample_weight=w)
+        assert_rel(low.predict(Q), exact.predict(Q), 1e-8)
+        assert_rel(given.predict(Q), exact.predict(Q), 1e-8)
+        assert low.n_basis_ == 100 and exact.n_basis_ == 100
+        assert low.predict(Q).shape == exact.predict(Q).shape
+        # the centres are the data points, in some order: same spline
+        order = np.lexsort(low.centers_.T)
+        ref = np.lexsort(exact.centers_.T)
+        assert_rel(low.rbf_coef_[order], exact.rbf_coef_[ref], 1e-7)
+        assert_rel(low.poly_coef_, exact.poly_coef_, 1e-7)
+
+
+def test_fitted_attributes_and_determinism():
+    X, y = data(2000, seed=1)
+    a = ThinPlateSplineRegressor(1e-4, n_basis=60, random_state=0).fit(X, y)
+    b = ThinPlateSplineRegressor(1e-4, n_basis=60, random_state=0).fit(X, y)
+    np.testing.assert_array_equal(a.predict(X[:50]), b.predict(X[:50]))
+    assert a.n_basis_ == 60
+    assert a.centers_.shape == (240, 2)  # 4 k candidates, eigen-truncated to k
+    assert a.rbf_coef_.shape == (240,) and a.poly_coef_.shape == (3,)
+    assert 3 < a.effective_dof_ <= 60
+    assert set(a.k_check_) == {"n_basis", "effective_dof", "k_index", "p_value", "adequate"}
+    # the attributes describe the spline: evaluate them by hand
+    from skrbf._core._kernel import polynomial_matrix, tps_kernel
+
+    Q = X[:20]
+    manual = (
+        tps_kernel(Q, a.centers_) @ a.rbf_coef_
+        + polynomial_matrix(Q, a.poly_powers_) @ a.poly_coef_
+    )
+    assert_rel(manual, a.predict(Q), 1e-8)
+
+
+def test_k_check_flags_too_small_k():
+    X, y = data(4000, seed=2)
+    small = ThinPlateSplineRegressor(1e-8, n_basis=8, random_state=0).fit(X, y)
+    assert not small.k_check_["adequate"]
+    big = ThinPlateSplineRegressor(1e-4, n_basis=150, random_state=0).fit(X, y)
+    assert big.k_check_["adequate"]
+
+
+def test_zero_weights_and_duplicates():
+    X, y = data(300, seed=3)
+    X = np.vstack([X, X[:10]])
+    y = np.concatenate([y, y[:10] + 0.1])
+    w = np.ones(310)
+    w[5] = 0.0
+    low = ThinPlateSplineRegressor(1e-3, n_basis=200, random_state=0).fit(X, y, sample_weight=w)
+    keep = w > 0
+    ref = ThinPlateSplineRegressor(1e-3, n_basis=200, random_state=0).fit(X[keep], y[keep])
+    assert_rel(low.predict(X[:40]), ref.predict(X[:40]), 1e-10)
+
+
+# --------------------------------------------------------------------------
+# Bad input
+# --------------------------------------------------------------------------
+def test_n_basis_not_above_polynomial():
+    X, y = data(50)
+    with pytest.raises(ValueError, match="n_basis"):
+        ThinPlateSplineRegressor(n_basis=3).fit(X, y)
+    with pytest.raises(ValueError, match="n_basis"):
+        ThinPlateSplineRegressor(n_basis=6, degree=2).fit(X, y)
+    with pytest.raises(ValueError, match="n_basis"):
+        ThinPlateSplineRegressor(n_basis=True).fit(X, y)
+
+
+def test_n_basis_above_distinct_points_is_clipped():
+    X, y = data(50)
+    X = np.vstack([X, X[:5]])
+    y = np.concatenate([y, y[:5]])
+    with pytest.warns(UserWarning, match="using n_basis=50"):
+        reg = ThinPlateSplineRegressor(1e-3, n_basis=80).fit(X, y)
+    assert reg.n_basis_ == 50
+    exact = ThinPlateSplineRegressor(1e-3).fit(X, y)
+    assert_rel(reg.predict(X), exact.predict(X), 1e-8)
+
+
+def test_bad_centers():
+    X, y = data(50)
+    with pytest.raises(ValueError, match=r"centers must have shape \(n_centers, 2\)"):
+        ThinPlateSplineRegressor(centers=np.zeros((5, 3))).fit(X, y)
+    line = np.column_stack([np.linspace(0, 1, 10), np.linspace(0, 1, 10)])
+    with pytest.raises(ValueError, match="centers do not determine"):
+        ThinPlateSplineRegressor(centers=line).fit(X, y)
+    with pytest.raises(ValueError, match="n_basis=20 is larger than the 10 distinct centers"):
+        ThinPlateSplineRegressor(centers=X[:10], n_basis=20).fit(X, y)
+    with pytest.raises(ValueError, match="NaN"):
+        ThinPlateSplineRegressor(centers=np.full((5, 2), np.nan)).fit(X, y)
+
+
+def test_smaller_n_basis_truncates_given_centers():
+    X, y = data(400, seed=4)
+    full = ThinPlateSplineRegressor(1e-4, centers=X[:100]).fit(X, y)
+    cut = ThinPlateSplineRegressor(1e-4, centers=X[:100], n_basis=40).fit(X, y)
+    assert full.n_basis_ == 100 and cut.n_basis_ == 40
+    assert cut.effective_dof_ < 40
+
+
+def test_duplicate_centres_warn():
+    X, y = data(200, seed=5)
+    C = np.vstack([X[:30], X[:3] + 1e-14])
+    with pytest.warns(ConditioningWarning):
+        reg = ThinPlateSplineRegressor(1e-4, centers=C).fit(X, y)
+    assert np.all(np.isfinite(reg.predict(X)))
+
+
+# --------------------------------------------------------------------------
+# The path: with centres = all points it is the exact ThinPlateSplineCV
+# --------------------------------------------------------------------------
+@pytest.mark.parametrize("criterion", ["gcv", "loo", "bootstrap_loo"])
+def test_search_equals_exact_cv(criterion):
+    X, y = data(80, seed=6)
+    X = np.vstack([X, X[:4]])  # duplicates: LOO leaves a location out with its copies
+    y = np.concatenate([y, y[:4] - 0.05])
+    rhos = np.array([1e-5, 1e-4, 1e-3, 1e-2])
+    from skrbf._core._bootstrap import draw_bootstrap
+
+    splits = draw_bootstrap(X.shape[0], 8, np.random.RandomState(0))
+    cv = ThinPlateSplineCV(rhos, criterion=criterion, cv=splits, loss="absolute").fit(X, y)
+    w = np.ones(X.shape[0])
+    prob = prepare_lowrank(X, y[:, None], w, degree=1, n_basis=80, centers=None, random_state=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConditioningWarning)
+        res, _, j, *_ = lowrank_search(
+            prob, X, rhos / prob.norm.scale**2, criterion=criterion, loss="absolute",
+            splits=splits,
+        )  # fmt: skip
+    keys = ["training_error", "loo_error", "gcv", "effective_dof", "no_information_error"]
+    if criterion == "bootstrap_loo":
+        keys += ["bootstrap_loo_error", "error_632", "error_632plus", "split_mean_error"]
+    for key in keys:
+        assert_rel(res[key], cv.cv_results_[key], 1e-8)
+    assert j == cv.best_index_
+
+
+def test_uncertainty_is_refused_clearly_and_pickle_works():
+    import pickle
+
+    X, y = data(300, seed=7)
+    reg = ThinPlateSplineRegressor(1e-4, n_basis=40, random_state=0).fit(X, y)
+    with pytest.raises(NotImplementedError, match="rank-reduced"):
+        reg.predict(X[:3], return_std=True)
+    again = pickle.loads(pickle.dumps(reg))
+    np.testing.assert_array_equal(again.predict(X[:5]), reg.predict(X[:5]))
