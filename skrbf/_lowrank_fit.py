@@ -258,122 +258,6 @@ def k_check(prob, pf, j, random_state=None, n_permutations=200):
     return {"n_basis": k, "effective_dof": edf, "k_index": kidx, "p_value": p, "adequate": adequate}
 
 
-#: Criteria that need the bootstrap fits.
-BOOTSTRAP_CRITERIA = {
-    "bootstrap_loo": "bootstrap_loo_error",
-    "632": "error_632",
-    "632plus": "error_632plus",
-    "split_mean": "split_mean_error",
-}
-#: Every criterion of the rank-reduced path -> its column.
-LOWRANK_CRITERIA = {**BOOTSTRAP_CRITERIA, "loo": "loo_error", "gcv": "gcv", "reml": "reml"}
-_BOOT_COLUMNS = (
-    "bootstrap_loo_error",
-    "error_632",
-    "error_632plus",
-    "split_mean_error",
-    "relative_overfitting_rate",
-)
-
-
-class LowRankSearch:
-    """The rho path of one rank-reduced problem and its criteria.
-
-    ``evaluate(rhos_n)`` returns the ``cv_results_`` columns (normalised
-    rhos); the bootstrap columns are computed when the criterion needs
-    them, the row-pass columns (training error, exact LOO, no-information
-    error) when the criterion needs them or the design is held in memory
-    (otherwise NaN: they cost a second pass over the data).
-    """
-
-    def __init__(self, prob, X, *, criterion, loss, splits=None, size_scaling=True, n_jobs=None):
-        self.prob = prob
-        self.X = X
-        self.criterion = criterion
-        self.loss = loss
-        self.splits = splits
-        self.size_scaling = size_scaling
-        self.n_jobs = n_jobs
-        self.need_boot = criterion in BOOTSTRAP_CRITERIA
-        self.rows = criterion not in ("gcv", "reml") or prob.source.Z is not None
-        self._group_of = None
-        self.acc = None
-
-    def group_of(self):
-        if self._group_of is None:
-            self._group_of = _unique_rows(self.X)[1]
-        return self._group_of
-
-    def evaluate(self, rhos_n):
-        from ._core._bootstrap import OOBAccumulator, summarise
-
-        prob = self.prob
-        pf = lr.path(prob.pencil, rhos_n)
-        res = lr.path_criteria(
-            prob.source, prob.pencil, pf, rhos_n, self.loss,
-            self.group_of() if self.rows else None, rows=self.rows,
-        )  # fmt: skip
-        res.pop("fitted_values")
-        for key in _BOOT_COLUMNS:
-            res[key] = np.full(rhos_n.size, np.nan)
-        if self.need_boot:
-            pieces = lr.lowrank_bootstrap(
-                prob.source, prob.basis, self.splits, rhos_n, self.loss,
-                size_scaling=self.size_scaling, n_jobs=self.n_jobs,
-            )  # fmt: skip
-            acc = OOBAccumulator(prob.source.n, rhos_n.size)
-            for test, losses in pieces:
-                acc.add(test, losses)
-            s = summarise(acc, res["training_error"], res["no_information_error"])
-            for key in _BOOT_COLUMNS:
-                res[key] = s[key]
-            self.acc = acc
-        return res, pf
-
-
-def lowrank_search(prob, X, rhos_n, *, criterion, loss, splits=None, size_scaling=True,
-                   n_jobs=None, refine=False):  # fmt: skip
-    """Evaluate the rho path and choose rho (normalised units).
-
-    Returns ``(results, rhos_n, best_index, rho_n, best_value, search)``;
-    ``rho_n`` differs from ``rhos_n[best_index]`` after ``refine`` (a
-    bounded Brent search in ``log(rho)`` between the best grid point's
-    neighbours, as the exact path).
-    """
-    from scipy.optimize import minimize_scalar
-
-    search = LowRankSearch(
-        prob, X, criterion=criterion, loss=loss, splits=splits,
-        size_scaling=size_scaling, n_jobs=n_jobs,
-    )  # fmt: skip
-    res, _ = search.evaluate(rhos_n)
-    column = LOWRANK_CRITERIA[criterion]
-    values = res[column]
-    if np.all(np.isnan(values)):
-        raise ValueError(f"criterion {criterion!r} is undefined on every rho of the grid.")
-    j = int(np.nanargmin(values))
-    rho_n, best = float(rhos_n[j]), float(values[j])
-    if refine:
-        positive = rhos_n > 0
-        lo = rhos_n[j - 1] if j > 0 and rhos_n[j - 1] > 0 else None
-        hi = rhos_n[j + 1] if j + 1 < rhos_n.size else None
-        if lo is None:
-            lo = (rhos_n[positive].min() if positive.any() else 1.0) * 1e-3
-        if hi is None:
-            hi = rhos_n[j] * 10.0 if rhos_n[j] > 0 else lo * 1e3
-
-        def at(t):
-            v = search.evaluate(np.array([np.exp(t)]))[0][column][0]
-            return float(v) if np.isfinite(v) else np.inf
-
-        opt = minimize_scalar(
-            at, bounds=(np.log(lo), np.log(hi)), method="bounded", options={"xatol": 1e-3}
-        )
-        if opt.success and opt.fun < best:
-            rho_n, best = float(np.exp(opt.x)), float(opt.fun)
-    return res, rhos_n, j, rho_n, best, search
-
-
 class _NoUncertainty:
     """Stands in for the exact path's uncertainty data on rank-reduced fits."""
 
@@ -396,3 +280,117 @@ def _no_uncertainty():
 
 #: The rank-reduced regressor's ``_uq``.
 NO_UNCERTAINTY = _NoUncertainty()
+
+
+class LowRankRhoPath:
+    """The rank-reduced counterpart of :class:`skrbf._core._rho_cv.RhoPath`.
+
+    The same interface (``scale``, ``default_grid``, ``evaluate`` returning
+    a :class:`~skrbf._core._rho_cv.RhoPathResult`), so
+    :class:`~skrbf.ThinPlateSplineCV` picks the path by ``n_basis`` and
+    everything after (selection, refinement, ranking) is shared. The data
+    are streamed once into the factor; the criteria of
+    :data:`~skrbf._core._rho_cv.CRITERIA` are computed with the same
+    definitions (the closed-form ones through a
+    :class:`~skrbf._core._rho_cv.FullPathFit` of the rank-reduced fit), plus
+    ``reml``. Without the row pass (``gcv`` or ``reml`` chosen and the
+    design too large to hold) the row-based columns are NaN and
+    ``fitted_values`` is ``None``.
+    """
+
+    def __init__(self, X, y, w, degree, *, n_basis, centers, random_state, criterion):
+        self.X = X
+        self.degree = degree
+        self.prob = prepare_lowrank(
+            X, y, w, degree=degree, n_basis=n_basis, centers=centers, random_state=random_state
+        )
+        self.scale = self.prob.norm.scale
+        self.random_state = random_state
+        self.n_basis = n_basis
+        self.centers = centers
+        self.rows = criterion not in ("gcv", "reml") or self.prob.source.Z is not None
+        self._group_of = None
+
+    def default_grid(self, n_rhos):
+        """:func:`skrbf._core._lowrank.rho_grid` in the units of ``X``."""
+        return lr.rho_grid(self.prob.pencil, n_rhos) * self.scale**2
+
+    def _groups(self):
+        if self._group_of is None:
+            self._group_of = _unique_rows(self.X)[1]
+        return self._group_of
+
+    def evaluate(self, rhos, *, loss="absolute", splits=None, size_scaling=False, n_jobs=None):
+        """Every criterion along ``rhos`` (units of ``X``); see ``RhoPath.evaluate``."""
+        from ._core._bootstrap import BOOTSTRAP_COLUMNS, OOBAccumulator, summarize
+        from ._core._rho_cv import CRITERIA, FullPathFit, RhoPathResult
+
+        prob = self.prob
+        rhos = np.asarray(rhos, dtype=float).reshape(-1)
+        rhos_n = rhos / self.scale**2
+        pf = lr.path(prob.pencil, rhos_n)
+        res = lr.path_criteria(
+            prob.source, prob.pencil, pf, rhos_n, loss,
+            self._groups() if self.rows else None, rows=self.rows,
+        )  # fmt: skip
+        errors = {}
+        nan = np.full(rhos.size, np.nan)
+        fitted = res["fitted_values"]
+        if fitted is not None:
+            src = prob.source
+            fit = FullPathFit(
+                src.y, src.w, fitted, res["loo_values"], pf.dof, rhos_n, None, None, None
+            )
+        for c in CRITERIA.values():
+            if c.compute is None:
+                continue
+            if c.column == "gcv":  # O(k) per rho, the same formula on all samples
+                errors[c.column] = np.where(rhos_n > 0, res["gcv"], np.nan)
+            elif c.column == "reml":
+                errors[c.column] = res["reml"]
+            elif fitted is not None and c.column in ("training_error", "loo_error"):
+                errors[c.column] = np.asarray(c.compute(fit, loss), dtype=float)
+            else:
+                errors[c.column] = nan.copy()
+        errors["reml"] = res["reml"]
+        errors["no_information_error"] = res["no_information_error"]
+        for key in BOOTSTRAP_COLUMNS:
+            errors[key] = nan.copy()
+        acc = None
+        if splits is not None:
+            acc = OOBAccumulator(prob.source.n, rhos.size)
+            pieces = lr.lowrank_bootstrap(
+                prob.source, prob.basis, splits, rhos_n, loss,
+                size_scaling=size_scaling, n_jobs=n_jobs,
+            )  # fmt: skip
+            for test, losses in pieces:
+                acc.add(test, losses)
+            s = summarize(acc, errors["training_error"], errors["no_information_error"])
+            for key in BOOTSTRAP_COLUMNS:
+                errors[key] = s[key]
+        return RhoPathResult(
+            rhos=rhos,
+            errors=errors,
+            effective_dof=pf.dof,
+            fitted_values=fitted,
+            rcond=pf.rcond,
+            oob=acc,
+            n_splits=0 if splits is None else len(splits),
+            size_scaled=bool(size_scaling) and splits is not None,
+        )
+
+    def refit(self, rho, estimator, y_1d):
+        """``best_estimator_`` at ``rho`` from the same factor (no pass over the data)."""
+        from ._tps import ThinPlateSplineRegressor
+
+        reg = ThinPlateSplineRegressor(
+            rho=rho, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
+            random_state=self.random_state,
+        )  # fmt: skip
+        for name in ("n_features_in_", "feature_names_in_"):
+            if hasattr(estimator, name):
+                setattr(reg, name, getattr(estimator, name))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConditioningWarning)  # the grid warned
+            reg._set_lowrank(self.prob, rho / self.scale**2, y_1d)
+        return reg

@@ -254,22 +254,25 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
 
     def _fit_lowrank(self, X, y, sample_weight):
         """The rank-reduced path (``n_basis`` or ``centers`` given)."""
-        from ._lowrank_fit import (
-            NO_UNCERTAINTY,
-            fit_at_rho,
-            k_check,
-            prepare_lowrank,
-            validate_lowrank_input,
-            warn_conditioning,
-        )
+        from ._lowrank_fit import prepare_lowrank, validate_lowrank_input
 
         X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight)
         prob = prepare_lowrank(
             X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
             random_state=self.random_state,
         )  # fmt: skip
-        res = fit_at_rho(prob, float(self.rho) / prob.norm.scale**2)
-        warn_conditioning(res["rcond"], self.rho, stacklevel=4)
+        return self._set_lowrank(prob, float(self.rho) / prob.norm.scale**2, y_1d)
+
+    def _set_lowrank(self, prob, rho_n, y_1d, *, stacklevel=5):
+        """Assign the rank-reduced fit of ``prob`` at ``rho_n`` (normalized units).
+
+        Also used by ThinPlateSplineCV for its ``best_estimator_``, from the
+        problem it has already factored (no second pass over the data).
+        """
+        from ._lowrank_fit import NO_UNCERTAINTY, fit_at_rho, k_check, warn_conditioning
+
+        res = fit_at_rho(prob, rho_n)
+        warn_conditioning(res["rcond"], self.rho, stacklevel=stacklevel)
         check = k_check(prob, res["path"], 0, self.random_state)
         fitted = _Fitted(**{f: res[f] for f in _Fitted._fields})
         self._set_fitted(fitted, y_1d)

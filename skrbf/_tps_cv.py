@@ -147,7 +147,21 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         joblib workers over batches of bootstrap sets. Results do not
         depend on it.
     random_state : int, RandomState instance or None, default=None
-        Seeds the bootstrap draws when ``cv`` is None.
+        Seeds the bootstrap draws when ``cv`` is None, and the choice of
+        centres of the rank-reduced path.
+    n_basis : int or None, default=None
+        ``None``: the exact spline. An int ``k``: the rank-reduced thin
+        plate spline with ``k`` basis functions (see
+        :class:`ThinPlateSplineRegressor` and :ref:`large_n`): the data are
+        streamed once into a ``k x k`` factor and one decomposition serves
+        every rho and criterion (``"gcv"`` and ``"reml"`` in ``O(k)`` per
+        rho; exact LOO and the training error from a second pass over the
+        rows, NaN when that is not needed and the ``N x k`` design is too
+        large to keep; the bootstrap criteria fit each set's own factor).
+        ``best_estimator_`` is built from the same factor, without a refit.
+    centers : array-like of shape (n_centers, n_features), default=None
+        Fixed centres of the rank-reduced basis (``n_basis`` then defaults
+        to their number).
 
     Attributes
     ----------
@@ -178,6 +192,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     point_errors_ : ndarray of shape (n_samples, n_rhos)
         Mean out-of-bag loss of each point for each rho (when bootstrap
         fits were made).
+    n_basis_ : int
+        Number of basis functions of the rank-reduced path (only then).
     n_features_in_ : int
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (`n_features_in_`,)
@@ -214,6 +230,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         "refit": ["boolean"],
         "n_jobs": [Integral, None],
         "random_state": ["random_state"],
+        "n_basis": [None, Interval(Integral, 1, None, closed="left")],
+        "centers": [None, "array-like"],
     }
 
     def __init__(
@@ -230,6 +248,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         refit=True,
         n_jobs=None,
         random_state=None,
+        n_basis=None,
+        centers=None,
     ):
         self.rhos = rhos
         self.degree = degree
@@ -242,6 +262,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self.refit = refit
         self.n_jobs = n_jobs
         self.random_state = random_state
+        self.n_basis = n_basis
+        self.centers = centers
 
     # ------------------------------------------------------------------ fit
     @_fit_context(prefer_skip_nested_validation=True)
@@ -274,7 +296,16 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         y2 = y.reshape(-1, 1) if y.ndim == 1 else y
         user_rhos = self._user_rhos()
         criterion = CRITERIA[self.criterion]
-        path = RhoPath(X, y2, w, self.degree)
+        lowrank = self.n_basis is not None or self.centers is not None
+        if lowrank:  # the rank-reduced path (issue 9): same interface
+            from ._lowrank_fit import LowRankRhoPath
+
+            path = LowRankRhoPath(
+                X, y2, w, self.degree, n_basis=self.n_basis, centers=self.centers,
+                random_state=self.random_state, criterion=self.criterion,
+            )  # fmt: skip
+        else:
+            path = RhoPath(X, y2, w, self.degree)
         if user_rhos is None:
             rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
         else:
@@ -304,7 +335,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         for c in CRITERIA.values():
             results[f"rank_{c.column}"] = rank_errors(results[c.column])
         best_estimator = None
-        if self.refit:
+        if self.refit and lowrank:
+            best_estimator = path.refit(rho, self, y.ndim == 1)
+        elif self.refit:
             best_estimator = _refit(self.degree, rho, X, y, sample_weight, warned_rho)
 
         self.rhos_ = rhos
@@ -317,6 +350,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self.n_splits_ = res.n_splits
         _set_or_clear(self, "point_errors_", res.point_errors)
         _set_or_clear(self, "best_estimator_", best_estimator)
+        _set_or_clear(self, "n_basis_", path.prob.n_basis if lowrank else None)
         return self
 
     def _user_rhos(self):

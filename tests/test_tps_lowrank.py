@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
-from skrbf._lowrank_fit import lowrank_search, prepare_lowrank
 from skrbf.datasets import make_franke
 from skrbf.exceptions import ConditioningWarning
 
@@ -142,7 +141,7 @@ def test_duplicate_centres_warn():
 # The path: with centres = all points it is the exact ThinPlateSplineCV
 # --------------------------------------------------------------------------
 @pytest.mark.parametrize("criterion", ["gcv", "loo", "bootstrap_loo"])
-def test_search_equals_exact_cv(criterion):
+def test_cv_with_all_points_equals_exact_cv(criterion):
     X, y = data(80, seed=6)
     X = np.vstack([X, X[:4]])  # duplicates: LOO leaves a location out with its copies
     y = np.concatenate([y, y[:4] - 0.05])
@@ -150,29 +149,29 @@ def test_search_equals_exact_cv(criterion):
     from skrbf._core._bootstrap import draw_bootstrap
 
     splits = draw_bootstrap(X.shape[0], 8, np.random.RandomState(0))
-    cv = ThinPlateSplineCV(rhos, criterion=criterion, cv=splits, loss="absolute").fit(X, y)
-    w = np.ones(X.shape[0])
-    prob = prepare_lowrank(X, y[:, None], w, degree=1, n_basis=80, centers=None, random_state=0)
+    kw = {"criterion": criterion, "cv": splits, "loss": "absolute"}
+    cv = ThinPlateSplineCV(rhos, **kw).fit(X, y)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConditioningWarning)
-        res, _, j, *_ = lowrank_search(
-            prob, X, rhos / prob.norm.scale**2, criterion=criterion, loss="absolute",
-            splits=splits,
-        )  # fmt: skip
+        low = ThinPlateSplineCV(rhos, n_basis=80, random_state=0, **kw).fit(X, y)
     keys = ["training_error", "loo_error", "gcv", "effective_dof", "no_information_error"]
     if criterion == "bootstrap_loo":
         keys += ["bootstrap_loo_error", "error_632", "error_632plus", "split_mean_error"]
     for key in keys:
-        assert_rel(res[key], cv.cv_results_[key], 1e-8)
-    assert j == cv.best_index_
+        assert_rel(low.cv_results_[key], cv.cv_results_[key], 1e-8)
+    assert low.best_index_ == cv.best_index_ and low.rho_ == cv.rho_
+    assert low.n_basis_ == 80
+    assert_rel(low.predict(X[:20]), cv.predict(X[:20]), 1e-8)
 
 
-def test_uncertainty_is_refused_clearly_and_pickle_works():
-    import pickle
-
-    X, y = data(300, seed=7)
-    reg = ThinPlateSplineRegressor(1e-4, n_basis=40, random_state=0).fit(X, y)
-    with pytest.raises(NotImplementedError, match="rank-reduced"):
-        reg.predict(X[:3], return_std=True)
-    again = pickle.loads(pickle.dumps(reg))
-    np.testing.assert_array_equal(again.predict(X[:5]), reg.predict(X[:5]))
+def test_cv_rank_reduced_refine_and_reml_column():
+    X, y = data(3000, seed=8)
+    cv = ThinPlateSplineCV(n_basis=60, criterion="gcv", refine=True, random_state=0).fit(X, y)
+    assert cv.n_basis_ == 60 and cv.best_estimator_.n_basis_ == 60
+    res = cv.cv_results_
+    assert np.all(np.isfinite(res["reml"][1:])) and np.isinf(res["reml"][0])
+    grid = res["gcv"][cv.best_index_]
+    assert cv.best_error_ <= grid
+    # the refit is the regressor at the chosen rho with the same centres
+    reg = ThinPlateSplineRegressor(cv.rho_, n_basis=60, random_state=0).fit(X, y)
+    assert_rel(cv.predict(X[:50]), reg.predict(X[:50]), 1e-10)

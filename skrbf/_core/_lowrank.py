@@ -659,8 +659,8 @@ def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_t
     dict
         ``training_error``, ``no_information_error``, ``loo_error``,
         ``gcv``, ``reml`` (negative restricted log-likelihood),
-        ``effective_dof`` (each ``(R,)``), and ``fitted_values``
-        ``(N, R, t)`` (``None`` without the row pass).
+        ``effective_dof`` (each ``(R,)``), and ``fitted_values`` and
+        ``loo_values`` ``(N, R, t)`` (``None`` without the row pass).
     """
     from ._bootstrap import losses_per_column, no_information_error
 
@@ -677,6 +677,7 @@ def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_t
             no_information_error=nan.copy(),
             loo_error=nan.copy(),
             fitted_values=None,
+            loo_values=None,
         )
         return out
     fitted, q = row_path(source, pc, pf, n_threads=n_threads)
@@ -690,5 +691,6 @@ def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_t
         no_information_error=np.atleast_1d(gamma),
         loo_error=losses_per_column(loss, y, loo).mean(axis=0),
         fitted_values=fitted,
+        loo_values=loo,
     )
     return out

@@ -1,0 +1,285 @@
+"""Large N: the rank-reduced thin plate spline against scipy, verde and mgcv.
+
+Franke's function on the unit square plus Gaussian noise (sd 0.05); true
+RMSE on a 100 x 100 grid; time from the start of ``fit`` to a fitted model
+with rho chosen from the data (GCV or REML). Every row runs in its own
+subprocess, one after the other, so its peak resident memory is its own
+(``ru_maxrss``, including the ~150 MB of the interpreter and libraries).
+
+Peers, side by side in the same run:
+
+- scipy ``RBFInterpolator(kernel="thin_plate_spline", neighbors=50,
+  smoothing=s)`` at its best ``s`` **found with the truth** (an oracle
+  choice that skrbf does not get); the time is one fit + grid prediction at
+  that ``s``.
+- verde ``Spline(damping=d, force_coords=...)`` (when installed) with ``k``
+  forces at random data points and ``d`` also chosen with the truth.
+- mgcv via ``Rscript`` (when installed): ``bam(y ~ s(x1, x2, bs="tp",
+  k=100), method="fREML", discrete=TRUE)`` and ``gam(..., method="REML")``
+  (``gam`` only up to ``--gam-max``); time of the model fit inside R.
+- At ``--exact-n`` the exact ``ThinPlateSplineCV(criterion="gcv")`` against
+  the rank-reduced fit with the recommended ``k``.
+
+The machine is shared: read the ratios, not the absolute times.
+
+Run: ``python benchmarks/bench_large.py`` (``--sizes 10000 100000 1000000``,
+``--quick`` for N = 1e4 and 1e5 only).
+"""
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+NOISE = 0.05
+SEED = 0
+#: The recommended rule (docs/user_guide/large_n.rst): k = 100 up to N = 1e5,
+#: 150 beyond; check with ``k_check_``.
+RECOMMENDED_K = {10_000: 100, 100_000: 100, 1_000_000: 150}
+
+
+def recommended_k(n):
+    return 100 if n <= 100_000 else 150
+
+
+def franke_data(n, seed=SEED):
+    from skrbf.datasets import franke
+
+    rng = np.random.RandomState(seed)
+    X = rng.uniform(size=(n, 2))
+    y = franke(X) + NOISE * rng.normal(size=n)
+    return X, y
+
+
+def grid():
+    from skrbf.datasets import franke
+
+    g = np.linspace(0.0, 1.0, 100)
+    G = np.array(np.meshgrid(g, g)).reshape(2, -1).T
+    return G, franke(G)
+
+
+def rmse(pred, truth):
+    return float(np.sqrt(np.mean((np.asarray(pred).reshape(-1) - truth) ** 2)))
+
+
+# --------------------------------------------------------------------------
+# One measurement (run in a child process)
+# --------------------------------------------------------------------------
+def _skrbf_cv(X, y, k, criterion):
+    from skrbf import ThinPlateSplineCV
+
+    return ThinPlateSplineCV(n_basis=k, criterion=criterion, random_state=SEED).fit(X, y)
+
+
+def run_one(spec):
+    G, truth = grid()
+    X, y = franke_data(spec["n"])
+    kind = spec["kind"]
+    out = {}
+    if kind == "skrbf":
+        t0 = time.perf_counter()
+        cv = _skrbf_cv(X, y, spec["k"], spec["criterion"])
+        out["time"] = time.perf_counter() - t0
+        out["rmse"] = rmse(cv.predict(G), truth)
+        kc = cv.best_estimator_.k_check_
+        out["info"] = f"edf {kc['effective_dof']:.0f}, k-index {kc['k_index']:.2f}"
+    elif kind == "exact":
+        from skrbf import ThinPlateSplineCV
+
+        t0 = time.perf_counter()
+        cv = ThinPlateSplineCV(criterion="gcv").fit(X, y)
+        out["time"] = time.perf_counter() - t0
+        out["rmse"] = rmse(cv.predict(G), truth)
+        out["info"] = f"edf {cv.cv_results_['effective_dof'][cv.best_index_]:.0f}"
+    elif kind == "scipy":
+        from scipy.interpolate import RBFInterpolator
+
+        best = None
+        for s in spec["smoothings"]:
+            f = RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=s)
+            e = rmse(f(G), truth)
+            if best is None or e < best[1]:
+                best = (s, e)
+        t0 = time.perf_counter()
+        f = RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=best[0])
+        pred = f(G)
+        out["time"] = time.perf_counter() - t0
+        out["rmse"] = rmse(pred, truth)
+        out["info"] = f"smoothing {best[0]:g} chosen with the truth"
+    elif kind == "verde":
+        import verde as vd
+
+        rng = np.random.RandomState(SEED)
+        forces = X[rng.choice(X.shape[0], spec["k"], replace=False)]
+        coords = (X[:, 0], X[:, 1])
+        fc = (forces[:, 0], forces[:, 1])
+        best = None
+        for d in spec["dampings"]:
+            sp = vd.Spline(damping=d, force_coords=fc).fit(coords, y)
+            e = rmse(sp.predict((G[:, 0], G[:, 1])), truth)
+            if best is None or e < best[1]:
+                best = (d, e)
+        t0 = time.perf_counter()
+        sp = vd.Spline(damping=best[0], force_coords=fc).fit(coords, y)
+        pred = sp.predict((G[:, 0], G[:, 1]))
+        out["time"] = time.perf_counter() - t0
+        out["rmse"] = rmse(pred, truth)
+        out["info"] = f"{spec['k']} forces, damping {best[0]:g} chosen with the truth"
+    elif kind in ("bam", "gam"):
+        out.update(_mgcv(X, y, G, truth, kind, spec["k"]))
+    return out
+
+
+def _mgcv(X, y, G, truth, kind, k):
+    tmp = tempfile.mkdtemp(prefix="bench_large_")
+    try:
+        np.savetxt(os.path.join(tmp, "d.csv"), np.column_stack([X, y]), delimiter=",")
+        np.savetxt(os.path.join(tmp, "g.csv"), G, delimiter=",")
+        model = (
+            f'bam(y ~ s(x1, x2, bs="tp", k={k}), data=d, method="fREML", discrete=TRUE)'
+            if kind == "bam"
+            else f'gam(y ~ s(x1, x2, bs="tp", k={k}), data=d, method="REML")'
+        )
+        script = f"""
+suppressMessages(library(mgcv))
+d <- read.csv("{tmp}/d.csv", header=FALSE, col.names=c("x1","x2","y"))
+g <- read.csv("{tmp}/g.csv", header=FALSE, col.names=c("x1","x2"))
+t <- system.time(m <- {model})[["elapsed"]]
+p <- predict(m, newdata=g)
+write.csv(data.frame(p=p), "{tmp}/p.csv", row.names=FALSE)
+cat(t, sum(m$edf), "\\n")
+"""
+        res = subprocess.run(["Rscript", "-e", script], capture_output=True, text=True, check=True)
+        t, edf = map(float, res.stdout.split()[-2:])
+        pred = np.loadtxt(os.path.join(tmp, "p.csv"), delimiter=",", skiprows=1)
+        return {"time": t, "rmse": rmse(pred, truth), "info": f"edf {edf:.0f}, fit time in R"}
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def measure(spec):
+    """Run ``spec`` in a child process; its result plus peak RSS (MB)."""
+    p = subprocess.Popen(
+        [sys.executable, __file__, "--child", json.dumps(spec)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    stdout, stderr = p.communicate()
+    if p.returncode != 0:
+        return {"error": stderr.strip().splitlines()[-1] if stderr.strip() else "failed"}
+    return json.loads(stdout.strip().splitlines()[-1])
+
+
+def child_main(spec_json):
+    import resource
+
+    spec = json.loads(spec_json)
+    out = run_one(spec)
+    peak = max(
+        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+        resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss,  # Rscript
+    )
+    out["peak_mb"] = peak / 1024.0
+    print(json.dumps(out))
+
+
+# --------------------------------------------------------------------------
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
+    parser.add_argument("--quick", action="store_true", help="N = 1e4 and 1e5 only")
+    parser.add_argument("--criteria", nargs="+", default=["gcv", "reml"])
+    parser.add_argument("--exact-n", type=int, default=5000)
+    parser.add_argument("--gam-max", type=int, default=10_000)
+    parser.add_argument("--verde-max", type=int, default=100_000)
+    parser.add_argument("--no-peers", action="store_true")
+    parser.add_argument("--child", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    if args.child:
+        child_main(args.child)
+        return
+    sizes = [10_000, 100_000] if args.quick else args.sizes
+    from skrbf._tps_cv import CV_CRITERIA
+
+    skipped = [c for c in args.criteria if c not in CV_CRITERIA]
+    criteria = [c for c in args.criteria if c in CV_CRITERIA]
+    have_r = shutil.which("Rscript") is not None
+    try:
+        import verde  # noqa: F401
+
+        have_verde = True
+    except ImportError:
+        have_verde = False
+    print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+    print(f"# Franke + N(0, {NOISE}^2), true RMSE on a 100 x 100 grid; cpus={os.cpu_count()}")
+    header = (
+        f"{'N':>8} {'method':<34} {'time s':>8} {'ratio':>7} {'true RMSE':>10} "
+        f"{'peak MB':>8}  notes"
+    )
+    rows = []
+
+    def report(n, label, res, base):
+        if "error" in res:
+            print(f"{n:>8} {label:<34} failed: {res['error']}", flush=True)
+            return
+        ratio = res["time"] / base if base else 1.0
+        print(
+            f"{n:>8} {label:<34} {res['time']:8.2f} {ratio:7.2f} {res['rmse']:10.5f} "
+            f"{res['peak_mb']:8.0f}  {res.get('info', '')}",
+            flush=True,
+        )
+        rows.append((n, label, res))
+
+    print(header)
+    if args.exact_n:
+        n = args.exact_n
+        k = recommended_k(n)
+        low = measure({"kind": "skrbf", "n": n, "k": k, "criterion": "gcv"})
+        ex = measure({"kind": "exact", "n": n})
+        base = low.get("time")
+        report(n, f"skrbf n_basis={k} GCV", low, base)
+        report(n, "skrbf exact ThinPlateSplineCV GCV", ex, base)
+        if "rmse" in low and "rmse" in ex:
+            print(
+                f"# N={n}: rank-reduced/exact true RMSE {low['rmse'] / ex['rmse']:.3f}, "
+                f"exact/rank-reduced time {ex['time'] / low['time']:.1f}x"
+            )
+    for n in sizes:
+        k = recommended_k(n)
+        base = None
+        for crit in criteria:
+            res = measure({"kind": "skrbf", "n": n, "k": k, "criterion": crit})
+            base = base or res.get("time")
+            report(n, f"skrbf n_basis={k} {crit.upper()}", res, base)
+        if args.no_peers:
+            continue
+        res = measure({"kind": "scipy", "n": n, "smoothings": [1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0]})
+        report(n, "scipy RBF neighbors=50 (oracle s)", res, base)
+        if have_verde and n <= args.verde_max:
+            res = measure({"kind": "verde", "n": n, "k": 400, "dampings": [1e-8, 1e-6, 1e-4, 1e-2]})
+            report(n, "verde Spline 400 forces (oracle)", res, base)
+        if have_r:
+            res = measure({"kind": "bam", "n": n, "k": 100})
+            report(n, "mgcv bam k=100 fREML discrete", res, base)
+            if n <= args.gam_max:
+                res = measure({"kind": "gam", "n": n, "k": 100})
+                report(n, "mgcv gam k=100 REML", res, base)
+    if skipped:
+        print(f"# criteria not (yet) accepted by ThinPlateSplineCV, skipped: {skipped}")
+    if not have_r:
+        print("# mgcv: Rscript not found, skipped")
+    if not have_verde:
+        print("# verde: not installed, skipped")
+    print("# ratio = time / time of the first skrbf row of the same N (below 1 is faster)")
+
+
+if __name__ == "__main__":
+    main()
