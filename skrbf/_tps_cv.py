@@ -6,7 +6,6 @@ from numbers import Integral
 
 import numpy as np
 from scipy.optimize import minimize_scalar
-from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
@@ -14,6 +13,7 @@ from sklearn.utils.validation import _check_sample_weight, check_is_fitted, vali
 
 from ._core._bootstrap import check_splits, draw_bootstrap, warn_never_out_of_bag
 from ._core._rho_cv import CRITERIA, RhoPath, best_index, criterion_names, rank_errors
+from ._core._spacing import mean_nn_distance
 from ._core._tolerances import RCOND_WARN
 from ._tps import ThinPlateSplineRegressor, conditioning_message
 from .exceptions import ConditioningWarning
@@ -65,8 +65,7 @@ def h_rho_grid(X, multipliers=(0.0, 0.05, 0.1, 0.5, 1.0, 5.0)):
     from sklearn.utils import check_array
 
     X = check_array(X, dtype=np.float64, ensure_min_samples=2)
-    dist, _ = cKDTree(X).query(X, k=2)
-    return np.asarray(multipliers, dtype=float) * float(dist[:, 1].mean())
+    return np.asarray(multipliers, dtype=float) * mean_nn_distance(X)
 
 
 class ThinPlateSplineCV(RegressorMixin, BaseEstimator):

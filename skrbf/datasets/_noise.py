@@ -1,11 +1,12 @@
-"""The mean nearest-neighbour distance ``h`` and noise in units of ``h``."""
+"""The mean nearest-neighbor distance ``h`` and noise in units of ``h``."""
 
 from numbers import Real
 
 import numpy as np
-from scipy.spatial import cKDTree
 from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, validate_params
+
+from .._core import _spacing
 
 __all__ = ["add_noise", "mean_nn_distance"]
 
@@ -28,7 +29,7 @@ def _check_points(points, caller):
     if arr.shape[0] < 2:
         raise ValueError(
             f"{caller}: points must hold at least 2 points to have a nearest "
-            f"neighbour; got {arr.shape[0]}."
+            f"neighbor; got {arr.shape[0]}."
         )
     if not np.isfinite(arr).all():
         raise ValueError(f"{caller}: points must be finite (no NaN or infinity).")
@@ -50,7 +51,7 @@ def mean_nn_distance(points):
     Returns
     -------
     h : float
-        The mean nearest-neighbour distance.
+        The mean nearest-neighbor distance.
 
     Raises
     ------
@@ -69,11 +70,7 @@ def mean_nn_distance(points):
     >>> mean_nn_distance([[0.0, 0.0], [0.0, 0.0], [3.0, 0.0], [4.0, 0.0]])
     0.5
     """
-    arr = _check_points(points, "mean_nn_distance")
-    dist, _ = cKDTree(arr).query(arr, k=2)
-    # Column 0 is a point at distance 0 (the point itself or a duplicate of
-    # it), column 1 the nearest other point; for a duplicate both are 0.
-    return float(dist[:, 1].mean())
+    return _spacing.mean_nn_distance(_check_points(points, "mean_nn_distance"))
 
 
 @validate_params(
@@ -87,7 +84,7 @@ def mean_nn_distance(points):
 def add_noise(points, level, *, random_state=None):
     """Add Gaussian noise of standard deviation ``level * h`` to every coordinate.
 
-    ``h = mean_nn_distance(points)`` is the mean nearest-neighbour distance
+    ``h = mean_nn_distance(points)`` is the mean nearest-neighbor distance
     of the points. Each coordinate of each point gets independent Gaussian
     noise of mean 0 and standard deviation ``level * h``, so ``level`` is
     the noise in units of the point spacing and does not depend on the scale

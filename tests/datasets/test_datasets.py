@@ -39,7 +39,13 @@ def test_datasets_imports_nothing_from_rest_of_skrbf():
                     top = alias.name.split(".")[0]
                     assert top in ALLOWED_IMPORTS or top in sys.stdlib_module_names, (source, top)
             elif isinstance(node, ast.ImportFrom):
-                # Only relative imports inside skrbf.datasets (level 1).
+                # Relative imports inside skrbf.datasets (level 1), and the
+                # numerical core (level 2, skrbf._core: plain numpy, below
+                # every estimator), which holds the one definition of h.
+                if node.level == 2:
+                    module = node.module or ""
+                    assert module == "_core" or module.startswith("_core."), (source, module)
+                    continue
                 assert node.level <= 1, (source, node.module)
                 if node.level == 0:
                     module = node.module or ""
@@ -162,14 +168,14 @@ def test_franke_known_values():
         + 0.5 * math.exp(-(4 + 36) / 4)
         - 0.2 * math.exp(-25 - 4)
     )
-    # (2/9, 2/9): the centre of the first bump, 9x = 9y = 2.
+    # (2/9, 2/9): the center of the first bump, 9x = 9y = 2.
     f_bump = (
         0.75 * math.exp(0.0)
         + 0.75 * math.exp(-9 / 49 - 3 / 10)
         + 0.5 * math.exp(-(25 + 1) / 4)
         - 0.2 * math.exp(-4 - 25)
     )
-    # (4/9, 7/9): the centre of the dip, 9x = 4, 9y = 7.
+    # (4/9, 7/9): the center of the dip, 9x = 4, 9y = 7.
     f_dip = (
         0.75 * math.exp(-(4 + 25) / 4)
         + 0.75 * math.exp(-25 / 49 - 8 / 10)
