@@ -52,12 +52,12 @@ def main(argv=None):
         criterion="bootstrap_loo",  # Eq. 7: the bootstrap fits are what is distributed
         n_bootstraps=args.n_bootstraps,
         n_select=args.n_select,
-        n_iter=args.n_iter if args.n_iter == "auto" else int(args.n_iter),
+        n_passes=args.n_iter if args.n_iter == "auto" else int(args.n_iter),
         random_state=0,
     )
     print(
         f"bunny: {noisy.shape[0]} points, k={args.n_neighbors}, B={args.n_bootstraps}, "
-        f"n_select={args.n_select}, n_iter={args.n_iter}; median of {args.repeats} runs"
+        f"n_select={args.n_select}, n_passes={args.n_iter}; median of {args.repeats} runs"
     )
 
     def run(n_jobs):

@@ -1,7 +1,7 @@
 """Smoothing the whole noisy bunny: skrbf vs jet smoothing and friends.
 
 For noise levels 0.25, 0.5, 1 and 2 (Gaussian, per coordinate, in units of
-h, the clean bunny's mean nearest-neighbour distance): the mean distance of
+h, the clean bunny's mean nearest-neighbor distance): the mean distance of
 the smoothed points to the clean mesh surface as a ratio to the noisy
 input's (lower is better), and the wall time, for
 
@@ -22,7 +22,7 @@ import numpy as np
 
 from skrbf.datasets import add_noise, load_bunny
 from skrbf.surface import LocalTPSSmoother, distance_to_mesh
-from skrbf.surface._frames import local_frames, neighbourhoods
+from skrbf.surface._frames import local_frames, neighborhoods
 
 
 def cgal_jet(points, k):
@@ -38,7 +38,7 @@ def cgal_jet(points, k):
 
 
 def pca_plane(points, k):
-    idx, _ = neighbourhoods(points, k)
+    idx, _ = neighborhoods(points, k)
     origin, basis, _ = local_frames(points, idx)
     n = basis[:, 2]
     return points - np.einsum("ij,ij->i", points - origin, n)[:, None] * n
@@ -60,7 +60,7 @@ def main(argv=None):
         50, degree="average", random_state=0
     )
     methods["skrbf fixed degree 2, rho 3"] = lambda P: LocalTPSSmoother(
-        50, rhos=[3.0], degree=2, criterion="loo", n_iter=1, random_state=0
+        50, rhos=[3.0], degree=2, criterion="loo", n_passes=1, random_state=0
     )
     print(f"{'method':<34}" + "".join(f"{'level ' + str(lv):>16}" for lv in levels))
     rows = {}
@@ -73,7 +73,7 @@ def main(argv=None):
             out = smoother.fit_transform(noisy)
             dt = time.perf_counter() - t0
             ratio = distance_to_mesh(out, V, F).mean() / base
-            deg = "avg" if isinstance(smoother.degree_, str) else smoother.degree_
+            deg = "avg" if smoother.estimators_ else "/".join(map(str, np.unique(smoother.degree_)))
             detail = f"d{deg} p{smoother.n_passes_}"
             rows.setdefault(name, []).append(f"{ratio:6.3f} {dt:4.0f}s {detail}")
         t0 = time.perf_counter()

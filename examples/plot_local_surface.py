@@ -3,7 +3,7 @@
 One local surface of the bunny: interpolation vs chosen rho
 ===========================================================
 
-The paper's Figs. 3-10 show, for a neighbourhood of 50 bunny points, the
+The paper's Figs. 3-10 show, for a neighborhood of 50 bunny points, the
 thin plate spline surface at several values of rho: at rho = 0 it passes
 through every noisy point and wrinkles; at the rho chosen by the bootstrap
 leave-one-out error it follows the shape and ignores the noise.
@@ -11,9 +11,9 @@ leave-one-out error it follows the shape and ignores the noise.
 Here :class:`~skrbf.surface.LocalTPSSmoother` chooses rho (and the polynomial
 degree) for a noisy subset of the bunny, and
 :meth:`~skrbf.surface.LocalTPSSmoother.local_surface` evaluates one
-neighbourhood's height field, in its local frame (coordinates divided by the
-neighbourhood's radius). A second smoother with ``rhos=[0.0]`` and the same
-neighbourhoods and frames gives the interpolating surface. See :ref:`surface`.
+neighborhood's height field, in its local frame (coordinates divided by the
+neighborhood's radius). A second smoother with ``rhos=[0.0]`` and the same
+neighborhoods and frames gives the interpolating surface. See :ref:`surface`.
 """
 
 import matplotlib.pyplot as plt
@@ -33,21 +33,25 @@ params = dict(
     criterion="bootstrap_loo",  # the paper's Eq. 7 (the smoother's default is exact LOO)
     n_bootstraps=20,
     n_select=200,
-    n_iter=1,
+    n_passes=1,
     random_state=0,
 )
 chosen = LocalTPSSmoother(**params).fit(points)
 # One candidate, rho = 0: nothing to choose, so no bootstrap fits are needed.
-only_zero = dict(params, rhos=[0.0], degree=int(chosen.degree_), criterion="loo")
+only_zero = dict(params, rhos=[0.0], degree=int(chosen.degree_[0]), criterion="loo")
 interp = LocalTPSSmoother(**only_zero).fit(points)
-print(f"chosen: degree {chosen.degree_}, rho {chosen.rho_:g} (units of the squared radius)")
+# pooled selection: one (degree, rho) for every point
+print(f"chosen: degree {chosen.degree_[0]}, rho {chosen.rho_[0]:g} (units of the squared radius)")
 
 # %%
-# The neighbourhood of point 13 (the paper shows points 13 and 213 of its
+# The neighborhood of point 13 (the paper shows points 13 and 213 of its
 # sample), at rho = 0 and at the chosen rho, with its 50 points.
 
 index = 13
-models = [(interp, r"$\rho = 0$: interpolation"), (chosen, rf"chosen $\rho = {chosen.rho_:.3g}$")]
+models = [
+    (interp, r"$\rho = 0$: interpolation"),
+    (chosen, rf"chosen $\rho = {chosen.rho_[0]:.3g}$"),
+]
 surfaces = [model.local_surface(index, grid_size=30) for model, _ in models]
 heights = np.concatenate([np.ravel(s["local_grid"][..., 2]) for s in surfaces])
 heights = np.concatenate([heights, surfaces[0]["local_points"][:, 2]])
@@ -67,5 +71,5 @@ for k, ((_, title), surf) in enumerate(zip(models, surfaces, strict=True)):
     ax.view_init(elev=20, azim=-60)
     span = np.ptp(G[..., 2])
     print(f"{title:<28} height range of the surface {span:.3f} (radius units)")
-fig.suptitle("Bunny (2,000 points, noise 1 h): one neighbourhood of 50 points, same scale")
+fig.suptitle("Bunny (2,000 points, noise 1 h): one neighborhood of 50 points, same scale")
 fig.tight_layout()

@@ -4,10 +4,10 @@ Smoothing the noisy bunny, point by point
 =========================================
 
 5,000 vertices of the Stanford bunny with Gaussian noise of one mean
-nearest-neighbour distance ``h`` per coordinate
+nearest-neighbor distance ``h`` per coordinate
 (:func:`skrbf.datasets.add_noise`), smoothed by
 :class:`~skrbf.surface.LocalTPSSmoother`: every point is moved onto a local
-thin plate spline fitted to its neighbourhood, with one rho and degree for
+thin plate spline fitted to its neighborhood, with one rho and degree for
 the cloud chosen by exact leave-one-out cross-validation (the smoother's
 default; ``criterion="bootstrap_loo"`` uses the paper's Eq. 7 instead). Each point is coloured
 by its distance to the clean surface, the bunny's triangle mesh
@@ -36,7 +36,9 @@ elapsed = time.perf_counter() - t0
 before = distance_to_mesh(noisy, bunny.vertices, bunny.faces)
 after = distance_to_mesh(smoothed, bunny.vertices, bunny.faces)
 print(f"h = {h:.4g}; smoothing took {elapsed:.1f} s ({smoother.n_passes_} pass(es))")
-print(f"chosen degree {smoother.degree_}, rho {smoother.rho_:g} (units of the squared radius)")
+print(
+    f"chosen degree {smoother.degree_[0]}, rho {smoother.rho_[0]:g} (units of the squared radius)"
+)
 print(
     f"distance to the clean surface: mean {before.mean() / h:.3f} h before, "
     f"{after.mean() / h:.3f} h after; 95th percentile {np.quantile(before, 0.95) / h:.3f} h "

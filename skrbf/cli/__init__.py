@@ -111,7 +111,7 @@ def _smooth_command(args):
         selection=args.selection,
         criterion=args.criterion,
         n_bootstraps=args.bootstraps,
-        n_iter=args.iterations if args.iterations == "auto" else int(args.iterations),
+        n_passes=args.iterations if args.iterations == "auto" else int(args.iterations),
         random_state=args.seed,
         verbose=args.verbose,
     )

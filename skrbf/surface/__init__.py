@@ -2,7 +2,7 @@
 
 - :class:`LocalTPSSmoother` — per-point local TPS height fields with the
   smoothing parameter (and degree) chosen by bootstrap leave-one-out error,
-  exact LOO or GCV, pooled over the cloud or per neighbourhood.
+  exact LOO or GCV, pooled over the cloud or per neighborhood.
 - :func:`read_point_cloud`, :func:`write_point_cloud` — ``.xyz`` and
   ``.ply`` files (``.ply`` needs the optional ``plyfile`` package).
 - :func:`distance_to_mesh` — point-to-triangle-mesh distances, to measure

@@ -1,15 +1,26 @@
-"""Neighbourhoods, local PCA frames and consistent normal orientation."""
+"""Neighborhoods, local PCA frames and consistent normal orientation."""
+
+from typing import NamedTuple
 
 import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
-__all__ = ["local_frames", "neighbourhoods", "orient_normals", "to_local", "to_world"]
+__all__ = [
+    "Frames",
+    "build_frames",
+    "local_frames",
+    "neighborhoods",
+    "orient_normals",
+    "self_first",
+    "to_local",
+    "to_world",
+]
 
 
-def neighbourhoods(points, k, *, workers=-1):
-    """Indices of the ``k`` nearest neighbours of every point (itself first).
+def neighborhoods(points, k, *, workers=-1):
+    """Indices of the ``k`` nearest neighbors of every point (itself first).
 
     Returns ``(idx, dist)``, both of shape ``(n, k)``.
     """
@@ -18,30 +29,30 @@ def neighbourhoods(points, k, *, workers=-1):
 
 
 def local_frames(points, idx):
-    """PCA frame of every neighbourhood.
+    """PCA frame of every neighborhood.
 
     Returns
     -------
     origin : ndarray of shape (n, 3)
-        Centroid of the neighbourhood.
+        Centroid of the neighborhood.
     basis : ndarray of shape (n, 3, 3)
         Rows ``e1, e2, normal``: the principal directions by decreasing
         variance, so the normal is the least-variance direction.
     radius : ndarray of shape (n,)
-        Distance from the origin to the farthest neighbour: local
+        Distance from the origin to the farthest neighbor: local
         coordinates are divided by it, so that a rho means the same
-        smoothing in every neighbourhood whatever the sampling density.
+        smoothing in every neighborhood whatever the sampling density.
     """
     nb = points[idx]  # (n, k, 3)
     origin = nb.mean(axis=1)
-    centred = nb - origin[:, None, :]
-    cov = np.einsum("nki,nkj->nij", centred, centred)
+    centered = nb - origin[:, None, :]
+    cov = np.einsum("nki,nkj->nij", centered, centered)
     _, vecs = np.linalg.eigh(cov)  # ascending eigenvalues
     basis = np.swapaxes(vecs[:, :, ::-1], 1, 2)  # rows: e1, e2, normal
     # right-handed frames: normal = e1 x e2
     flip = np.einsum("ni,ni->n", np.cross(basis[:, 0], basis[:, 1]), basis[:, 2]) < 0
     basis[flip, 1] *= -1
-    radius = np.sqrt((centred**2).sum(axis=2).max(axis=1))
+    radius = np.sqrt((centered**2).sum(axis=2).max(axis=1))
     radius[radius == 0] = 1.0
     return origin, basis, radius
 
@@ -49,7 +60,7 @@ def local_frames(points, idx):
 def orient_normals(points, normals, idx):
     """Flip normals for a consistent orientation (Hoppe et al. 1992).
 
-    Propagates along a minimum spanning tree of the neighbourhood graph
+    Propagates along a minimum spanning tree of the neighborhood graph
     weighted by ``1 - |n_i . n_j|``, from the highest point (largest last
     coordinate) of each connected component, whose normal is oriented
     upwards, i.e. out of the surface. Returns a boolean array: which normals
@@ -79,7 +90,7 @@ def orient_normals(points, normals, idx):
 
 
 def to_local(points, idx, origin, basis, radius):
-    """Neighbourhood points in local frame coordinates ``(u, v, w) / radius``."""
+    """Neighborhood points in local frame coordinates ``(u, v, w) / radius``."""
     nb = points[idx] - origin[:, None, :]
     return np.einsum("nkj,nij->nki", nb, basis) / radius[:, None, None]
 
@@ -90,3 +101,65 @@ def to_world(local, origin, basis, radius):
     flat = local.reshape(shape[0], -1, 3) * radius[:, None, None]
     world = np.einsum("nki,nij->nkj", flat, basis) + origin[:, None, :]
     return world.reshape(shape)
+
+
+def self_first(idx):
+    """Make every point the first member of its own neighborhood (in place).
+
+    With duplicate points the tree may list a twin first; swap it so that
+    column 0 is the point itself.
+    """
+    n = idx.shape[0]
+    rows = np.flatnonzero(idx[:, 0] != np.arange(n))
+    for i in rows:
+        pos = np.flatnonzero(idx[i] == i)
+        j = pos[0] if pos.size else idx.shape[1] - 1
+        idx[i, j] = idx[i, 0]
+        idx[i, 0] = i
+    return idx
+
+
+def check_surface(local, idx):
+    """Raise ``ValueError`` if some neighborhood spans no surface (collinear)."""
+    uv = local[:, :, :2] - local[:, :, :2].mean(axis=1, keepdims=True)
+    ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", uv, uv))  # ascending
+    flat = ev[:, 0] <= 1e-20 * ev[:, 1]  # singular values 1e-10 apart
+    if np.any(flat):
+        i = int(np.flatnonzero(flat)[0])
+        raise ValueError(
+            f"{int(flat.sum())} of {flat.size} neighborhoods (the first around distinct "
+            f"point {int(idx[i, 0])}) are collinear: their points lie on a line, so no "
+            "surface passes through them; use a larger n_neighbors or a cloud that "
+            "samples a surface."
+        )
+
+
+class Frames(NamedTuple):
+    """The neighborhoods and oriented local frames of one pass.
+
+    ``idx`` ``(n, k)``: neighborhoods (each point first); ``origin`` ``(n,
+    3)``, ``basis`` ``(n, 3, 3)`` (rows ``e1, e2, normal``, right-handed,
+    normals consistently oriented) and ``radius`` ``(n,)``: the frames;
+    ``local`` ``(n, k, 3)``: the data points of each neighborhood in its
+    frame, radius-scaled (:func:`to_local`).
+    """
+
+    idx: np.ndarray
+    origin: np.ndarray
+    basis: np.ndarray
+    radius: np.ndarray
+    local: np.ndarray
+
+
+def build_frames(frame_points, data_points, k):
+    """Neighborhoods and frames from ``frame_points``; ``data_points`` in them.
+
+    Raises ``ValueError`` if a neighborhood is collinear (no surface).
+    """
+    idx = self_first(neighborhoods(frame_points, k)[0])
+    origin, basis, radius = local_frames(frame_points, idx)
+    flip = orient_normals(frame_points, basis[:, 2], idx)
+    basis[flip, 1:] *= -1  # flip normal and e2: the frame stays right-handed
+    local = to_local(data_points, idx, origin, basis, radius)
+    check_surface(local, idx)
+    return Frames(idx, origin, basis, radius, local)

@@ -1,9 +1,25 @@
-"""Local thin plate spline smoothing of 3-D point clouds."""
+"""Local thin plate spline smoothing of 3-D point clouds.
+
+The smoother is three units, each with a typed result:
+
+- frames (:func:`~._frames.build_frames` -> :class:`~._frames.Frames`):
+  neighborhoods, oriented PCA frames and the data in them;
+- selection (:func:`_select_pooled`, :func:`_select_local` ->
+  :class:`_Selection`): the criterion curves and the chosen ``(degree,
+  rho)`` of every point;
+- fitting (:func:`_fit_heights` -> :class:`_Heights`): each point's height
+  field at its choice and the smoothed point.
+
+:class:`LocalTPSSmoother` runs them pass by pass (:class:`_Pass`) and sets
+its fitted attributes from the kept pass at the end of ``fit``.
+"""
 
 import time
 from numbers import Integral
+from typing import NamedTuple
 
 import numpy as np
+from joblib import effective_n_jobs
 from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, TransformerMixin, _fit_context, clone
 from sklearn.utils import check_array, check_random_state
@@ -13,19 +29,21 @@ from sklearn.utils.validation import check_is_fitted
 from .._core._bootstrap import draw_bootstrap
 from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
 from .._core._multi import make_problem, many_path_errors, stacked_fits
-from ._frames import local_frames, neighbourhoods, orient_normals, to_local, to_world
+from .._core._spacing import mean_nn_distance
+from ._frames import Frames, build_frames, to_world
 
 __all__ = ["LocalTPSSmoother"]
 
-#: ``n_iter="auto"`` refines the frames once when the estimated noise standard
-#: deviation exceeds this many mean nearest-neighbour distances.
+#: ``n_passes="auto"`` refines the frames once when the estimated noise
+#: standard deviation exceeds this many mean nearest-neighbor distances.
 _AUTO_NOISE_TO_SPACING = 0.75
 
-#: Default rho grid, in units of the neighbourhood radius squared.
+#: Default rho grid, in units of the neighborhood radius squared.
 DEFAULT_RHOS = np.concatenate([[0.0], np.geomspace(1e-3, 1e4, 22)])
 _CRITERIA = {"bootstrap_loo": "bootstrap_loo_error", "loo": "loo_error", "gcv": "gcv"}
 
 
+# ---------------------------------------------------------------- the units
 def _distinct_points(X):
     """Distinct rows of ``X`` in order of first occurrence.
 
@@ -43,69 +61,235 @@ def _distinct_points(X):
     return X[first[order]], rank[inverse.reshape(-1)], first[order]
 
 
-def _check_surface(local, idx):
-    """Raise ``ValueError`` if some neighbourhood spans no surface (collinear)."""
-    uv = local[:, :, :2] - local[:, :, :2].mean(axis=1, keepdims=True)
-    ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", uv, uv))  # ascending
-    flat = ev[:, 0] <= 1e-20 * ev[:, 1]  # singular values 1e-10 apart
-    if np.any(flat):
-        i = int(np.flatnonzero(flat)[0])
-        raise ValueError(
-            f"{int(flat.sum())} of {flat.size} neighborhoods (the first around distinct "
-            f"point {int(idx[i, 0])}) are collinear: their points lie on a line, so no "
-            "surface passes through them; use a larger n_neighbors or a cloud that "
-            "samples a surface."
-        )
+class _Settings(NamedTuple):
+    """What the selection needs from the estimator's parameters."""
+
+    degrees: tuple
+    criterion: str
+    n_bootstraps: int
+    n_select: int | None
+    scale_rho_by_size: bool
+    chunk_size: int
+    n_jobs: int
+    log: object  # callable(str)
 
 
-def _self_first(idx):
-    """Make every point the first member of its own neighbourhood.
+class _Selection(NamedTuple):
+    """The ``(degree, rho)`` choice of one pass.
 
-    With duplicate points the tree may list a twin first; swap it so that
-    column 0 is the point itself.
+    ``rho`` ``(n,)`` and ``degree`` ``(n,)`` per point (pooled: all equal);
+    ``score``: the pass's criterion in world units; ``curves`` and
+    ``training_curves``: ``{degree: (R,)}`` mean criterion and training
+    error over the neighborhoods that were scored; ``point_curves``: ``(n,
+    n_degrees, R)`` per-point criterion curves (local selection) or
+    ``None`` (pooled).
     """
-    n = idx.shape[0]
-    rows = np.flatnonzero(idx[:, 0] != np.arange(n))
-    for i in rows:
-        pos = np.flatnonzero(idx[i] == i)
-        j = pos[0] if pos.size else idx.shape[1] - 1
-        idx[i, j] = idx[i, 0]
-        idx[i, 0] = i
-    return idx
+
+    rho: np.ndarray
+    degree: np.ndarray
+    score: float
+    curves: dict
+    training_curves: dict
+    point_curves: np.ndarray | None
 
 
+class _Heights(NamedTuple):
+    """The height fields at the chosen ``(degree, rho)`` and the smoothed points.
+
+    ``coef`` ``(n, k)``: RBF weights; ``poly`` ``(n, 6)``: polynomial
+    coefficients (the first 3 for degree 1); ``smoothed`` ``(n, 3)``.
+    """
+
+    coef: np.ndarray
+    poly: np.ndarray
+    smoothed: np.ndarray
+
+
+class _Pass(NamedTuple):
+    """One pass: frames from ``frame_points``, the selection and the fits."""
+
+    frame_points: np.ndarray
+    frames: Frames
+    selection: _Selection
+    heights: _Heights
+
+
+def _criterion_curves(local, degree, rhos, rng, settings):
+    """Criterion and training-error curves ``(P, R)`` of the neighborhoods in ``local``."""
+    column = _CRITERIA[settings.criterion]
+    crit, train = [], []
+    for start in range(0, local.shape[0], settings.chunk_size):
+        chunk = local[start : start + settings.chunk_size]
+        problems, scales = [], []
+        for L in chunk:
+            data, scale = make_problem(L[:, :2], L[:, 2], degree)
+            problems.append(data)
+            scales.append(scale)
+        rho_n = rhos[None, :] / np.square(scales)[:, None]
+        splits = None
+        if settings.criterion == "bootstrap_loo":
+            splits = [draw_bootstrap(L.shape[0], settings.n_bootstraps, rng) for L in chunk]
+        res = many_path_errors(
+            problems,
+            rho_n,
+            splits=splits,
+            size_scaling=settings.scale_rho_by_size,
+            n_jobs=settings.n_jobs,
+        )
+        crit.append(res[column])
+        train.append(res["training_error"])
+        settings.log(f"criterion curves: {start + len(chunk)}/{local.shape[0]} neighborhoods")
+    return np.vstack(crit), np.vstack(train)
+
+
+def _world_power(criterion):
+    """Criteria scale with the radius (squared for GCV) in world units."""
+    return 2 if criterion == "gcv" else 1
+
+
+def _mean_defined(values):
+    """Column means over the defined (non-NaN) entries; NaN where none is.
+
+    GCV is undefined at rho = 0, so such columns stay NaN.
+    """
+    defined = ~np.isnan(values)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(defined, values, 0.0).sum(axis=0) / defined.sum(axis=0)
+
+
+def _select_pooled(local, radius, rhos, rng, settings):
+    """One ``(degree, rho)`` for the cloud: the smallest mean criterion.
+
+    The curves of ``n_select`` randomly chosen neighborhoods are averaged.
+    Criteria are compared in world units: each neighborhood's error
+    (computed in radius-scaled coordinates) is multiplied by its radius
+    (squared for GCV), so that neighborhoods count by their physical error
+    and passes with different frames are comparable.
+    """
+    n = local.shape[0]
+    size = n if settings.n_select is None else min(settings.n_select, n)
+    sample = np.sort(rng.choice(n, size=size, replace=False))
+    scale = radius[sample, None] ** _world_power(settings.criterion)
+    curves, training = {}, {}
+    best = (np.inf, None, None)
+    for deg in settings.degrees:
+        crit, train = _criterion_curves(local[sample], deg, rhos, rng, settings)
+        curves[deg] = mean = _mean_defined(crit * scale)
+        training[deg] = (train * radius[sample, None]).mean(axis=0)
+        j = int(np.nanargmin(mean))
+        if mean[j] < best[0]:
+            best = (float(mean[j]), deg, float(rhos[j]))
+    settings.log(f"pooled choice: degree {best[1]}, rho {best[2]:g}")
+    rho = np.full(n, best[2])
+    degree = np.full(n, best[1], dtype=int)
+    return _Selection(rho, degree, best[0], curves, training, None)
+
+
+def _select_local(local, radius, rhos, rng, settings):
+    """Each neighborhood its own ``(degree, rho)``: its smallest criterion."""
+    n = local.shape[0]
+    power = _world_power(settings.criterion)
+    crit, train = zip(
+        *(_criterion_curves(local, deg, rhos, rng, settings) for deg in settings.degrees),
+        strict=True,
+    )
+    point_curves = np.stack(crit, 1) * radius[:, None, None] ** power
+    filled = np.where(np.isnan(point_curves), np.inf, point_curves).reshape(n, -1)
+    flat = np.argmin(filled, axis=1)
+    deg_idx, rho_idx = np.divmod(flat, rhos.size)
+    degree = np.asarray(settings.degrees, dtype=int)[deg_idx]
+    score = float(filled[np.arange(n), flat].mean())
+    curves = {d: _mean_defined(point_curves[:, j]) for j, d in enumerate(settings.degrees)}
+    training = {
+        d: (t * radius[:, None]).mean(axis=0) for d, t in zip(settings.degrees, train, strict=True)
+    }
+    return _Selection(rhos[rho_idx], degree, score, curves, training, point_curves)
+
+
+def _fit_heights(frames, selection, chunk_size):
+    """Every point's height field at its ``(degree, rho)``; the point projected onto it."""
+    local = frames.local
+    n, k = local.shape[:2]
+    coef = np.zeros((n, k))
+    poly = np.zeros((n, 6))
+    w_fit = np.empty(n)
+    for deg in np.unique(selection.degree):
+        sel = np.flatnonzero(selection.degree == deg)
+        for start in range(0, sel.size, chunk_size):
+            part = sel[start : start + chunk_size]
+            L = local[part]
+            fitted, lam, a = stacked_fits(L[:, :, :2], L[:, :, 2], selection.rho[part], int(deg))
+            w_fit[part] = fitted[:, 0]
+            coef[part] = lam
+            poly[part, : a.shape[1]] = a
+    center = local[:, 0, :].copy()
+    center[:, 2] = w_fit
+    smoothed = to_world(center[:, None, :], frames.origin, frames.basis, frames.radius)[:, 0, :]
+    return _Heights(coef, poly, smoothed)
+
+
+def _noise_estimate(score, criterion):
+    """Noise standard deviation along the normals implied by a pass score.
+
+    The chosen fit's prediction error is dominated by the noise: for
+    Gaussian noise of standard deviation sigma the mean absolute error is
+    ``sigma * sqrt(2 / pi)`` (squared error: ``sigma**2``).
+    """
+    if criterion == "gcv":
+        return float(np.sqrt(max(score, 0.0)))
+    return float(score * np.sqrt(np.pi / 2))
+
+
+def _heights_at(local, coef, poly, degree, uv):
+    """Height fields ``s_i(u, v)`` of neighborhoods ``i``: ``uv`` (q, g, 2) -> (q, g).
+
+    ``local`` ``(q, k, 3)``, ``coef`` ``(q, k)``, ``poly`` ``(q, 6)`` and
+    ``degree`` ``(q,)`` are those of the ``q`` neighborhoods.
+    """
+    diff = uv[:, :, None, :] - local[:, None, :, :2]
+    phi = tps_from_sqdist((diff**2).sum(axis=-1))
+    w = np.einsum("qgk,qk->qg", phi, coef)
+    for deg in np.unique(degree):
+        rows = degree == deg
+        P = polynomial_matrix(uv[rows], polynomial_powers(2, int(deg)))
+        w[rows] += np.einsum("qgm,qm->qg", P, poly[rows][:, : P.shape[-1]])
+    return w
+
+
+# --------------------------------------------------------------- estimator
 class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     """Smooth a 3-D point cloud with local thin plate spline height fields.
 
-    For every point: its ``n_neighbors`` nearest neighbours (scipy's
+    For every point: its ``n_neighbors`` nearest neighbors (scipy's
     ``cKDTree``), a local frame from PCA (the normal is the least-variance
     direction, oriented consistently over the cloud), heights ``w`` over
     the tangent plane, a thin plate spline height field ``w = s(u, v)``
-    (coordinates divided by the neighbourhood radius, so that one rho means
+    (coordinates divided by the neighborhood radius, so that one rho means
     the same smoothing everywhere) with the smoothing parameter and the
     polynomial degree chosen by ``criterion``, and the point projected onto
     its fit along the normal.
 
     Selection is ``"pooled"`` (one ``(degree, rho)`` for the whole cloud,
     the one with the smallest mean criterion over ``n_select`` randomly
-    chosen neighbourhoods: the paper's study averages its errors over points
-    the same way) or ``"local"`` (each neighbourhood its own). The bootstrap
-    fits of all neighbourhoods go through the batched small-system engine
+    chosen neighborhoods: the paper's study averages its errors over points
+    the same way) or ``"local"`` (each neighborhood its own). The bootstrap
+    fits of all neighborhoods go through the batched small-system engine
     of :class:`~skrbf.ThinPlateSplineCV`, in chunks of bounded memory.
 
     Exact duplicate points are merged: the distinct points are smoothed
     and every row gets the result of its point, so :meth:`fit_transform`
     returns one row per input row.
 
-    Read more in the :ref:`User Guide <surface>`.
+    Read more in the :ref:`User Guide <surface>`, which also has the
+    measured surface distances of each setting on the noisy bunny.
 
     Parameters
     ----------
     n_neighbors : int, default=50
-        Neighbourhood size ``k`` (the paper's 50), at least 4.
+        Neighborhood size ``k`` (the paper's 50), at least 4.
     rhos : array-like of float or None, default=None
         Candidate smoothing parameters, in units of the squared
-        neighbourhood radius; ``None`` means 0 and 22 values from 1e-3 to
+        neighborhood radius; ``None`` means 0 and 22 values from 1e-3 to
         1e4 (log-spaced). Large rho tends to the least-squares polynomial
         (plane or quadric: "jet" fitting).
     degree : {1, 2, "auto", "average"}, default="auto"
@@ -113,37 +297,26 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         choose between 1 and 2 (degree 2 needs ``n_neighbors >= 15``);
         ``"average"`` smooths with degree 1 and with degree 2 (each with its
         own chosen rho and passes) and returns the mean of the two, a model
-        average that is never far from the better of the two. On the whole
-        noisy bunny (``benchmarks/bench_surface.py``) ``"average"`` gave
-        0.451 / 0.366 / 0.338 / 0.293 at noise 0.25 / 0.5 / 1 / 2 h (below
-        CGAL's jet smoothing, 0.483 / 0.375 / 0.343 / 0.331, at every level)
-        and ``"auto"`` 0.450 / 0.376 / 0.326 / 0.259 (better at high noise,
-        level with jet at 0.5 h). After an ``"average"`` fit, ``rho_`` is a
-        dict ``{1: rho, 2: rho}``, ``degree_`` is ``"average"`` and
-        ``estimators_`` holds the two fitted smoothers.
+        average that is never far from the better of the two; the two
+        fitted smoothers are in ``estimators_``.
     selection : {"pooled", "local"}, default="pooled"
-        One choice for the cloud or one per neighbourhood.
+        One choice for the cloud or one per neighborhood.
     criterion : {"bootstrap_loo", "loo", "gcv"}, default="loo"
-        Eq. 7 (bootstrap leave-one-out), exact leave-one-out or GCV. On the
-        whole noisy bunny (``benchmarks/bench_surface.py``) the pooled exact
-        leave-one-out choice gave surface-distance ratios of 0.450 / 0.376 /
-        0.326 / 0.259 at noise 0.25 / 0.5 / 1 / 2 h against 0.457 / 0.402 /
-        0.336 / 0.259 for Eq. 7, at half the time (no bootstrap fits), so it
-        is the default here.
+        Eq. 7 (bootstrap leave-one-out), exact leave-one-out or GCV (which
+        is undefined at rho = 0, so ``rhos`` must then hold a positive
+        value). Exact leave-one-out needs no bootstrap fits.
     n_bootstraps : int, default=50
-        Bootstrap sets per neighbourhood (the paper's ``B``).
+        Bootstrap sets per neighborhood (the paper's ``B``).
     n_select : int or None, default=1000
-        Neighbourhoods sampled for the pooled choice (``None``: all).
-    n_iter : int or "auto", default="auto"
-        Passes. Each pass after the first rebuilds the neighbourhoods and
+        Neighborhoods sampled for the pooled choice (``None``: all).
+    n_passes : int or "auto", default="auto"
+        Passes. Each pass after the first rebuilds the neighborhoods and
         frames on the previous pass's smoothed cloud (better normals) and
         fits the *original* points again in them (so noise is not smoothed
         twice). ``"auto"`` makes a second pass when the noise standard
         deviation estimated from the first pass's criterion exceeds 0.75
-        mean nearest-neighbour distances: PCA normals degrade when the
-        noise is comparable to the point spacing, and on the bunny a second
-        pass helps from there on and costs a little below (see
-        ``benchmarks/bench_surface.py``).
+        mean nearest-neighbor distances: PCA normals degrade when the
+        noise is comparable to the point spacing.
     scale_rho_by_size : bool, default=True
         Fit bootstrap sets with ``rho * n_b / k`` (see
         :class:`~skrbf.ThinPlateSplineCV`).
@@ -151,44 +324,59 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         Keep the per-point criterion curves of ``"local"`` selection in
         ``curves_``.
     chunk_size : int, default=2000
-        Neighbourhoods per batch.
+        Neighborhoods per batch.
     n_jobs : int, default=None
-        joblib workers for the bootstrap fits (``None``: threads over the
-        cores). Results do not depend on it.
+        joblib workers for the bootstrap fits (``criterion="bootstrap_loo"``).
+        ``None`` means 1 unless in a :func:`joblib.parallel_config` context;
+        ``-1`` means all processors. Results do not depend on it.
     random_state : int, RandomState instance or None, default=None
-        Seeds the neighbourhood sample and the bootstrap draws.
+        Seeds the neighborhood sample and the bootstrap draws.
     verbose : int, default=0
         Progress messages when > 0.
 
     Attributes
     ----------
     smoothed_points_ : ndarray of shape (n_points, 3)
-        The result of the last pass (what :meth:`fit_transform` returns).
+        The result (what :meth:`fit_transform` returns).
     normals_ : ndarray of shape (n_points, 3)
-        Unit normals of the last pass's frames, consistently oriented.
-    rho_ : float or ndarray of shape (n_points,)
-        The chosen rho (pooled: one value; local: per point).
-    degree_ : int or ndarray of shape (n_points,)
-        The chosen degree.
-    rhos_ : ndarray
+        Unit normals of the kept pass's frames, consistently oriented
+        (``"average"``: the normalized sum of the two smoothers' normals).
+    rho_ : ndarray of shape (n_points,) or (n_points, 2)
+        The rho of each point's fit (pooled selection: all equal). With
+        ``degree="average"`` column ``j`` belongs to the smoother of
+        degree ``j + 1``.
+    degree_ : ndarray of int, of the shape of ``rho_``
+        The polynomial degree of each point's fit.
+    rhos_ : ndarray of shape (n_rhos,)
         The candidate grid.
-    selection_curves_ : dict
-        Pooled mode: ``{degree: mean criterion over the sampled
-        neighbourhoods along rhos_}`` for the last pass; also
-        ``training_error`` curves under ``("training_error", degree)``.
-    curves_ : ndarray of shape (n_points, n_degrees, n_rhos)
-        Local mode with ``store_curves``: each point's criterion curves.
+    selection_curves_ : dict of int to ndarray of shape (n_rhos,)
+        ``{degree: mean criterion along rhos_}`` of the kept pass, in
+        world units, over the sampled neighborhoods (pooled) or all of
+        them (local).
+    training_curves_ : dict of int to ndarray of shape (n_rhos,)
+        The same for the training error.
+    curves_ : ndarray of shape (n_points, n_degrees, n_rhos) or None
+        Each point's criterion curves (world units) for ``"local"``
+        selection with ``store_curves=True``; ``None`` otherwise.
     neighbors_ : ndarray of shape (n_points, n_neighbors)
-        Neighbourhoods of the kept pass (each point first), as row indices
+        Neighborhoods of the kept pass (each point first), as row indices
         of the fitted points; a repeated point is represented by its first
-        occurrence.
-    pass_scores_ : list of float
-        The pooled criterion of each pass (world units; lower is better).
+        occurrence. (``"average"``: those of the degree-1 smoother.)
+    pass_scores_ : ndarray of shape (n_passes_,)
+        The criterion of each pass (world units; lower is better). With
+        ``degree="average"``: the mean of the two smoothers' scores of the
+        smoothing each uses after that pass.
     n_passes_ : int
-        Number of passes made.
+        Number of passes made (``"average"``: the larger of the two).
     noise_estimate_ : float
-        With ``n_iter="auto"``: the noise standard deviation estimated from
-        the first pass.
+        The noise standard deviation along the normals estimated from the
+        first pass's score, which ``n_passes="auto"`` compares with the
+        point spacing (``"average"``: the mean of the two smoothers').
+    estimators_ : list of LocalTPSSmoother
+        The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
+        empty otherwise.
+    n_features_in_ : int
+        Always 3.
 
     See Also
     --------
@@ -217,7 +405,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "criterion": [StrOptions(set(_CRITERIA))],
         "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
         "n_select": [None, Interval(Integral, 1, None, closed="left")],
-        "n_iter": [StrOptions({"auto"}), Interval(Integral, 1, None, closed="left")],
+        "n_passes": [StrOptions({"auto"}), Interval(Integral, 1, None, closed="left")],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "chunk_size": [Interval(Integral, 1, None, closed="left")],
@@ -236,7 +424,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         criterion="loo",
         n_bootstraps=50,
         n_select=1000,
-        n_iter="auto",
+        n_passes="auto",
         scale_rho_by_size=True,
         store_curves=False,
         chunk_size=2000,
@@ -251,7 +439,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.criterion = criterion
         self.n_bootstraps = n_bootstraps
         self.n_select = n_select
-        self.n_iter = n_iter
+        self.n_passes = n_passes
         self.scale_rho_by_size = scale_rho_by_size
         self.store_curves = store_curves
         self.chunk_size = chunk_size
@@ -304,129 +492,31 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             )
         return rhos
 
+    def _settings(self):
+        return _Settings(
+            degrees=self._degrees(),
+            criterion=self.criterion,
+            n_bootstraps=self.n_bootstraps,
+            n_select=self.n_select,
+            scale_rho_by_size=self.scale_rho_by_size,
+            chunk_size=self.chunk_size,
+            n_jobs=effective_n_jobs(self.n_jobs),
+            log=self._log,
+        )
+
     def _log(self, msg):
         if self.verbose > 0:
             print(f"[LocalTPSSmoother] {msg}", flush=True)
 
-    # ------------------------------------------------------------- criteria
-    def _curves(self, local, degree, rhos, rng):
-        """Criterion curves ``(P, R)`` of the neighbourhoods in ``local``."""
-        column = _CRITERIA[self.criterion]
-        out = []
-        for start in range(0, local.shape[0], self.chunk_size):
-            chunk = local[start : start + self.chunk_size]
-            problems, scales = [], []
-            for L in chunk:
-                data, scale = make_problem(L[:, :2], L[:, 2], degree)
-                problems.append(data)
-                scales.append(scale)
-            rho_n = rhos[None, :] / np.square(scales)[:, None]
-            splits = None
-            if self.criterion == "bootstrap_loo":
-                splits = [draw_bootstrap(L.shape[0], self.n_bootstraps, rng) for L in chunk]
-            res = many_path_errors(
-                problems,
-                rho_n,
-                splits=splits,
-                size_scaling=self.scale_rho_by_size,
-                n_jobs=self.n_jobs,
-            )
-            out.append((res[column], res["training_error"]))
-            self._log(f"criterion curves: {start + len(chunk)}/{local.shape[0]} neighbourhoods")
-        return np.vstack([o[0] for o in out]), np.vstack([o[1] for o in out])
-
-    def _select(self, local, radius, rhos, rng):
-        """Choose (degree, rho); return per-point choices and the pass score.
-
-        Criteria are compared in world units: each neighbourhood's error
-        (computed in radius-scaled coordinates) is multiplied by its radius
-        (squared for GCV), so that neighbourhoods count by their physical
-        error and passes with different frames are comparable.
-        """
-        degrees = self._degrees()
-        n = local.shape[0]
-        power = 2 if self.criterion == "gcv" else 1
-        if self.selection == "pooled":
-            size = n if self.n_select is None else min(self.n_select, n)
-            sample = np.sort(rng.choice(n, size=size, replace=False))
-            scale = radius[sample, None] ** power
-            curves = {}
-            best = (np.inf, None, None)
-            for deg in degrees:
-                crit, train = self._curves(local[sample], deg, rhos, rng)
-                scaled = crit * scale
-                defined = ~np.isnan(scaled)
-                # GCV is undefined at rho = 0: such columns stay NaN.
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    mean = np.where(defined, scaled, 0.0).sum(axis=0) / defined.sum(axis=0)
-                curves[deg] = mean
-                curves[("training_error", deg)] = (train * radius[sample, None]).mean(axis=0)
-                j = int(np.nanargmin(mean))
-                if mean[j] < best[0]:
-                    best = (float(mean[j]), deg, float(rhos[j]))
-            self._log(f"pooled choice: degree {best[1]}, rho {best[2]:g}")
-            choice = (np.full(n, best[2]), np.full(n, best[1], dtype=int), best[1], best[2])
-            return choice, best[0], curves
-        all_curves = np.stack([self._curves(local, deg, rhos, rng)[0] for deg in degrees], 1)
-        all_curves = all_curves * radius[:, None, None] ** power
-        filled = np.where(np.isnan(all_curves), np.inf, all_curves).reshape(n, -1)
-        flat = np.argmin(filled, axis=1)
-        deg_idx, rho_idx = np.divmod(flat, rhos.size)
-        deg = np.asarray(degrees)[deg_idx]
-        score = float(filled[np.arange(n), flat].mean())
-        return (rhos[rho_idx], deg, deg, rhos[rho_idx]), score, all_curves
-
-    def _noise_estimate(self, score):
-        """Noise standard deviation along the normals implied by a pass score.
-
-        The chosen fit's prediction error is dominated by the noise: for
-        Gaussian noise of standard deviation sigma the mean absolute error is
-        ``sigma * sqrt(2 / pi)`` (squared error: ``sigma**2``).
-        """
-        if self.criterion == "gcv":
-            return float(np.sqrt(max(score, 0.0)))
-        return float(score * np.sqrt(np.pi / 2))
-
-    def _fit_pass(self, X, frame_points, rhos, rng):
-        """One pass: neighbourhoods and frames from ``frame_points``, fits of ``X``."""
-        idx = _self_first(neighbourhoods(frame_points, self.n_neighbors)[0])
-        origin, basis, radius = local_frames(frame_points, idx)
-        flip = orient_normals(frame_points, basis[:, 2], idx)
-        basis[flip, 1:] *= -1  # flip normal and e2: the frame stays right-handed
-        local = to_local(X, idx, origin, basis, radius)
-        _check_surface(local, idx)
-        (rho_pp, deg_pp, degree, rho), score, curves = self._select(local, radius, rhos, rng)
-        coef = np.zeros(idx.shape)
-        poly = np.zeros((idx.shape[0], 6))
-        w_fit = np.empty(idx.shape[0])
-        for deg in np.unique(deg_pp):
-            sel = np.flatnonzero(deg_pp == deg)
-            for start in range(0, sel.size, self.chunk_size):
-                part = sel[start : start + self.chunk_size]
-                L = local[part]
-                fitted, lam, a = stacked_fits(L[:, :, :2], L[:, :, 2], rho_pp[part], int(deg))
-                w_fit[part] = fitted[:, 0]
-                coef[part] = lam
-                poly[part, : a.shape[1]] = a
-        centre = local[:, 0, :].copy()
-        centre[:, 2] = w_fit
-        smoothed = to_world(centre[:, None, :], origin, basis, radius)[:, 0, :]
-        return {
-            "smoothed": smoothed,
-            "score": score,
-            "curves": curves,
-            "rho": rho,
-            "degree": degree,
-            "deg_pp": deg_pp,
-            "idx": idx,
-            "frames": (origin, basis, radius),
-            "local": local,
-            "coef": coef,
-            "poly": poly,
-            "frame_points": frame_points,
-        }
-
     # ------------------------------------------------------------------ fit
+    def _run_pass(self, X, frame_points, rhos, rng, settings):
+        """One pass: neighborhoods and frames from ``frame_points``, fits of ``X``."""
+        frames = build_frames(frame_points, X, self.n_neighbors)
+        select = _select_pooled if self.selection == "pooled" else _select_local
+        selection = select(frames.local, frames.radius, rhos, rng, settings)
+        heights = _fit_heights(frames, selection, self.chunk_size)
+        return _Pass(frame_points, frames, selection, heights)
+
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, points, y=None):
         """Smooth the cloud; the result is in ``smoothed_points_``.
@@ -449,56 +539,55 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             For points of the wrong shape, with NaN or infinity, or fewer
             than ``n_neighbors`` distinct ones; for a neighborhood whose
             points are collinear (no surface); for ``degree=2`` with fewer
-            than 10 neighbours; for negative rhos, and for
+            than 10 neighbors; for negative rhos, and for
             ``criterion="gcv"`` without a positive rho.
         """
         X = self._check_points(points, fitting=True)
         if self.degree == "average":
             return self._fit_average(X)
         rhos = self._grid()
-        X_all = X
-        X, row_of, first = self._check_distinct(X_all)
+        settings = self._settings()
+        Xd, row_of, first = self._check_distinct(X)
         rng = check_random_state(self.random_state)
         t0 = time.perf_counter()
-        auto = self.n_iter == "auto"
-        passes = 2 if auto else int(self.n_iter)
-        frame_points = X
-        self.pass_scores_ = []
-        for it in range(passes):
-            result = self._fit_pass(X, frame_points, rhos, rng)
-            self.pass_scores_.append(result["score"])
+        auto = self.n_passes == "auto"
+        max_passes = 2 if auto else int(self.n_passes)
+        frame_points = Xd
+        scores = []
+        for it in range(max_passes):
+            kept = self._run_pass(Xd, frame_points, rhos, rng, settings)
+            sel = kept.selection
+            scores.append(sel.score)
             self._log(
-                f"pass {it + 1}: degree {result['degree']}, rho {result['rho']}, "
-                f"criterion {result['score']:.4g} ({time.perf_counter() - t0:.1f} s)"
+                f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
+                f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "
+                f"({time.perf_counter() - t0:.1f} s)"
             )
-            best = result
-            self.n_passes_ = it + 1
-            if auto and it == 0:
-                self.noise_estimate_ = self._noise_estimate(result["score"])
-                spacing = float(np.mean(cKDTree(X).query(X, k=2)[0][:, 1]))
-                if self.noise_estimate_ <= _AUTO_NOISE_TO_SPACING * spacing:
+            if it == 0:
+                noise = _noise_estimate(sel.score, self.criterion)
+                if auto and noise <= _AUTO_NOISE_TO_SPACING * mean_nn_distance(Xd):
                     break  # PCA frames are reliable at this noise: one pass
-            frame_points = result["smoothed"]
+            frame_points = kept.heights.smoothed
+
+        sel, frames = kept.selection, kept.frames
+        keep_curves = self.store_curves and sel.point_curves is not None
+        self.smoothed_points_ = kept.heights.smoothed[row_of]
+        self.normals_ = frames.basis[row_of, 2]
+        self.rho_ = sel.rho[row_of]
+        self.degree_ = sel.degree[row_of]
         self.rhos_ = rhos
-        self.smoothed_points_ = best["smoothed"][row_of]
-        self.rho_ = best["rho"] if self.selection == "pooled" else best["rho"][row_of]
-        self.degree_ = best["degree"] if self.selection == "pooled" else best["degree"][row_of]
-        if self.selection == "pooled":
-            self.selection_curves_ = best["curves"]
-        elif self.store_curves:
-            self.curves_ = best["curves"][row_of]
-        self.normals_ = best["frames"][1][row_of, 2]
-        self.neighbors_ = first[best["idx"]][row_of]
-        self._idx = best["idx"]
-        self._row_of = row_of
-        self._frames = best["frames"]
-        self._local = best["local"]
-        self._coef = best["coef"]
-        self._poly = best["poly"]
-        self._deg = best["deg_pp"]
-        self._pass_points = best["frame_points"]
-        self._data_points = X
+        self.selection_curves_ = sel.curves
+        self.training_curves_ = sel.training_curves
+        self.curves_ = sel.point_curves[row_of] if keep_curves else None
+        self.neighbors_ = first[frames.idx][row_of]
+        self.pass_scores_ = np.asarray(scores)
+        self.n_passes_ = len(scores)
+        self.noise_estimate_ = noise
+        self.estimators_ = []
         self.n_features_in_ = 3
+        self._pass = kept
+        self._data_points = Xd
+        self._row_of = row_of
         return self
 
     def _fit_average(self, X):
@@ -509,16 +598,27 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 f"{self.n_neighbors}."
             )
         subs = [clone(self).set_params(degree=d).fit(X) for d in (1, 2)]
-        self.estimators_ = subs
-        self.smoothed_points_ = 0.5 * (subs[0].smoothed_points_ + subs[1].smoothed_points_)
+        n_passes = max(s.n_passes_ for s in subs)
+        # each smoother's score of the smoothing it uses after pass p
+        in_use = [np.resize(s.pass_scores_, n_passes) for s in subs]
+        for s, scores in zip(subs, in_use, strict=True):
+            scores[s.n_passes_ :] = s.pass_scores_[-1]
         normals = subs[0].normals_ + subs[1].normals_
+        curves = [s.curves_ for s in subs]
+
+        self.smoothed_points_ = 0.5 * (subs[0].smoothed_points_ + subs[1].smoothed_points_)
         self.normals_ = normals / np.linalg.norm(normals, axis=1, keepdims=True)
-        self.rho_ = {1: subs[0].rho_, 2: subs[1].rho_}
-        self.degree_ = "average"
+        self.rho_ = np.column_stack([s.rho_ for s in subs])
+        self.degree_ = np.column_stack([s.degree_ for s in subs])
         self.rhos_ = subs[0].rhos_
+        self.selection_curves_ = {s.degree: s.selection_curves_[s.degree] for s in subs}
+        self.training_curves_ = {s.degree: s.training_curves_[s.degree] for s in subs}
+        self.curves_ = None if curves[0] is None else np.concatenate(curves, axis=1)
         self.neighbors_ = subs[0].neighbors_
-        self.pass_scores_ = [s.pass_scores_ for s in subs]
-        self.n_passes_ = max(s.n_passes_ for s in subs)
+        self.pass_scores_ = 0.5 * (in_use[0] + in_use[1])
+        self.n_passes_ = n_passes
+        self.noise_estimate_ = 0.5 * (subs[0].noise_estimate_ + subs[1].noise_estimate_)
+        self.estimators_ = subs
         self.n_features_in_ = 3
         return self
 
@@ -541,16 +641,15 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
 
     # ------------------------------------------------------------ evaluate
     def _height(self, i, uv):
-        """Local height fields ``s_i(u, v)``: ``i`` (q,), ``uv`` (q, g, 2) -> (q, g)."""
-        centres = self._local[i, :, :2]  # (q, k, 2)
-        diff = uv[:, :, None, :] - centres[:, None, :, :]
-        phi = tps_from_sqdist((diff**2).sum(axis=-1))
-        w = np.einsum("qgk,qk->qg", phi, self._coef[i])
-        for deg in np.unique(self._deg[i]):
-            rows = self._deg[i] == deg
-            P = polynomial_matrix(uv[rows], polynomial_powers(2, int(deg)))
-            w[rows] += np.einsum("qgm,qm->qg", P, self._poly[i][rows][:, : P.shape[-1]])
-        return w
+        """Height fields of the kept pass's neighborhoods ``i`` (q,) at ``uv`` (q, g, 2)."""
+        kept = self._pass
+        return _heights_at(
+            kept.frames.local[i],
+            kept.heights.coef[i],
+            kept.heights.poly[i],
+            kept.selection.degree[i],
+            uv,
+        )
 
     def transform(self, points):
         """Project points onto the fitted local surfaces.
@@ -570,11 +669,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             The projected points.
         """
         check_is_fitted(self, "smoothed_points_")
-        if isinstance(self.degree_, str):  # degree="average"
+        if self.estimators_:  # degree="average"
             return 0.5 * sum(s.transform(points) for s in self.estimators_)
         X = self._check_points(points, fitting=False)
-        _, nearest = cKDTree(self._pass_points).query(X)
-        origin, basis, radius = (a[nearest] for a in self._frames)
+        frames = self._pass.frames
+        _, nearest = cKDTree(self._pass.frame_points).query(X)
+        origin, basis, radius = (a[nearest] for a in (frames.origin, frames.basis, frames.radius))
         out = np.empty_like(X)
         for start in range(0, X.shape[0], self.chunk_size):
             sl = slice(start, start + self.chunk_size)
@@ -584,15 +684,15 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         return out
 
     def local_surface(self, index, grid_size=25):
-        """The fitted height field of one neighbourhood on a grid, for plots.
+        """The fitted height field of one neighborhood on a grid, for plots.
 
         Parameters
         ----------
         index : int
             The point (a row of the fitted points, ``0 <= index < n_points``)
-            whose neighbourhood to evaluate.
+            whose neighborhood to evaluate.
         grid_size : int, default=25
-            Grid points per side (at least 2), over the neighbourhood's
+            Grid points per side (at least 2), over the neighborhood's
             extent in its tangent plane.
 
         Returns
@@ -600,7 +700,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         dict
             ``"grid"``: world coordinates of shape ``(grid_size, grid_size,
             3)``; ``"local_grid"``: the same in the frame's ``(u, v, w)``
-            (radius-scaled); ``"points"``: the neighbourhood's points
+            (radius-scaled); ``"points"``: the neighborhood's points
             ``(k, 3)`` (world) and ``"local_points"`` (frame).
 
         Raises
@@ -611,7 +711,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             If ``index`` is out of range or ``grid_size < 2``.
         """
         check_is_fitted(self, "smoothed_points_")
-        if isinstance(self.degree_, str):  # degree="average"
+        if self.estimators_:  # degree="average"
             parts = [s.local_surface(index, grid_size) for s in self.estimators_]
             out = dict(parts[0])
             out["grid"] = 0.5 * (parts[0]["grid"] + parts[1]["grid"])
@@ -627,19 +727,20 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         if grid_size < 2:
             raise ValueError(f"grid_size must be an integer >= 2; got {grid_size}.")
         i = int(self._row_of[index])
-        L = self._local[i]
+        frames = self._pass.frames
+        L = frames.local[i]
         u = np.linspace(L[:, 0].min(), L[:, 0].max(), grid_size)
         v = np.linspace(L[:, 1].min(), L[:, 1].max(), grid_size)
         U, V = np.meshgrid(u, v)
         uv = np.column_stack([U.ravel(), V.ravel()])
         W = self._height(np.array([i]), uv[None])[0].reshape(U.shape)
         local_grid = np.stack([U, V, W], axis=-1)
-        origin, basis, radius = (a[i : i + 1] for a in self._frames)
+        origin, basis, radius = (a[i : i + 1] for a in (frames.origin, frames.basis, frames.radius))
         world = to_world(local_grid.reshape(1, -1, 3), origin, basis, radius)
         return {
             "grid": world.reshape(grid_size, grid_size, 3),
             "local_grid": local_grid,
-            "points": self._data_points[self._idx[i]],
+            "points": self._data_points[frames.idx[i]],
             "local_points": L,
         }
 

@@ -1,4 +1,4 @@
-"""Neighbourhoods, PCA frames, local coordinates and normal orientation."""
+"""Neighborhoods, PCA frames, local coordinates and normal orientation."""
 
 import numpy as np
 import pytest
@@ -6,12 +6,12 @@ from scipy.spatial import cKDTree
 
 from skrbf.surface._frames import (
     local_frames,
-    neighbourhoods,
+    neighborhoods,
     orient_normals,
+    self_first,
     to_local,
     to_world,
 )
-from skrbf.surface._local import _self_first
 
 
 def _sphere(n, seed=0, radius=1.0):
@@ -32,9 +32,9 @@ def cloud():
     return _height_field(400, noise=0.01, seed=1)
 
 
-def test_neighbourhoods_match_brute_force(cloud):
+def test_neighborhoods_match_brute_force(cloud):
     k = 12
-    idx, dist = neighbourhoods(cloud, k)
+    idx, dist = neighborhoods(cloud, k)
     assert idx.shape == dist.shape == (cloud.shape[0], k)
     d_all = np.linalg.norm(cloud[:, None, :] - cloud[None, :, :], axis=2)
     expect = np.sort(d_all, axis=1)[:, :k]
@@ -45,7 +45,7 @@ def test_neighbourhoods_match_brute_force(cloud):
 
 def test_pca_normal_is_least_variance_direction(cloud):
     k = 15
-    idx, _ = neighbourhoods(cloud, k)
+    idx, _ = neighborhoods(cloud, k)
     origin, basis, radius = local_frames(cloud, idx)
     for i in range(0, cloud.shape[0], 7):
         nb = cloud[idx[i]]
@@ -63,7 +63,7 @@ def test_pca_normal_is_least_variance_direction(cloud):
 
 
 def test_basis_orthonormal_and_right_handed(cloud):
-    idx, _ = neighbourhoods(cloud, 10)
+    idx, _ = neighborhoods(cloud, 10)
     _, basis, _ = local_frames(cloud, idx)
     eye = np.einsum("nij,nkj->nik", basis, basis)
     np.testing.assert_allclose(eye, np.broadcast_to(np.eye(3), eye.shape), atol=1e-12)
@@ -72,13 +72,13 @@ def test_basis_orthonormal_and_right_handed(cloud):
 
 
 def test_local_world_round_trip(cloud):
-    idx, _ = neighbourhoods(cloud, 20)
+    idx, _ = neighborhoods(cloud, 20)
     origin, basis, radius = local_frames(cloud, idx)
     local = to_local(cloud, idx, origin, basis, radius)
     assert local.shape == (cloud.shape[0], 20, 3)
     # local coordinates are scaled by the radius: the farthest member at distance 1
     np.testing.assert_allclose(np.linalg.norm(local, axis=2).max(axis=1), 1.0, rtol=1e-12)
-    # and centred: the centroid is the origin
+    # and centered: the centroid is the origin
     np.testing.assert_allclose(local.mean(axis=1), 0.0, atol=1e-13)
     back = to_world(local, origin, basis, radius)
     np.testing.assert_allclose(back, cloud[idx], atol=1e-13)
@@ -89,7 +89,7 @@ def test_local_world_round_trip(cloud):
 
 
 def test_to_world_accepts_grid_shapes(cloud):
-    idx, _ = neighbourhoods(cloud, 8)
+    idx, _ = neighborhoods(cloud, 8)
     origin, basis, radius = local_frames(cloud, idx)
     grid = np.random.default_rng(0).normal(size=(cloud.shape[0], 4, 5, 3))
     out = to_world(grid, origin, basis, radius)
@@ -110,7 +110,7 @@ def test_radius_of_coincident_points_is_one():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_orient_normals_sphere_outward(seed):
     pts = _sphere(800, seed=seed, radius=2.0)
-    idx, _ = neighbourhoods(pts, 12)
+    idx, _ = neighborhoods(pts, 12)
     _, basis, _ = local_frames(pts, idx)
     rng = np.random.default_rng(seed + 10)
     normals = basis[:, 2] * rng.choice([-1.0, 1.0], size=(pts.shape[0], 1))
@@ -132,7 +132,7 @@ def test_orient_normals_plane():
     e2 = np.cross(n_true, e1)
     uv = rng.uniform(-1, 1, size=(500, 2))
     pts = uv[:, :1] * e1 + uv[:, 1:] * e2 + 0.5
-    idx, _ = neighbourhoods(pts, 10)
+    idx, _ = neighborhoods(pts, 10)
     _, basis, _ = local_frames(pts, idx)
     np.testing.assert_allclose(np.abs(basis[:, 2] @ n_true), 1.0, atol=1e-10)
     normals = basis[:, 2] * rng.choice([-1.0, 1.0], size=(500, 1))
@@ -147,13 +147,13 @@ def test_orient_normals_each_component_seeded():
     a = _sphere(400, seed=4)
     b = _sphere(400, seed=5) + np.array([50.0, 0, 0])
     pts = np.vstack([a, b])
-    centres = np.vstack([np.zeros((400, 3)), np.tile([50.0, 0, 0], (400, 1))])
-    idx, _ = neighbourhoods(pts, 10)
+    centers = np.vstack([np.zeros((400, 3)), np.tile([50.0, 0, 0], (400, 1))])
+    idx, _ = neighborhoods(pts, 10)
     _, basis, _ = local_frames(pts, idx)
     normals = basis[:, 2] * np.random.default_rng(6).choice([-1.0, 1.0], size=(800, 1))
     flip = orient_normals(pts, normals, idx)
     oriented = np.where(flip[:, None], -normals, normals)
-    assert np.all(np.einsum("ij,ij->i", oriented, pts - centres) > 0)
+    assert np.all(np.einsum("ij,ij->i", oriented, pts - centers) > 0)
 
 
 def test_self_first_with_exact_duplicates():
@@ -163,7 +163,7 @@ def test_self_first_with_exact_duplicates():
     pts = np.vstack([base, base[:10], base[:10], np.repeat(base[10:11], 5, axis=0)])
     k = 4
     _, raw = cKDTree(pts).query(pts, k=k)
-    idx = _self_first(raw.copy())
+    idx = self_first(raw.copy())
     n = pts.shape[0]
     np.testing.assert_array_equal(idx[:, 0], np.arange(n))
     # rows stay duplicate-free and keep the same distances to the point
@@ -178,6 +178,6 @@ def test_self_first_with_exact_duplicates():
 
 
 def test_self_first_noop_without_duplicates(cloud):
-    idx, _ = neighbourhoods(cloud, 9)
-    out = _self_first(idx.copy())
+    idx, _ = neighborhoods(cloud, 9)
+    out = self_first(idx.copy())
     np.testing.assert_array_equal(out, idx)

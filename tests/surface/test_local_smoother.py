@@ -57,7 +57,7 @@ def sphere_noisy():
 @pytest.fixture(scope="module")
 def fitted_hf(hf_noisy):
     _, noisy = hf_noisy
-    sm = LocalTPSSmoother(n_neighbors=25, n_bootstraps=8, n_select=150, n_iter=1, random_state=0)
+    sm = LocalTPSSmoother(n_neighbors=25, n_bootstraps=8, n_select=150, n_passes=1, random_state=0)
     return sm.fit(noisy), noisy
 
 
@@ -76,7 +76,12 @@ def test_reduces_error_sphere(selection):
     radius = 1.5
     _, noisy = _sphere(500 if selection == "local" else 800, radius=radius, noise=0.03, seed=1)
     sm = LocalTPSSmoother(
-        n_neighbors=20, n_bootstraps=6, n_select=150, selection=selection, n_iter=1, random_state=0
+        n_neighbors=20,
+        n_bootstraps=6,
+        n_select=150,
+        selection=selection,
+        n_passes=1,
+        random_state=0,
     )
     smoothed = sm.fit_transform(noisy)
     before = _sphere_distance(noisy, radius).mean()
@@ -96,7 +101,7 @@ def test_clean_surface_stays(criterion):
         criterion=criterion,
         n_bootstraps=6,
         n_select=100,
-        n_iter=1,
+        n_passes=1,
         random_state=0,
     )
     smoothed = sm.fit_transform(clean)
@@ -106,7 +111,7 @@ def test_clean_surface_stays(criterion):
 
 def test_rho_zero_only_interpolates(hf_noisy):
     _, noisy = hf_noisy
-    sm = LocalTPSSmoother(n_neighbors=20, rhos=[0.0], n_bootstraps=5, n_select=50, n_iter=1)
+    sm = LocalTPSSmoother(n_neighbors=20, rhos=[0.0], n_bootstraps=5, n_select=50, n_passes=1)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConditioningWarning)
         smoothed = sm.fit_transform(noisy[:300])
@@ -117,27 +122,33 @@ def test_rho_zero_only_interpolates(hf_noisy):
 def test_pooled_attributes(fitted_hf):
     sm, noisy = fitted_hf
     n = noisy.shape[0]
-    assert np.ndim(sm.rho_) == 0 and np.ndim(sm.degree_) == 0
-    assert sm.rho_ in sm.rhos_
-    assert sm.degree_ in (1, 2)
+    # one type per attribute in every mode: per-point arrays, equal when pooled
+    assert sm.rho_.shape == (n,) and sm.degree_.shape == (n,)
+    assert sm.degree_.dtype.kind == "i"
+    assert np.unique(sm.rho_).size == 1 and np.unique(sm.degree_).size == 1
+    assert sm.rho_[0] in sm.rhos_
+    assert sm.degree_[0] in (1, 2)
+    assert sm.curves_ is None and sm.estimators_ == []
+    assert isinstance(sm.pass_scores_, np.ndarray) and sm.pass_scores_.shape == (sm.n_passes_,)
+    assert isinstance(sm.noise_estimate_, float)
     assert sm.neighbors_.shape == (n, 25)
     np.testing.assert_array_equal(sm.neighbors_[:, 0], np.arange(n))
     assert sm.normals_.shape == (n, 3)
     assert sm.n_features_in_ == 3
     # one mean-criterion curve per degree, and the choice is their minimum
-    assert set(k for k in sm.selection_curves_ if not isinstance(k, tuple)) == {1, 2}
+    assert set(sm.selection_curves_) == set(sm.training_curves_) == {1, 2}
     for deg in (1, 2):
         assert sm.selection_curves_[deg].shape == sm.rhos_.shape
-        assert sm.selection_curves_[("training_error", deg)].shape == sm.rhos_.shape
+        assert sm.training_curves_[deg].shape == sm.rhos_.shape
     best = min(
         (np.nanmin(sm.selection_curves_[d]), d, sm.rhos_[np.nanargmin(sm.selection_curves_[d])])
         for d in (1, 2)
     )
-    assert (sm.degree_, sm.rho_) == (best[1], best[2])
+    assert (sm.degree_[0], sm.rho_[0]) == (best[1], best[2])
     assert sm.pass_scores_[sm.n_passes_ - 1] == pytest.approx(best[0], rel=1e-12)
     # training error (world units) is non-decreasing along the grid from rho = 0
     for d in (1, 2):
-        tr = sm.selection_curves_[("training_error", d)]
+        tr = sm.training_curves_[d]
         assert tr[0] < 1e-8
         assert np.all(np.diff(tr) >= -1e-12)
 
@@ -150,7 +161,7 @@ def test_local_selection_attributes():
         selection="local",
         store_curves=True,
         n_bootstraps=5,
-        n_iter=1,
+        n_passes=1,
         random_state=0,
     ).fit(noisy)
     n = noisy.shape[0]
@@ -163,7 +174,10 @@ def test_local_selection_attributes():
     np.testing.assert_array_equal(sm.degree_, np.array([1, 2])[d_idx])
     np.testing.assert_array_equal(sm.rho_, RHOS[r_idx])
     assert sm.pass_scores_[0] == pytest.approx(filled.min(axis=1).mean(), rel=1e-12)
-    assert not hasattr(sm, "selection_curves_")
+    # the mean curves exist in local mode too: the mean over every point
+    assert set(sm.selection_curves_) == set(sm.training_curves_) == {1, 2}
+    for j, d in enumerate((1, 2)):
+        np.testing.assert_allclose(sm.selection_curves_[d], np.nanmean(sm.curves_[:, j], axis=0))
     # per-point fits: transform and local_surface use each point's own (degree, rho)
     np.testing.assert_allclose(sm.transform(noisy), sm.smoothed_points_, atol=1e-10)
     both = [np.flatnonzero(sm.degree_ == d)[0] for d in (1, 2) if np.any(sm.degree_ == d)]
@@ -182,10 +196,10 @@ def test_local_selection_attributes():
 def test_local_selection_without_store_curves():
     _, noisy = _height_field(200, noise=0.02, seed=3)
     sm = LocalTPSSmoother(
-        n_neighbors=12, selection="local", n_bootstraps=5, n_iter=1, random_state=0
+        n_neighbors=12, selection="local", n_bootstraps=5, n_passes=1, random_state=0
     ).fit(noisy)
-    assert not hasattr(sm, "curves_")
-    # degree "auto" with fewer than 15 neighbours only tries the plane
+    assert sm.curves_ is None
+    # degree "auto" with fewer than 15 neighbors only tries the plane
     np.testing.assert_array_equal(sm.degree_, 1)
 
 
@@ -199,7 +213,7 @@ def test_loo_and_gcv_criteria(criterion, selection):
         rhos=rhos,
         criterion=criterion,
         selection=selection,
-        n_iter=1,
+        n_passes=1,
         random_state=0,
     )
     smoothed = sm.fit_transform(noisy)
@@ -211,21 +225,21 @@ def test_loo_and_gcv_criteria(criterion, selection):
 
 def test_gcv_default_grid_no_runtime_warning():
     _, noisy = _height_field(200, noise=0.02, seed=4)
-    sm = LocalTPSSmoother(n_neighbors=20, criterion="gcv", n_iter=1, random_state=0)
+    sm = LocalTPSSmoother(n_neighbors=20, criterion="gcv", n_passes=1, random_state=0)
     with warnings.catch_warnings():
         warnings.simplefilter("error", RuntimeWarning)
         sm.fit(noisy)
-    assert sm.rho_ > 0
+    assert np.all(sm.rho_ > 0)
 
 
 def test_degree_fixed():
     _, noisy = _height_field(300, noise=0.02, seed=5)
     for degree in (1, 2):
         sm = LocalTPSSmoother(
-            n_neighbors=20, degree=degree, n_bootstraps=5, n_select=80, n_iter=1, random_state=0
+            n_neighbors=20, degree=degree, n_bootstraps=5, n_select=80, n_passes=1, random_state=0
         ).fit(noisy)
-        assert sm.degree_ == degree
-        assert set(k for k in sm.selection_curves_ if not isinstance(k, tuple)) == {degree}
+        np.testing.assert_array_equal(sm.degree_, degree)
+        assert set(sm.selection_curves_) == {degree}
 
 
 # ----------------------------------------------------------------- passes
@@ -236,9 +250,9 @@ def _mean_spacing(points):
 def test_passes_consistent(sphere_noisy):
     _, noisy = sphere_noisy
     kw = dict(n_neighbors=20, n_bootstraps=5, n_select=100, random_state=7)
-    one = LocalTPSSmoother(n_iter=1, **kw).fit(noisy)
-    two = LocalTPSSmoother(n_iter=2, **kw).fit(noisy)
-    three = LocalTPSSmoother(n_iter=3, **kw).fit(noisy)
+    one = LocalTPSSmoother(n_passes=1, **kw).fit(noisy)
+    two = LocalTPSSmoother(n_passes=2, **kw).fit(noisy)
+    three = LocalTPSSmoother(n_passes=3, **kw).fit(noisy)
     assert one.n_passes_ == 1 and len(one.pass_scores_) == 1
     assert two.n_passes_ == 2 and len(two.pass_scores_) == 2
     assert three.n_passes_ == 3 and len(three.pass_scores_) == 3
@@ -257,7 +271,7 @@ def test_passes_consistent(sphere_noisy):
 def test_auto_passes_follow_noise_estimate(noise, passes):
     _, noisy = _sphere(800, radius=1.5, noise=noise, seed=1)
     kw = dict(n_neighbors=20, n_bootstraps=5, n_select=100, random_state=7)
-    auto = LocalTPSSmoother(n_iter="auto", **kw).fit(noisy)
+    auto = LocalTPSSmoother(n_passes="auto", **kw).fit(noisy)
     assert auto.n_passes_ == len(auto.pass_scores_) == passes
     # the estimate is the sd of Gaussian noise whose mean absolute error is the score
     assert auto.noise_estimate_ == pytest.approx(auto.pass_scores_[0] * np.sqrt(np.pi / 2))
@@ -265,7 +279,7 @@ def test_auto_passes_follow_noise_estimate(noise, passes):
     assert (auto.noise_estimate_ > 0.75 * spacing) == (passes == 2)
     # the estimate is of the order of the true noise along the normals
     assert 0.5 * noise < auto.noise_estimate_ < 2.0 * noise
-    fixed = LocalTPSSmoother(n_iter=passes, **kw).fit(noisy)
+    fixed = LocalTPSSmoother(n_passes=passes, **kw).fit(noisy)
     np.testing.assert_array_equal(auto.smoothed_points_, fixed.smoothed_points_)
     np.testing.assert_array_equal(auto.pass_scores_, fixed.pass_scores_)
 
@@ -273,9 +287,9 @@ def test_auto_passes_follow_noise_estimate(noise, passes):
 def test_second_pass_fits_original_points(sphere_noisy):
     _, noisy = sphere_noisy
     kw = dict(n_neighbors=20, n_bootstraps=5, n_select=100, random_state=0)
-    first = LocalTPSSmoother(n_iter=1, **kw).fit(noisy)
-    sm = LocalTPSSmoother(n_iter=2, **kw).fit(noisy)
-    # the kept neighbourhoods are those of the first pass's smoothed cloud ...
+    first = LocalTPSSmoother(n_passes=1, **kw).fit(noisy)
+    sm = LocalTPSSmoother(n_passes=2, **kw).fit(noisy)
+    # the kept neighborhoods are those of the first pass's smoothed cloud ...
     expect = cKDTree(first.smoothed_points_).query(first.smoothed_points_, k=20)[1]
     np.testing.assert_array_equal(np.sort(sm.neighbors_, 1), np.sort(expect, 1))
     # ... but the points fitted in them are the original ones
@@ -313,12 +327,12 @@ def test_local_surface_against_independent_fit(fitted_hf):
         assert surf["local_points"].shape == (25, 3)
         L = surf["local_points"]
         np.testing.assert_array_equal(surf["points"], noisy[sm.neighbors_[i]])
-        # the grid spans the neighbourhood's extent in the tangent plane
+        # the grid spans the neighborhood's extent in the tangent plane
         lg = surf["local_grid"]
         assert lg[..., 0].min() == pytest.approx(L[:, 0].min())
         assert lg[..., 1].max() == pytest.approx(L[:, 1].max())
         # grid heights are those of the TPS fit of the local data at (rho_, degree_)
-        reg = ThinPlateSplineRegressor(rho=sm.rho_, degree=int(sm.degree_))
+        reg = ThinPlateSplineRegressor(rho=sm.rho_[i], degree=int(sm.degree_[i]))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConditioningWarning)
             reg.fit(L[:, :2], L[:, 2])
@@ -330,9 +344,9 @@ def test_local_surface_against_independent_fit(fitted_hf):
         np.testing.assert_allclose(
             to_world(lg.reshape(-1, 3)), surf["grid"].reshape(-1, 3), atol=1e-10
         )
-        # the smoothed point is the centre point moved onto that height field
-        centre = np.array([[L[0, 0], L[0, 1], reg.predict(L[:1, :2])[0]]])
-        np.testing.assert_allclose(to_world(centre)[0], sm.smoothed_points_[i], atol=1e-10)
+        # the smoothed point is the center point moved onto that height field
+        center = np.array([[L[0, 0], L[0, 1], reg.predict(L[:1, :2])[0]]])
+        np.testing.assert_allclose(to_world(center)[0], sm.smoothed_points_[i], atol=1e-10)
 
 
 def test_local_surface_default_grid(fitted_hf):
@@ -345,7 +359,7 @@ def test_local_surface_default_grid(fitted_hf):
 def test_n_jobs_and_random_state(hf_noisy):
     _, noisy = hf_noisy
     noisy = noisy[:400]
-    kw = dict(n_neighbors=20, n_bootstraps=6, n_select=100, n_iter=1, chunk_size=150)
+    kw = dict(n_neighbors=20, n_bootstraps=6, n_select=100, n_passes=1, chunk_size=150)
     res = [LocalTPSSmoother(n_jobs=j, random_state=3, **kw).fit(noisy) for j in (None, 1, 2)]
     for other in res[1:]:
         np.testing.assert_array_equal(other.smoothed_points_, res[0].smoothed_points_)
@@ -364,7 +378,7 @@ def test_local_selection_n_jobs():
         rhos=RHOS,
         selection="local",
         n_bootstraps=5,
-        n_iter=1,
+        n_passes=1,
         random_state=0,
         chunk_size=70,
     )
@@ -376,7 +390,7 @@ def test_local_selection_n_jobs():
 
 def test_chunk_size_does_not_change_result():
     _, noisy = _height_field(250, noise=0.02, seed=9)
-    kw = dict(n_neighbors=15, rhos=RHOS, criterion="loo", selection="local", n_iter=1)
+    kw = dict(n_neighbors=15, rhos=RHOS, criterion="loo", selection="local", n_passes=1)
     a = LocalTPSSmoother(chunk_size=2000, **kw).fit(noisy)
     b = LocalTPSSmoother(chunk_size=37, **kw).fit(noisy)
     np.testing.assert_array_equal(a.rho_, b.rho_)
@@ -385,12 +399,12 @@ def test_chunk_size_does_not_change_result():
 
 # ------------------------------------------------ selection vs independent CV
 def _independent_pooled_loo(points, k, rhos):
-    """Pooled (degree, rho) by exact LOO, computed with ThinPlateSplineCV per neighbourhood.
+    """Pooled (degree, rho) by exact LOO, computed with ThinPlateSplineCV per neighborhood.
 
-    Frames from an SVD of each centred neighbourhood (the fit does not
+    Frames from an SVD of each centered neighborhood (the fit does not
     depend on the in-plane axes or the normal's sign), local coordinates
-    divided by the neighbourhood radius, the LOO error of each
-    neighbourhood multiplied back by its radius (world units) and averaged.
+    divided by the neighborhood radius, the LOO error of each
+    neighborhood multiplied back by its radius (world units) and averaged.
     """
     _, idx = cKDTree(points).query(points, k=k)
     curves = {1: [], 2: []}
@@ -419,16 +433,14 @@ def test_pooled_selection_matches_independent_loo():
     rhos = np.array([0.0, 1e-3, 1e-2, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 100.0])
     mean, mean_train = _independent_pooled_loo(noisy, k, rhos)
     sm = LocalTPSSmoother(
-        n_neighbors=k, rhos=rhos, criterion="loo", n_select=None, n_iter=1, random_state=0
+        n_neighbors=k, rhos=rhos, criterion="loo", n_select=None, n_passes=1, random_state=0
     ).fit(noisy)
     for d in (1, 2):
         np.testing.assert_allclose(sm.selection_curves_[d], mean[d], rtol=1e-6)
-        np.testing.assert_allclose(
-            sm.selection_curves_[("training_error", d)], mean_train[d], rtol=1e-6, atol=1e-12
-        )
+        np.testing.assert_allclose(sm.training_curves_[d], mean_train[d], rtol=1e-6, atol=1e-12)
     d_best = min((1, 2), key=lambda d: mean[d].min())
-    assert sm.degree_ == d_best
-    assert sm.rho_ == rhos[np.argmin(mean[d_best])]
+    np.testing.assert_array_equal(sm.degree_, d_best)
+    np.testing.assert_array_equal(sm.rho_, rhos[np.argmin(mean[d_best])])
     # the choice is not at an end of the grid: the comparison is meaningful
     assert 0 < np.argmin(mean[d_best]) < rhos.size - 1
 
@@ -439,7 +451,7 @@ def small_cloud():
     return _height_field(40, noise=0.01, seed=0)[1]
 
 
-def test_fewer_points_than_neighbours(small_cloud):
+def test_fewer_points_than_neighbors(small_cloud):
     with pytest.raises(ValueError, match="n_neighbors=50 needs at least that many points"):
         LocalTPSSmoother(n_neighbors=50).fit(small_cloud)
 
@@ -463,7 +475,7 @@ def test_wrong_shapes(small_cloud):
         LocalTPSSmoother(n_neighbors=10).fit(small_cloud[:, :2])
     with pytest.raises(ValueError, match="2D array"):
         LocalTPSSmoother(n_neighbors=10).fit(small_cloud[:, 0])
-    sm = LocalTPSSmoother(n_neighbors=10, n_bootstraps=3, n_iter=1).fit(small_cloud)
+    sm = LocalTPSSmoother(n_neighbors=10, n_bootstraps=3, n_passes=1).fit(small_cloud)
     with pytest.raises(ValueError, match=r"shape \(n_points, 3\)"):
         sm.transform(small_cloud[:, :2])
 
@@ -474,14 +486,14 @@ def test_bad_rhos(small_cloud, rhos):
         LocalTPSSmoother(n_neighbors=10, rhos=rhos).fit(small_cloud)
 
 
-def test_degree_two_needs_ten_neighbours(small_cloud):
+def test_degree_two_needs_ten_neighbors(small_cloud):
     with pytest.raises(ValueError, match="degree=2 needs n_neighbors >= 10"):
         LocalTPSSmoother(n_neighbors=8, degree=2).fit(small_cloud)
 
 
 @pytest.mark.parametrize(
     "param, value",
-    [("selection", "global"), ("criterion", "aic"), ("degree", 3), ("n_iter", 0)],
+    [("selection", "global"), ("criterion", "aic"), ("degree", 3), ("n_passes", 0)],
 )
 def test_unknown_options(small_cloud, param, value):
     with pytest.raises(ValueError, match=param):
@@ -507,8 +519,20 @@ def test_degree_average_is_the_mean_of_both_degrees():
     np.testing.assert_array_equal(
         avg.smoothed_points_, 0.5 * (one.smoothed_points_ + two.smoothed_points_)
     )
-    assert avg.degree_ == "average"
-    assert avg.rho_ == {1: one.rho_, 2: two.rho_}
+    # per-point arrays, one column per smoother (degree 1, degree 2)
+    np.testing.assert_array_equal(avg.rho_, np.column_stack([one.rho_, two.rho_]))
+    np.testing.assert_array_equal(avg.degree_, np.column_stack([one.degree_, two.degree_]))
+    np.testing.assert_array_equal(avg.degree_[0], [1, 2])
+    assert set(avg.selection_curves_) == {1, 2}
+    np.testing.assert_array_equal(avg.selection_curves_[1], one.selection_curves_[1])
+    np.testing.assert_array_equal(avg.selection_curves_[2], two.selection_curves_[2])
+    np.testing.assert_array_equal(avg.neighbors_, one.neighbors_)
+    assert avg.n_passes_ == max(one.n_passes_, two.n_passes_)
+    assert avg.pass_scores_.shape == (avg.n_passes_,)
+    assert avg.pass_scores_[0] == pytest.approx(0.5 * (one.pass_scores_[0] + two.pass_scores_[0]))
+    assert avg.noise_estimate_ == pytest.approx(0.5 * (one.noise_estimate_ + two.noise_estimate_))
+    assert [e.degree for e in avg.estimators_] == [1, 2]
+    assert avg.curves_ is None
     np.testing.assert_allclose(
         avg.transform(noisy[:50]), 0.5 * (one.transform(noisy[:50]) + two.transform(noisy[:50]))
     )
@@ -520,7 +544,95 @@ def test_degree_average_is_the_mean_of_both_degrees():
     assert err < np.abs(noisy - clean)[:, 2].mean()
 
 
-def test_degree_average_needs_fifteen_neighbours():
+def test_degree_average_needs_fifteen_neighbors():
     pts = np.random.default_rng(0).normal(size=(100, 3))
     with pytest.raises(ValueError, match="n_neighbors >= 15"):
         LocalTPSSmoother(n_neighbors=12, degree="average").fit(pts)
+
+
+# ------------------------------------------------ one type per attribute (issue 11)
+_ATTRIBUTES = (
+    "smoothed_points_",
+    "normals_",
+    "rho_",
+    "degree_",
+    "rhos_",
+    "selection_curves_",
+    "training_curves_",
+    "curves_",
+    "neighbors_",
+    "pass_scores_",
+    "n_passes_",
+    "noise_estimate_",
+    "estimators_",
+    "n_features_in_",
+)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        dict(),
+        dict(selection="local"),
+        dict(selection="local", store_curves=True),
+        dict(degree=1, n_passes=2),
+        dict(degree="average"),
+        dict(degree="average", selection="local", store_curves=True),
+        dict(criterion="bootstrap_loo", n_bootstraps=4),
+    ],
+    ids=repr,
+)
+def test_every_attribute_in_every_mode(params):
+    _, noisy = _height_field(200, noise=0.02, seed=12)
+    sm = LocalTPSSmoother(n_neighbors=16, n_select=60, random_state=0, **params).fit(noisy)
+    n = noisy.shape[0]
+    width = () if sm.estimators_ == [] else (2,)
+    assert set(_ATTRIBUTES) <= set(vars(sm))
+    assert sm.smoothed_points_.shape == sm.normals_.shape == (n, 3)
+    assert sm.rho_.shape == sm.degree_.shape == (n, *width)
+    assert sm.rho_.dtype == np.float64 and sm.degree_.dtype.kind == "i"
+    assert all(isinstance(k, int) for k in sm.selection_curves_)
+    candidates = {1} if params.get("degree") == 1 else {1, 2}
+    assert set(sm.selection_curves_) == set(sm.training_curves_) == candidates
+    assert set(np.unique(sm.degree_)) <= candidates
+    for curves in (sm.selection_curves_, sm.training_curves_):
+        assert all(c.shape == sm.rhos_.shape for c in curves.values())
+    if params.get("store_curves"):
+        assert sm.curves_.shape == (n, 2, sm.rhos_.size)
+    else:
+        assert sm.curves_ is None
+    assert sm.neighbors_.shape == (n, 16)
+    assert isinstance(sm.n_passes_, int) and sm.pass_scores_.shape == (sm.n_passes_,)
+    assert isinstance(sm.noise_estimate_, float) and sm.noise_estimate_ > 0
+    assert len(sm.estimators_) in (0, 2)
+
+
+def test_refit_leaves_no_stale_state():
+    _, noisy = _height_field(200, noise=0.02, seed=12)
+    sm = LocalTPSSmoother(n_neighbors=16, selection="local", store_curves=True, random_state=0)
+    sm.fit(noisy)
+    assert sm.curves_ is not None
+    sm.set_params(selection="pooled", degree="average").fit(noisy)
+    assert sm.curves_ is None and len(sm.estimators_) == 2
+    sm.set_params(degree="auto").fit(noisy)
+    assert sm.estimators_ == [] and sm.rho_.shape == (200,)
+    fresh = LocalTPSSmoother(n_neighbors=16, random_state=0).fit(noisy)
+    for name in _ATTRIBUTES:
+        a, b = getattr(sm, name), getattr(fresh, name)
+        if isinstance(a, dict):
+            assert a.keys() == b.keys()
+            for k in a:
+                np.testing.assert_array_equal(a[k], b[k])
+        else:
+            np.testing.assert_array_equal(a, b)
+
+
+def test_n_jobs_follows_joblib_parallel_config(hf_noisy):
+    from joblib import parallel_config
+
+    _, noisy = hf_noisy
+    kw = dict(n_neighbors=15, criterion="bootstrap_loo", n_bootstraps=4, n_select=60, n_passes=1)
+    ref = LocalTPSSmoother(random_state=0, **kw).fit(noisy[:300])
+    with parallel_config(backend="threading", n_jobs=2):
+        inside = LocalTPSSmoother(random_state=0, **kw).fit(noisy[:300])
+    np.testing.assert_array_equal(inside.smoothed_points_, ref.smoothed_points_)

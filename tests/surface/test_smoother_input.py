@@ -1,13 +1,13 @@
 """LocalTPSSmoother on awkward but valid input (issue 10): repeated points,
 clouds with no surface, bad indices, criteria undefined on the grid, small
-neighbourhoods under the bootstrap."""
+neighborhoods under the bootstrap."""
 
 import numpy as np
 import pytest
 
 from skrbf.surface import LocalTPSSmoother
 
-PARAMS = dict(n_neighbors=20, n_select=100, n_iter=1, random_state=0)
+PARAMS = dict(n_neighbors=20, n_select=100, n_passes=1, random_state=0)
 
 
 @pytest.fixture(scope="module")
@@ -24,7 +24,7 @@ def slab_smoothed(slab):
 
 
 def test_point_repeated_more_than_a_neighborhood_holds(slab, slab_smoothed):
-    # 17 copies of P[0] used to fill whole neighbourhoods: IndexError deep in
+    # 17 copies of P[0] used to fill whole neighborhoods: IndexError deep in
     # the core. Duplicates are merged: the distinct points are smoothed and
     # every row gets its point's result.
     X = np.vstack([slab, np.repeat(slab[:1], 16, axis=0)])
@@ -121,7 +121,7 @@ def test_gcv_needs_a_positive_rho(slab, selection):
     strict=True,
     raises=ValueError,
     reason="issue 10 item 7: the engine raises 'split .. trains on .. distinct points' for a "
-    "bootstrap set of a small neighbourhood with fewer distinct points than a quadric needs; "
+    "bootstrap set of a small neighborhood with fewer distinct points than a quadric needs; "
     "the redraw is modelsel's fix in skrbf/_core/_path.py, not landed yet",
 )
 @pytest.mark.parametrize("n_neighbors, degree", [(10, 2), (12, 2)])
@@ -132,7 +132,7 @@ def test_bootstrap_sets_of_small_neighborhoods(slab, n_neighbors, degree):
         criterion="bootstrap_loo",
         n_bootstraps=20,
         n_select=60,
-        n_iter=1,
+        n_passes=1,
         random_state=0,
     )
     out = sm.fit_transform(slab[:150])
