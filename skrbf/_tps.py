@@ -13,11 +13,13 @@ from ._core._criteria import pure_error
 from ._core._derivatives import evaluate_gradient, evaluate_hessian, near_centre_message
 from ._core._fit import (
     check_unisolvent,
+    dense_fit_bytes,
     fit_tps,
     normalize,
     poly_coef_in_original_coordinates,
 )
 from ._core._kernel import DEFAULT_CHUNK_BYTES, evaluate_tps, polynomial_powers
+from ._core._memory import check_memory
 from ._core._tolerances import RCOND_WARN
 from ._core._uncertainty import (
     NO_POSTERIOR_AT_RHO_ZERO,
@@ -36,6 +38,11 @@ from .exceptions import ConditioningWarning
 
 __all__ = ["ThinPlateSplineRegressor"]
 
+#: Query points farther than this many training spans (``scale_``) from the
+#: training centroid get a ValueError: there ``phi(r) = r^2 log r`` is within
+#: a factor ~1e5 of the largest double and the spline's sum overflows.
+MAX_QUERY_RADIUS = 1e150
+
 
 def conditioning_message(rcond, rho):
     """Text of the :class:`ConditioningWarning` for a fit at ``rho``."""
@@ -50,6 +57,17 @@ def conditioning_message(rcond, rho):
         + ". Fitted values may be inaccurate. Use rho > 0, merge or remove "
         "near-duplicate points, or fit fewer points."
     )
+
+
+def rho_normalized(rho, scale):
+    """``rho / scale**2`` without Python's OverflowError/ZeroDivisionError.
+
+    rho has units of length squared; the ratio may overflow to ``inf``, which
+    :func:`~._core._fit.fit_tps` treats as the least-squares-polynomial limit.
+    """
+    scale = np.float64(scale)
+    with np.errstate(over="ignore", under="ignore"):
+        return float(np.float64(rho) / scale / scale)
 
 
 class _Fitted(NamedTuple):
@@ -241,7 +259,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             return self._fit_lowrank(X, y, sample_weight)
         inp = prepare_fit_input(self, X, y, sample_weight)
         fitted = self._fit_centers(inp.centers, inp.y_centers, inp.w_centers)
-        uq = _uq_data(inp, float(self.rho) / fitted.scale**2)
+        uq = _uq_data(inp, rho_normalized(self.rho, fitted.scale))
         # Every fitted attribute is assigned here, after all computation:
         # a failed refit leaves no mixture of old and new state.
         self._set_fitted(fitted, inp.y_1d)
@@ -261,7 +279,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
             random_state=self.random_state,
         )  # fmt: skip
-        return self._set_lowrank(prob, float(self.rho) / prob.norm.scale**2, y_1d)
+        return self._set_lowrank(prob, rho_normalized(self.rho, prob.norm.scale), y_1d)
 
     def _set_lowrank(self, prob, rho_n, y_1d, *, stacklevel=5):
         """Assign the rank-reduced fit of ``prob`` at ``rho_n`` (normalized units).
@@ -289,14 +307,30 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         Xn = norm.apply(Xu)
         check_unisolvent(Xn, self.degree)
         powers = polynomial_powers(Xn.shape[1], self.degree)
-        rho_n = float(self.rho) / norm.scale**2
+        n = Xn.shape[0]
+        check_memory(
+            dense_fit_bytes(n, yu.shape[1], powers.shape[0]),
+            what=f"The exact thin plate spline fit on {n} distinct points",
+            hint="use n_basis=k (rank-reduced spline) or fewer points",
+        )
+        scale = np.float64(norm.scale)
+        rho_n = rho_normalized(self.rho, scale)
         fit = fit_tps(Xn, yu, wu, rho_n, powers)
         if fit.rcond < RCOND_WARN:
             warnings.warn(
                 conditioning_message(fit.rcond, self.rho), ConditioningWarning, stacklevel=3
             )
-        rbf = fit.coef / norm.scale**2
-        poly = poly_coef_in_original_coordinates(fit, Xn, norm, powers)
+        with np.errstate(over="ignore", under="ignore", invalid="ignore"):
+            rbf = fit.coef / scale / scale
+            poly = poly_coef_in_original_coordinates(fit, Xn, norm, powers)
+        if not (np.all(np.isfinite(rbf)) and np.all(np.isfinite(poly))):
+            raise ValueError(
+                f"The coordinates of X span {norm.scale:.3g} (largest distance from "
+                "their centroid): the spline's coefficients in the units of X (RBF "
+                "weights scale as 1 / span**2) overflow. Spans between about 1e-154 "
+                "and 1e154 are always representable; rescale X, and rho by the square "
+                "of the same factor."
+            )
         return _Fitted(
             Xn, fit.coef, fit.poly_coef, Xu, norm.shift, norm.scale, powers, fit.rcond, rbf, poly
         )
@@ -323,10 +357,22 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
     def _shape_out(self, out):
         return out[..., 0] if self._y_1d else out
 
-    def _normalized_queries(self, X):
+    def _normalized_queries(self, X, return_radius=False):
+        """Validated queries in normalized coordinates.
+
+        Raises ValueError for query points farther than MAX_QUERY_RADIUS
+        training spans from the centroid (the kernel overflows there).
+        """
         check_is_fitted(self)
         X = validate_data(self, X, reset=False, dtype=np.float64)
-        return (X - self.shift_) / self.scale_
+        with np.errstate(over="ignore", invalid="ignore"):
+            Xn = (X - self.shift_) / self.scale_
+            # largest coordinate offset, in training spans (no overflow of squares)
+            radius = np.abs(Xn).max(axis=1) if Xn.size else np.zeros(X.shape[0])
+        far = ~(radius <= MAX_QUERY_RADIUS)
+        if np.any(far):
+            self._raise_unrepresentable(radius, far)
+        return (Xn, radius) if return_radius else Xn
 
     def _posterior(self):
         """The cached posterior factor and noise estimate (``None`` at rho = 0)."""
@@ -421,7 +467,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             With ``return_std=True`` when ``rho = 0`` (no posterior variance
             exists).
         """
-        Xn = self._normalized_queries(X)
+        Xn, radius = self._normalized_queries(X, return_radius=True)
         out = evaluate_tps(
             Xn,
             self._centers_n,
@@ -430,6 +476,9 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             self.poly_powers_,
             chunk_bytes=DEFAULT_CHUNK_BYTES,
         )
+        bad = ~np.isfinite(out).all(axis=1)
+        if np.any(bad):
+            self._raise_unrepresentable(radius, bad)
         if not return_std:
             return self._shape_out(out)
         std, _ = self._std_normalized(Xn, noise_std)
@@ -522,7 +571,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         )
         if near.any():
             warnings.warn(near_centre_message(near.sum(), near.size), UserWarning, stacklevel=3)
-        return self._shape_out(out / self.scale_**2)
+        return self._shape_out(out / self.scale_ / self.scale_)
 
     def predict_hessian(self, X):
         """Hessian of the fitted spline, away from the training points.
@@ -557,6 +606,18 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         ndarray of shape (n_queries,) or (n_queries, n_targets)
         """
         return self._second_derivatives(X, laplacian_only=True)
+
+    def _raise_unrepresentable(self, radius, rows):
+        i = int(np.flatnonzero(rows)[0])
+        more = int(rows.sum()) - 1
+        where = "beyond the largest double" if not np.isfinite(radius[i]) else f"{radius[i]:.3g}"
+        raise ValueError(
+            f"The prediction at query point {i}{f' (and {more} more)' if more else ''} "
+            f"cannot be represented: a coordinate lies {where} training spans "
+            f"(scale_ = {self.scale_:.3g}) from the training centroid, where the kernel "
+            "r^2 log r overflows a double. Predictions are computed for query points "
+            f"within {MAX_QUERY_RADIUS:.0e} spans of the centroid."
+        )
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()

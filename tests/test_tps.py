@@ -339,3 +339,100 @@ def test_refit_replaces_every_fitted_attribute():
         if name.endswith("_") and not name.startswith("__"):
             np.testing.assert_array_equal(getattr(reg, name), getattr(fresh, name))
     np.testing.assert_array_equal(reg.predict(Xq), fresh.predict(Xq))
+
+
+# ------------------------------ issue 10, items 3 and 5: limits of rho and of scale
+def _ls_polynomial(X, y, degree=1, w=None):
+    from skrbf._core._kernel import polynomial_powers
+
+    P = polynomial_matrix(X, polynomial_powers(X.shape[1], degree))
+    sw = np.ones(len(y)) if w is None else np.sqrt(w)
+    coef, *_ = np.linalg.lstsq(P * sw[:, None], y * sw, rcond=None)
+    return P @ coef
+
+
+@pytest.mark.parametrize("rho", [1e200, 1e308, np.finfo(float).max])
+@pytest.mark.parametrize("degree", [1, 2])
+def test_huge_rho_is_the_least_squares_polynomial(rho, degree):
+    X, y, _ = _data(40, 2)
+    w = np.random.default_rng(1).uniform(0.5, 2.0, size=40)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no "numerically singular" warning
+        reg = ThinPlateSplineRegressor(rho=rho, degree=degree).fit(X, y, sample_weight=w)
+    pred = reg.predict(X)
+    assert np.all(np.isfinite(pred))
+    np.testing.assert_allclose(pred, _ls_polynomial(X, y, degree, w), rtol=0, atol=1e-12)
+    assert reg.condition_rcond_ == 1.0
+
+
+def test_tiny_coordinates_with_rho_give_the_polynomial_limit():
+    X, y, _ = _data(40, 2, offset=0.0, spread=1.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        reg = ThinPlateSplineRegressor(rho=1.0).fit(X * 1e-155, y)
+    pred = reg.predict(X * 1e-155)
+    np.testing.assert_allclose(pred, _ls_polynomial(X, y), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(reg.rbf_coef_, 0.0)
+
+
+@pytest.mark.parametrize("c", [1e-100, 1e-150, 1e50, 1e100, 1e150])
+def test_far_from_unit_scales_are_exactly_equivariant(c):
+    X, y, Xq = _data(40, 2)
+    ref = ThinPlateSplineRegressor(rho=1e-3).fit(X, y).predict(Xq)
+    with np.errstate(under="ignore"):
+        rho = 1e-3 * c * c
+    pred = ThinPlateSplineRegressor(rho=rho).fit(X * c, y).predict(Xq * c)
+    np.testing.assert_allclose(pred, ref, rtol=0, atol=1e-10)
+
+
+def test_utm_coordinates():
+    X, y, Xq = _data(60, 2, offset=0.0, spread=1.0)
+    shift = np.array([4.5e6, 5.2e5])
+    ref = ThinPlateSplineRegressor(rho=1e-3).fit(X, y).predict(Xq)
+    reg = ThinPlateSplineRegressor(rho=1e-3 * 1e6).fit(shift + 1e3 * X, y)
+    np.testing.assert_allclose(reg.predict(shift + 1e3 * Xq), ref, rtol=0, atol=1e-9)
+    # the coefficients in metres reproduce the fit too
+    phi = tps_kernel(shift + 1e3 * Xq, reg.centers_)
+    from skrbf._core._kernel import polynomial_powers
+
+    Pq = polynomial_matrix(shift + 1e3 * Xq, polynomial_powers(2, 1))
+    np.testing.assert_allclose(phi @ reg.rbf_coef_ + Pq @ reg.poly_coef_, ref, atol=1e-6)
+
+
+@pytest.mark.parametrize("c", [1e-170, 1e-200, 1e-300])
+def test_unrepresentable_tiny_span_names_the_range(c):
+    X, y, _ = _data(40, 2, offset=0.0, spread=1.0)
+    with pytest.raises(ValueError, match="coordinates of X span") as info:
+        ThinPlateSplineRegressor(rho=0.0).fit(X * c, y)
+    assert "collinear" not in str(info.value)
+
+
+def test_span_below_smallest_normal_double():
+    X, y, _ = _data(40, 2, offset=0.0, spread=1.0)
+    with pytest.raises(ValueError, match="smallest normal double"):
+        ThinPlateSplineRegressor().fit(X * 1e-310, y)
+
+
+def test_span_that_overflows():
+    X = np.array([[1.7e308, 0.0], [1.7e308, 1e308], [1.6e308, 0.0], [-1.7e308, 0.0]])
+    with pytest.raises(ValueError, match="largest double"):
+        ThinPlateSplineRegressor().fit(X, [0.0, 1.0, 2.0, 3.0])
+
+
+@pytest.mark.parametrize("q", [1e155, 1e160, 1e308])
+def test_far_query_points_get_a_clear_error_not_nan(q):
+    X, y, _ = _data(40, 2, offset=0.0, spread=1.0)
+    reg = ThinPlateSplineRegressor(rho=1e-3).fit(X, y)
+    with pytest.raises(ValueError, match="cannot be represented.*training spans"):
+        reg.predict(np.array([[0.5, 0.5], [q, 0.0]]))
+    assert np.all(np.isfinite(reg.predict(np.array([[1e140, 0.0]]))))
+
+
+def test_huge_n_gets_a_memory_error_before_allocating(monkeypatch):
+    monkeypatch.setenv("SKRBF_MEMORY_LIMIT", "10M")
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(3000, 2))
+    with pytest.raises(ValueError, match=r"3000 distinct points needs .* n_basis=k"):
+        ThinPlateSplineRegressor().fit(X, X[:, 0])
+    monkeypatch.setenv("SKRBF_MEMORY_LIMIT", "none")
+    ThinPlateSplineRegressor(rho=1e-3).fit(X[:500], X[:500, 0])

@@ -3,9 +3,11 @@
 Plain numpy in, numpy out; the estimators call these functions.
 """
 
+from math import comb
 from typing import NamedTuple
 
 import numpy as np
+from scipy.linalg import blas
 
 from ._kernel import (
     blas_context,
@@ -16,19 +18,19 @@ from ._kernel import (
 )
 from ._linalg import (
     lift,
+    linalg_solve_triangular,
     nullspace,
-    polynomial_part,
     project_vector,
-    projected_system,
     solve_projected,
 )
-from ._tolerances import RCOND_WARN, UNISOLVENT_RTOL
+from ._tolerances import RCOND_WARN, TINY, UNISOLVENT_RTOL
 
 __all__ = [
     "RCOND_WARN",
     "Normalization",
     "TPSFit",
     "check_unisolvent",
+    "dense_fit_bytes",
     "fit_tps",
     "group_sums",
     "merge_duplicates",
@@ -55,12 +57,46 @@ def normalize(X):
 
     One scale for all axes keeps the kernel radial (a per-axis scale would
     change the model); the thin plate spline fit is exactly equivariant
-    under this map when rho is divided by ``scale**2``.
+    under this map when rho is divided by ``scale**2``. The centroid and the
+    distances are computed without overflow or underflow (relative to the
+    largest coordinate), so any finite coordinates with a positive, normal
+    spread normalize exactly; a degenerate spread (all points equal) gets
+    ``scale = 1``.
+
+    Raises
+    ------
+    ValueError
+        When the coordinates' offsets from their centroid overflow (points
+        spread over more than about ``1.8e308``), or their spread underflows
+        (below the smallest normal double, ``2.2e-308``).
     """
-    shift = X.mean(axis=0)
-    scale = float(np.sqrt(((X - shift) ** 2).sum(axis=1).max())) if X.shape[0] else 1.0
-    if not np.isfinite(scale) or scale <= 0.0:
-        scale = 1.0
+    X = np.asarray(X, dtype=float)
+    if X.shape[0] == 0:
+        return Normalization(np.zeros(X.shape[1]), 1.0)
+    big = float(np.abs(X).max())
+    if big == 0.0 or not np.isfinite(big):
+        return Normalization(np.zeros(X.shape[1]), 1.0)
+    shift = (X / big).mean(axis=0) * big
+    with np.errstate(over="ignore", invalid="ignore"):
+        D = X - shift
+        span = float(np.abs(D).max())
+    overflow = ValueError(
+        "The coordinates of X span more than the largest double (their distances "
+        "from the centroid overflow); rescale X."
+    )
+    if not np.isfinite(span):
+        raise overflow
+    if span == 0.0:
+        return Normalization(shift, 1.0)
+    if span < TINY:
+        raise ValueError(
+            f"The coordinates of X are spread over only {span:.3g}, below the "
+            f"smallest normal double ({TINY:.3g}); rescale X."
+        )
+    with np.errstate(over="ignore"):
+        scale = float(span * np.sqrt(((D / span) ** 2).sum(axis=1).max()))
+    if not np.isfinite(scale):
+        raise overflow
     return Normalization(shift, scale)
 
 
@@ -155,10 +191,15 @@ def fit_tps(Xn, y, w, rho_n, powers, K=None):
     w : ndarray of shape (n,)
         Positive weights.
     rho_n : float
-        Smoothing parameter in normalized units (``rho / scale**2``).
+        Smoothing parameter in normalized units (``rho / scale**2``); may be
+        ``inf``. Once it exceeds the largest eigenvalue of the projected
+        system divided by machine epsilon the result is the limit: the
+        weighted least-squares polynomial (``coef = b / rho_n``, ``0`` for
+        ``inf``), with ``method == "limit"``.
     powers : ndarray of shape (m, d)
     K : ndarray of shape (n, n), optional
-        Precomputed kernel matrix of ``Xn``.
+        Precomputed kernel matrix of ``Xn`` (otherwise only the blocks the
+        solve needs are evaluated, with no full ``n x n`` copy).
 
     Returns
     -------
@@ -168,22 +209,109 @@ def fit_tps(Xn, y, w, rho_n, powers, K=None):
         return _fit_tps(Xn, y, w, rho_n, powers, K)
 
 
+def dense_fit_bytes(n, n_targets=1, n_terms=3):
+    """Peak memory (bytes) of :func:`fit_tps` on ``n`` distinct points.
+
+    The ``(n - m)^2`` projected system (the kernel block is evaluated into
+    it and factorised in place) plus the scratch of the kernel's row blocks
+    (at most half the matrix) and the ``O(n (m + t))`` vectors.
+    """
+    k = max(n - n_terms, 0)
+    return 8 * (k * k + k * k // 2 + n * (6 * n_terms + 4 * n_targets + 8))
+
+
+def _kernel_blocks(Xn, m, d, K=None):
+    """Kernel rows of the first ``m`` points and the trailing block, weighted.
+
+    Returns ``(Ks, Kb)``: ``Ks = D K[:m, :] D`` (C order) and the trailing
+    ``D K[m:, m:] D`` as a Fortran-ordered array (the transpose of a
+    C-ordered symmetric matrix), ready for in-place BLAS/LAPACK.
+    """
+    if K is not None:
+        Ks = np.array(K[:m, :])
+        Kb = np.array(K[m:, m:], order="F")
+    else:
+        Ks = tps_kernel(Xn[:m], Xn)
+        Kb = tps_kernel(Xn[m:]).T
+    if d is not None:
+        Ks *= d[:m, None]
+        Ks *= d[None, :]
+        Kb *= d[m:, None]
+        Kb *= d[None, m:]
+    return Ks, Kb
+
+
+def _projected_blocks(ns, Ks, Kb):
+    """``Q2^T K Q2`` (in place of ``Kb``, upper triangle) and ``Q1^T K Q2``.
+
+    With ``Q = I - Y T Y^T``: ``Q^T K Q = K - Z Y^T - Y Z^T`` for
+    ``Z = K Y T - Y S / 2``, ``S = T^T Y^T K Y T``; ``K Y`` is assembled from
+    the strip ``Ks = K[:m]`` and the block ``Kb = K[m:, m:]``.
+    """
+    m = ns.Y.shape[-1]
+    Y, T = ns.Y, ns.T
+    KY = np.empty_like(Y)
+    KY[:m] = Ks @ Y
+    KY[m:] = Ks[:, m:].T @ Y[:m]
+    KY[m:] += Kb @ Y[m:]
+    W = KY @ T
+    S = T.T @ (Y.T @ W)
+    Z = W - 0.5 * (Y @ S)
+    G12 = Ks[:, m:] - Z[:m] @ Y[m:].T - Y[:m] @ Z[m:].T
+    G22 = Kb
+    if G22.size:
+        G22 = blas.dsyr2k(-1.0, Z[m:], Y[m:], beta=1.0, c=G22, trans=0, lower=0, overwrite_c=1)
+    return G22, G12
+
+
 def _fit_tps(Xn, y, w, rho_n, powers, K):
-    if K is None:
-        K = tps_kernel(Xn)
+    m = powers.shape[0]
     unit = bool(np.all(w == 1.0))
-    d = np.ones_like(w) if unit else np.sqrt(w)
+    d = None if unit else np.sqrt(w)
     P = polynomial_matrix(Xn, powers)
-    if not unit:
+    yt = y
+    if d is not None:
         P *= d[:, None]
-        K = K * d[:, None] * d[None, :]
-    yt = y * d[:, None]
+        yt = y * d[:, None]
     ns = nullspace(P)
-    _, b = project_vector(ns, yt)
-    sol = solve_projected(lambda: projected_system(ns, K), b, rho_n)
+    h1, b = project_vector(ns, yt)
+    blocks = {}
+
+    def make_G():
+        Ks, Kb = _kernel_blocks(Xn, m, d, K)
+        G22, blocks["G12"] = _projected_blocks(ns, Ks, Kb)
+        return G22
+
+    sol = solve_projected(make_G, b, rho_n)
+    # P~ a = y~ - (K~ + rho I) mu with mu = Q2 c; Q1^T of it: R a = Q1^T y~ - G12 c
+    # (Q1^T mu = 0), which stays exact in the limit rho -> inf.
+    a = linalg_solve_triangular(ns.R, h1 - blocks["G12"] @ sol.c)
     mu = lift(ns, sol.c)
-    a = polynomial_part(ns, yt - K @ mu - rho_n * mu)
-    return TPSFit(d[:, None] * mu, a, sol.rcond, sol.method)
+    coef = mu if d is None else d[:, None] * mu
+    return TPSFit(coef, a, sol.rcond, sol.method)
+
+
+def _change_of_variables(powers, shift, scale):
+    """Matrix ``C`` with ``p_n((x - shift) / scale) = p(x)`` for ``p = C @ a_n``.
+
+    Row ``q`` (a monomial of ``x``), column ``t`` (a monomial of the
+    normalized coordinates): the binomial expansion of
+    ``prod_j ((x_j - s_j) / c)^{p_tj}``, computed as products of
+    ``(-s_j / c)`` and ``1 / c`` so that no power of ``c`` overflows first.
+    """
+    m = powers.shape[0]
+    index = {tuple(p): i for i, p in enumerate(powers.tolist())}
+    C = np.zeros((m, m))
+    ratio = -np.asarray(shift, dtype=float) / scale
+    for t, p in enumerate(powers.tolist()):
+        for q in np.ndindex(*[k + 1 for k in p]):
+            coef = 1.0
+            for j, (pj, qj) in enumerate(zip(p, q, strict=True)):
+                coef *= comb(pj, qj) * ratio[j] ** (pj - qj)
+            for _ in range(sum(q)):
+                coef /= scale
+            C[index[q], t] += coef
+    return C
 
 
 def poly_coef_in_original_coordinates(fit, Xn, norm, powers):
@@ -192,12 +320,10 @@ def poly_coef_in_original_coordinates(fit, Xn, norm, powers):
     In original units the RBF weights are ``coef / scale**2`` and the
     polynomial is ``p_n((x - shift) / scale) - log(scale) sum_j coef_j |xn_j|^2``
     (the ``r^2 log(scale)`` part of the kernel's change of scale reduces to a
-    constant under the side conditions). Its monomial coefficients are
-    recovered by least squares on the centres.
+    constant under the side conditions). Its monomial coefficients follow by
+    the exact binomial change of variables.
     """
     const = np.log(norm.scale) * (fit.coef * (Xn**2).sum(axis=1)[:, None]).sum(axis=0)
-    values = polynomial_matrix(Xn, powers) @ fit.poly_coef - const[None, :]
-    Xo = Xn * norm.scale + norm.shift
-    Po = polynomial_matrix(Xo, powers)
-    coef, *_ = np.linalg.lstsq(Po, values, rcond=None)
-    return coef
+    a = fit.poly_coef.copy()
+    a[0] -= const
+    return _change_of_variables(powers, norm.shift, norm.scale) @ a

@@ -28,7 +28,7 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import blas, lapack
 
-from ._tolerances import singular_tolerance
+from ._tolerances import rho_is_polynomial_limit, singular_tolerance
 
 __all__ = [
     "NullSpace",
@@ -174,25 +174,33 @@ def solve_projected(make_G, b, rho):
     upper triangle is read (see :func:`projected_system`); it is overwritten
     by its Cholesky factor and built again only for the fallback.
 
-    Cholesky (LAPACK ``potrf``) with a 1-norm condition estimate
-    (``pocon``; the norm is bounded within a factor 2 from the triangle). If
-    the factorisation fails or the reciprocal condition number is below
-    ``n * eps`` the system is numerically singular and a truncated
-    eigendecomposition gives the minimum-norm solution instead.
+    When ``rho`` is beyond the largest eigenvalue of ``G`` divided by machine
+    epsilon (:func:`~._tolerances.rho_is_polynomial_limit`; ``rho = inf``
+    included) ``G + rho I`` is ``rho I`` to rounding: ``c = b / rho``
+    (method ``"limit"``, rcond 1), never NaN. Otherwise Cholesky (LAPACK
+    ``potrf``) with a 1-norm condition estimate (``pocon``; the norm is
+    bounded within a factor 2 from the triangle). If the factorisation fails
+    or the reciprocal condition number is at most
+    :func:`~._tolerances.singular_tolerance` the system is numerically
+    singular and a truncated eigendecomposition gives the minimum-norm
+    solution instead.
 
     Returns
     -------
     ProjectedSolve
         ``rcond`` is the estimated reciprocal condition number (0 when the
-        matrix is numerically singular); ``method`` is ``"cholesky"`` or
-        ``"eigh"``.
+        matrix is numerically singular); ``method`` is ``"cholesky"``,
+        ``"eigh"`` or ``"limit"``.
     """
     M = make_G()
     k = M.shape[0]
     if k == 0:
         return ProjectedSolve(np.zeros_like(b), 1.0, "cholesky")
+    gnorm = lapack.dlantr("1", M) + lapack.dlantr("I", M)
+    if rho_is_polynomial_limit(rho, gnorm):
+        return ProjectedSolve(b / rho, 1.0, "limit")
     M.flat[:: k + 1] += rho
-    anorm = lapack.dlantr("1", M) + lapack.dlantr("I", M)
+    anorm = gnorm + rho
     c, info = lapack.dpotrf(M, lower=0, overwrite_a=1, clean=0)
     rcond = 0.0
     if info == 0:
