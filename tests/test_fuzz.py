@@ -1,0 +1,469 @@
+"""Property-based fuzz test of the public API (issue 10).
+
+Strategy: hypothesis draws adversarial training data — 1 to 12 samples in 1
+to 3 dimensions, built from a base layout (random, exact duplicates, a
+constant column, collinear points, all points equal) mapped through extreme
+scales and offsets (1e-310 ... 1e300, UTM-like offsets), with occasional NaN
+or infinity injected; targets that are finite, NaN, 2-D, of the wrong length,
+numeric strings, words, booleans or sparse; weights that are None, zero,
+negative, NaN or mixed; input containers (ndarray of float/float32/int/bool/
+str/object dtype, nested lists, pandas DataFrames, sparse matrices, 1-D or
+3-D arrays); and hyper-parameters including invalid ones (bool, negative,
+NaN, strings, 1e308).
+
+Property: every public entry point either returns a clean result (finite
+numbers wherever the input was finite, the right shapes) or raises a
+``ValueError``/``TypeError`` whose message is meaningful: never an
+``IndexError``, ``LinAlgError``, ``ZeroDivisionError``, ``MemoryError``,
+numpy-internal messages, or a ``RuntimeWarning`` (turned into errors here).
+
+Bounded for CI: modest ``max_examples``, ``deadline=None`` (timings on a
+loaded machine are no property); CI loads the derandomized profile from
+tests/conftest.py.
+"""
+
+import os
+import tempfile
+import warnings
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import strategies as st
+
+from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
+from skrbf.model_selection import (
+    BootstrapLOOSearchCV,
+    BootstrapLOOSplitter,
+    bootstrap_loo_error,
+    training_error,
+)
+from skrbf.surface import LocalTPSSmoother, read_point_cloud, write_point_cloud
+
+# SKRBF_FUZZ_EXAMPLES=1000 explores further locally; CI runs the default.
+FUZZ = settings(
+    max_examples=int(os.environ.get("SKRBF_FUZZ_EXAMPLES", "40")),
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
+)
+
+# Messages that betray an error from deep inside numpy/scipy rather than a
+# check of skrbf or scikit-learn.
+INTERNAL = (
+    "ufunc",
+    "matmul",
+    "signature",
+    "broadcast",
+    "index ",
+    "out of bounds",
+    "zero-size array",
+    "need at least one array",
+    "All-NaN",
+    "dimension mismatch",
+    "singular matrix",
+    "NoneType",
+    "has no attribute",
+    "unsupported operand",
+    "not subscriptable",
+    "object of type",
+    "division by zero",
+    "cannot reshape",
+    "operands could not",
+)
+
+
+def check_error(exc):
+    """An exception is acceptable if it is a clear ValueError/TypeError."""
+    assert isinstance(exc, (ValueError, TypeError)), f"{type(exc).__name__}: {exc}"
+    msg = str(exc)
+    assert len(msg) > 10, f"uninformative message {msg!r}"
+    low = msg.lower()
+    bad = [p for p in INTERNAL if p.lower() in low]
+    assert not bad, f"internal error message ({bad}): {msg}"
+
+
+def run(fn):
+    """``fn()`` with skrbf's RuntimeWarnings as errors; returns (result, exception).
+
+    As in pyproject's filterwarnings: a RuntimeWarning raised in skrbf's code
+    (a NaN or overflow computed by skrbf) fails; one that scikit-learn's own
+    validation emits on the way to its ValueError does not.
+    """
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", category=RuntimeWarning, module=r"skrbf(\.|$)")
+        warnings.simplefilter("ignore", UserWarning)  # ConditioningWarning etc. are fine
+        try:
+            return fn(), None
+        except Exception as exc:
+            return None, exc
+
+
+# ------------------------------------------------------------- strategies
+SCALES = [1.0, 1e-310, 1e-300, 1e-170, 1e-155, 1e-8, 1e8, 1e100, 1e155, 1e300]
+OFFSETS = [0.0, 4.5e6, -1e100]
+
+
+@st.composite
+def coordinates(draw, min_n=1, max_n=12, d=None):
+    n = draw(st.integers(min_n, max_n))
+    d = draw(st.integers(1, 3)) if d is None else d
+    seed = draw(st.integers(0, 2**16))
+    rng = np.random.default_rng(seed)
+    layout = draw(st.sampled_from(["random", "duplicates", "constant", "collinear", "equal"]))
+    X = rng.uniform(-1.0, 1.0, size=(n, d))
+    if n == 0:
+        return X
+    if layout == "duplicates":
+        X = X[rng.integers(0, max(1, n // 2), size=n)]
+    elif layout == "constant":
+        X[:, rng.integers(0, d)] = 0.25
+    elif layout == "collinear":
+        X = rng.uniform(size=(n, 1)) * rng.normal(size=(1, d))
+    elif layout == "equal":
+        X[:] = X[0]
+    with np.errstate(over="ignore", under="ignore"):
+        X = X * draw(st.sampled_from(SCALES)) + draw(st.sampled_from(OFFSETS))
+    if X.size and draw(st.integers(0, 9)) == 0:
+        X.flat[rng.integers(0, X.size)] = draw(st.sampled_from([np.nan, np.inf, -np.inf]))
+    return X
+
+
+def as_container(draw, X):
+    kind = draw(
+        st.sampled_from(
+            ["float"] * 6
+            + ["float32", "int", "bool", "str", "object", "list", "frame"]
+            + ["sparse", "1d", "3d"]
+        )
+    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        if kind == "float32":
+            return X.astype(np.float32)
+        if kind == "int":
+            return np.nan_to_num(X * 10).astype(np.int64)
+        if kind == "bool":
+            return X > 0
+        if kind == "str":
+            return X.astype(str)
+        if kind == "object":
+            return X.astype(object)
+        if kind == "list":
+            return X.tolist()
+    if kind == "frame":
+        pd = pytest.importorskip("pandas")
+        return pd.DataFrame(X, columns=[f"c{j}" for j in range(X.shape[1])])
+    if kind == "sparse":
+        return sp.csr_matrix(np.nan_to_num(X))
+    if kind == "1d":
+        return X[:, 0]
+    if kind == "3d":
+        return X[:, :, None]
+    return X
+
+
+@st.composite
+def targets(draw, n):
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    kind = draw(
+        st.sampled_from(
+            ["finite"] * 6 + ["2d", "nan", "short", "numeric_str", "words", "bool", "sparse"]
+        )
+    )
+    y = rng.normal(size=n)
+    if kind == "2d":
+        return rng.normal(size=(n, 2))
+    if kind == "nan":
+        y[0] = np.nan
+    elif kind == "short":
+        return y[: max(0, n - 1)]
+    elif kind == "numeric_str":
+        return y.astype(str)
+    elif kind == "words":
+        return np.array(["a"] * n)
+    elif kind == "bool":
+        return y > 0
+    elif kind == "sparse":
+        return sp.csr_matrix(y[:, None])
+    return y
+
+
+@st.composite
+def weights(draw, n):
+    kind = draw(st.sampled_from(["none"] * 4 + ["ones", "zeros", "negative", "nan", "mixed"]))
+    rng = np.random.default_rng(draw(st.integers(0, 2**16)))
+    if kind == "none":
+        return None
+    w = rng.uniform(0.1, 3.0, size=n)
+    if kind == "ones":
+        return np.ones(n)
+    if kind == "zeros":
+        return np.zeros(n)
+    if kind == "negative":
+        w[0] = -1.0
+    elif kind == "nan":
+        w[0] = np.nan
+    elif kind == "mixed" and n > 1:
+        w[rng.integers(0, n, size=max(1, n // 2))] = 0.0
+    return w
+
+
+@st.composite
+def regression_problem(draw):
+    X = draw(coordinates())
+    n = X.shape[0]
+    return X, as_container(draw, X), draw(targets(n)), draw(weights(n))
+
+
+RHOS = st.sampled_from([0.0, 1e-3, 1.0, 1e308, True, -1.0, np.nan, "big"])
+DEGREES = st.sampled_from([1, 1, 2, True, 3])
+
+
+def finite_input(X, y, w):
+    ok = isinstance(X, np.ndarray) and X.dtype == float and np.all(np.isfinite(X))
+    y = np.asarray(y.toarray() if sp.issparse(y) else y)
+    ok = ok and y.dtype.kind == "f" and np.all(np.isfinite(y))
+    return ok and (w is None or np.all(np.isfinite(w)))
+
+
+def check_prediction(pred, n_q, y):
+    y = np.asarray(y.toarray() if sp.issparse(y) else y)
+    expected = (n_q,) if y.ndim == 1 else (n_q, y.shape[1])
+    assert pred.shape == expected
+    assert np.all(np.isfinite(pred)), pred
+
+
+def check_outcome(result, exc, X, y, w, n_q):
+    if exc is not None:
+        check_error(exc)
+        return
+    if finite_input(X, y, w):
+        check_prediction(result, n_q, y)
+
+
+# ------------------------------------------------------ known bugs (xfail)
+# Cases the fuzz test found in code the regressor's owner does not own. Each
+# has a strict xfail regression test below; the fuzz tests skip exactly that
+# class of input (``assume``) so that they keep looking for new failures.
+def _span(X):
+    X = np.asarray(X, dtype=float)
+    if X.size == 0 or not np.all(np.isfinite(X)):
+        return 1.0
+    with np.errstate(over="ignore"):
+        return float(np.abs(X - X.mean(axis=0)).max())
+
+
+def cv_known_bug(X, y, rhos):
+    """ThinPlateSplineCV (skrbf/_tps_cv.py, owner modelsel) bugs K1-K2."""
+    if sp.issparse(y) or np.asarray(y).dtype.kind in "USO":
+        return True  # K1: y not validated by prepare_fit_input
+    span = _span(X)
+    with np.errstate(over="ignore", divide="ignore"):
+        # K2: rhos / scale**2 overflows (RuntimeWarning, then inf in the path)
+        big = np.float64(max(rhos)) / np.float64(max(span, 1e-300)) ** 2 > 1e300
+        return bool(0 < span < 1e-150 or span > 1e150 or big)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="K1 (modelsel, skrbf/_tps_cv.py fit does not use prepare_fit_input): numeric-"
+    "string y gives UFuncTypeError (group_sums), sparse y 'matmul: dimension mismatch' or "
+    "IndexError",
+)
+@pytest.mark.parametrize("kind", ["str", "sparse"])
+def test_known_bug_cv_y_validation(kind):
+    X = np.random.default_rng(0).uniform(size=(12, 2))
+    y = X[:, 0].astype(str) if kind == "str" else sp.csr_matrix(X[:, :1])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            ThinPlateSplineCV(rhos=[0.0, 0.1], n_bootstraps=5, random_state=0).fit(X, y)
+        except (ValueError, TypeError) as exc:
+            check_error(exc)  # a clear message is the fix
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="K2 (modelsel, skrbf/_tps_cv.py fit: rhos / norm.scale**2): overflows for huge "
+    "rho or coordinate spans below ~1e-154 (RuntimeWarning, inf/NaN in the path) instead "
+    "of the least-squares-polynomial limit the regressor returns; spans above ~1.3e154 "
+    "raise OverflowError (Python float scale**2)",
+)
+@pytest.mark.parametrize(("c", "rho"), [(1.0, 1e308), (1e-300, 1.0), (1e160, 0.0)])
+def test_known_bug_cv_rho_overflow(c, rho):
+    X = np.random.default_rng(0).uniform(size=(12, 2))
+    y = X[:, 0] + X[:, 1]
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", category=RuntimeWarning)
+        cv = ThinPlateSplineCV(rhos=[rho], n_bootstraps=5, random_state=0).fit(X * c, y)
+    np.testing.assert_allclose(cv.predict(X * c), y, atol=1e-9)
+
+
+def surface_known_bug(X):
+    """LocalTPSSmoother (skrbf/surface/_frames.py, owner surface) bug K3."""
+    return _span(X) > 1e150
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="K3 (surface, skrbf/surface/_frames.py local_frames): coordinates of ~1e154 "
+    "overflow the neighbour distances (cKDTree returns inf / index n for missing "
+    "neighbours) -> IndexError instead of a clear error or a normalized fit",
+)
+def test_known_bug_local_smoother_huge_coordinates():
+    X = np.random.default_rng(0).uniform(-1, 1, size=(12, 3)) * 1e154
+    try:
+        LocalTPSSmoother(n_neighbors=6, degree=1, criterion="loo").fit_transform(X)
+    except (ValueError, TypeError) as exc:
+        check_error(exc)
+
+
+# ------------------------------------------------------------------ tests
+@FUZZ
+@given(problem=regression_problem(), rho=RHOS, degree=DEGREES)
+def test_fuzz_regressor(problem, rho, degree):
+    X, Xc, y, w = problem
+
+    def fit_predict():
+        reg = ThinPlateSplineRegressor(rho=rho, degree=degree).fit(Xc, y, sample_weight=w)
+        return reg.predict(Xc)
+
+    result, exc = run(fit_predict)
+    check_outcome(result, exc, X, y, w, X.shape[0])
+
+
+@FUZZ
+@given(
+    problem=regression_problem(),
+    degree=st.sampled_from([1, 2]),
+    criterion=st.sampled_from(["bootstrap_loo", "632plus", "loo", "gcv"]),
+)
+def test_fuzz_tps_cv(problem, degree, criterion):
+    X, Xc, y, w = problem
+    assume(not cv_known_bug(X, y, [1.0]))
+
+    def fit_predict():
+        cv = ThinPlateSplineCV(
+            degree=degree,
+            criterion=criterion,
+            rhos=[0.0, 1e-3, 1.0],
+            n_bootstraps=5,
+            random_state=0,
+        ).fit(Xc, y, sample_weight=w)
+        return cv.predict(Xc)
+
+    result, exc = run(fit_predict)
+    check_outcome(result, exc, X, y, w, X.shape[0])
+
+
+@FUZZ
+@given(
+    problem=regression_problem(),
+    grid=st.sampled_from([{"rho": [0.0, 0.1]}, {"rho": [0.1], "degree": [1, 2]}, {"rho": [1e308]}]),
+)
+def test_fuzz_search(problem, grid):
+    X, Xc, y, _ = problem
+    assume(not cv_known_bug(X, y, grid["rho"]))  # the search's fast path fits a ThinPlateSplineCV
+
+    def fit_predict():
+        search = BootstrapLOOSearchCV(
+            ThinPlateSplineRegressor(), grid, n_bootstraps=5, random_state=0
+        ).fit(Xc, y)
+        return search.predict(Xc)
+
+    result, exc = run(fit_predict)
+    check_outcome(result, exc, X, y, None, X.shape[0])
+
+
+@FUZZ
+@given(problem=regression_problem(), rho=st.sampled_from([0.0, 0.1, 1e308]))
+def test_fuzz_error_estimates(problem, rho):
+    X, Xc, y, _ = problem
+    est = ThinPlateSplineRegressor(rho=rho)
+
+    def estimates():
+        cv = BootstrapLOOSplitter(n_bootstraps=5, random_state=0)
+        return np.array(
+            [bootstrap_loo_error(est, Xc, y, cv=cv), training_error(est, Xc, y)], dtype=float
+        )
+
+    result, exc = run(estimates)
+    if exc is not None:
+        check_error(exc)
+    elif finite_input(X, y, None):
+        assert np.all(np.isfinite(result)) and np.all(result >= 0), result
+
+
+@st.composite
+def clouds(draw):
+    X = draw(coordinates(min_n=1, max_n=40, d=3))
+    return X, as_container(draw, X)
+
+
+@FUZZ
+@given(
+    cloud=clouds(),
+    k=st.sampled_from([6, 10, 15]),
+    degree=st.sampled_from([1, "auto"]),
+    criterion=st.sampled_from(["loo", "gcv", "bootstrap_loo"]),
+)
+def test_fuzz_local_smoother(cloud, k, degree, criterion):
+    X, Xc = cloud
+    assume(not surface_known_bug(X))
+
+    def smooth():
+        est = LocalTPSSmoother(
+            n_neighbors=k, degree=degree, criterion=criterion, n_bootstraps=5, random_state=0
+        )
+        return est.fit_transform(Xc)
+
+    result, exc = run(smooth)
+    if exc is not None:
+        check_error(exc)
+    elif isinstance(X, np.ndarray) and np.all(np.isfinite(X)) and X.dtype == float:
+        assert result.shape == X.shape
+        assert np.all(np.isfinite(result))
+
+
+@FUZZ
+@given(
+    cloud=coordinates(min_n=0, max_n=8, d=3),
+    suffix=st.sampled_from([".xyz", ".ply"]),
+    normals=st.booleans(),
+)
+def test_fuzz_point_cloud_round_trip(cloud, suffix, normals):
+    if suffix == ".ply":
+        pytest.importorskip("plyfile")
+    nrm = np.ones_like(cloud) if normals else None
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "cloud" + suffix)
+        _, exc = run(lambda: write_point_cloud(path, cloud, nrm))
+        if exc is not None:
+            check_error(exc)
+            assert not os.listdir(tmp), "a failed write left a file behind"
+            return
+        back, exc = run(lambda: read_point_cloud(path))
+        if exc is not None:
+            check_error(exc)
+            return
+        pts = back[0] if isinstance(back, tuple) else back
+        np.testing.assert_array_equal(pts, cloud)
+
+
+@FUZZ
+@given(
+    text=st.text(alphabet="0123456789 .-+eE\nnaifNAIF,#\t", max_size=80),
+    suffix=st.sampled_from([".xyz", ".txt", ".ply", ""]),
+)
+def test_fuzz_read_adversarial_files(text, suffix):
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "in" + suffix)
+        with open(path, "w") as f:
+            f.write(text)
+        result, exc = run(lambda: read_point_cloud(path))
+        if exc is not None:
+            check_error(exc)
+            return
+        pts = result[0] if isinstance(result, tuple) else result
+        assert pts.ndim == 2 and pts.shape[1] == 3
+        assert np.all(np.isfinite(pts))
