@@ -22,8 +22,7 @@ X = rng.uniform(size=(300, 2))
 X = X[(X[:, 0] < 0.55) | (X[:, 1] < 0.55) | (rng.uniform(size=300) < 0.15)]  # a sparse corner
 y = franke(X) + 0.05 * rng.normal(size=X.shape[0])
 cv = ThinPlateSplineCV(random_state=0).fit(X, y)
-reg = cv.best_estimator_  # the spline refitted at the chosen rho
-sigma = reg.noise_std_
+sigma = cv.best_estimator_.noise_std_  # the refit at the chosen rho
 print(f"{X.shape[0]} points, rho = {cv.rho_:.3g}, noise_std_ = {sigma:.4f} (true 0.05)")
 
 # %%
@@ -33,7 +32,7 @@ print(f"{X.shape[0]} points, rho = {cv.rho_:.3g}, noise_std_ = {sigma:.4f} (true
 g = np.linspace(0, 1, 60)
 gx, gy = np.meshgrid(g, g)
 grid = np.column_stack([gx.ravel(), gy.ravel()])
-pred, std = reg.predict(grid, return_std=True)
+pred, std = cv.predict(grid, return_std=True)
 
 fig, axes = plt.subplots(1, 2, figsize=(10, 4.2), layout="constrained")
 im = axes[0].pcolormesh(gx, gy, pred.reshape(gx.shape), shading="auto")
@@ -54,10 +53,10 @@ for ax in axes:
 
 t = np.linspace(0, 1, 200)
 line = np.column_stack([t, np.full_like(t, 0.8)])
-mean = reg.predict(line)
-lo_c, hi_c = reg.predict_interval(line, kind="confidence")
-lo_p, hi_p = reg.predict_interval(line, kind="prediction")
-lo_b, hi_b = reg.predict_interval(line, kind="bootstrap", n_bootstraps=50, random_state=0)
+mean = cv.predict(line)
+lo_c, hi_c = cv.predict_interval(line, kind="confidence")
+lo_p, hi_p = cv.predict_interval(line, kind="prediction")
+lo_b, hi_b = cv.predict_interval(line, kind="bootstrap", n_bootstraps=50, random_state=0)
 
 fig, ax = plt.subplots(figsize=(8, 4), layout="constrained")
 ax.fill_between(t, lo_p, hi_p, color="C0", alpha=0.15, label="prediction (new observation)")
@@ -78,7 +77,7 @@ ax.legend(fontsize=8)
 c = np.linspace(0.05, 0.95, 16)
 cx, cy = np.meshgrid(c, c)
 coarse = np.column_stack([cx.ravel(), cy.ravel()])
-grad = reg.predict_gradient(coarse)
+grad = cv.predict_gradient(coarse)
 
 fig, ax = plt.subplots(figsize=(5.5, 5), layout="constrained")
 ax.contour(gx, gy, pred.reshape(gx.shape), levels=15, linewidths=0.7)

@@ -369,21 +369,94 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         return check_splits(self.cv, X, y2)
 
     # -------------------------------------------------------------- predict
-    def predict(self, X):
-        """Predict with the refitted spline.
+    def predict(self, X, return_std=False, noise_std=None):
+        """Predict with the refitted spline, optionally with its posterior std.
 
         Parameters
         ----------
         X : array-like of shape (n_queries, n_features)
             Query points.
+        return_std : bool, default=False
+            Also return the posterior standard deviation of the fitted
+            surface at the chosen ``rho_`` (treated as fixed); see
+            :meth:`ThinPlateSplineRegressor.predict`.
+        noise_std : float or array-like of shape (n_targets,), default=None
+            Noise standard deviation to use instead of the estimate
+            ``best_estimator_.noise_std_``.
+
+        Returns
+        -------
+        y_pred : ndarray of shape (n_queries,) or (n_queries, n_targets)
+            ``best_estimator_.predict(X)``.
+        y_std : ndarray of the same shape, only with ``return_std=True``
+        """
+        check_is_fitted(self, "best_estimator_")
+        if not return_std:
+            return self.best_estimator_.predict(X)
+        return self.best_estimator_.predict(X, return_std=True, noise_std=noise_std)
+
+    def predict_interval(
+        self,
+        X,
+        *,
+        kind="confidence",
+        coverage=0.95,
+        noise_std=None,
+        n_bootstraps=200,
+        random_state=None,
+    ):
+        """Pointwise intervals of the refitted spline at the chosen ``rho_``.
+
+        ``best_estimator_.predict_interval``: see
+        :meth:`ThinPlateSplineRegressor.predict_interval` for ``kind``
+        (``"confidence"``, ``"prediction"`` or ``"bootstrap"``: refits at
+        ``rho_`` with bootstrap multiplicities as weights) and the other
+        parameters.
+
+        Returns
+        -------
+        lower, upper : ndarrays of shape (n_queries,) or (n_queries, n_targets)
+        """
+        check_is_fitted(self, "best_estimator_")
+        return self.best_estimator_.predict_interval(
+            X,
+            kind=kind,
+            coverage=coverage,
+            noise_std=noise_std,
+            n_bootstraps=n_bootstraps,
+            random_state=random_state,
+        )
+
+    def predict_gradient(self, X):
+        """Exact gradient of the refitted spline: ``best_estimator_.predict_gradient(X)``.
+
+        Returns
+        -------
+        ndarray of shape (n_queries, n_features) or (n_queries, n_features, n_targets)
+        """
+        check_is_fitted(self, "best_estimator_")
+        return self.best_estimator_.predict_gradient(X)
+
+    def predict_hessian(self, X):
+        """Hessian of the refitted spline: ``best_estimator_.predict_hessian(X)``.
+
+        Returns
+        -------
+        ndarray of shape (n_queries, n_features, n_features) or
+            (n_queries, n_features, n_features, n_targets)
+        """
+        check_is_fitted(self, "best_estimator_")
+        return self.best_estimator_.predict_hessian(X)
+
+    def predict_laplacian(self, X):
+        """Laplacian of the refitted spline: ``best_estimator_.predict_laplacian(X)``.
 
         Returns
         -------
         ndarray of shape (n_queries,) or (n_queries, n_targets)
-            ``best_estimator_.predict(X)``.
         """
         check_is_fitted(self, "best_estimator_")
-        return self.best_estimator_.predict(X)
+        return self.best_estimator_.predict_laplacian(X)
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()

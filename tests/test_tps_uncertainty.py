@@ -6,7 +6,7 @@ import warnings
 import numpy as np
 import pytest
 
-from skrbf import ThinPlateSplineRegressor
+from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
 from skrbf._core._kernel import polynomial_matrix, polynomial_powers, tps_kernel
 
 
@@ -198,3 +198,25 @@ def test_hessian_and_laplacian_in_original_units():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert np.isfinite(reg.predict_gradient(X)).all()
+
+
+def test_cv_delegates_to_its_best_estimator():
+    X, y = data(60, seed=14)
+    cv = ThinPlateSplineCV(criterion="gcv").fit(X, y)
+    best = cv.best_estimator_
+    Xq = X[:7] + 0.3
+    pred, std = cv.predict(Xq, return_std=True)
+    pred_b, std_b = best.predict(Xq, return_std=True)
+    np.testing.assert_array_equal(pred, pred_b)
+    np.testing.assert_array_equal(std, std_b)
+    np.testing.assert_array_equal(cv.predict_gradient(Xq), best.predict_gradient(Xq))
+    np.testing.assert_array_equal(cv.predict_hessian(Xq), best.predict_hessian(Xq))
+    np.testing.assert_array_equal(cv.predict_laplacian(Xq), best.predict_laplacian(Xq))
+    for kind in ["confidence", "prediction"]:
+        np.testing.assert_array_equal(
+            cv.predict_interval(Xq, kind=kind)[1], best.predict_interval(Xq, kind=kind)[1]
+        )
+    np.testing.assert_array_equal(
+        cv.predict_interval(Xq, kind="bootstrap", n_bootstraps=20, random_state=1)[0],
+        best.predict_interval(Xq, kind="bootstrap", n_bootstraps=20, random_state=1)[0],
+    )
