@@ -1,9 +1,9 @@
 """The paper's study (Liew, Ramli & Majid 2016, Sect. 2.3.3 and 3), reproduced.
 
-200 random points of the (noisy) Stanford bunny, a k = 50 nearest-neighbour
-neighbourhood around each, a thin plate spline height field per
-neighbourhood, B = 50 bootstrap sets, and the training error (Eq. 6) and
-bootstrap leave-one-out error (Eq. 7) averaged over the 200 neighbourhoods,
+200 random points of the (noisy) Stanford bunny, a k = 50 nearest-neighbor
+neighborhood around each, a thin plate spline height field per
+neighborhood, B = 50 bootstrap sets, and the training error (Eq. 6) and
+bootstrap leave-one-out error (Eq. 7) averaged over the 200 neighborhoods,
 tabulated against rho for each noise level.
 """
 
@@ -24,7 +24,7 @@ from ..datasets import add_noise, load_bunny, mean_nn_distance
 from ..exceptions import ConditioningWarning
 from ..surface._frames import local_frames
 
-__all__ = ["PAPER_RHOS", "StudyConfig", "run_study", "write_outputs"]
+__all__ = ["PAPER_RHOS", "StudyConfig", "check_config", "run_study", "write_outputs"]
 
 #: The paper's rho grid (Tables 2-5).
 PAPER_RHOS = np.array(
@@ -36,11 +36,11 @@ PAPER_RHOS = np.array(
 class StudyConfig:
     """Settings of the study; the defaults are the paper's.
 
-    ``neighbours`` is ``"sample"`` (the k neighbours are taken among the
+    ``neighbor_pool`` is ``"sample"`` (the k neighbors are taken among the
     selected points, as the paper says) or ``"all"`` (among all vertices);
     ``frame`` is ``"model"`` (z = f(x, y) in the model's coordinates, as the
-    paper) or ``"local"`` (heights over each neighbourhood's PCA plane).
-    Noise levels are in units of h, the mean nearest-neighbour distance of
+    paper) or ``"local"`` (heights over each neighborhood's PCA plane).
+    Noise levels are in units of h, the mean nearest-neighbor distance of
     the whole bunny (skrbf's convention: the paper does not define its unit).
     """
 
@@ -49,7 +49,7 @@ class StudyConfig:
     n_bootstraps: int = 50
     noise_levels: tuple = (0.0, 0.25, 0.5, 1.0)
     rhos: np.ndarray = field(default_factory=lambda: PAPER_RHOS.copy())
-    neighbours: str = "sample"
+    neighbor_pool: str = "sample"
     frame: str = "model"
     data_driven_grid: bool = True
     n_grid: int = 20
@@ -57,10 +57,130 @@ class StudyConfig:
     figure_points: tuple = (13, 113)
 
 
-def _neighbourhood_data(cloud, sample_idx, cfg):
-    """Per neighbourhood: the 2-D sites and heights, and the member indices."""
+#: Smallest neighborhood: a bootstrap set must keep the 3 distinct sites a
+#: plane needs and leave at least one point out of bag.
+MIN_NEIGHBORS = 4
+#: Largest seed: check_random_state takes seeds below 2**32, and noise level
+#: ``i`` is drawn with ``seed + 1 + i``.
+_SEED_LIMIT = 2**32
+
+
+def check_config(cfg, n_vertices=None, names=None):
+    """Raise ``ValueError`` for settings the study cannot run with.
+
+    Checked before anything is computed: ``n_points`` from 1 to the number
+    of bunny vertices; ``n_neighbors`` from :data:`MIN_NEIGHBORS` to the
+    size of the pool the neighbors come from (``n_points`` for
+    ``neighbor_pool="sample"``, the vertices for ``"all"``);
+    ``n_bootstraps >= 1``; noise levels finite, ``>= 0``, distinct and at
+    least one; ``neighbor_pool`` and ``frame`` known; a seed that every
+    noise level can use.
+
+    Parameters
+    ----------
+    cfg : StudyConfig
+        The settings.
+    n_vertices : int, optional
+        Vertices of the bunny (read from the dataset when omitted).
+    names : dict, optional
+        How to name each key in the message (the command line passes its
+        option names, e.g. ``{"n_points": "--points"}``).
+
+    Examples
+    --------
+    >>> from skrbf.cli._paper import StudyConfig, check_config
+    >>> check_config(StudyConfig(n_points=10, n_neighbors=15))
+    Traceback (most recent call last):
+    ...
+    ValueError: n_neighbors=15 needs at least 15 points to take the neighbors from; ...
+    """
+    names = names or {}
+
+    def name(key):
+        return names.get(key, key)
+
+    def fail(key, value, must):
+        if isinstance(value, tuple):  # noise levels: as they are typed
+            value = ",".join(f"{v:g}" for v in value)
+        else:
+            value = repr(value)
+        raise ValueError(f"{name(key)}={value} {must}")
+
+    def integer(key, lo):
+        value = getattr(cfg, key)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+            fail(key, value, "must be an integer")
+        if value < lo:
+            fail(key, value, f"must be at least {lo}")
+        return int(value)
+
+    if n_vertices is None:
+        n_vertices = load_bunny().vertices.shape[0]
+    for key, options in (("neighbor_pool", ("sample", "all")), ("frame", ("model", "local"))):
+        if getattr(cfg, key) not in options:
+            fail(key, getattr(cfg, key), f"must be one of {', '.join(options)}")
+    n_points = integer("n_points", 1)
+    if n_points > n_vertices:
+        fail("n_points", n_points, f"exceeds the {n_vertices} vertices of the bunny")
+    k = integer("n_neighbors", MIN_NEIGHBORS)
+    pool = n_points if cfg.neighbor_pool == "sample" else n_vertices
+    if k > pool:
+        what = (
+            f"{name('n_points')} is {n_points}"
+            if cfg.neighbor_pool == "sample"
+            else (f"the bunny has {n_vertices} vertices")
+        )
+        fail(
+            "n_neighbors",
+            k,
+            f"needs at least {k} points to take the neighbors from; {what} "
+            f"({name('neighbor_pool')}={cfg.neighbor_pool!r})",
+        )
+    integer("n_bootstraps", 1)
+    levels = np.asarray(cfg.noise_levels, dtype=float).reshape(-1)
+    if levels.size == 0:
+        fail("noise_levels", tuple(cfg.noise_levels), "must hold at least one level")
+    if not np.all(np.isfinite(levels)) or np.any(levels < 0):
+        fail("noise_levels", tuple(cfg.noise_levels), "must be finite and >= 0")
+    if np.unique(levels).size != levels.size:
+        fail("noise_levels", tuple(cfg.noise_levels), "must be distinct")
+    rhos = np.asarray(cfg.rhos, dtype=float).reshape(-1)
+    if rhos.size == 0 or not np.all(np.isfinite(rhos)) or np.any(rhos < 0):
+        fail("rhos", cfg.rhos, "must be finite values >= 0, at least one")
+    seed = integer("seed", 0)
+    if seed + levels.size >= _SEED_LIMIT:
+        fail("seed", seed, f"must be below {_SEED_LIMIT - levels.size}")
+    if cfg.data_driven_grid:
+        integer("n_grid", 2)
+
+
+def _bootstrap_sets(group_of, n_bootstraps, rng, n_min=3, max_draws=1000):
+    """Bootstrap sets of one neighborhood, each with >= ``n_min`` distinct sites.
+
+    A set with fewer distinct sites than a plane needs (possible for small
+    neighborhoods, or duplicate sites) is drawn again from ``rng``, so the
+    result stays a function of the seed; sets that were valid are unchanged.
+    """
+    sets = draw_bootstrap(group_of.size, n_bootstraps, rng)
+    for b, (train, _) in enumerate(sets):
+        draws = 0
+        while np.unique(group_of[train]).size < n_min:
+            draws += 1
+            if draws > max_draws:
+                raise ValueError(
+                    f"a neighborhood of {group_of.size} points has only "
+                    f"{np.unique(group_of).size} distinct sites: no bootstrap set of it can "
+                    f"hold the {n_min} a plane needs and leave a point out; use more neighbors"
+                )
+            sets[b] = draw_bootstrap(group_of.size, 1, rng)[0]
+            train = sets[b][0]
+    return sets
+
+
+def _neighborhood_data(cloud, sample_idx, cfg):
+    """Per neighborhood: the 2-D sites and heights, and the member indices."""
     sample = cloud[sample_idx]
-    pool = sample if cfg.neighbours == "sample" else cloud
+    pool = sample if cfg.neighbor_pool == "sample" else cloud
     _, nn = cKDTree(pool).query(sample, k=cfg.n_neighbors)
     pts = pool[nn]  # (n_points, k, 3)
     if cfg.frame == "model":
@@ -71,14 +191,14 @@ def _neighbourhood_data(cloud, sample_idx, cfg):
 
 
 def _spectra(problems):
-    """Eigenvalues of each neighbourhood's projected kernel matrix (one decomposition)."""
+    """Eigenvalues of each neighborhood's projected kernel matrix (one decomposition)."""
     return [decompose(d.K, d.P, np.zeros((d.K.shape[0], 1)), with_U=False).ev for d in problems]
 
 
 def _data_driven_grid(spectra, scales, n_grid):
-    """One grid for all neighbourhoods: the union of their spectral ranges.
+    """One grid for all neighborhoods: the union of their spectral ranges.
 
-    Each neighbourhood's range is that of ThinPlateSplineCV's default grid
+    Each neighborhood's range is that of ThinPlateSplineCV's default grid
     (:func:`rho_grid_from_spectrum`), in model units.
     """
     ends = np.array(
@@ -88,7 +208,7 @@ def _data_driven_grid(spectra, scales, n_grid):
 
 
 def _singular_at_zero(spectra):
-    """How many neighbourhoods are numerically singular at rho = 0."""
+    """How many neighborhoods are numerically singular at rho = 0."""
     return sum(
         1
         for ev in spectra
@@ -96,16 +216,25 @@ def _singular_at_zero(spectra):
     )
 
 
-def run_study(cfg=None, progress=print):
+def run_study(cfg=None, progress=print, status=None):
     """Run the study; returns a dict of results per noise level.
 
     Parameters
     ----------
     cfg : StudyConfig, optional
-        Settings (the paper's by default).
+        Settings (the paper's by default); checked by :func:`check_config`
+        before anything is computed.
     progress : callable, optional
-        Called with progress messages (``print`` by default; ``None`` for
-        silence).
+        Called with a summary line per noise level (``print`` by default;
+        ``None`` for silence).
+    status : callable, optional
+        Called with a short note at each stage (the command line's progress
+        display).
+
+    Raises
+    ------
+    ValueError
+        For settings the study cannot run with (see :func:`check_config`).
 
     Returns
     -------
@@ -114,20 +243,25 @@ def run_study(cfg=None, progress=print):
         ``h_all`` and ``h_sample`` (Table 1), ``grids`` (``{"paper": ...,
         "data-driven": ...}``, each with ``rhos``, ``training_error``,
         ``bootstrap_loo_error``, ``chosen_rho``, and the errors in units of
-        ``h_all``), ``merged``, ``singular_at_zero`` and the neighbourhoods
+        ``h_all``), ``merged``, ``singular_at_zero`` and the neighborhoods
         for the figures.
     """
     cfg = cfg or StudyConfig()
     say = progress or (lambda *_: None)
+    note = status or (lambda *_: None)
     bunny = load_bunny()
     V = bunny.vertices
+    check_config(cfg, n_vertices=V.shape[0])
     h_clean = mean_nn_distance(V)
     rng = check_random_state(cfg.seed)
     sample_idx = np.sort(rng.choice(V.shape[0], size=cfg.n_points, replace=False))
     out = {"config": cfg, "h_clean": h_clean, "sample_idx": sample_idx, "levels": []}
+    n_levels = len(cfg.noise_levels)
     for li, level in enumerate(cfg.noise_levels):
+        stage = f"noise {level} ({li + 1}/{n_levels})"
+        note(f"{stage}: neighborhoods")
         cloud = V if level == 0 else add_noise(V, level, random_state=cfg.seed + 1 + li)
-        XY, Z, pts = _neighbourhood_data(cloud, sample_idx, cfg)
+        XY, Z, pts = _neighborhood_data(cloud, sample_idx, cfg)
         problems, scales = [], []
         for xy, z in zip(XY, Z, strict=True):
             data, scale = make_problem(xy, z, degree=1)
@@ -139,13 +273,13 @@ def run_study(cfg=None, progress=print):
         singular = _singular_at_zero(spectra)
         if singular:
             warnings.warn(
-                f"noise {level}: {singular} of {len(problems)} neighbourhoods are "
+                f"noise {level}: {singular} of {len(problems)} neighborhoods are "
                 "numerically singular at rho = 0 (near-duplicate sites); their "
                 "minimum-norm solutions are used. Use rho > 0.",
                 ConditioningWarning,
                 stacklevel=2,
             )
-        splits = [draw_bootstrap(Z.shape[1], cfg.n_bootstraps, rng) for _ in range(len(Z))]
+        splits = [_bootstrap_sets(d.group_of, cfg.n_bootstraps, rng) for d in problems]
         grids = {"paper": np.asarray(cfg.rhos, dtype=float)}
         if cfg.data_driven_grid:
             grids["data-driven"] = _data_driven_grid(spectra, scales, cfg.n_grid)
@@ -155,10 +289,11 @@ def run_study(cfg=None, progress=print):
             "h_sample": mean_nn_distance(cloud[sample_idx]),
             "merged": merged,
             "singular_at_zero": singular,
-            "neighbourhoods": (XY, Z, pts),
+            "neighborhoods": (XY, Z, pts),
             "grids": {},
         }
         # One decomposition per fit serves every rho of both grids.
+        note(f"{stage}: {len(problems)} x {cfg.n_bootstraps} bootstrap fits")
         names = list(grids)
         all_rhos = np.concatenate([grids[k] for k in names])
         res = many_path_errors(
@@ -186,7 +321,7 @@ def run_study(cfg=None, progress=print):
         say(
             f"  noise {level:<4}: h = {level_out['h_all']:.3g}, chosen rho "
             + ", ".join(f"{k} {v['chosen_rho']:.3g}" for k, v in level_out["grids"].items())
-            + f" ({merged} neighbourhoods with merged duplicate sites, {singular} singular "
+            + f" ({merged} neighborhoods with merged duplicate sites, {singular} singular "
             "at rho = 0)"
         )
     return out
@@ -203,13 +338,17 @@ def _table(rhos, train, err1, chosen, unit=None):
     return "\n".join(lines)
 
 
-def write_outputs(results, outdir, progress=print):
+def write_outputs(results, outdir, progress=print, status=None):
     """Write tables (Markdown and CSV) and figures (PNG) to ``outdir``.
 
-    Returns the list of files written. Figures need matplotlib (the
-    ``plot`` extra); without it they are skipped with a message.
+    Returns the list of files written. Each file is written atomically (a
+    temporary file in ``outdir`` renamed into place), so a failed write
+    leaves an earlier run's file unchanged and nothing partial. Figures
+    need matplotlib (the ``plot`` extra); without it they are skipped with
+    a message. ``status`` is called with a note per figure.
     """
     say = progress or (lambda *_: None)
+    note = status or (lambda *_: None)
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     cfg = results["config"]
@@ -218,11 +357,11 @@ def write_outputs(results, outdir, progress=print):
         "# Liew, Ramli & Majid (2016) reproduced with skrbf",
         "",
         f"Stanford bunny (Stanford 3D Scanning Repository), {cfg.n_points} random points, "
-        f"k = {cfg.n_neighbors} neighbours among the "
-        f"{'selected points' if cfg.neighbours == 'sample' else 'all vertices'}, "
+        f"k = {cfg.n_neighbors} neighbors among the "
+        f"{'selected points' if cfg.neighbor_pool == 'sample' else 'all vertices'}, "
         f"{'z = f(x, y) in model coordinates' if cfg.frame == 'model' else 'local PCA frames'}, "
         f"B = {cfg.n_bootstraps}. Noise in units of h = {results['h_clean']:.6g} (the clean "
-        "bunny's mean nearest-neighbour distance). Errors are means over the neighbourhoods; "
+        "bunny's mean nearest-neighbor distance). Errors are means over the neighborhoods; "
         "bold: the minimum of the bootstrap LOO error.",
         "",
         "## Table 1: h for each noise level",
@@ -285,8 +424,9 @@ def write_outputs(results, outdir, progress=print):
     except ImportError:
         say("  matplotlib is not installed (pip install 'skrbf[plot]'): figures skipped")
         return written
+    note("figure: error curves")
     written.append(_figure_curves(results, outdir, plt))
-    written += _figure_surfaces(results, outdir, plt)
+    written += _figure_surfaces(results, outdir, plt, note)
     return written
 
 
@@ -320,11 +460,12 @@ def _figure_curves(results, outdir, plt):
     return path
 
 
-def _figure_surfaces(results, outdir, plt):
+def _figure_surfaces(results, outdir, plt, note):
     written = []
     cfg = results["config"]
     for lv in results["levels"]:
-        XY, Z, _ = lv["neighbourhoods"]
+        note(f"figure: surfaces at noise {lv['level']}")
+        XY, Z, _ = lv["neighborhoods"]
         chosen = lv["grids"]["paper"]["chosen_rho"]
         fig = plt.figure(figsize=(9, 4.2))
         for col, i in enumerate(cfg.figure_points):

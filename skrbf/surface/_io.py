@@ -28,6 +28,19 @@ def _suffix(path):
     return suffix
 
 
+def _check_format(path):
+    """The suffix of a point-cloud path, once it is known to be supported and readable.
+
+    Raises ``ValueError`` for an unknown suffix and ``ImportError`` for
+    ``.ply`` without ``plyfile``: what reading or writing ``path`` would
+    raise first, checked before any work is done.
+    """
+    suffix = _suffix(path)
+    if suffix == ".ply":
+        _plyfile()
+    return suffix
+
+
 def read_point_cloud(path):
     """Read the points of a ``.xyz``/``.txt`` or ``.ply`` file.
 

@@ -11,6 +11,16 @@ from skrbf.cli import main
 from skrbf.surface import read_point_cloud, write_point_cloud
 
 
+def cli_env():
+    """The environment for ``python -m skrbf``: this checkout's package first."""
+    import os
+
+    import skrbf
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(skrbf.__file__)))
+    return dict(os.environ, PYTHONPATH=root)
+
+
 def test_demo(capsys):
     assert main(["demo"]) == 0
     out = capsys.readouterr().out
@@ -40,16 +50,18 @@ def test_python_m_skrbf_demo():
         capture_output=True,
         text=True,
         timeout=120,
+        env=cli_env(),
     )
     assert proc.returncode == 0, proc.stderr
     assert "training MAE" in proc.stdout
 
 
 def test_no_command_is_an_error(capsys):
-    with pytest.raises(SystemExit) as exc:
-        main([])
-    assert exc.value.code == 2
-    assert "command" in capsys.readouterr().err
+    assert main([]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err == "skrbf: error: the following arguments are required: COMMAND (see 'skrbf --help')\n"
+    )
 
 
 PAPER_ARGS = ["--points", "40", "--neighbors", "15", "--bootstraps", "5", "--noise", "0,1"]
@@ -57,7 +69,11 @@ PAPER_ARGS = ["--points", "40", "--neighbors", "15", "--bootstraps", "5", "--noi
 
 def _run_module(*args):
     proc = subprocess.run(
-        [sys.executable, "-m", "skrbf", *args], capture_output=True, text=True, timeout=300
+        [sys.executable, "-m", "skrbf", *args],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=cli_env(),
     )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout
@@ -78,11 +94,11 @@ def _check_paper_output(outdir, out):
         assert "## Table 1: h for each noise level" in md
         assert "## Table 2 (paper grid): noise level 0.0" in md
         assert "## Table 3 (data-driven grid): noise level 1.0" in md
-    assert "40 points, k = 15 neighbours among the selected points" in out
-    assert "40 points, k = 15 neighbours among all vertices" in out
+    assert "40 points, k = 15 neighbors among the selected points" in out
+    assert "40 points, k = 15 neighbors among all vertices" in out
     assert out.count("(errors in units of h; * marks the chosen rho)") == 2
     # the summary marks, per level, the minimum of the CSV's bootstrap LOO column
-    summary = out.split("neighbours among all vertices")[1]
+    summary = out.split("neighbors among all vertices")[1]
     rows = [line for line in summary.splitlines() if re.match(r"^  [0-9][0-9.e-]* ", line)]
     assert len(rows) == 14
     for col, level in enumerate(("0.0", "1.0")):
@@ -120,7 +136,7 @@ def test_paper_local_frame_one_reading(tmp_path):
         "3",
         "--noise",
         "0.5",
-        "--neighbours",
+        "--neighbor-pool",
         "all",
         "--frame",
         "local",
@@ -177,7 +193,7 @@ def test_smooth_options_and_normals(tmp_path, capsys):
     ]
     assert main(argv) == 0
     out = capsys.readouterr().out
-    assert "local loo selection: degree per point, rho median" in out
+    assert "local loo selection: degree 1, rho median" in out
     assert "1 pass(es)" in out
     table = np.loadtxt(dst)
     assert table.shape == (200, 6)
@@ -186,8 +202,11 @@ def test_smooth_options_and_normals(tmp_path, capsys):
     assert np.all(table[:, 5] > 0.5) or np.all(table[:, 5] < -0.5)
 
 
-def test_smooth_bad_file(tmp_path):
+def test_smooth_bad_file(tmp_path, capsys):
     src = tmp_path / "in.obj"
     src.write_text("v 0 0 0\n")
-    with pytest.raises(ValueError, match="Unsupported point-cloud file"):
-        main(["smooth", str(src), str(tmp_path / "out.xyz")])
+    assert main(["smooth", str(src), str(tmp_path / "out.xyz")]) == 2
+    err = capsys.readouterr().err
+    assert (
+        err.startswith("skrbf: error: input: Unsupported point-cloud file") and err.count("\n") == 1
+    )

@@ -20,7 +20,7 @@ SMALL = dict(
     n_neighbors=15,
     n_bootstraps=10,
     noise_levels=(0, 0.5, 1.0),
-    neighbours="all",
+    neighbor_pool="all",
     data_driven_grid=False,
 )
 # The qualitative claims do not all hold on SMALL (see test_small_config_grid_end):
@@ -60,7 +60,7 @@ def test_structure_and_h(small):
     lv0 = res["levels"][0]
     assert lv0["h_all"] == pytest.approx(_nn_dist_mean(V), rel=1e-12)
     assert lv0["h_sample"] == pytest.approx(_nn_dist_mean(V[res["sample_idx"]]), rel=1e-12)
-    # noise changes h (on the bunny's even mesh, jitter makes nearest neighbours nearer)
+    # noise changes h (on the bunny's even mesh, jitter makes nearest neighbors nearer)
     assert all(lv["h_all"] != lv0["h_all"] and lv["h_all"] > 0 for lv in res["levels"][1:])
     assert res["sample_idx"].shape == (40,) and np.unique(res["sample_idx"]).size == 40
     for lv in res["levels"]:
@@ -68,25 +68,25 @@ def test_structure_and_h(small):
         np.testing.assert_array_equal(g["rhos"], PAPER_RHOS)
         assert g["chosen_index"] == int(np.argmin(g["bootstrap_loo_error"]))
         assert g["chosen_rho"] == PAPER_RHOS[g["chosen_index"]]
-        XY, Z, pts = lv["neighbourhoods"]
+        XY, Z, pts = lv["neighborhoods"]
         assert XY.shape == (40, 15, 2) and Z.shape == (40, 15) and pts.shape == (40, 15, 3)
 
 
-def test_neighbourhoods_are_knn_among_all_vertices(small):
+def test_neighborhoods_are_knn_among_all_vertices(small):
     res, _ = small
     V = load_bunny().vertices
-    _, Z, pts = res["levels"][0]["neighbourhoods"]
+    _, Z, pts = res["levels"][0]["neighborhoods"]
     _, nn = cKDTree(V).query(V[res["sample_idx"]], k=15)
     np.testing.assert_array_equal(pts, V[nn])
     np.testing.assert_array_equal(Z, V[nn][:, :, 2])
 
 
 def test_errors_equal_independent_fits(small):
-    """Tables 2-5 recomputed with ThinPlateSplineCV per neighbourhood.
+    """Tables 2-5 recomputed with ThinPlateSplineCV per neighborhood.
 
     The bootstrap sets are redrawn as the study draws them: a RandomState
     seeded with ``seed`` gives the sample, then per level one set of B
-    bootstrap draws per neighbourhood.
+    bootstrap draws per neighborhood.
     """
     res, _ = small
     cfg = res["config"]
@@ -94,7 +94,7 @@ def test_errors_equal_independent_fits(small):
     sample = np.sort(rng.choice(load_bunny().vertices.shape[0], cfg.n_points, replace=False))
     np.testing.assert_array_equal(sample, res["sample_idx"])
     for lv in res["levels"]:
-        XY, Z, _ = lv["neighbourhoods"]
+        XY, Z, _ = lv["neighborhoods"]
         train, err1 = [], []
         for xy, z in zip(XY, Z, strict=True):
             splits = draw_bootstrap(z.size, cfg.n_bootstraps, rng)
@@ -114,7 +114,7 @@ def test_errors_equal_independent_fits(small):
 def test_training_error_equals_regressor_fits(small):
     res, _ = small
     lv = res["levels"][1]
-    XY, Z, _ = lv["neighbourhoods"]
+    XY, Z, _ = lv["neighborhoods"]
     for j in (2, 7, 13):
         errs = [
             np.abs(ThinPlateSplineRegressor(rho=PAPER_RHOS[j]).fit(xy, z).predict(xy) - z).mean()
@@ -220,7 +220,7 @@ def test_near_duplicate_sites(monkeypatch):
         n_neighbors=15,
         n_bootstraps=10,
         noise_levels=(0.0,),
-        neighbours="all",
+        neighbor_pool="all",
         data_driven_grid=False,
     )
     with pytest.warns(ConditioningWarning, match="numerically singular at rho = 0"):
