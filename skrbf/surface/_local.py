@@ -29,7 +29,9 @@ from sklearn.utils.validation import check_is_fitted
 from .._core._bootstrap import draw_bootstrap
 from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
 from .._core._multi import make_problem, many_path_errors, stacked_fits
+from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
+from .._input import check_rhos
 from ._frames import Frames, build_frames, to_world
 
 __all__ = ["LocalTPSSmoother"]
@@ -40,7 +42,9 @@ _AUTO_NOISE_TO_SPACING = 0.75
 
 #: Default rho grid, in units of the neighborhood radius squared.
 DEFAULT_RHOS = np.concatenate([[0.0], np.geomspace(1e-3, 1e4, 22)])
-_CRITERIA = {"bootstrap_loo": "bootstrap_loo_error", "loo": "loo_error", "gcv": "gcv"}
+#: The criteria of the core table (:data:`skrbf._core._rho_cv.CRITERIA`) that
+#: the batched neighborhood engine computes.
+SMOOTHER_CRITERIA = ("bootstrap_loo", "loo", "gcv")
 
 
 # ---------------------------------------------------------------- the units
@@ -116,7 +120,7 @@ class _Pass(NamedTuple):
 
 def _criterion_curves(local, degree, rhos, rng, settings):
     """Criterion and training-error curves ``(P, R)`` of the neighborhoods in ``local``."""
-    column = _CRITERIA[settings.criterion]
+    column = CRITERIA[settings.criterion].column
     crit, train = [], []
     for start in range(0, local.shape[0], settings.chunk_size):
         chunk = local[start : start + settings.chunk_size]
@@ -176,7 +180,7 @@ def _select_pooled(local, radius, rhos, rng, settings):
         crit, train = _criterion_curves(local[sample], deg, rhos, rng, settings)
         curves[deg] = mean = _mean_defined(crit * scale)
         training[deg] = (train * radius[sample, None]).mean(axis=0)
-        j = int(np.nanargmin(mean))
+        j = best_index(mean, settings.criterion)
         if mean[j] < best[0]:
             best = (float(mean[j]), deg, float(rhos[j]))
     settings.log(f"pooled choice: degree {best[1]}, rho {best[2]:g}")
@@ -402,7 +406,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "rhos": [None, "array-like"],
         "degree": [StrOptions({"auto", "average"}), Interval(Integral, 1, 2, closed="both")],
         "selection": [StrOptions({"pooled", "local"})],
-        "criterion": [StrOptions(set(_CRITERIA))],
+        "criterion": [StrOptions(set(SMOOTHER_CRITERIA))],
         "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
         "n_select": [None, Interval(Integral, 1, None, closed="left")],
         "n_passes": [StrOptions({"auto"}), Interval(Integral, 1, None, closed="left")],
@@ -482,9 +486,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     def _grid(self):
         if self.rhos is None:
             return DEFAULT_RHOS.copy()
-        rhos = np.asarray(self.rhos, dtype=float).reshape(-1)
-        if rhos.size == 0 or not np.all(np.isfinite(rhos)) or np.any(rhos < 0):
-            raise ValueError(f"rhos must be finite values >= 0; got {self.rhos!r}.")
+        rhos = check_rhos(self.rhos)
         if self.criterion == "gcv" and not np.any(rhos > 0):
             raise ValueError(
                 "criterion='gcv' is undefined at rho = 0 (the fit interpolates, so GCV's "

@@ -480,9 +480,12 @@ def test_wrong_shapes(small_cloud):
         sm.transform(small_cloud[:, :2])
 
 
-@pytest.mark.parametrize("rhos", [[-1.0, 0.0, 1.0], [0.0, np.nan], []])
+@pytest.mark.parametrize(
+    "rhos", [[-1.0, 0.0, 1.0], [0.0, np.nan], [], [True], [[0.1, 1.0]], ["a"]]
+)
 def test_bad_rhos(small_cloud, rhos):
-    with pytest.raises(ValueError, match="rhos must be finite values >= 0"):
+    # the one rhos check of skrbf/_input.py
+    with pytest.raises(ValueError, match="rhos must be"):
         LocalTPSSmoother(n_neighbors=10, rhos=rhos).fit(small_cloud)
 
 
