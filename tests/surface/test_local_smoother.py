@@ -480,9 +480,7 @@ def test_wrong_shapes(small_cloud):
         sm.transform(small_cloud[:, :2])
 
 
-@pytest.mark.parametrize(
-    "rhos", [[-1.0, 0.0, 1.0], [0.0, np.nan], [], [True], [[0.1, 1.0]], ["a"]]
-)
+@pytest.mark.parametrize("rhos", [[-1.0, 0.0, 1.0], [0.0, np.nan], [], [True], [[0.1, 1.0]], ["a"]])
 def test_bad_rhos(small_cloud, rhos):
     # the one rhos check of skrbf/_input.py
     with pytest.raises(ValueError, match="rhos must be"):
