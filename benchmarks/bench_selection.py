@@ -1,0 +1,363 @@
+"""A truth-known benchmark of the rho-selection criteria of ThinPlateSplineCV.
+
+For data sets with known truth (the classic test functions of
+:func:`skrbf.datasets.classic_function`: Franke's and Renka & Brown's F2-F6
+in 2-D, a 1-D curve and the 3-D Franke function; Gaussian, Student-t and
+gross-outlier noise as a fraction of the function's range; uniform and
+clustered sites; many seeds) every setting of criterion x loss x size
+scaling x selection rule chooses rho on ThinPlateSplineCV's default grid.
+The score of a choice is the true RMSE of its fit (against the noise-free
+function at 2,000 uniform points of the unit cube) divided by the oracle's:
+the best true RMSE over a fine grid of 200 rhos (plus the default grid).
+
+One ``ThinPlateSplineCV`` fit per loss and scaling gives every bootstrap
+criterion (Eq. 7 ``bootstrap_loo``, ``632``, ``632plus``, ``split_mean``) and
+exact ``loo``; one fit with ``criterion="gcv"`` (no bootstrap) gives GCV
+and REML (when the estimator offers it; otherwise REML is computed by
+:func:`skrbf._core._criteria.reml_criterion` from the same decomposition).
+The oracle path and the per-point LOO losses come from one
+eigendecomposition of the full data (``skrbf._core._path``).
+
+Selection rules: ``min`` (the grid argmin) and ``1se`` (the largest rho whose
+criterion is within one standard error of the minimum, the standard error
+``std / sqrt(n)`` of the per-point errors at the minimum: the OOB mean loss
+of each point for the bootstrap criteria, the LOO loss for ``loo``).
+
+The spread of the chosen rho over bootstrap seeds is measured on the first
+``--spread-datasets`` data sets of each size: the bootstrap fits are redone
+with ``--spread-seeds`` random states, and the standard deviation of
+``log10(rho)`` of the choice is averaged.
+
+Run::
+
+    python benchmarks/bench_selection.py --quick          # a few minutes
+    python benchmarks/bench_selection.py --out sel.jsonl  # the full design
+    python benchmarks/bench_selection.py --report sel.jsonl  # tables only
+
+Results are appended one JSON line per data set (``--out``), so a partial
+run can be reported.
+"""
+
+import argparse
+import itertools
+import json
+import time
+import warnings
+
+import numpy as np
+
+from skrbf import ThinPlateSplineCV
+from skrbf._core import _criteria
+from skrbf._core._kernel import polynomial_matrix, polynomial_powers, tps_kernel
+from skrbf._core._path import (
+    decompose,
+    path_coefficients,
+    path_fit_criteria,
+    path_polynomial,
+    path_predict,
+)
+from skrbf.datasets import classic_function, make_classic
+
+BOOT = ("bootstrap_loo", "632", "632plus", "split_mean")
+COLUMN = {
+    "bootstrap_loo": "bootstrap_loo_error",
+    "632": "error_632",
+    "632plus": "error_632plus",
+    "split_mean": "split_mean_error",
+    "loo": "loo_error",
+    "gcv": "gcv",
+    "reml": "reml",
+}
+FUNCTIONS_2D = ("franke", "cliff", "saddle", "gentle", "steep", "sphere")
+DIM = {**dict.fromkeys(FUNCTIONS_2D, 2), "wahba_1d": 1, "franke_3d": 3}
+
+
+def _design(quick, sizes):
+    """Data-set descriptions (function, n, noise, kind, sites, seed)."""
+    if quick:
+        rows = []
+        for fn, (kind, lvl), sites, seed in itertools.product(
+            ("franke", "cliff", "wahba_1d", "franke_3d"),
+            (("gaussian", 0.05), ("student_t", 0.1), ("outliers", 0.05)),
+            ("uniform", "clustered"),
+            range(4),
+        ):
+            rows.append((fn, 100, lvl, kind, sites, seed))
+        for seed in range(3):
+            rows.append(("franke", 500, 0.1, "gaussian", "uniform", seed))
+        return rows
+    rows = []
+    noises = (
+        ("gaussian", 0.01),
+        ("gaussian", 0.05),
+        ("gaussian", 0.2),
+        ("student_t", 0.1),
+        ("outliers", 0.05),
+    )
+    for n in sizes:
+        if n <= 100:
+            fns, nz, st, seeds = tuple(DIM), noises, ("uniform", "clustered"), 20
+        elif n <= 500:
+            fns = ("franke", "cliff", "saddle", "steep", "wahba_1d", "franke_3d")
+            nz, st, seeds = noises[1:], ("uniform", "clustered"), 20
+        else:
+            fns, nz, st, seeds = ("franke",), (("gaussian", 0.1),), ("uniform",), 20
+        for seed, fn, (kind, lvl), sites in itertools.product(range(seeds), fns, nz, st):
+            rows.append((fn, n, lvl, kind, sites, seed))
+    return rows
+
+
+def _test_points(d):
+    rng = np.random.RandomState(12345)
+    return rng.uniform(size=(2000, d))
+
+
+def _one_se(values, per_point, rhos):
+    """Largest rho within one standard error of the minimum."""
+    j = int(np.nanargmin(values))
+    pp = per_point[:, j]
+    pp = pp[np.isfinite(pp)]
+    se = np.std(pp, ddof=1) / np.sqrt(pp.size)
+    ok = np.flatnonzero(values <= values[j] + se)
+    return int(ok[np.argmax(rhos[ok])])
+
+
+def run_dataset(desc, n_bootstraps, spread_seeds=0):
+    fn, n, lvl, kind, sites, seed = desc
+    X, y = make_classic(fn, n, noise=lvl, noise_kind=kind, sites=sites, random_state=seed)
+    d = X.shape[1]
+    Xt = _test_points(d)
+    ft = classic_function(fn, Xt)
+    out = {"function": fn, "n": n, "noise": lvl, "kind": kind, "sites": sites, "seed": seed}
+    choice, times = {}, {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        t0 = time.perf_counter()
+        cvg = ThinPlateSplineCV(criterion="gcv", refit=False).fit(X, y)
+        times["no_bootstrap"] = time.perf_counter() - t0
+        rhos = cvg.rhos_
+        res = cvg.cv_results_
+        choice["gcv|squared|-|min"] = int(np.nanargmin(res["gcv"]))
+        has_reml = "reml" in res
+        if has_reml:
+            choice["reml|-|-|min"] = int(np.nanargmin(res["reml"]))
+        # Grid refinement (bounded Brent search on log rho), no bootstrap.
+        refined = {}
+        for crit, loss in (("gcv", "squared"), ("loo", "squared"), ("reml", "squared")):
+            if crit == "reml" and not has_reml:
+                continue
+            t0 = time.perf_counter()
+            cvr = ThinPlateSplineCV(criterion=crit, loss=loss, refine=True, refit=False)
+            cvr.fit(X, y)
+            times[f"refine|{crit}"] = time.perf_counter() - t0
+            refined[f"{crit}|{'-' if crit == 'reml' else loss}|-|refine"] = cvr.rho_
+        boot_pe = {}
+        for loss, scaled in itertools.product(("absolute", "squared"), (True, False)):
+            t0 = time.perf_counter()
+            cv = ThinPlateSplineCV(
+                criterion="bootstrap_loo",
+                loss=loss,
+                scale_rho_by_size=scaled,
+                n_bootstraps=n_bootstraps,
+                random_state=seed,
+                refit=False,
+            ).fit(X, y)
+            times[f"boot|{loss}|{scaled}"] = time.perf_counter() - t0
+            tag = "scaled" if scaled else "unscaled"
+            for crit in BOOT:
+                v = cv.cv_results_[COLUMN[crit]]
+                choice[f"{crit}|{loss}|{tag}|min"] = int(np.nanargmin(v))
+            v = cv.cv_results_["bootstrap_loo_error"]
+            choice[f"bootstrap_loo|{loss}|{tag}|1se"] = _one_se(v, cv.point_errors_, rhos)
+            boot_pe[(loss, scaled)] = cv.cv_results_["loo_error"]
+    # One decomposition of the full data: oracle path, LOO per point, REML.
+    P = polynomial_matrix(X, polynomial_powers(d, 1))
+    y2 = y[:, None]
+    sp = decompose(tps_kernel(X), P, y2)
+    pf = path_fit_criteria(sp, y2, rhos)
+    for loss in ("absolute", "squared"):
+        e = (y2[:, None, :] - pf.loo)[:, :, 0]
+        per_point = np.abs(e) if loss == "absolute" else e * e
+        v = per_point.mean(axis=0)
+        if not np.allclose(v, boot_pe[(loss, True)], rtol=1e-6, atol=1e-12):
+            raise AssertionError("LOO from the path disagrees with ThinPlateSplineCV")
+        choice[f"loo|{loss}|-|min"] = int(np.nanargmin(v))
+        choice[f"loo|{loss}|-|1se"] = _one_se(v, per_point, rhos)
+    reml = _criteria.reml_criterion(sp.ev, sp.beta, rhos, n_samples=n, n_null=P.shape[1])[:, 0]
+    if has_reml:
+        if not np.allclose(res["reml"], reml, rtol=1e-8, atol=1e-8):
+            raise AssertionError("REML column disagrees with _criteria.reml_criterion")
+    else:
+        choice["reml|-|-|min"] = int(np.nanargmin(reml))
+    positive = rhos[rhos > 0]
+    extra = np.array(list(refined.values()))
+    fine = np.concatenate(
+        [[0.0], np.geomspace(positive.min() / 10, positive.max(), 200), extra, rhos]
+    )
+    c = path_coefficients(sp, fine)
+    a = path_polynomial(sp, c)
+    Kq = tps_kernel(Xt, X)
+    F = path_predict(sp, c, a, Kq, polynomial_matrix(Xt, polynomial_powers(d, 1)))[..., 0]
+    rmse = np.sqrt(np.mean((F - ft[:, None]) ** 2, axis=0))
+    oracle = float(rmse.min())
+    grid_rmse = rmse[-rhos.size :]
+    out["oracle_rmse"] = oracle
+    out["ratio"] = {k: float(grid_rmse[j] / oracle) for k, j in choice.items()}
+    out["log10_rho"] = {k: float(np.log10(max(rhos[j], 1e-300))) for k, j in choice.items()}
+    extra_rmse = rmse[-rhos.size - extra.size : -rhos.size]
+    for (k, r), e in zip(refined.items(), extra_rmse, strict=True):
+        out["ratio"][k] = float(e / oracle)
+        out["log10_rho"][k] = float(np.log10(max(r, 1e-300)))
+    out["log10_rho_oracle"] = float(np.log10(max(fine[int(np.argmin(rmse))], 1e-300)))
+    out["time"] = times
+    if spread_seeds:
+        out["spread"] = _spread(X, y, rhos, n_bootstraps, spread_seeds, seed)
+    return out
+
+
+def _spread(X, y, rhos, n_bootstraps, n_seeds, seed):
+    """Std of log10(chosen rho) over bootstrap random states, per setting."""
+    picks = {}
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for loss, scaled, b in itertools.product(
+            ("absolute", "squared"), (True, False), (n_bootstraps, 4 * n_bootstraps)
+        ):
+            if b != n_bootstraps and not (loss == "squared" and scaled):
+                continue
+            tag = "scaled" if scaled else "unscaled"
+            for s in range(n_seeds):
+                cv = ThinPlateSplineCV(
+                    criterion="bootstrap_loo",
+                    loss=loss,
+                    scale_rho_by_size=scaled,
+                    n_bootstraps=b,
+                    random_state=1000 * (seed + 1) + s,
+                    refit=False,
+                ).fit(X, y)
+                v = cv.cv_results_["bootstrap_loo_error"]
+                for rule, j in (
+                    ("min", int(np.nanargmin(v))),
+                    ("1se", _one_se(v, cv.point_errors_, rhos)),
+                ):
+                    key = f"bootstrap_loo|{loss}|{tag}|{rule}|B={b}"
+                    picks.setdefault(key, []).append(np.log10(max(rhos[j], 1e-300)))
+    return {k: float(np.std(v)) for k, v in picks.items()}
+
+
+def report(rows, file=None):
+    """Print the tables: mean and 95th percentile of the ratio, and time."""
+
+    def p(*a):
+        print(*a, file=file)
+
+    sizes = sorted({r["n"] for r in rows})
+    settings = sorted({k for r in rows for k in r["ratio"]})
+    p(
+        f"data sets: {len(rows)} "
+        + ", ".join(f"N={n}: {sum(r['n'] == n for r in rows)}" for n in sizes)
+    )
+    p()
+    p("True RMSE of the chosen fit / oracle RMSE (mean, 95th percentile) per N")
+    head = f"{'criterion|loss|scaling|rule':<36}" + "".join(f"{'N=' + str(n):>16}" for n in sizes)
+    p(head + f"{'all: mean':>11}{'p95':>8}")
+    summary = {}
+    for s in settings:
+        line = f"{s:<36}"
+        allv = []
+        for n in sizes:
+            v = np.array([r["ratio"][s] for r in rows if r["n"] == n and s in r["ratio"]])
+            allv.append(v)
+            line += f"{v.mean():>9.3f} {np.percentile(v, 95):>6.3f}" if v.size else " " * 16
+        a = np.concatenate(allv)
+        summary[s] = (a.mean(), np.percentile(a, 95))
+        p(line + f"{a.mean():>11.3f}{np.percentile(a, 95):>8.3f}")
+    p()
+    p("By noise kind (all N): mean ratio")
+    kinds = sorted({r["kind"] for r in rows})
+    p(f"{'criterion|loss|scaling|rule':<36}" + "".join(f"{k:>12}" for k in kinds))
+    for s in settings:
+        line = f"{s:<36}"
+        for k in kinds:
+            v = [r["ratio"][s] for r in rows if r["kind"] == k and s in r["ratio"]]
+            line += f"{np.mean(v):>12.3f}" if v else " " * 12
+        p(line)
+    p()
+    p("Mean fit time [s] (one ThinPlateSplineCV fit; all bootstrap criteria of one")
+    p("loss/scaling share a fit, GCV/LOO/REML share the no-bootstrap fit)")
+    tkeys = sorted({k for r in rows for k in r["time"]})
+    p(f"{'fit':<28}" + "".join(f"{'N=' + str(n):>10}" for n in sizes))
+    for k in tkeys:
+        line = f"{k:<28}"
+        for n in sizes:
+            v = [r["time"][k] for r in rows if r["n"] == n]
+            line += f"{np.mean(v):>10.3f}"
+        p(line)
+    spread = [r for r in rows if "spread" in r]
+    if spread:
+        p()
+        p("Spread of the chosen rho over bootstrap random states: mean std of log10(rho)")
+        p(f"({len(spread)} data sets)")
+        for k in sorted({k for r in spread for k in r["spread"]}):
+            line = f"{k:<44}"
+            for n in sizes:
+                v = [r["spread"][k] for r in spread if r["n"] == n and k in r["spread"]]
+                line += f"{'N=' + str(n)}: {np.mean(v):.3f}  " if v else ""
+            p(line)
+    p()
+    eligible = {s: v for s, v in summary.items() if v[1] <= 1.05}
+    if eligible:
+        best = min(eligible, key=lambda s: eligible[s][0])
+        p(
+            f"best mean ratio among settings with p95 <= 1.05: {best} "
+            f"(mean {eligible[best][0]:.3f}, p95 {eligible[best][1]:.3f})"
+        )
+    else:
+        best = min(summary, key=lambda s: summary[s][1])
+        p(
+            f"no setting has p95 <= 1.05; lowest p95: {best} "
+            f"(mean {summary[best][0]:.3f}, p95 {summary[best][1]:.3f})"
+        )
+    return summary
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--quick", action="store_true", help="a few minutes")
+    parser.add_argument("--sizes", type=int, nargs="+", default=[100, 500, 2000])
+    parser.add_argument("--n-bootstraps", type=int, default=50)
+    parser.add_argument("--spread-datasets", type=int, default=5)
+    parser.add_argument("--spread-seeds", type=int, default=5)
+    parser.add_argument("--out", default=None, help="append JSON lines here")
+    parser.add_argument("--report", default=None, help="only print tables of this file")
+    parser.add_argument("--skip", type=int, default=0, help="skip the first data sets")
+    args = parser.parse_args(argv)
+    if args.report:
+        with open(args.report) as fh:
+            rows = [json.loads(line) for line in fh if line.strip()]
+        report(rows)
+        return
+    design = _design(args.quick, args.sizes)
+    rows, spread_done = [], {}
+    t0 = time.perf_counter()
+    for i, desc in enumerate(design):
+        if i < args.skip:
+            continue
+        n = desc[1]
+        do_spread = spread_done.get(n, 0) < args.spread_datasets and n <= 500
+        if do_spread:
+            spread_done[n] = spread_done.get(n, 0) + 1
+        row = run_dataset(desc, args.n_bootstraps, args.spread_seeds if do_spread else 0)
+        rows.append(row)
+        if args.out:
+            with open(args.out, "a") as fh:
+                fh.write(json.dumps(row) + "\n")
+        if (i + 1) % 20 == 0:
+            print(
+                f"[{i + 1}/{len(design)} data sets, {time.perf_counter() - t0:.0f} s]", flush=True
+            )
+    report(rows)
+
+
+if __name__ == "__main__":
+    main()
