@@ -72,7 +72,7 @@ FUNCTIONS_2D = ("franke", "cliff", "saddle", "gentle", "steep", "sphere")
 DIM = {**dict.fromkeys(FUNCTIONS_2D, 2), "wahba_1d": 1, "franke_3d": 3}
 
 
-def _design(quick, sizes):
+def _design(quick, sizes, seeds=20):
     """Data-set descriptions (function, n, noise, kind, sites, seed)."""
     if quick:
         rows = []
@@ -96,12 +96,12 @@ def _design(quick, sizes):
     )
     for n in sizes:
         if n <= 100:
-            fns, nz, st, seeds = tuple(DIM), noises, ("uniform", "clustered"), 20
+            fns, nz, st = tuple(DIM), noises, ("uniform", "clustered")
         elif n <= 500:
-            fns = ("franke", "cliff", "saddle", "steep", "wahba_1d", "franke_3d")
-            nz, st, seeds = noises[1:], ("uniform", "clustered"), 20
+            fns = ("franke", "cliff", "franke_3d")
+            nz, st = (noises[1], noises[3], noises[4]), ("uniform",)
         else:
-            fns, nz, st, seeds = ("franke",), (("gaussian", 0.1),), ("uniform",), 20
+            fns, nz, st = ("franke",), (("gaussian", 0.1),), ("uniform",)
         for seed, fn, (kind, lvl), sites in itertools.product(range(seeds), fns, nz, st):
             rows.append((fn, n, lvl, kind, sites, seed))
     return rows
@@ -325,8 +325,14 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="a few minutes")
     parser.add_argument("--sizes", type=int, nargs="+", default=[100, 500, 2000])
+    parser.add_argument("--seeds", type=int, default=20, help="data-set seeds (full mode)")
     parser.add_argument("--n-bootstraps", type=int, default=50)
-    parser.add_argument("--spread-datasets", type=int, default=5)
+    parser.add_argument(
+        "--spread-datasets",
+        type=int,
+        default=None,
+        help="data sets per N (<= 500) with the seed spread (5; quick 2)",
+    )
     parser.add_argument("--spread-seeds", type=int, default=5)
     parser.add_argument("--out", default=None, help="append JSON lines here")
     parser.add_argument("--report", default=None, help="only print tables of this file")
@@ -337,7 +343,9 @@ def main(argv=None):
             rows = [json.loads(line) for line in fh if line.strip()]
         report(rows)
         return
-    design = _design(args.quick, args.sizes)
+    design = _design(args.quick, args.sizes, args.seeds)
+    if args.spread_datasets is None:
+        args.spread_datasets = 2 if args.quick else 5
     rows, spread_done = [], {}
     t0 = time.perf_counter()
     for i, desc in enumerate(design):
