@@ -94,16 +94,33 @@ def _design(quick, sizes, seeds=20):
         ("student_t", 0.1),
         ("outliers", 0.05),
     )
+    core_fns = ("franke", "cliff", "saddle", "wahba_1d", "franke_3d")
     for n in sizes:
         if n <= 100:
-            fns, nz, st = tuple(DIM), noises, ("uniform", "clustered")
+            # A core block first (all seeds), then the extended conditions, so
+            # that a run cut short holds complete seeds of the core.
+            core = list(itertools.product(core_fns, noises[1:], ("uniform",)))
+            rest = [
+                c
+                for c in itertools.product(tuple(DIM), noises, ("uniform", "clustered"))
+                if c not in core
+            ]
+            blocks = [core, rest]
         elif n <= 500:
-            fns = ("franke", "cliff", "franke_3d")
-            nz, st = (noises[1], noises[3], noises[4]), ("uniform",)
+            blocks = [
+                list(
+                    itertools.product(
+                        ("franke", "cliff", "franke_3d"),
+                        (noises[1], noises[3], noises[4]),
+                        ("uniform",),
+                    )
+                )
+            ]
         else:
-            fns, nz, st = ("franke",), (("gaussian", 0.1),), ("uniform",)
-        for seed, fn, (kind, lvl), sites in itertools.product(range(seeds), fns, nz, st):
-            rows.append((fn, n, lvl, kind, sites, seed))
+            blocks = [[("franke", ("gaussian", 0.1), "uniform")]]
+        for block in blocks:
+            for seed, (fn, (kind, lvl), sites) in itertools.product(range(seeds), block):
+                rows.append((fn, n, lvl, kind, sites, seed))
     return rows
 
 
@@ -251,6 +268,10 @@ def report(rows, file=None):
     def p(*a):
         print(*a, file=file)
 
+    unique = {}
+    for r in rows:
+        unique[(r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"])] = r
+    rows = list(unique.values())
     sizes = sorted({r["n"] for r in rows})
     settings = sorted({k for r in rows for k in r["ratio"]})
     p(
@@ -335,12 +356,16 @@ def main(argv=None):
     )
     parser.add_argument("--spread-seeds", type=int, default=5)
     parser.add_argument("--out", default=None, help="append JSON lines here")
-    parser.add_argument("--report", default=None, help="only print tables of this file")
+    parser.add_argument(
+        "--report", nargs="+", default=None, help="only print tables of these files"
+    )
     parser.add_argument("--skip", type=int, default=0, help="skip the first data sets")
     args = parser.parse_args(argv)
     if args.report:
-        with open(args.report) as fh:
-            rows = [json.loads(line) for line in fh if line.strip()]
+        rows = []
+        for path in args.report:
+            with open(path) as fh:
+                rows += [json.loads(line) for line in fh if line.strip()]
         report(rows)
         return
     design = _design(args.quick, args.sizes, args.seeds)
