@@ -347,6 +347,7 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", help="a few minutes")
     parser.add_argument("--sizes", type=int, nargs="+", default=[100, 500, 2000])
     parser.add_argument("--seeds", type=int, default=20, help="data-set seeds (full mode)")
+    parser.add_argument("--functions", nargs="+", default=None, help="restrict the design")
     parser.add_argument("--n-bootstraps", type=int, default=50)
     parser.add_argument(
         "--spread-datasets",
@@ -369,6 +370,8 @@ def main(argv=None):
         report(rows)
         return
     design = _design(args.quick, args.sizes, args.seeds)
+    if args.functions:
+        design = [r for r in design if r[0] in args.functions]
     if args.spread_datasets is None:
         args.spread_datasets = 2 if args.quick else 5
     rows, spread_done = [], {}

@@ -12,6 +12,7 @@ from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
 
 from ._core._bootstrap import check_splits, draw_bootstrap, warn_never_out_of_bag
+from ._core._criteria import effective_dof, noise_variance, pure_error, weighted_rss
 from ._core._rho_cv import CRITERIA, RhoPath, best_index, criterion_names, rank_errors
 from ._core._spacing import mean_nn_distance
 from ._core._tolerances import RCOND_WARN
@@ -89,10 +90,16 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
       all its copies (leaving out one copy would leave its twin behind to
       predict it);
     - ``"gcv"``: generalised cross-validation (Craven & Wahba),
-      ``n ||(I - H) y||^2 / trace(I - H)^2``.
+      ``n ||(I - H) y||^2 / trace(I - H)^2``;
+    - ``"reml"``: the negative restricted log-likelihood of the mixed-model
+      form of the spline (Wahba 1985; Wood 2011), the noise variance
+      profiled out per target (mean over targets); finite at ``rho = 0`` on
+      distinct sites, and with merged duplicates their pure error enters
+      (see :mod:`skrbf._core._criteria`; it equals fields'
+      ``Tps(method="REML")`` profile likelihood with ``rho = 8 pi lambda``).
 
     The training error (Eq. 6) is always reported. The bootstrap criteria
-    need the bootstrap fits; ``"loo"`` and ``"gcv"`` do not pay for them,
+    need the bootstrap fits; ``"loo"``, ``"gcv"`` and ``"reml"`` do not pay for them,
     and then the bootstrap columns of ``cv_results_`` are NaN and
     ``bootstrap_computed_`` is False.
 
@@ -111,7 +118,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     degree : {1, 2}, default=1
         Degree of the polynomial part.
     criterion : {"bootstrap_loo", "632", "632plus", "split_mean", "loo", \
-            "gcv"}, default="bootstrap_loo"
+            "gcv", "reml"}, default="bootstrap_loo"
         The error that chooses rho.
     n_bootstraps : int, default=50
         Number of bootstrap sets when ``cv`` is None.
@@ -173,7 +180,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         ``training_error``, ``bootstrap_loo_error``, ``split_mean_error``,
         ``error_632``, ``error_632plus``, ``relative_overfitting_rate``,
         ``no_information_error``, ``loo_error``, ``gcv`` (NaN at
-        ``rho = 0``, where it is undefined), ``effective_dof``
+        ``rho = 0``, where it is undefined), ``reml``, ``effective_dof``
         (``trace(H)``) and ``rank_<column>`` for the criteria.
     best_index_ : int
         Index of the grid rho chosen (before refinement).
@@ -183,6 +190,16 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         ``-best_error_`` (higher is better).
     best_estimator_ : ThinPlateSplineRegressor
         Refitted with ``rho_`` (when ``refit``).
+    effective_dof_ : float
+        ``trace(H)`` of the fit at ``rho_`` (fields' ``eff.df``).
+    noise_std_ : float or ndarray of shape (n_targets,)
+        Noise standard deviation estimate of the fit at ``rho_``,
+        ``sqrt(RSS_w / (N - trace(H)))`` (:func:`skrbf._core._criteria.noise_variance`,
+        as fields' ``tauHat``; the same estimator as
+        ``ThinPlateSplineRegressor.noise_std_``): ``RSS_w`` the weighted
+        residual sum of squares over all samples (pure error of duplicates
+        included), ``N`` the samples with positive weight. NaN where it does
+        not exist (``rho = 0`` on distinct sites). A float for 1-D ``y``.
     bootstrap_computed_ : bool
         Whether bootstrap fits were made (the bootstrap columns are NaN
         otherwise).
@@ -333,6 +350,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         results["rho_scaled_by_size"] = np.full(rhos.size, res.size_scaled)
         for c in CRITERIA.values():
             results[f"rank_{c.column}"] = rank_errors(results[c.column])
+        effective_dof, noise_std = _dof_and_noise(path, rho)
         best_estimator = None
         if self.refit and lowrank:
             best_estimator = path.refit(rho, self, y.ndim == 1)
@@ -347,6 +365,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self.cv_results_ = results
         self.bootstrap_computed_ = res.oob is not None
         self.n_splits_ = res.n_splits
+        self.effective_dof_ = effective_dof
+        self.noise_std_ = float(noise_std[0]) if y.ndim == 1 else noise_std
         _set_or_clear(self, "point_errors_", res.point_errors)
         _set_or_clear(self, "best_estimator_", best_estimator)
         _set_or_clear(self, "n_basis_", path.prob.n_basis if lowrank else None)
@@ -463,6 +483,18 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         tags.target_tags.multi_output = True
         tags.input_tags.sparse = False
         return tags
+
+
+def _dof_and_noise(path, rho):
+    """``trace(H)`` and the noise std per target of the all-data fit at ``rho``."""
+    sp = path.spectral
+    rho_n = np.array([rho / path.scale**2])
+    m = sp.R.shape[-1]
+    data = path.data
+    r0, n = pure_error(data.group_of, data.w, data.y, data.K.shape[0])
+    dof = effective_dof(sp.ev, rho_n, m)
+    var = noise_variance(weighted_rss(sp.ev, sp.beta, rho_n, r0), n, dof)[0]
+    return float(dof[0]), np.sqrt(var)
 
 
 def _set_or_clear(est, name, value):

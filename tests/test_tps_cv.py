@@ -48,6 +48,7 @@ CRITERION_COLUMN = {
     "split_mean": "split_mean_error",
     "loo": "loo_error",
     "gcv": "gcv",
+    "reml": "reml",
 }
 
 

@@ -27,6 +27,7 @@ from ._bootstrap import (
     no_information_error,
     summarize,
 )
+from ._criteria import reml_criterion, weighted_rss
 from ._fit import check_unisolvent, group_sums, normalize, unique_rows
 from ._kernel import polynomial_matrix, polynomial_powers, tps_kernel
 from ._path import (
@@ -114,6 +115,30 @@ def _gcv(fit, loss):
     return gcv_score(fit.y, fit.fitted, fit.w, fit.dof, fit.rhos)
 
 
+def _reml(fit, loss):
+    """Negative restricted log-likelihood (:func:`._criteria.reml_criterion`).
+
+    Noise variance profiled out per target, averaged over targets; the loss
+    does not enter. The pure error of merged duplicates is the samples'
+    weighted RSS minus the distinct sites' at the smallest rho of the path
+    (where the sites' part is smallest).
+    """
+    sp = fit.spectral
+    m = sp.R.shape[-1]
+    n = int(np.count_nonzero(fit.w > 0))
+    if n <= m or fit.rhos.size == 0:
+        return np.full(fit.rhos.size, np.nan)
+    r0 = np.zeros(fit.y.shape[1])
+    if fit.y.shape[0] != fit.y_groups.shape[0]:
+        j = int(np.argmin(fit.rhos))
+        resid = fit.y - fit.fitted[:, j, :]
+        samples = np.einsum("i,it->t", fit.w, resid * resid)
+        sites = weighted_rss(sp.ev, sp.beta, fit.rhos[j : j + 1])[0]
+        r0 = np.maximum(samples - sites, 0.0)
+    v = reml_criterion(sp.ev, sp.beta, fit.rhos, n_samples=n, n_null=m, r0=r0)
+    return v.mean(axis=-1)
+
+
 @dataclass(frozen=True)
 class Criterion:
     """One error criterion of the rho path.
@@ -169,6 +194,7 @@ CRITERIA = {
         Criterion("split_mean", "split_mean_error", "select", "bootstrap"),
         Criterion("loo", "loo_error", "select", "path", _loo_error),
         Criterion("gcv", "gcv", "select", "path", _gcv),
+        Criterion("reml", "reml", "select", "path", _reml),
         Criterion("training", "training_error", "estimate", "full", _training_error),
     )
 }

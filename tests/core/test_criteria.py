@@ -278,3 +278,55 @@ def test_against_fields_tps_reml(tmp_path):
     assert_allclose(dof[0], edf, rtol=1e-6)
     assert_allclose(np.sqrt(s2[0, 0]), tau, rtol=1e-6)
     assert res.fun <= f(np.log(rho[0])) + 1e-9
+
+
+# --------------------------------------------------------------------------
+# ThinPlateSplineCV(criterion="reml"), noise_std_ and effective_dof_
+# --------------------------------------------------------------------------
+@pytest.mark.parametrize("dup, weighted, t", [(0, False, 1), (0, True, 2), (6, True, 2)])
+def test_cv_reml_column_matches_dense(dup, weighted, t):
+    from skrbf import ThinPlateSplineCV
+
+    X, y, w = _data(24, t, dup=dup, weighted=weighted, seed=20 + dup)
+    X = 3.0 * X + 1.0  # not the unit square: the normalisation must not matter
+    rhos = np.array([0.0, 1e-3, 0.05, 2.0]) * 9.0
+    yy = y[:, 0] if t == 1 else y
+    cv = ThinPlateSplineCV(rhos, criterion="reml", refit=False).fit(X, yy, sample_weight=w)
+    want = np.array(
+        [_dense_neg_reml(X, y, w, r).mean() if (r > 0 or not dup) else np.inf for r in rhos]
+    )
+    assert_allclose(cv.cv_results_["reml"], want, rtol=1e-7)
+    assert cv.best_index_ == int(np.argmin(want))
+    assert cv.cv_results_["rank_reml"][cv.best_index_] == 1
+    assert not cv.bootstrap_computed_
+
+
+@pytest.mark.parametrize("dup, weighted, t", [(0, False, 1), (5, True, 2)])
+def test_cv_noise_std_and_effective_dof_match_dense_hat(dup, weighted, t):
+    from skrbf import ThinPlateSplineCV
+
+    X, y, w = _data(26, t, dup=dup, weighted=weighted, seed=40 + dup)
+    yy = y[:, 0] if t == 1 else y
+    cv = ThinPlateSplineCV(criterion="reml", refine=True).fit(X, yy, sample_weight=w)
+    H = _dense_hat(X, w, cv.rho_)
+    resid = y - H @ y
+    s2 = np.einsum("i,it->t", w, resid**2) / (X.shape[0] - np.trace(H))
+    assert_allclose(cv.effective_dof_, np.trace(H), rtol=1e-7)
+    if t == 1:
+        assert isinstance(cv.noise_std_, float)
+    assert_allclose(np.ravel(cv.noise_std_), np.sqrt(s2), rtol=1e-6)
+    # the one estimator: the refitted regressor reports the same
+    assert_allclose(cv.noise_std_, cv.best_estimator_.noise_std_, rtol=1e-7)
+
+
+def test_cv_noise_std_nan_at_interpolation():
+    from skrbf import ThinPlateSplineCV
+
+    X, y, _ = _data(20)
+    cv = ThinPlateSplineCV([0.0], criterion="gcv", refit=False)
+    with pytest.raises(ValueError, match="undefined"):
+        cv.fit(X, y[:, 0])  # GCV is undefined at rho = 0 ...
+    cv = ThinPlateSplineCV([0.0], criterion="reml", refit=False).fit(X, y[:, 0])
+    assert np.isfinite(cv.cv_results_["reml"][0])  # ... REML is not
+    assert np.isnan(cv.noise_std_)
+    assert_allclose(cv.effective_dof_, 20.0)
