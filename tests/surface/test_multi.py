@@ -81,7 +81,7 @@ def test_many_path_errors_without_splits_and_shared_grid():
     data = _problems()[:3]
     problems = [make_problem(X, y, 1)[0] for X, y in data]
     res = many_path_errors(problems, RHOS)  # one grid (normalized units) for all
-    assert set(res) == {"training_error", "loo_error", "gcv"}
+    assert set(res) == {"training_error", "loo_error", "gcv", "reml"}
     for p, (X, y) in enumerate(data):
         scale = make_problem(X, y, 1)[1]
         cv = ThinPlateSplineCV(rhos=RHOS * scale**2, criterion="loo", refit=False).fit(X, y)
