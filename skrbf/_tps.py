@@ -23,10 +23,12 @@ from ._core._memory import check_memory
 from ._core._tolerances import RCOND_WARN
 from ._core._uncertainty import (
     NO_POSTERIOR_AT_RHO_ZERO,
+    LowRankPosterior,
     bootstrap_counts,
     bootstrap_predictions,
     check_interval,
     check_noise_std,
+    lowrank_posterior,
     noise_std,
     normal_interval,
     percentile_band,
@@ -287,7 +289,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         Also used by ThinPlateSplineCV for its ``best_estimator_``, from the
         problem it has already factored (no second pass over the data).
         """
-        from ._lowrank_fit import NO_UNCERTAINTY, fit_at_rho, k_check, warn_conditioning
+        from ._lowrank_fit import fit_at_rho, k_check, warn_conditioning
 
         res = fit_at_rho(prob, rho_n)
         warn_conditioning(res["rcond"], self.rho, stacklevel=stacklevel)
@@ -297,7 +299,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         self.n_basis_ = prob.n_basis
         self.effective_dof_ = res["effective_dof"]
         self.k_check_ = check
-        self._uq = NO_UNCERTAINTY
+        self._uq = lowrank_posterior(prob.basis, prob.pencil, rho_n)  # O(k^2)
         self.__dict__.pop("_posterior_cache", None)
         return self
 
@@ -380,7 +382,9 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         if post is None:
             uq = self._uq
             factor = sigma = None
-            if uq.rho_n > 0:
+            if isinstance(uq, LowRankPosterior):
+                factor, sigma = uq, uq.sigma
+            elif uq.rho_n > 0:
                 factor = posterior_factor(self._centers_n, uq.w, uq.rho_n, self.poly_powers_)
                 try:
                     sigma = noise_std(
@@ -525,6 +529,11 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         coverage = check_interval(kind, coverage, n_bootstraps)
         Xn = self._normalized_queries(X)
         if kind == "bootstrap":
+            if isinstance(self._uq, LowRankPosterior):
+                raise NotImplementedError(
+                    "kind='bootstrap' refits the exact spline; it is not available for "
+                    "the rank-reduced path (n_basis or centers given)."
+                )
             counts = bootstrap_counts(
                 self._centers_n.shape[0], int(n_bootstraps), check_random_state(random_state)
             )

@@ -220,3 +220,41 @@ def test_cv_delegates_to_its_best_estimator():
         cv.predict_interval(Xq, kind="bootstrap", n_bootstraps=20, random_state=1)[0],
         best.predict_interval(Xq, kind="bootstrap", n_bootstraps=20, random_state=1)[0],
     )
+
+
+def test_rank_reduced_posterior_std():
+    # Centres on all the sites, no truncation: the same fit; the rank-reduced
+    # posterior equals the exact one at the sites (sigma^2 H W^-1) and omits
+    # the prior variance outside its span between them (never larger there).
+    rng = np.random.default_rng(15)
+    X = rng.uniform(size=(60, 2))
+    y = np.sin(3 * X[:, 0]) + X[:, 1] ** 2 + 0.1 * rng.normal(size=60)
+    w = rng.uniform(0.5, 2.0, size=60)
+    exact = ThinPlateSplineRegressor(rho=1e-3).fit(X, y, sample_weight=w)
+    low = ThinPlateSplineRegressor(rho=1e-3, centers=X).fit(X, y, sample_weight=w)
+    np.testing.assert_allclose(low.noise_std_, exact.noise_std_, rtol=1e-8)
+    np.testing.assert_allclose(
+        low.predict(X, return_std=True)[1], exact.predict(X, return_std=True)[1], rtol=1e-7
+    )
+    Xq = rng.uniform(size=(20, 2))
+    assert np.all(low.predict(Xq, return_std=True)[1] <= exact.predict(Xq, return_std=True)[1])
+    # Truncated basis: the GAM posterior sigma^2 z^T (Z^T W Z + rho S)^-1 z, dense.
+    trunc = ThinPlateSplineRegressor(rho=1e-3, n_basis=25, random_state=0).fit(X, y)
+    post = trunc._uq
+    from skrbf._core._lowrank import design_rows
+
+    Zq = design_rows(post.basis, (Xq - trunc.shift_) / trunc.scale_)
+    Z = design_rows(post.basis, (X - trunc.shift_) / trunc.scale_)
+    S = np.diag(np.concatenate([post.basis.penalty, np.zeros(3)]))
+    rho_n = 1e-3 / trunc.scale_**2
+    V = np.linalg.inv(Z.T @ Z + rho_n * S)
+    H = Z @ V @ Z.T
+    sigma = np.sqrt(np.sum((y - trunc.predict(X)) ** 2) / (60 - np.trace(H)))
+    np.testing.assert_allclose(trunc.noise_std_, sigma, rtol=1e-7)
+    np.testing.assert_allclose(
+        trunc.predict(Xq, return_std=True)[1],
+        sigma * np.sqrt(np.einsum("qi,ij,qj->q", Zq, V, Zq)),
+        rtol=1e-6,
+    )
+    with pytest.raises(NotImplementedError, match="rank-reduced"):
+        trunc.predict_interval(Xq, kind="bootstrap")

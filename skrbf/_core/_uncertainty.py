@@ -77,16 +77,20 @@ from ._kernel import (
     tps_kernel,
 )
 from ._linalg import nullspace, project_vector
+from ._lowrank import chunk_rows, design_rows
+from ._lowrank import path as lowrank_path
 
 __all__ = [
     "INTERVAL_KINDS",
     "NO_POSTERIOR_AT_RHO_ZERO",
+    "LowRankPosterior",
     "PosteriorFactor",
     "bootstrap_counts",
     "bootstrap_predictions",
     "check_interval",
     "check_noise_std",
     "fit_rss",
+    "lowrank_posterior",
     "noise_std",
     "normal_interval",
     "percentile_band",
@@ -249,7 +253,7 @@ def posterior_variance(factor, Xq, *, chunk_bytes=DEFAULT_CHUNK_BYTES, n_threads
 
     Parameters
     ----------
-    factor : PosteriorFactor
+    factor : PosteriorFactor or LowRankPosterior
     Xq : ndarray of shape (n_queries, d)
         Queries, in the coordinates of ``factor.centers``.
     chunk_bytes : int
@@ -264,6 +268,8 @@ def posterior_variance(factor, Xq, *, chunk_bytes=DEFAULT_CHUNK_BYTES, n_threads
         the hat matrix); clipped at 0 against rounding.
     """
     Xq = np.asarray(Xq, dtype=float)
+    if isinstance(factor, LowRankPosterior):
+        return _lowrank_variance(factor, Xq, chunk_bytes, n_threads)
     n_q = Xq.shape[0]
     n = factor.centers.shape[0]
     out = np.empty(n_q)
@@ -408,3 +414,51 @@ def percentile_band(preds, coverage):
     alpha = 1.0 - coverage
     lower, upper = np.quantile(preds, [alpha / 2.0, 1.0 - alpha / 2.0], axis=0)
     return lower, upper
+
+
+class LowRankPosterior(NamedTuple):
+    """Posterior of a rank-reduced fit (``O(k^2)`` memory).
+
+    For the rank-reduced spline ``s(x) = z(x)^T theta`` (basis ``z`` of
+    :mod:`._lowrank`, penalty ``theta^T S theta``) the same Bayesian reading
+    (flat prior on the unpenalised directions, Gaussian with precision
+    ``rho S / sigma^2`` on the penalised ones) gives the posterior covariance
+    ``sigma^2 (Z^T W Z + rho S)^-1`` of ``theta`` (Wood 2006; mgcv's
+    ``se.fit``), so ``Var[s(x)] = sigma^2 sum_j (z(x)^T T)_j^2 inv_j`` with
+    the pencil's ``T`` and inverse denominators ``inv_j = 1 / (b_j + rho
+    s_j / alpha)``: ``O(k^2)`` per query. At the data sites of a basis
+    centred on all the distinct sites (no truncation) it equals the exact
+    spline's ``sigma^2 H W^-1``; between them the rank-reduced posterior
+    omits the prior variance outside its span. ``sigma`` is
+    :func:`skrbf._core._criteria.noise_variance` of the fit's RSS and
+    ``tr H`` (``None`` when ``N = tr H``).
+    """
+
+    basis: tuple
+    T: np.ndarray
+    inv: np.ndarray
+    sigma: object
+
+
+def lowrank_posterior(basis, pencil, rho):
+    """:class:`LowRankPosterior` of the rank-reduced fit at ``rho`` (normalised)."""
+    pf = lowrank_path(pencil, np.array([float(rho)]))
+    var = noise_variance(pf.rss, pencil.n, pf.dof)[0]
+    sigma = np.sqrt(var) if np.all(np.isfinite(var)) else None
+    return LowRankPosterior(basis, pencil.T, pf.inv[:, 0].copy(), sigma)
+
+
+def _lowrank_variance(post, Xq, chunk_bytes, n_threads):
+    n_q = Xq.shape[0]
+    out = np.empty(n_q)
+    rows = chunk_rows(post.basis, chunk_bytes=chunk_bytes)
+
+    def work(start):
+        stop = min(start + rows, n_q)
+        E = design_rows(post.basis, Xq[start:stop]) @ post.T
+        E *= E
+        out[start:stop] = E @ post.inv
+
+    if n_q:
+        run_chunks(work, list(range(0, n_q, rows)), n_threads)
+    return out
