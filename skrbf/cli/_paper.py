@@ -16,6 +16,7 @@ from scipy.spatial import cKDTree
 from sklearn.utils import check_random_state
 
 from .._core._bootstrap import draw_bootstrap
+from .._core._memory import check_memory
 from .._core._multi import make_problem, many_path_errors
 from .._core._path import decompose, rho_grid_from_spectrum
 from .._files import atomic_write
@@ -63,18 +64,26 @@ MIN_NEIGHBORS = 4
 #: Largest seed: check_random_state takes seeds below 2**32, and noise level
 #: ``i`` is drawn with ``seed + 1 + i``.
 _SEED_LIMIT = 2**32
+#: Largest noise level (in units of h): beyond ~1e157 h the squared distances
+#: of the noisy bunny overflow float64.
+MAX_NOISE = 1e150
+#: Bytes per neighborhood and squared neighbor: its kernel matrix, its
+#: eigendecomposition and the bootstrap engine's working copies.
+_BYTES_PER_K2 = 3 * 8
 
 
 def check_config(cfg, n_vertices=None, names=None):
     """Raise ``ValueError`` for settings the study cannot run with.
 
-    Checked before anything is computed: ``n_points`` from 1 to the number
+    Checked before anything is computed: ``n_points`` from 2 to the number
     of bunny vertices; ``n_neighbors`` from :data:`MIN_NEIGHBORS` to the
     size of the pool the neighbors come from (``n_points`` for
     ``neighbor_pool="sample"``, the vertices for ``"all"``);
-    ``n_bootstraps >= 1``; noise levels finite, ``>= 0``, distinct and at
-    least one; ``neighbor_pool`` and ``frame`` known; a seed that every
-    noise level can use.
+    ``n_bootstraps >= 1``; noise levels from 0 to :data:`MAX_NOISE`,
+    distinct and at least one; ``neighbor_pool`` and ``frame`` known; a
+    seed that every noise level can use; and the memory the neighborhoods'
+    dense matrices need against skrbf's memory budget
+    (:func:`skrbf._core._memory.check_memory`).
 
     Parameters
     ----------
@@ -119,7 +128,7 @@ def check_config(cfg, n_vertices=None, names=None):
     for key, options in (("neighbor_pool", ("sample", "all")), ("frame", ("model", "local"))):
         if getattr(cfg, key) not in options:
             fail(key, getattr(cfg, key), f"must be one of {', '.join(options)}")
-    n_points = integer("n_points", 1)
+    n_points = integer("n_points", 2)  # h of the selected points needs two
     if n_points > n_vertices:
         fail("n_points", n_points, f"exceeds the {n_vertices} vertices of the bunny")
     k = integer("n_neighbors", MIN_NEIGHBORS)
@@ -142,6 +151,13 @@ def check_config(cfg, n_vertices=None, names=None):
         fail("noise_levels", tuple(cfg.noise_levels), "must hold at least one level")
     if not np.all(np.isfinite(levels)) or np.any(levels < 0):
         fail("noise_levels", tuple(cfg.noise_levels), "must be finite and >= 0")
+    if np.any(levels > MAX_NOISE):
+        fail(
+            "noise_levels",
+            tuple(cfg.noise_levels),
+            f"must be at most {MAX_NOISE:g} (in units of h; beyond, the noisy coordinates "
+            "overflow)",
+        )
     if np.unique(levels).size != levels.size:
         fail("noise_levels", tuple(cfg.noise_levels), "must be distinct")
     rhos = np.asarray(cfg.rhos, dtype=float).reshape(-1)
@@ -152,6 +168,11 @@ def check_config(cfg, n_vertices=None, names=None):
         fail("seed", seed, f"must be below {_SEED_LIMIT - levels.size}")
     if cfg.data_driven_grid:
         integer("n_grid", 2)
+    check_memory(
+        n_points * k**2 * _BYTES_PER_K2,
+        what=f"the study's {n_points} neighborhoods of {k} points",
+        hint=f"use fewer {name('n_points')} or {name('n_neighbors')}",
+    )
 
 
 def _bootstrap_sets(group_of, n_bootstraps, rng, n_min=3, max_draws=1000):

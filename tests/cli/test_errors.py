@@ -81,8 +81,9 @@ SMOOTH_ERRORS = [
     (["smooth", "{d}/good.xyz"], "the following arguments are required: OUTPUT"),
 ]
 PAPER_ERRORS = [
-    (["paper", "{d}/p", "--points", "0"], "--points=0 must be at least 1"),
-    (["paper", "{d}/p", "--points", "-5"], "--points=-5 must be at least 1"),
+    (["paper", "{d}/p", "--points", "0"], "--points=0 must be at least 2"),
+    (["paper", "{d}/p", "--points", "1"], "--points=1 must be at least 2"),
+    (["paper", "{d}/p", "--points", "-5"], "--points=-5 must be at least 2"),
     (["paper", "{d}/p", "--points", "100000"], "exceeds the 35947 vertices of the bunny"),
     (
         ["paper", "{d}/p", "--points", "10", "--neighbors", "15", "--neighbor-pool", "sample"],
@@ -98,6 +99,7 @@ PAPER_ERRORS = [
     (["paper", "{d}/p", "--noise=-1"], "--noise=-1 must be finite and >= 0"),
     (["paper", "{d}/p", "--noise", "0,inf"], "--noise=0,inf must be finite and >= 0"),
     (["paper", "{d}/p", "--noise", "0,0.0"], "--noise=0,0 must be distinct"),
+    (["paper", "{d}/p", "--noise", "1e300"], "--noise=1e+300 must be at most 1e+150"),
     (["paper", "{d}/p", "--seed", "-1"], "--seed: must be an integer from 0 to 4294967295"),
     (["paper", "{d}/p", "--seed", "4294967295"], "--seed=4294967295 must be below"),
     (["paper", "{d}/p", "--frame", "world"], "invalid choice: 'world'"),
@@ -150,6 +152,21 @@ def test_user_error_is_one_line_before_computing(files, capsys, no_computing, ar
     assert main(argv) == 2
     _check_one_line(capsys.readouterr().err, message)
     assert sorted(p.name for p in files.iterdir()) == before  # nothing written or created
+
+
+def test_paper_memory_budget(files, capsys, monkeypatch, no_computing):
+    # a study whose dense matrices exceed skrbf's memory budget stops before
+    # allocating them (not a MemoryError from deep inside numpy)
+    monkeypatch.setenv("SKRBF_MEMORY_LIMIT", "1M")
+    assert main(["paper", f"{files}/p"]) == 2
+    _check_one_line(
+        capsys.readouterr().err,
+        "the study's 200 neighborhoods of 50 points needs 11.4 MiB of memory, more than the "
+        "budget of 1.0 MiB (SKRBF_MEMORY_LIMIT); use fewer --points or --neighbors.",
+    )
+    monkeypatch.setenv("SKRBF_MEMORY_LIMIT", "lots")
+    assert main(["paper", f"{files}/p"]) == 2
+    _check_one_line(capsys.readouterr().err, "SKRBF_MEMORY_LIMIT='lots' is not a memory size")
 
 
 def test_error_found_by_the_smoother_is_one_line(files, capsys):

@@ -331,3 +331,42 @@ def test_failed_write_keeps_previous_outputs(small, tmp_path, monkeypatch, fail_
         assert after["tables.md"] != before["tables.md"]
     else:
         assert after == before
+
+
+# ------------------------------------------------ impossible settings (issue 10, item 8)
+@pytest.mark.parametrize(
+    ("change", "match"),
+    [
+        (dict(n_points=0), "n_points=0 must be at least 2"),
+        (dict(n_points=10, n_neighbors=15), "n_neighbors=15 needs at least 15 points"),
+        (dict(n_bootstraps=0), "n_bootstraps=0 must be at least 1"),
+        (dict(n_neighbors=3), "n_neighbors=3 must be at least 4"),
+        (dict(noise_levels=()), "must hold at least one level"),
+        (dict(noise_levels=(0, np.nan)), "must be finite and >= 0"),
+        (dict(neighbor_pool="some"), "neighbor_pool='some' must be one of sample, all"),
+        (dict(frame="world"), "frame='world' must be one of model, local"),
+        (dict(rhos=[-1.0]), "rhos=.* must be finite values >= 0"),
+        (dict(n_points=True), "n_points=True must be an integer"),
+        (dict(seed=2**32 - 2), "must be below"),
+    ],
+)
+def test_run_study_rejects_impossible_settings(change, match, monkeypatch):
+    monkeypatch.setattr(paper, "many_path_errors", None)  # never reached
+    with pytest.raises(ValueError, match=match):
+        run_study(StudyConfig(**change), progress=None)
+
+
+def test_bootstrap_sets_keep_three_distinct_sites():
+    rng = np.random.RandomState(0)
+    group_of = np.arange(4)
+    sets = paper._bootstrap_sets(group_of, 200, rng)
+    assert all(np.unique(train).size >= 3 and test.size >= 1 for train, test in sets)
+    again = paper._bootstrap_sets(group_of, 200, np.random.RandomState(0))
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(sets, again, strict=True))
+    # valid draws are not redrawn: the same sets as draw_bootstrap for k = 50
+    big = paper._bootstrap_sets(np.arange(50), 20, np.random.RandomState(1))
+    ref = draw_bootstrap(50, 20, np.random.RandomState(1))
+    assert all(np.array_equal(a[0], b[0]) for a, b in zip(big, ref, strict=True))
+    # two distinct sites among four points: no valid set exists
+    with pytest.raises(ValueError, match="only 2 distinct sites"):
+        paper._bootstrap_sets(np.array([0, 0, 1, 1]), 5, np.random.RandomState(0))
