@@ -6,8 +6,10 @@ Smooths a noisy subset of the Stanford bunny with
 ways, same random_state, and prints the wall times and whether the results
 are identical:
 
-- ``n_jobs=None``: threads in this process (the default);
-- ``n_jobs=1``: sequential;
+- ``n_jobs=None`` (the default): one joblib worker, sequential, as
+  ``n_jobs=1``;
+- ``n_jobs=-1``: joblib's default backend (loky worker processes) on all
+  cores;
 - ``n_jobs=-1`` under ``joblib.parallel_config(backend="dask")`` with a
   ``distributed.LocalCluster`` of 2 single-threaded workers, as threads of
   this process (``processes=False``) and as separate processes
@@ -68,9 +70,12 @@ def main(argv=None):
             times.append(time.perf_counter() - t0)
         return statistics.median(times), out
 
-    t_threads, ref = run(None)
-    t_seq, seq = run(1)
-    rows = [("threads (n_jobs=None)", t_threads, ref), ("sequential (n_jobs=1)", t_seq, seq)]
+    t_seq, ref = run(None)
+    t_all, all_cores = run(-1)
+    rows = [
+        ("sequential (n_jobs=None)", t_seq, ref),
+        ("loky, all cores (n_jobs=-1)", t_all, all_cores),
+    ]
     for processes in (False, True):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -88,8 +93,13 @@ def main(argv=None):
             rows.append((f"Dask, 2 worker {run_on}", t, out))
     for label, t, out in rows:
         same = np.array_equal(out, ref)
-        print(f"{label:<40} {t:7.2f} s  {t / t_threads:5.2f}x threads  identical: {same}")
+        print(f"{label:<40} {t:7.2f} s  {t / t_seq:5.2f}x sequential  identical: {same}")
     shipped(params, noisy)
+
+
+def _nbytes(arrs):
+    """Bytes of the arrays of one task's FitArrays."""
+    return sum(v.nbytes for v in arrs._asdict().values() if isinstance(v, np.ndarray))
 
 
 def shipped(params, noisy):
@@ -106,13 +116,13 @@ def shipped(params, noisy):
 
     def stacked(pack, items):
         arrs = originals[0](pack, items)
-        total["bytes"] += sum(v.nbytes for v in arrs.values() if isinstance(v, np.ndarray))
+        total["bytes"] += _nbytes(arrs)
         total["tasks"] += 1
         return arrs
 
     def single(data, item):
         arrs = originals[1](data, item)
-        total["bytes"] += sum(v.nbytes for v in arrs.values() if isinstance(v, np.ndarray))
+        total["bytes"] += _nbytes(arrs)
         total["tasks"] += 1
         return arrs
 
@@ -125,7 +135,7 @@ def shipped(params, noisy):
     raw *= est.n_neighbors * 3 * 8
     print(
         f"tasks carry {total['bytes'] / 2**20:.0f} MB in {total['tasks']} batches "
-        f"({est.n_passes_} passes); the neighbourhoods they come from hold "
+        f"({est.n_passes_} passes); the neighborhoods they come from hold "
         f"{raw / 2**20:.1f} MB of coordinates"
     )
 

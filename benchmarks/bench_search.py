@@ -2,13 +2,15 @@
 
 Side by side in one process, on the same splits, printing time ratios
 (peer time / skrbf time: above 1 means skrbf is faster). Absolute times
-drift on shared machines; the ratios are the result.
+drift on shared machines; the ratios are the result. skrbf runs with its
+defaults (``n_jobs=None``: one joblib worker, as the peers), and once more
+with ``n_jobs=-1``.
 
 1. N = 500 Franke points with noise, B = 50 bootstrap sets, 20 and 100 rhos:
    ThinPlateSplineCV vs ``GridSearchCV(ThinPlateSplineRegressor(), ...,
    cv=BootstrapLOOSplitter(50))`` vs a plain loop over scipy's
    RBFInterpolator.
-2. The paper's configuration: 200 neighbourhoods of N = 50 bunny points
+2. The paper's configuration: 200 neighborhoods of N = 50 bunny points
    (local height fields z = f(x, y)), B = 50, 14 rhos: the batched engine
    vs the scipy loop (one noise level; the paper's study has four).
 3. N = 2000, exact LOO and GCV for 100 rhos vs one dense symmetric
@@ -72,9 +74,9 @@ def franke_search(n_rhos_list, B, quick):
         t_ours, cv = timed(
             lambda rhos=rhos: ThinPlateSplineCV(rhos, cv=splits, scale_rho_by_size=False).fit(X, y)
         )
-        t_ours1, _ = timed(
+        t_all, _ = timed(
             lambda rhos=rhos: ThinPlateSplineCV(
-                rhos, cv=splits, n_jobs=1, scale_rho_by_size=False
+                rhos, cv=splits, n_jobs=-1, scale_rho_by_size=False
             ).fit(X, y)
         )
         peers = []
@@ -98,10 +100,10 @@ def franke_search(n_rhos_list, B, quick):
         else:
             note = "(--quick: peers skipped)"
         row(f"Franke N=500, B={B}, {n_rhos} rhos", t_ours, peers)
-        print(f"{'':<44} single core (n_jobs=1): {t_ours1:.3f} s {note}")
+        print(f"{'':<44} all cores (n_jobs=-1): {t_all:.3f} s {note}")
 
 
-def bunny_neighbourhoods(n_points=200, k=50, seed=0):
+def bunny_neighborhoods(n_points=200, k=50, seed=0):
     V = load_bunny().vertices
     rng = np.random.RandomState(seed)
     sample = V[rng.choice(V.shape[0], n_points, replace=False)]
@@ -110,7 +112,7 @@ def bunny_neighbourhoods(n_points=200, k=50, seed=0):
 
 
 def paper_configuration(B, quick):
-    hoods = bunny_neighbourhoods()
+    hoods = bunny_neighborhoods()
     if quick:
         hoods = hoods[:50]
     rhos = np.asarray(PAPER_RHOS)
@@ -160,7 +162,7 @@ def paper_configuration(B, quick):
         t_loop, _ = timed(loop)
     n = len(hoods)
     row(f"paper: {n} hoods x N=50, B={B}, 14 rhos", t_ours, [("scipy loop", t_loop)])
-    print(f"{'':<44} ThinPlateSplineCV per neighbourhood: {t_cvloop:.3f} s")
+    print(f"{'':<44} ThinPlateSplineCV per neighborhood: {t_cvloop:.3f} s")
 
 
 def loo_gcv(n, n_rhos):

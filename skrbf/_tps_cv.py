@@ -8,14 +8,17 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
-from sklearn.utils.validation import _check_sample_weight, check_is_fitted, validate_data
+from sklearn.utils._param_validation import HasMethods, StrOptions
+from sklearn.utils.metaestimators import available_if
+from sklearn.utils.validation import check_is_fitted
 
 from ._core._bootstrap import check_splits, draw_bootstrap, warn_never_out_of_bag
 from ._core._criteria import effective_dof, noise_variance, pure_error, weighted_rss
+from ._core._path import polynomial_accept
 from ._core._rho_cv import CRITERIA, RhoPath, best_index, criterion_names, rank_errors
 from ._core._spacing import mean_nn_distance
 from ._core._tolerances import RCOND_WARN
+from ._input import NumberInterval, check_rhos, prepare_fit_input
 from ._tps import ThinPlateSplineRegressor, conditioning_message
 from .exceptions import ConditioningWarning
 
@@ -27,7 +30,7 @@ DEFAULT_N_RHOS = 30
 
 
 def h_rho_grid(X, multipliers=(0.0, 0.05, 0.1, 0.5, 1.0, 5.0)):
-    """The paper's rho grid, guided by the mean nearest-neighbour distance h.
+    """The paper's rho grid, guided by the mean nearest-neighbor distance h.
 
     Liew, Ramli & Majid (2016, Sect. 3) choose rho "before and after" ``h``,
     the mean distance from each point to its nearest other point: for
@@ -69,6 +72,24 @@ def h_rho_grid(X, multipliers=(0.0, 0.05, 0.1, 0.5, 1.0, 5.0)):
     return np.asarray(multipliers, dtype=float) * mean_nn_distance(X)
 
 
+def refit_available(attr, manual):
+    """``available_if`` check: ``attr`` needs ``refit=True`` (as in ``GridSearchCV``).
+
+    ``manual`` says how to refit by hand (for the message).
+    """
+
+    def check(search):
+        if not search.refit:
+            raise AttributeError(
+                f"This {type(search).__name__} instance was initialized with "
+                f"`refit=False`. {attr} is available only after refitting on the best "
+                f"parameters. You can refit an estimator manually: {manual}."
+            )
+        return True
+
+    return check
+
+
 class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     """Thin plate spline smoothing with rho chosen over a whole path.
 
@@ -89,7 +110,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
       ``X`` has exact duplicate rows, a distinct location is left out with
       all its copies (leaving out one copy would leave its twin behind to
       predict it);
-    - ``"gcv"``: generalised cross-validation (Craven & Wahba),
+    - ``"gcv"``: generalized cross-validation (Craven & Wahba),
       ``n ||(I - H) y||^2 / trace(I - H)^2``;
     - ``"reml"``: the negative restricted log-likelihood of the mixed-model
       form of the spline (Wahba 1985; Wood 2011), the noise variance
@@ -124,10 +145,16 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         Number of bootstrap sets when ``cv`` is None.
     cv : splitter or iterable, default=None
         Bootstrap splits. ``None`` draws ``n_bootstraps`` sets exactly as
-        ``BootstrapLOOSplitter(n_bootstraps, random_state=random_state)``
-        does; a :class:`~skrbf.model_selection.BootstrapLOOSplitter` (or any
+        ``BootstrapLOOSplitter(n_bootstraps, random_state=random_state,
+        polynomial_degree=degree)`` does: a set whose distinct points cannot
+        determine the polynomial part (possible for small ``N``, above all
+        with ``degree=2``) is drawn again, deterministically (see the
+        splitter for the probabilities). A
+        :class:`~skrbf.model_selection.BootstrapLOOSplitter` (or any
         splitter, or an iterable of ``(train, test)`` pairs) gives the
-        splits used.
+        splits used; a split whose training set cannot determine the
+        polynomial, or whose test set overlaps its training set, is a
+        ``ValueError`` naming it.
     loss : {"absolute", "squared"} or callable, default="absolute"
         Per-sample loss of every criterion but GCV (which is squared by
         definition).
@@ -136,22 +163,28 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         of distinct samples drawn for it). Eq. 5's data term is a sum, not a
         mean (the paper's criterion carries a ``1/N`` that Eq. 5 drops), so
         the same rho smooths a 63% bootstrap set more than the full data,
-        and plain Eq. 7 favours too small a rho for the full fit. Measured
-        on Franke data with known truth (``benchmarks/measure_rho_scaling.py``,
-        25 seeds, N = 100 and 200, noise 0.02-0.2) the scaled choice is
-        closer to the rho that minimises the true error at every noise
-        level (mean excess true error 0.0-5.0% against 1.3-6.3% unscaled),
-        so it is the default. ``False`` reproduces the paper (and
-        ``BootstrapLOOSearchCV``) exactly.
+        and plain Eq. 7 favors too small a rho for the full fit. On Franke
+        data with known truth the scaled choice is closer to the rho that
+        minimizes the true error (measured in the user guide,
+        :ref:`rho_size_scaling`), so it is the default. ``False`` reproduces
+        the paper exactly. This is why
+        :class:`~skrbf.model_selection.BootstrapLOOSearchCV`, which fits
+        every clone with the rho it is given, can choose a different rho
+        from the same grid and splits; it equals
+        ``scale_rho_by_size=False``. ``cv_results_["rho_scaled_by_size"]``
+        records the setting.
     refine : bool, default=False
-        After the grid, minimise the criterion over ``log(rho)`` between the
-        best grid point's neighbours (bounded Brent search).
+        After the grid, minimize the criterion over ``log(rho)`` between the
+        best grid point's neighbors (bounded Brent search).
     refit : bool, default=True
         Refit a :class:`ThinPlateSplineRegressor` with the chosen rho on all
-        data as ``best_estimator_``.
+        data as ``best_estimator_``. With ``False`` there is no ``predict``
+        (an ``AttributeError``, as for ``GridSearchCV``).
     n_jobs : int, default=None
-        joblib workers over batches of bootstrap sets. Results do not
-        depend on it.
+        joblib workers over batches of bootstrap sets; ``None`` means 1
+        unless in a ``joblib.parallel_config`` context. Inside each batch
+        BLAS runs on one thread (threadpoolctl), so workers never
+        oversubscribe the cores. Results do not depend on it.
     random_state : int, RandomState instance or None, default=None
         Seeds the bootstrap draws when ``cv`` is None, and the choice of
         centres of the rank-reduced path.
@@ -180,8 +213,10 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         ``training_error``, ``bootstrap_loo_error``, ``split_mean_error``,
         ``error_632``, ``error_632plus``, ``relative_overfitting_rate``,
         ``no_information_error``, ``loo_error``, ``gcv`` (NaN at
-        ``rho = 0``, where it is undefined), ``reml``, ``effective_dof``
-        (``trace(H)``) and ``rank_<column>`` for the criteria.
+        ``rho = 0``, where it is undefined), ``effective_dof``
+        (``trace(H)``), ``rho_scaled_by_size`` (whether the bootstrap fits
+        used ``rho * n_b / N``) and ``rank_<column>`` for the criteria (NaN
+        ranks last).
     best_index_ : int
         Index of the grid rho chosen (before refinement).
     best_error_ : float
@@ -189,17 +224,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     best_score_ : float
         ``-best_error_`` (higher is better).
     best_estimator_ : ThinPlateSplineRegressor
-        Refitted with ``rho_`` (when ``refit``).
-    effective_dof_ : float
-        ``trace(H)`` of the fit at ``rho_`` (fields' ``eff.df``).
-    noise_std_ : float or ndarray of shape (n_targets,)
-        Noise standard deviation estimate of the fit at ``rho_``,
-        ``sqrt(RSS_w / (N - trace(H)))`` (:func:`skrbf._core._criteria.noise_variance`,
-        as fields' ``tauHat``; the same estimator as
-        ``ThinPlateSplineRegressor.noise_std_``): ``RSS_w`` the weighted
-        residual sum of squares over all samples (pure error of duplicates
-        included), ``N`` the samples with positive weight. NaN where it does
-        not exist (``rho = 0`` on distinct sites). A float for 1-D ``y``.
+        Refitted with ``rho_`` (when ``refit``) on ``X`` as given (a
+        DataFrame keeps its feature names, checked on predict).
     bootstrap_computed_ : bool
         Whether bootstrap fits were made (the bootstrap columns are NaN
         otherwise).
@@ -235,10 +261,10 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     """
 
     _parameter_constraints: dict = {
-        "rhos": [None, Interval(Integral, 2, None, closed="left"), "array-like"],
-        "degree": [Interval(Integral, 1, 2, closed="both")],
+        "rhos": [None, NumberInterval(Integral, 2, None, closed="left"), "array-like"],
+        "degree": [NumberInterval(Integral, 1, 2, closed="both")],
         "criterion": [StrOptions(set(CV_CRITERIA))],
-        "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
+        "n_bootstraps": [NumberInterval(Integral, 1, None, closed="left")],
         "cv": [None, HasMethods(["split"]), HasMethods(["__iter__"])],
         "loss": [StrOptions({"absolute", "squared"}), callable],
         "scale_rho_by_size": ["boolean"],
@@ -246,7 +272,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         "refit": ["boolean"],
         "n_jobs": [Integral, None],
         "random_state": ["random_state"],
-        "n_basis": [None, Interval(Integral, 1, None, closed="left")],
+        "n_basis": [None, NumberInterval(Integral, 1, None, closed="left")],
         "centers": [None, "array-like"],
     }
 
@@ -307,26 +333,34 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             For bad input (as :class:`ThinPlateSplineRegressor`), a negative
             rho in ``rhos``, or a ``cv`` with an empty test set.
         """
-        X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
-        w = _check_sample_weight(sample_weight, X, dtype=np.float64, ensure_non_negative=True)
-        y2 = y.reshape(-1, 1) if y.ndim == 1 else y
-        user_rhos = self._user_rhos()
+        inp = prepare_fit_input(self, X, y, sample_weight, keep_zero_weight=True)
+        rhos = self.rhos
+        rhos = None if rhos is None or isinstance(rhos, Integral) else check_rhos(rhos)
         criterion = CRITERIA[self.criterion]
         lowrank = self.n_basis is not None or self.centers is not None
         if lowrank:  # the rank-reduced path (issue 9): same interface
             from ._lowrank_fit import LowRankRhoPath
 
             path = LowRankRhoPath(
-                X, y2, w, self.degree, n_basis=self.n_basis, centers=self.centers,
+                inp.X, inp.y, inp.w, self.degree, n_basis=self.n_basis, centers=self.centers,
                 random_state=self.random_state, criterion=self.criterion,
             )  # fmt: skip
         else:
-            path = RhoPath(X, y2, w, self.degree)
-        if user_rhos is None:
+            path = RhoPath(
+                inp.X, inp.y, inp.w, self.degree, locations=inp.centers, group_of=inp.group_of
+            )
+        if rhos is None:
             rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
-        else:
-            rhos = user_rhos
-        splits = self._splits(X, y2) if criterion.source == "bootstrap" else None
+        splits = None
+        if criterion.source == "bootstrap":
+            if self.cv is None:
+                rng = check_random_state(self.random_state)
+                accept = polynomial_accept(inp.X, self.degree, inp.w)
+                splits = draw_bootstrap(
+                    inp.X.shape[0], self.n_bootstraps, rng, accept=accept, degree=self.degree
+                )
+            else:
+                splits = check_splits(self.cv, inp.X, inp.y)
         evaluate = partial(
             path.evaluate,
             loss=self.loss,
@@ -353,8 +387,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         effective_dof, noise_std = _dof_and_noise(path, rho)
         best_estimator = None
         if self.refit and lowrank:
-            best_estimator = path.refit(rho, self, y.ndim == 1)
+            best_estimator = path.refit(rho, self, inp.y_1d)
         elif self.refit:
+            # the caller's X (a DataFrame keeps its feature names in the refit)
             best_estimator = _refit(self.degree, rho, X, y, sample_weight, warned_rho)
 
         self.rhos_ = rhos
@@ -366,29 +401,14 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self.bootstrap_computed_ = res.oob is not None
         self.n_splits_ = res.n_splits
         self.effective_dof_ = effective_dof
-        self.noise_std_ = float(noise_std[0]) if y.ndim == 1 else noise_std
+        self.noise_std_ = float(noise_std[0]) if inp.y_1d else noise_std
         _set_or_clear(self, "point_errors_", res.point_errors)
         _set_or_clear(self, "best_estimator_", best_estimator)
         _set_or_clear(self, "n_basis_", path.prob.n_basis if lowrank else None)
         return self
 
-    def _user_rhos(self):
-        if self.rhos is None or isinstance(self.rhos, Integral):
-            return None
-        rhos = np.asarray(self.rhos, dtype=float).reshape(-1)
-        if rhos.size == 0 or not np.all(np.isfinite(rhos)) or np.any(rhos < 0):
-            raise ValueError(
-                f"rhos must be a non-empty array of finite values >= 0; got {self.rhos!r}."
-            )
-        return rhos
-
-    def _splits(self, X, y2):
-        if self.cv is None:
-            rng = check_random_state(self.random_state)
-            return draw_bootstrap(X.shape[0], self.n_bootstraps, rng)
-        return check_splits(self.cv, X, y2)
-
     # -------------------------------------------------------------- predict
+    @available_if(refit_available("predict", "ThinPlateSplineRegressor(rho=cv.rho_)"))
     def predict(self, X, return_std=False, noise_std=None):
         """Predict with the refitted spline, optionally with its posterior std.
 
@@ -409,6 +429,13 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         y_pred : ndarray of shape (n_queries,) or (n_queries, n_targets)
             ``best_estimator_.predict(X)``.
         y_std : ndarray of the same shape, only with ``return_std=True``
+
+        Raises
+        ------
+        AttributeError
+            With ``refit=False`` (as ``GridSearchCV``), before or after fit.
+        sklearn.exceptions.NotFittedError
+            Before fit.
         """
         check_is_fitted(self, "best_estimator_")
         if not return_std:
@@ -488,7 +515,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
 def _dof_and_noise(path, rho):
     """``trace(H)`` and the noise std per target of the all-data fit at ``rho``."""
     sp = path.spectral
-    rho_n = np.array([rho / path.scale**2])
+    with np.errstate(over="ignore", under="ignore"):
+        rho_n = np.array([rho]) / np.float64(path.scale) / path.scale
     m = sp.R.shape[-1]
     data = path.data
     r0, n = pure_error(data.group_of, data.w, data.y, data.K.shape[0])
@@ -550,7 +578,7 @@ def _refit(degree, rho, X, y, sample_weight, warned_rho):
 
 
 def _refine(evaluate, rhos, j, column, rho, best):
-    """Bounded Brent search over ``log(rho)`` between the grid neighbours of ``rhos[j]``."""
+    """Bounded Brent search over ``log(rho)`` between the grid neighbors of ``rhos[j]``."""
     positive = rhos > 0
     lo = rhos[j - 1] if j > 0 and rhos[j - 1] > 0 else None
     hi = rhos[j + 1] if j + 1 < rhos.size else None

@@ -520,13 +520,19 @@ def test_choice_refit_and_predict(criterion):
 
 def test_refit_false_and_unfitted_predict():
     X, y = franke_data(30, seed=19)
-    cv = ThinPlateSplineCV(RHOS, n_bootstraps=3, refit=False, random_state=0)
     with pytest.raises(NotFittedError):
+        ThinPlateSplineCV(RHOS).predict(X)
+    cv = ThinPlateSplineCV(RHOS, n_bootstraps=3, refit=False, random_state=0)
+    # refit=False: an AttributeError naming refit=False, as GridSearchCV's
+    with pytest.raises(AttributeError) as info:
         cv.predict(X)
+    assert "refit=False" in str(info.value.__cause__)
     cv.fit(X, y)
     assert not hasattr(cv, "best_estimator_")
-    with pytest.raises(NotFittedError):
+    assert not hasattr(cv, "predict")
+    with pytest.raises(AttributeError) as info:
         cv.predict(X)
+    assert "refit=False" in str(info.value.__cause__)
 
 
 def test_multi_output_predict_shape_and_choice():
@@ -726,15 +732,9 @@ EXPECTED_FAILED_CHECKS = {
     ),
     "check_regressor_multioutput": (
         "11 samples in 10 features: the full data determine the linear polynomial "
-        "exactly (11 = n_features + 1), but every bootstrap set has fewer than 11 "
-        "distinct points, so no bootstrap fit exists (the search crashes with an "
-        "IndexError rather than a ValueError: see "
-        "test_bootstrap_set_with_too_few_points_raises_value_error)"
-    ),
-    "check_regressors_no_decision_function": (
-        "10 samples in 4 features: with random_state=0 one of the 5 bootstrap "
-        "sets has fewer than 5 distinct points, so no bootstrap fit exists "
-        "(same IndexError as above)"
+        "exactly (11 = n_features + 1), so a bootstrap set would have to hold all 11 "
+        "points and leave none out of the bag; fit raises a clear ValueError (see "
+        "test_bootstrap_sets_that_cannot_fit_the_polynomial_are_redrawn)"
     ),
 }
 

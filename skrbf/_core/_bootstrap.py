@@ -16,6 +16,7 @@ import numpy as np
 __all__ = [
     "BOOTSTRAP_COLUMNS",
     "BUILTIN_LOSSES",
+    "MAX_REDRAWS",
     "OOBAccumulator",
     "check_splits",
     "draw_bootstrap",
@@ -86,7 +87,12 @@ def pointwise_loss(loss, y_true, y_pred):
     return out
 
 
-def draw_bootstrap(n_samples, n_bootstraps, rng):
+#: A bootstrap set that ``accept`` rejects is drawn again at most this many
+#: times before :func:`draw_bootstrap` gives up with a ``ValueError``.
+MAX_REDRAWS = 1000
+
+
+def draw_bootstrap(n_samples, n_bootstraps, rng, *, accept=None, degree=None):
     """Draw bootstrap sets: each ``n_samples`` indices with replacement.
 
     Returns a list of ``(train, test)`` pairs: ``train`` the sorted unique
@@ -96,24 +102,50 @@ def draw_bootstrap(n_samples, n_bootstraps, rng):
     only matter for tiny samples (the chance is ``n! / n**n``, below 4e-4
     from ``n = 10`` on). Needs ``n_samples >= 2``.
 
+    ``accept(train) -> bool``, when given, also rejects a draw (it is drawn
+    again): e.g. :func:`~._path.determines_polynomial`, for sets whose
+    distinct points cannot determine the polynomial part. At most
+    :data:`MAX_REDRAWS` draws per set; then a ``ValueError`` (``degree``
+    only shapes its hint).
+
     ``rng`` is a ``numpy.random.RandomState``; draws are consumed in order,
-    so the result depends only on its state.
+    so the result depends only on its state (and is the same as without
+    ``accept`` while ``accept`` rejects nothing).
     """
     if n_samples < 2:
         raise ValueError(
             "Bootstrap leave-one-out needs at least 2 samples, so that a "
             f"bootstrap set can leave a point out; got n_samples = {n_samples}."
         )
+    n_terms = getattr(accept, "n_terms", None)
+    if n_terms is not None and n_samples <= n_terms:
+        raise ValueError(_undrawable(n_samples, n_terms, degree))
     splits = []
     for _ in range(n_bootstraps):
+        rejected = 0
         while True:
             drawn = rng.randint(0, n_samples, size=n_samples)
             in_bag = np.zeros(n_samples, dtype=bool)
             in_bag[drawn] = True
-            if not in_bag.all():
+            if in_bag.all():
+                continue
+            train = np.flatnonzero(in_bag)
+            if accept is None or accept(train):
                 break
-        splits.append((np.flatnonzero(in_bag), np.flatnonzero(~in_bag)))
+            rejected += 1
+            if rejected >= MAX_REDRAWS:
+                raise ValueError(_undrawable(n_samples, n_terms, degree, MAX_REDRAWS))
+        splits.append((train, np.flatnonzero(~in_bag)))
     return splits
+
+
+def _undrawable(n_samples, n_terms, degree, tries=None):
+    what = f"the {n_terms} distinct points" if n_terms else "the points"
+    hint = ", or degree=1" if degree is not None and degree > 1 else ""
+    head = (
+        f"no bootstrap set in {tries} draws" if tries else "no bootstrap set"
+    ) + f" of the {n_samples} samples holds {what} that the polynomial part needs"
+    return f"{head} while leaving a point out of the bag; use more samples{hint}."
 
 
 class OOBAccumulator:
@@ -275,8 +307,9 @@ def check_splits(cv, X, y=None, *, name="cv"):
     """Materialize ``cv`` into a list of ``(train, test)`` index arrays.
 
     ``cv`` is a splitter with a ``split(X, y)`` method or an iterable of
-    ``(train, test)`` pairs. Every train and test set must be non-empty and
-    hold valid indices; otherwise a ``ValueError`` names ``name``.
+    ``(train, test)`` pairs. Every train and test set must be non-empty,
+    hold valid indices and be disjoint (the test points are out of bag);
+    otherwise a ``ValueError`` names ``name`` and the split.
     """
     n = X.shape[0] if hasattr(X, "shape") else len(X)
     if isinstance(cv, (str, bytes)) or not (hasattr(cv, "split") or hasattr(cv, "__iter__")):
@@ -304,6 +337,13 @@ def check_splits(cv, X, y=None, *, name="cv"):
                 raise ValueError(
                     f"{name}: split {k} has {what} indices that are not integers in [0, {n})."
                 )
+        both = np.intersect1d(train, test)
+        if both.size:
+            raise ValueError(
+                f"{name}: split {k} has {both.size} indices in both its training and its "
+                f"test set (e.g. {int(both[0])}); the bootstrap error estimates need "
+                "out-of-bag test points, which the fit has not seen."
+            )
         out.append((train, test))
     if not out:
         raise ValueError(f"{name} yielded no splits.")

@@ -1,7 +1,7 @@
-"""Many small thin plate spline problems at once (point-cloud neighbourhoods).
+"""Many small thin plate spline problems at once (point-cloud neighborhoods).
 
 Plain numpy: each problem is a :class:`~._path.Grouped` (distinct locations
-in normalised coordinates, the sample -> location map, targets); the
+in normalized coordinates, the sample -> location map, targets); the
 functions here stack problems of equal shape and run them through the
 batched rho-path engine.
 """
@@ -33,7 +33,13 @@ def make_problem(X, y, degree):
     Xn = norm.apply(Xu)
     powers = polynomial_powers(X.shape[1], degree)
     data = Grouped(
-        tps_kernel(Xn), polynomial_matrix(Xn, powers), inv, y, np.ones(X.shape[0]), trivial
+        tps_kernel(Xn),
+        polynomial_matrix(Xn, powers),
+        inv,
+        y,
+        np.ones(X.shape[0]),
+        trivial,
+        degree,
     )
     return data, norm.scale
 
@@ -118,7 +124,7 @@ def many_path_errors(
     ----------
     problems : list of Grouped
     rhos : ndarray of shape (P, R) or (R,)
-        Smoothing parameters, in each problem's normalised units.
+        Smoothing parameters, in each problem's normalized units.
     loss : str or callable
     splits : list of list of (train, test), optional
         Bootstrap splits per problem; without them the bootstrap columns
@@ -130,7 +136,7 @@ def many_path_errors(
     inner : int or None
         Average the training, LOO and Eq. 7 errors over the first ``inner``
         samples of each problem only (e.g. the points nearest to a
-        neighbourhood's centre, where its fit is used); all points still
+        neighborhood's center, where its fit is used); all points still
         enter every fit.
 
     Returns

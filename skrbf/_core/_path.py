@@ -36,6 +36,7 @@ from ._linalg import (
     project_blocks,
     project_vector,
 )
+from ._tolerances import UNISOLVENT_RTOL
 
 __all__ = [
     "PathFit",
@@ -87,7 +88,7 @@ def decompose(K, P, y, d=None, *, with_U=True):
     Parameters
     ----------
     K : ndarray of shape (..., n, n)
-        Kernel matrix of distinct points (normalised coordinates).
+        Kernel matrix of distinct points (normalized coordinates).
     P : ndarray of shape (..., n, m)
         Polynomial matrix, full column rank.
     y : ndarray of shape (..., n, t)
@@ -220,6 +221,20 @@ class PathFit(NamedTuple):
     dof: np.ndarray
 
 
+def _rho_fraction(ev, rhos):
+    """``rho / (ev + rho)`` as ``1 / (ev / rho + 1)``: (..., k, R).
+
+    Exactly 1 at ``rho = inf`` (the least-squares polynomial limit), 0 at
+    ``rho = 0`` and where ``ev + rho`` is numerically zero.
+    """
+    den = _rho_denominator(ev, rhos)
+    rhos = np.asarray(rhos, dtype=float)[..., None, :]
+    ok = (den > _truncation(ev)[..., None]) & (rhos > 0)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        frac = 1.0 / (ev[..., :, None] / np.where(ok, rhos, 1.0) + 1.0)
+    return np.where(ok, frac, 0.0)
+
+
 def path_fit_criteria(sp, y, rhos):
     """Fitted values, exact LOO predictions and trace(H) for every rho.
 
@@ -227,21 +242,29 @@ def path_fit_criteria(sp, y, rhos):
     (before weighting); ``rhos`` ``(R,)`` or ``(..., R)``. On the fitted
     points ``y - s = rho mu / d``; the LOO residual is
     ``mu / (d * sum_k U_ik^2 / (ev_k + rho))`` (Rippa's rule at rho = 0).
+    For ``rho > 0`` both are computed from ``rho / (ev + rho)``, so that
+    every rho up to ``inf`` (the weighted least-squares polynomial) is
+    finite.
     """
     rhos = np.asarray(rhos, dtype=float)
-    c = path_coefficients(sp, rhos)
-    mu = path_mu(sp, c)
+    inv = _inverse_denominator(sp.ev, rhos)
+    positive = rhos[..., None, :] > 0
+    wts = np.where(positive, _rho_fraction(sp.ev, rhos), inv)  # (..., k, R)
+    c = sp.beta[..., :, None, :] * inv[..., None]
+    num = path_mu(sp, sp.beta[..., :, None, :] * wts[..., None])  # rho mu (mu at rho = 0)
+    den = ((sp.U * sp.U) @ wts)[..., None]  # rho * hat diag (hat diag at rho = 0)
     r = rhos[..., None, :, None]
     d = sp.d[..., :, None, None]
-    fitted = y[..., :, None, :] - r * mu / d
-    hd = path_hat_diag(sp, rhos)[..., None]
+    pos = positive[..., None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        loo = y[..., :, None, :] - mu / (d * hd)
+        mu = np.where(pos, num / np.where(pos, r, 1.0), num)
+        fitted = y[..., :, None, :] - np.where(pos, num, 0.0) / d
+        loo = y[..., :, None, :] - num / (d * den)
     return PathFit(fitted, loo, mu, c, path_trace_hat(sp, rhos))
 
 
 def gcv_score(y, pred, w, dof, rhos):
-    """Generalised cross-validation over the samples, for every rho.
+    """Generalized cross-validation over the samples, for every rho.
 
     ``n sum_i w_i (y_i - s(x_i))^2 / (n - trace H)^2`` with ``n`` the
     number of samples with positive weight (Craven & Wahba 1979), averaged
@@ -279,8 +302,9 @@ class Grouped(NamedTuple):
     """Samples mapped onto distinct locations (exact duplicates merged).
 
     ``K`` and ``P`` are the kernel and polynomial matrices of the ``G``
-    distinct normalised locations; ``group_of[i]`` is sample ``i``'s
-    location; ``y`` ``(N, t)`` and ``w`` ``(N,)`` are per sample.
+    distinct normalized locations; ``group_of[i]`` is sample ``i``'s
+    location; ``y`` ``(N, t)`` and ``w`` ``(N,)`` are per sample; ``degree``
+    the degree of the polynomial part (for messages; ``None`` if unknown).
     """
 
     K: np.ndarray
@@ -289,28 +313,90 @@ class Grouped(NamedTuple):
     y: np.ndarray
     w: np.ndarray
     trivial: bool  # no duplicates and unit weights
+    degree: int | None = None
 
 
-def check_train_sets(P, n_points, splits):
+def _degree_hint(degree):
+    return ", or degree=1" if degree is not None and degree > 1 else ""
+
+
+def check_train_sets(P, n_points, splits, degree=None):
     """Raise ``ValueError`` unless each training set determines the polynomial.
 
     ``P`` is the stack ``(g, n, m)`` of the training sets' polynomial
-    matrices, ``splits`` their split numbers (for the message).
+    matrices, ``splits`` their split numbers (for the message), ``degree``
+    the polynomial degree (the message suggests ``degree=1`` only above 1).
+    Bootstrap sets drawn by skrbf never fail this (they are redrawn, see
+    :func:`determines_polynomial`); a user-given ``cv`` can.
     """
     m = P.shape[-1]
     if n_points < m:
         raise ValueError(
             f"cv: split {splits[0]} trains on {n_points} distinct points, fewer than "
-            f"the {m} that the polynomial part needs; use more samples or degree=1."
+            f"the {m} that the polynomial part needs; use a cv whose training sets hold "
+            f"more distinct points{_degree_hint(degree)}."
         )
     sv = np.linalg.svd(P, compute_uv=False)
-    bad = sv[..., -1] <= 1e-10 * sv[..., 0]
+    bad = sv[..., -1] <= UNISOLVENT_RTOL * sv[..., 0]
     if np.any(bad):
         b = splits[int(np.flatnonzero(bad)[0])]
         raise ValueError(
             f"cv: the training points of split {b} do not determine the polynomial "
-            "part (they are collinear, coplanar, ...); use more samples or degree=1."
+            "part (they are collinear, coplanar, ...); use a cv whose training sets "
+            f"hold more spread-out points{_degree_hint(degree)}."
         )
+
+
+def determines_polynomial(P, group_of, w=None):
+    """``accept(train) -> bool``: do these samples determine the polynomial?
+
+    ``P`` ``(G, m)`` is the polynomial matrix of the distinct (normalized)
+    locations, ``group_of`` ``(N,)`` maps samples to them and ``w`` ``(N,)``
+    are the sample weights (zero-weight samples do not count). A training
+    set passes when its positive-weight locations number at least ``m`` and
+    their polynomial matrix has full column rank (the test of
+    :func:`check_train_sets`). Passed as ``accept`` to
+    :func:`~._bootstrap.draw_bootstrap`, a failing bootstrap set is redrawn.
+    """
+    P = np.asarray(P, dtype=float)
+    m = P.shape[1]
+    positive = None if w is None else np.asarray(w) > 0
+
+    def accept(train):
+        keep = train if positive is None else train[positive[train]]
+        g = np.unique(group_of[keep])
+        if g.size < m:
+            return False
+        sv = np.linalg.svd(P[g], compute_uv=False)
+        return bool(sv[-1] > UNISOLVENT_RTOL * sv[0])
+
+    accept.n_terms = m
+    return accept
+
+
+def polynomial_accept(X, degree, w=None):
+    """:func:`determines_polynomial` for raw points ``X`` ``(N, d)`` and a degree."""
+    from ._fit import normalize, unique_rows
+    from ._kernel import polynomial_matrix, polynomial_powers
+
+    X = np.asarray(X, dtype=float)
+    Xu, group_of = unique_rows(X)
+    Xn = normalize(Xu).apply(Xu)
+    P = polynomial_matrix(Xn, polynomial_powers(X.shape[1], degree))
+    return determines_polynomial(P, group_of, w)
+
+
+def draw_determined_bootstrap(data, n_bootstraps, rng):
+    """Bootstrap splits of ``data`` (a :class:`Grouped`) that fit its polynomial.
+
+    :func:`~._bootstrap.draw_bootstrap` with a set redrawn (from ``rng``,
+    so deterministically) while its distinct points do not determine the
+    polynomial part; see :func:`determines_polynomial`.
+    """
+    from ._bootstrap import draw_bootstrap
+
+    accept = determines_polynomial(data.P, data.group_of, data.w)
+    return draw_bootstrap(data.y.shape[0], n_bootstraps, rng, accept=accept, degree=data.degree)
 
 
 def _train_problem(data, train):
@@ -340,12 +426,13 @@ class _Item(NamedTuple):
 
 
 class _Pack(NamedTuple):
-    """Small problems padded into stacked arrays, for vectorised gathers."""
+    """Small problems padded into stacked arrays, for vectorized gathers."""
 
     K: np.ndarray  # (n_problems, G_max, G_max)
     P: np.ndarray  # (n_problems, G_max, m)
     group_of: np.ndarray  # (n_problems, N_max)
     y: np.ndarray  # (n_problems, N_max, t)
+    degree: int | None  # polynomial degree (for messages)
 
 
 def _pack(problems):
@@ -362,7 +449,7 @@ def _pack(problems):
         P[i, :n_g] = d.P
         g[i, :n_s] = d.group_of
         y[i, :n_s] = d.y
-    return _Pack(K, P, g, y)
+    return _Pack(K, P, g, y, problems[0].degree)
 
 
 class FitArrays(NamedTuple):
@@ -381,7 +468,7 @@ class FitArrays(NamedTuple):
     d : (g, n) or None
         Square roots of their summed weights (``None``: all one).
     rhos : (g, R)
-        The rhos each fit is solved for (normalised units).
+        The rhos each fit is solved for (normalized units).
     Kq : (g, q, n)
         Kernel between the test samples and the training locations.
     Pq : (g, q, m)
@@ -422,7 +509,7 @@ def _gather_stacked(pack, items):
         Q[b, it.test.size :] = it.test[0]
     qg = pack.group_of[p[:, None], Q]
     P = pack.P[p[:, None], tg]
-    check_train_sets(P, n, [it.split for it in items])
+    check_train_sets(P, n, [it.split for it in items], pack.degree)
     return FitArrays(
         K=pack.K[p[:, None, None], tg[:, :, None], tg[:, None, :]],
         P=P,
@@ -459,7 +546,7 @@ def _gather_single(data, item):
     """The arrays one (large) bootstrap fit needs."""
     tg = item.groups
     q = data.group_of[item.test]
-    check_train_sets(data.P[tg], tg.size, [item.split])
+    check_train_sets(data.P[tg], tg.size, [item.split], data.degree)
     return FitArrays(
         K=data.K[np.ix_(tg, tg)],
         P=data.P[tg],
@@ -504,7 +591,7 @@ def _compute_single(arrs, loss):
     def eigen_fallback():
         return _compute_stacked(arrs.stacked(), loss)[0]
 
-    if k < 3:
+    if k < 3 or not np.all(np.isfinite(rhos)):  # nothing to reduce, or rho I (inf)
         return eigen_fallback()
     cmat, diag, off, tau, info = lapack.dsytrd(G22, lower=1, lwork=_LAPACK_BLOCK * k)
     V = np.asfortranarray(cmat[1:, : k - 1])
@@ -590,7 +677,7 @@ def bootstrap_paths(
     splits : list of list of (train, test)
         Sample indices, one list per problem.
     rhos : ndarray of shape (R,)
-        Smoothing parameters in normalised units (per problem: shape
+        Smoothing parameters in normalized units (per problem: shape
         ``(n_problems, R)``).
     loss : str or callable
     size_scaling : bool

@@ -73,7 +73,7 @@ class FullPathFit(NamedTuple):
     dof : (R,)
         Effective degrees of freedom ``trace(H)``.
     rhos : (R,)
-        The rhos in the decomposition's (normalised) units.
+        The rhos in the decomposition's (normalized) units.
     spectral : Spectral
         The eigendecomposition of the distinct positive-weight locations
         (for criteria that need the spectrum, e.g. REML).
@@ -293,6 +293,9 @@ class RhoPath:
     w : ndarray of shape (N,)
         Non-negative sample weights, one positive at least.
     degree : int
+    locations, group_of : ndarray, optional
+        The distinct rows of ``X`` and the sample -> row map, when the caller
+        has them already (``unique_rows(X)`` otherwise).
 
     Raises
     ------
@@ -301,8 +304,10 @@ class RhoPath:
         determine the polynomial.
     """
 
-    def __init__(self, X, y, w, degree):
-        Xu, group_of = unique_rows(X)
+    def __init__(self, X, y, w, degree, *, locations=None, group_of=None):
+        if locations is None:
+            locations, group_of = unique_rows(X)
+        Xu = locations
         trivial = Xu.shape[0] == X.shape[0] and bool(np.all(w == 1.0))
         wg = np.bincount(group_of, weights=w, minlength=Xu.shape[0])
         fitted = wg > 0
@@ -314,7 +319,9 @@ class RhoPath:
         powers = polynomial_powers(X.shape[1], degree)
         self.degree = degree
         self.scale = norm.scale
-        self.data = Grouped(tps_kernel(Xn), polynomial_matrix(Xn, powers), group_of, y, w, trivial)
+        self.data = Grouped(
+            tps_kernel(Xn), polynomial_matrix(Xn, powers), group_of, y, w, trivial, degree
+        )
         self._wg = wg
         self._fitted = fitted
         self._idx = np.flatnonzero(fitted)
@@ -327,10 +334,22 @@ class RhoPath:
 
     def default_grid(self, n_rhos):
         """A scale-free grid of ``n_rhos`` rhos (units of ``X``); see ``rho_grid_from_spectrum``."""
-        return rho_grid_from_spectrum(self.spectral.ev, n_rhos) * self.scale**2
+        return self.to_user_units(rho_grid_from_spectrum(self.spectral.ev, n_rhos))
+
+    def to_user_units(self, rhos_n):
+        """Normalized rhos in the units of ``X`` (``rho_n * scale**2``, no overflow error)."""
+        scale = np.float64(self.scale)
+        with np.errstate(over="ignore", under="ignore"):
+            return np.asarray(rhos_n, dtype=float) * scale * scale
+
+    def to_normalized_units(self, rhos):
+        """Rhos in the units of ``X`` normalized (``rho / scale**2``; ``inf`` past the range)."""
+        scale = np.float64(self.scale)
+        with np.errstate(over="ignore", under="ignore"):
+            return np.asarray(rhos, dtype=float) / scale / scale
 
     def rcond(self, rhos_n):
-        """Reciprocal condition number of ``G + rho I`` for each (normalised) rho."""
+        """Reciprocal condition number of ``G + rho I`` for each (normalized) rho."""
         ev = self.spectral.ev
         if ev.size == 0:
             return np.ones(np.size(rhos_n))
@@ -338,10 +357,11 @@ class RhoPath:
         low = ev.min() + rhos_n
         with np.errstate(divide="ignore", invalid="ignore"):
             rc = np.where(top > 0, np.maximum(low, 0.0) / top, 0.0)
+        rc = np.where(np.isinf(rhos_n), 1.0, rc)  # rho I: perfectly conditioned
         return np.where(rc <= singular_tolerance(ev.size), 0.0, rc)
 
     def full_fit(self, rhos_n):
-        """The :class:`FullPathFit` for rhos in normalised units."""
+        """The :class:`FullPathFit` for rhos in normalized units."""
         data = self.data
         sp = self.spectral
         pf = path_fit_criteria(sp, self._yg, rhos_n)
@@ -381,7 +401,7 @@ class RhoPath:
         RhoPathResult
         """
         rhos = np.asarray(rhos, dtype=float).reshape(-1)
-        rhos_n = rhos / self.scale**2
+        rhos_n = self.to_normalized_units(rhos)
         fit = self.full_fit(rhos_n)
         errors = {
             c.column: np.asarray(c.compute(fit, loss), dtype=float)

@@ -7,10 +7,10 @@ from numbers import Integral, Real
 import numpy as np
 from sklearn.base import BaseEstimator, MetaEstimatorMixin, _fit_context, clone
 from sklearn.model_selection import ParameterGrid
-from sklearn.utils._param_validation import HasMethods, Interval, StrOptions
+from sklearn.utils._param_validation import HasMethods, StrOptions
 from sklearn.utils.metaestimators import available_if
 from sklearn.utils.parallel import Parallel, delayed
-from sklearn.utils.validation import check_is_fitted, check_X_y
+from sklearn.utils.validation import _check_sample_weight, check_is_fitted
 
 from .._core._bootstrap import (
     OOBAccumulator,
@@ -28,11 +28,12 @@ from .._core._rho_cv import (
     criterion_names,
     rank_errors,
 )
+from .._input import NumberInterval, prepare_fit_input
 from .._tps import ThinPlateSplineRegressor
-from .._tps_cv import warn_ill_conditioned
+from .._tps_cv import refit_available, warn_ill_conditioned
 from ..exceptions import ConditioningWarning
 from ._split import BootstrapLOOSplitter, check_bootstrap_splits
-from ._validation import _fit_full, _fit_predict, check_xy
+from ._validation import _fit_full, _fit_kwargs, _fit_predict, check_xy
 
 __all__ = ["SEARCH_CRITERIA", "BootstrapLOOSearchCV"]
 
@@ -101,7 +102,16 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
     When the estimator is a :class:`~skrbf.ThinPlateSplineRegressor` and
     only ``rho`` varies, the search takes the fast path of
     :class:`~skrbf.ThinPlateSplineCV` (one decomposition per bootstrap set
-    for every rho) and gives the same numbers.
+    for every rho) and gives the same numbers as its general path.
+
+    The same grid and splits can choose a different rho here than in
+    :class:`~skrbf.ThinPlateSplineCV`: the search fits every clone with the
+    rho it is given, on all data and on every bootstrap set alike (the
+    paper's convention), while ``ThinPlateSplineCV`` by default fits
+    bootstrap set ``b`` with ``rho * n_b / N`` (``scale_rho_by_size=True``,
+    recorded in its ``cv_results_["rho_scaled_by_size"]``).
+    ``ThinPlateSplineCV(scale_rho_by_size=False)`` reproduces this search
+    exactly. See :ref:`rho_size_scaling`.
 
     Read more in the :ref:`User Guide <bootstrap>`.
 
@@ -116,19 +126,25 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         Number of bootstrap sets ``B`` when ``cv`` is None.
     cv : BootstrapLOOSplitter, splitter or iterable, default=None
         The splits; ``None`` means
-        ``BootstrapLOOSplitter(n_bootstraps, random_state=random_state)``.
-        Every test set must be non-empty.
+        ``BootstrapLOOSplitter(n_bootstraps, random_state=random_state)``,
+        for a bare :class:`~skrbf.ThinPlateSplineRegressor` with
+        ``polynomial_degree`` set to the largest degree of the grid (a
+        bootstrap set too small to determine the polynomial is redrawn).
+        Every test set must be non-empty and disjoint from its training set.
     criterion : {"bootstrap_loo", "632", "632plus", "split_mean"}, \
             default="bootstrap_loo"
         The error that ranks candidates: Eq. 7, .632, .632+ or the per-split
-        mean.
+        mean (the names of :class:`~skrbf.ThinPlateSplineCV`). Its ``"loo"``
+        and ``"gcv"`` are not offered: they are closed forms of a linear
+        smoother's hat matrix, which a general estimator does not have.
     loss : {"absolute", "squared"} or callable, default="absolute"
         Per-sample loss; ``"absolute"`` is the paper's.
     refit : bool, default=True
         Keep the best candidate fitted on all data as ``best_estimator_``.
     n_jobs : int, default=None
-        joblib parallelism over (candidate, bootstrap set) fits. Results do
-        not depend on it.
+        joblib workers over the (candidate, bootstrap set) fits (the fast
+        path: over batches of bootstrap sets). ``None`` means 1 unless in a
+        ``joblib.parallel_config`` context. Results do not depend on it.
     random_state : int, RandomState instance or None, default=None
         Seeds the bootstrap draws when ``cv`` is None.
     verbose : int, default=0
@@ -151,7 +167,13 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
     best_score_ : float
         ``-best_error_``, scikit-learn's higher-is-better convention.
     best_estimator_ : estimator
-        The best candidate fitted on all data (when ``refit``).
+        The best candidate fitted on all data (when ``refit``), on ``X`` as
+        given (a DataFrame keeps its feature names).
+    n_features_in_ : int
+        Number of features seen during fit (from ``best_estimator_``).
+    feature_names_in_ : ndarray of shape (`n_features_in_`,)
+        Feature names seen during fit, when ``X`` has string feature names
+        (from ``best_estimator_``).
     n_splits_ : int
         Number of bootstrap sets used.
     point_errors_ : ndarray of shape (n_samples, n_candidates)
@@ -190,7 +212,7 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
     _parameter_constraints: dict = {
         "estimator": [HasMethods(["fit", "predict"])],
         "param_grid": [dict, list],
-        "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
+        "n_bootstraps": [NumberInterval(Integral, 1, None, closed="left")],
         "cv": [None, HasMethods(["split"]), HasMethods(["__iter__"])],
         "criterion": [StrOptions(set(SEARCH_CRITERIA))],
         "loss": [StrOptions({"absolute", "squared"}), callable],
@@ -225,14 +247,18 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         self.random_state = random_state
         self.verbose = verbose
 
-    def _splits(self, X, y):
+    def _splits(self, X, y, candidates):
         cv = self.cv
         if cv is None:
-            cv = BootstrapLOOSplitter(self.n_bootstraps, random_state=self.random_state)
+            cv = BootstrapLOOSplitter(
+                self.n_bootstraps,
+                random_state=self.random_state,
+                polynomial_degree=_spline_degree(self.estimator, candidates),
+            )
         return check_bootstrap_splits(cv, X, y)
 
     @_fit_context(prefer_skip_nested_validation=False)
-    def fit(self, X, y):
+    def fit(self, X, y, sample_weight=None):
         """Fit every candidate on every bootstrap set and rank them.
 
         Parameters
@@ -241,6 +267,11 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
             Training points.
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
             Targets.
+        sample_weight : array-like of shape (n_samples,), default=None
+            Passed to every fit of the estimator (its training-set part for
+            a bootstrap fit); the errors are unweighted means over points,
+            as in :class:`~skrbf.ThinPlateSplineCV`. The estimator's ``fit``
+            must accept ``sample_weight``.
 
         Returns
         -------
@@ -250,13 +281,21 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         Raises
         ------
         ValueError
-            For a ``param_grid`` naming a parameter the estimator does not
-            have, a ``cv`` yielding an empty test set, or bad parameters.
+            For an empty ``param_grid``, a ``param_grid`` naming a parameter
+            the estimator does not have, a ``cv`` yielding an empty test set
+            or test points inside its training set, or bad parameters.
         """
         X, y = check_xy(X, y)
         candidates = list(ParameterGrid(self.param_grid))
+        if not candidates:
+            raise ValueError(
+                f"param_grid has no candidates (got {self.param_grid!r}); give at least "
+                "one, e.g. {'rho': [0.0, 1e-3]}."
+            )
         check_param_grid_names(self.estimator, candidates)
-        splits = self._splits(X, y)
+        if sample_weight is not None:
+            sample_weight = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
+        splits = self._splits(X, y, candidates)
         y_arr = np.asarray(y)
         if self.verbose > 0:
             print(
@@ -264,28 +303,36 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
                 f"and on all data, totalling {len(candidates) * (len(splits) + 1)} fits"
             )
         t0 = time.perf_counter()
-        fast = _try_fast_path(self, X, y, candidates, splits)
-        self.fast_path_ = fast is not None
-        if fast is not None:
-            acc, full_preds, full_fits = fast
+        fast = _try_fast_path(self, X, y, sample_weight, candidates, splits)
+        if fast is None:
+            fast = self._general_path(X, y, sample_weight, y_arr, candidates, splits)
+            fast_path = False
         else:
-            acc, full_preds, full_fits = self._general_path(X, y, y_arr, candidates, splits)
+            fast_path = True
+        acc, full_preds, full_fits = fast
         warn_never_out_of_bag(acc.counts, stacklevel=3)
         train_err = np.array([pointwise_loss(self.loss, y_arr, p).mean() for p in full_preds])
         gamma = np.array([no_information_error(self.loss, y_arr, p) for p in full_preds])
         summary = summarize(acc, train_err, gamma)
         split_errors = list(np.vstack(acc.split_errors))
         column = CRITERIA[self.criterion].column
-        self.cv_results_ = results_table(candidates, summary, split_errors, column)
-        self.best_index_ = best_index(self.cv_results_[column], self.criterion)
-        self.best_params_ = candidates[self.best_index_]
-        self.best_error_ = float(self.cv_results_[column][self.best_index_])
+        results = results_table(candidates, summary, split_errors, column)
+        best = best_index(results[column], self.criterion)
+        best_estimator = full_fits(best) if self.refit else None
+
+        self.fast_path_ = fast_path
+        self.cv_results_ = results
+        self.best_index_ = best
+        self.best_params_ = candidates[best]
+        self.best_error_ = float(results[column][best])
         self.best_score_ = -self.best_error_
         self.n_splits_ = len(splits)
         self.point_errors_ = acc.point_errors()
         self.point_counts_ = acc.counts.copy()
-        if self.refit:
-            self.best_estimator_ = full_fits(self.best_index_)
+        if best_estimator is not None:
+            self.best_estimator_ = best_estimator
+        elif "best_estimator_" in vars(self):
+            del self.best_estimator_
         if self.verbose > 0:
             print(
                 f"Done in {time.perf_counter() - t0:.2f} s; best {self.best_params_} "
@@ -293,14 +340,26 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
             )
         return self
 
-    def _general_path(self, X, y, y_arr, candidates, splits):
+    @property
+    def n_features_in_(self):
+        """Number of features seen during fit (of ``best_estimator_``)."""
+        check_is_fitted(self, "best_estimator_")
+        return self.best_estimator_.n_features_in_
+
+    @property
+    def feature_names_in_(self):
+        """Feature names seen during fit (of ``best_estimator_``), when ``X`` had them."""
+        check_is_fitted(self, "best_estimator_")
+        return self.best_estimator_.feature_names_in_
+
+    def _general_path(self, X, y, sample_weight, y_arr, candidates, splits):
         n = y_arr.shape[0]
         bases = [clone(self.estimator).set_params(**c) for c in candidates]
         tasks = [(c, s) for c in range(len(candidates)) for s in range(len(splits))]
         parallel = Parallel(n_jobs=self.n_jobs, verbose=self.verbose)
         out = parallel(
-            [delayed(_fit_predict)(bases[c], X, y, *splits[s]) for c, s in tasks]
-            + [delayed(_fit_full)(b, X, y) for b in bases]
+            [delayed(_fit_predict)(bases[c], X, y, *splits[s], sample_weight) for c, s in tasks]
+            + [delayed(_fit_full)(b, X, y, sample_weight) for b in bases]
         )
         acc = OOBAccumulator(n, len(candidates))
         n_split_tasks = len(tasks)
@@ -316,14 +375,7 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         full_preds = [p for _, p in fulls]
         return acc, full_preds, lambda i: fulls[i][0]
 
-    def _check_refit(self):
-        if not self.refit:
-            raise AttributeError(
-                "predict and score are only available with refit=True; this search has refit=False."
-            )
-        return True
-
-    @available_if(_check_refit)
+    @available_if(refit_available("predict", "clone(estimator).set_params(**best_params_)"))
     def predict(self, X):
         """Predict with the best estimator, refitted on all data.
 
@@ -340,7 +392,7 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         check_is_fitted(self, "best_estimator_")
         return self.best_estimator_.predict(X)
 
-    @available_if(_check_refit)
+    @available_if(refit_available("score", "clone(estimator).set_params(**best_params_)"))
     def score(self, X, y, sample_weight=None):
         """Score of the best estimator (R^2 for regressors).
 
@@ -362,7 +414,20 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         return self.best_estimator_.score(X, y, sample_weight=sample_weight)
 
 
-def _try_fast_path(search, X, y, candidates, splits):
+def _spline_degree(estimator, candidates):
+    """The largest polynomial degree of a bare ThinPlateSplineRegressor's candidates.
+
+    ``None`` for any other estimator (its needs are unknown to skrbf).
+    """
+    if type(estimator) is not ThinPlateSplineRegressor:
+        return None
+    degrees = [c.get("degree", estimator.degree) for c in candidates]
+    if not all(isinstance(d, Integral) and not isinstance(d, bool) and d >= 1 for d in degrees):
+        return None  # the candidate fits report the bad degree
+    return int(max(degrees))
+
+
+def _try_fast_path(search, X, y, sample_weight, candidates, splits):
     """Run a rho-only grid of a bare ThinPlateSplineRegressor on the rho path.
 
     Returns what the general path returns, ``(acc, full_preds, full_fit)``,
@@ -383,9 +448,9 @@ def _try_fast_path(search, X, y, candidates, splits):
         isinstance(r, Real) and not isinstance(r, bool) and np.isfinite(r) and r >= 0 for r in rhos
     ):
         return None
-    Xa, ya = check_X_y(X, y, multi_output=True, y_numeric=True, dtype=np.float64)
-    y2 = ya.reshape(-1, 1) if ya.ndim == 1 else ya
-    path = RhoPath(Xa, y2, np.ones(Xa.shape[0]), est.degree)
+    # The regressor's own input preparation (on a throwaway clone).
+    inp = prepare_fit_input(clone(est), X, y, sample_weight, keep_zero_weight=True)
+    path = RhoPath(inp.X, inp.y, inp.w, est.degree, locations=inp.centers, group_of=inp.group_of)
     res = path.evaluate(
         np.asarray(rhos, dtype=float),
         loss=search.loss,
@@ -395,13 +460,12 @@ def _try_fast_path(search, X, y, candidates, splits):
     )
     warned_rho = warn_ill_conditioned(res, stacklevel=4)
     fitted = res.fitted_values  # (n_samples, R, t)
-    y_1d = ya.ndim == 1
-    full_preds = [fitted[:, r, 0] if y_1d else fitted[:, r, :] for r in range(len(rhos))]
+    full_preds = [fitted[:, r, 0] if inp.y_1d else fitted[:, r, :] for r in range(len(rhos))]
 
     def full_fit(i):
         with warnings.catch_warnings():
             if warned_rho is not None and rhos[i] <= warned_rho:  # already reported
                 warnings.simplefilter("ignore", ConditioningWarning)
-            return clone(est).set_params(rho=rhos[i]).fit(X, y)
+            return clone(est).set_params(rho=rhos[i]).fit(X, y, **_fit_kwargs(sample_weight))
 
     return res.oob, full_preds, full_fit

@@ -2,11 +2,13 @@
 
 from numbers import Integral
 
-from sklearn.utils import check_random_state
-from sklearn.utils._param_validation import Interval, validate_parameter_constraints
+from sklearn.utils import check_array, check_random_state
+from sklearn.utils._param_validation import validate_parameter_constraints
 from sklearn.utils.validation import _num_samples
 
 from .._core._bootstrap import check_splits, draw_bootstrap
+from .._core._path import polynomial_accept
+from .._input import NumberInterval
 
 __all__ = ["BootstrapLOOSplitter"]
 
@@ -43,6 +45,15 @@ class BootstrapLOOSplitter:
     random_state : int, RandomState instance or None, default=None
         Controls the draws. Pass an int for splits that are the same on
         every call of :meth:`split` (and hence for every ``n_jobs``).
+    polynomial_degree : int or None, default=None
+        When set, a bootstrap set whose distinct training points cannot
+        determine a polynomial of this degree in the features of ``X``
+        (fewer points than its terms, or all of them on a line, plane,
+        conic, ...) is discarded and drawn again, so that a thin plate
+        spline of this degree can be fitted on every training set. ``X``
+        must then be numeric. ``ThinPlateSplineCV`` and
+        ``BootstrapLOOSearchCV`` (for a ``ThinPlateSplineRegressor``) draw
+        their default splits this way.
 
     Notes
     -----
@@ -52,6 +63,18 @@ class BootstrapLOOSplitter:
     ``n = 2``, 0.22 for ``n = 3``, below 4e-4 from ``n = 10`` on, so this
     only ever matters for tiny samples. ``n_samples = 1`` cannot be split
     and raises a ``ValueError``.
+
+    With ``polynomial_degree``, a draw is also redrawn while it holds fewer
+    distinct points than the polynomial has terms ``m``: the chance is that
+    of fewer than ``m`` distinct values in ``n`` draws, e.g. for degree 2 in
+    2-D (``m = 6``) 0.61 at ``n = 8``, 0.15 at ``n = 10``, 0.016 at
+    ``n = 12``, 1.8e-4 at ``n = 15``; for degree 1 in 2-D (``m = 3``) 0.34 at
+    ``n = 4``, 0.020 at ``n = 6``, 4.6e-6 at ``n = 10``. Redraws come from the
+    same ``random_state``, so the splits stay deterministic; splits that
+    needed no redraw are the same as without ``polynomial_degree`` until the
+    first redraw. When no set can both determine the polynomial and leave a
+    point out (``n <= m``, or 1000 draws in a row fail) ``split`` raises a
+    ``ValueError``.
 
     Examples
     --------
@@ -69,18 +92,24 @@ class BootstrapLOOSplitter:
     """
 
     _parameter_constraints: dict = {
-        "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
+        "n_bootstraps": [NumberInterval(Integral, 1, None, closed="left")],
         "random_state": ["random_state"],
+        "polynomial_degree": [None, NumberInterval(Integral, 1, None, closed="left")],
     }
 
-    def __init__(self, n_bootstraps=50, *, random_state=None):
+    def __init__(self, n_bootstraps=50, *, random_state=None, polynomial_degree=None):
         validate_parameter_constraints(
             self._parameter_constraints,
-            {"n_bootstraps": n_bootstraps, "random_state": random_state},
+            {
+                "n_bootstraps": n_bootstraps,
+                "random_state": random_state,
+                "polynomial_degree": polynomial_degree,
+            },
             caller_name=type(self).__name__,
         )
         self.n_bootstraps = n_bootstraps
         self.random_state = random_state
+        self.polynomial_degree = polynomial_degree
 
     def split(self, X, y=None, groups=None):
         """Generate indices to split data into training and test set.
@@ -104,11 +133,19 @@ class BootstrapLOOSplitter:
         Raises
         ------
         ValueError
-            If ``X`` has fewer than 2 samples.
+            If ``X`` has fewer than 2 samples, or (with
+            ``polynomial_degree``) no bootstrap set can determine the
+            polynomial.
         """
         n_samples = _num_samples(X)
         rng = check_random_state(self.random_state)
-        yield from draw_bootstrap(n_samples, self.n_bootstraps, rng)
+        accept = None
+        if self.polynomial_degree is not None:
+            Xa = check_array(X, dtype=float)
+            accept = polynomial_accept(Xa, self.polynomial_degree)
+        yield from draw_bootstrap(
+            n_samples, self.n_bootstraps, rng, accept=accept, degree=self.polynomial_degree
+        )
 
     def get_n_splits(self, X=None, y=None, groups=None):
         """Return the number of splitting iterations, ``n_bootstraps``.
@@ -126,14 +163,16 @@ class BootstrapLOOSplitter:
         return int(self.n_bootstraps)
 
     def __repr__(self):
+        degree = self.polynomial_degree
+        degree = "" if degree is None else f", polynomial_degree={degree}"
         return (
             f"{type(self).__name__}(n_bootstraps={self.n_bootstraps}, "
-            f"random_state={self.random_state!r})"
+            f"random_state={self.random_state!r}{degree})"
         )
 
 
 def check_bootstrap_splits(cv, X, y=None, *, name="cv"):
-    """Materialise ``cv`` (``None`` means ``BootstrapLOOSplitter()``) into checked splits."""
+    """Materialize ``cv`` (``None`` means ``BootstrapLOOSplitter()``) into checked splits."""
     if cv is None:
         cv = BootstrapLOOSplitter()
     return check_splits(cv, X, y, name=name)

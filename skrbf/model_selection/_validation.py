@@ -17,7 +17,6 @@ from .._core._bootstrap import (
     summarize,
     warn_never_out_of_bag,
 )
-from .._core._kernel import single_blas_thread
 from ._split import check_bootstrap_splits
 
 __all__ = ["BootstrapLOOResult", "bootstrap_loo_error", "training_error"]
@@ -25,23 +24,28 @@ __all__ = ["BootstrapLOOResult", "bootstrap_loo_error", "training_error"]
 _LOSS_CONSTRAINT = [StrOptions({"absolute", "squared"}), callable]
 
 
-def _fit_predict(estimator, X, y, train, test):
+def _fit_kwargs(sample_weight, idx=None):
+    if sample_weight is None:
+        return {}
+    return {"sample_weight": sample_weight if idx is None else sample_weight[idx]}
+
+
+def _fit_predict(estimator, X, y, train, test, sample_weight=None):
     """Fit a clone on ``train`` and predict ``test``; one joblib task.
 
-    BLAS runs with one thread inside the task, so that rounding, and hence
-    every result, is the same for every ``n_jobs``.
+    The estimator runs with the caller's BLAS settings: skrbf limits BLAS
+    threads only around its own small systems (which every
+    ``ThinPlateSplineRegressor`` fit of a few hundred points is).
     """
-    with single_blas_thread():
-        est = clone(estimator)
-        est.fit(_safe_indexing(X, train), _safe_indexing(y, train))
-        return est.predict(_safe_indexing(X, test))
+    est = clone(estimator)
+    est.fit(_safe_indexing(X, train), _safe_indexing(y, train), **_fit_kwargs(sample_weight, train))
+    return est.predict(_safe_indexing(X, test))
 
 
-def _fit_full(estimator, X, y):
+def _fit_full(estimator, X, y, sample_weight=None):
     """Fit a clone on all data; return it and its in-sample predictions."""
-    with single_blas_thread():
-        est = clone(estimator).fit(X, y)
-        return est, est.predict(X)
+    est = clone(estimator).fit(X, y, **_fit_kwargs(sample_weight))
+    return est, est.predict(X)
 
 
 @dataclass(frozen=True)

@@ -18,9 +18,10 @@ from sklearn.model_selection import (
 )
 from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
+from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from skrbf import ThinPlateSplineRegressor
-from skrbf.model_selection import BootstrapLOOSplitter
+from skrbf.model_selection import BootstrapLOOSearchCV, BootstrapLOOSplitter
 
 B = 12
 SCORING = "neg_mean_absolute_error"
@@ -139,3 +140,31 @@ def test_validation_curve(data):
         np.testing.assert_allclose(test_scores[r], hand, rtol=1e-10)
     # more smoothing, worse fit to the training points
     assert train_scores[0].mean() > train_scores[-1].mean()
+
+
+# scikit-learn's estimator checks for the search itself (as scikit-learn runs
+# them on its own searches). The one expected failure is mathematical.
+SEARCH_EXPECTED_FAILED = {
+    "check_sample_weight_equivalence_on_dense_data": (
+        "15 samples (fewer after zero weights) in 30 features: no thin plate spline "
+        "exists on the full data, which needs 31 affinely independent points"
+    ),
+}
+
+
+@parametrize_with_checks(
+    [
+        BootstrapLOOSearchCV(
+            ThinPlateSplineRegressor(), {"rho": [0.0, 0.1]}, n_bootstraps=5, random_state=0
+        ),
+        BootstrapLOOSearchCV(
+            ThinPlateSplineRegressor(),
+            {"rho": [0.0, 0.1], "degree": [1]},
+            n_bootstraps=5,
+            random_state=0,
+        ),
+    ],
+    expected_failed_checks=lambda est: SEARCH_EXPECTED_FAILED,
+)
+def test_search_passes_sklearn_checks(estimator, check):
+    check(estimator)

@@ -1,0 +1,310 @@
+"""ThinPlateSplineCV and BootstrapLOOSearchCV as one family (issues 10 and 11).
+
+Same splits, same signatures and errors; n_jobs as in scikit-learn; feature
+names kept; bootstrap sets too small for the polynomial redrawn; unclear
+messages made clear.
+"""
+
+import warnings
+
+import numpy as np
+import pytest
+from sklearn.base import BaseEstimator, RegressorMixin
+from sklearn.linear_model import Ridge
+
+import skrbf.model_selection._search as search_module
+from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
+from skrbf._core._bootstrap import draw_bootstrap
+from skrbf._core._multi import make_problem, many_path_errors
+from skrbf._core._path import draw_determined_bootstrap
+from skrbf.datasets import make_franke
+from skrbf.model_selection import BootstrapLOOSearchCV, BootstrapLOOSplitter, bootstrap_loo_error
+
+pytestmark = pytest.mark.filterwarnings("ignore:.*points were in every bootstrap set:UserWarning")
+
+RHOS = [0.0, 1e-4, 1e-2, 1.0]
+
+
+def data(n=40, seed=0):
+    return make_franke(n, noise=0.1, random_state=seed)
+
+
+# ------------------------------------------------------------ signatures
+def test_search_sample_weight_equals_cv_and_general_path(monkeypatch):
+    X, y = data(35, seed=1)
+    w = np.random.default_rng(1).uniform(0.5, 2.0, size=35)
+    w[3] = 0.0
+    kw = {"n_bootstraps": 6, "random_state": 3}
+    fast = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, **kw)
+    fast.fit(X, y, sample_weight=w)
+    cv = ThinPlateSplineCV(RHOS, scale_rho_by_size=False, **kw).fit(X, y, sample_weight=w)
+    monkeypatch.setattr(search_module, "_try_fast_path", lambda *a, **k: None)
+    general = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, **kw)
+    general.fit(X, y, sample_weight=w)
+    assert fast.fast_path_ and not general.fast_path_
+    for key in ("training_error", "bootstrap_loo_error", "error_632plus", "split_mean_error"):
+        np.testing.assert_allclose(fast.cv_results_[key], general.cv_results_[key], rtol=1e-9)
+        np.testing.assert_allclose(fast.cv_results_[key], cv.cv_results_[key], rtol=1e-9)
+    unweighted = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, **kw).fit(X, y)
+    assert not np.allclose(
+        unweighted.cv_results_["training_error"][1:], fast.cv_results_["training_error"][1:]
+    )
+    ref = ThinPlateSplineRegressor(rho=fast.best_params_["rho"]).fit(X, y, sample_weight=w)
+    np.testing.assert_allclose(fast.predict(X), ref.predict(X), rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: ThinPlateSplineCV(RHOS, n_bootstraps=3, refit=False, random_state=0),
+        lambda: BootstrapLOOSearchCV(
+            ThinPlateSplineRegressor(), {"rho": RHOS}, n_bootstraps=3, refit=False
+        ),
+    ],
+)
+def test_refit_false_predict_raises_the_same_error_on_both(make):
+    X, y = data(30)
+    est = make()
+    for fitted in (False, True):
+        if fitted:
+            est.fit(X, y)
+        with pytest.raises(AttributeError, match="has no attribute 'predict'") as info:
+            est.predict(X)
+        assert "initialized with `refit=False`" in str(info.value.__cause__)
+        assert not hasattr(est, "predict")
+
+
+def test_criterion_names_agree_and_the_search_documents_why_it_has_fewer():
+    cv = ThinPlateSplineCV._parameter_constraints["criterion"][0].options
+    search = BootstrapLOOSearchCV._parameter_constraints["criterion"][0].options
+    assert search < cv
+    assert cv - search == {"loo", "gcv"}
+    doc = BootstrapLOOSearchCV.__doc__
+    assert "hat matrix" in doc  # the reason, stated where a user looks
+
+
+def test_rho_scaling_difference_is_documented_and_recorded():
+    for doc in (ThinPlateSplineCV.__doc__, BootstrapLOOSearchCV.__doc__):
+        assert "scale_rho_by_size" in doc
+    X, y = data(30)
+    splits = list(BootstrapLOOSplitter(5, random_state=0, polynomial_degree=1).split(X))
+    cv = ThinPlateSplineCV(RHOS, cv=splits).fit(X, y)
+    plain = ThinPlateSplineCV(RHOS, cv=splits, scale_rho_by_size=False).fit(X, y)
+    search = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, cv=splits).fit(X, y)
+    assert cv.cv_results_["rho_scaled_by_size"].all()
+    assert not plain.cv_results_["rho_scaled_by_size"].any()
+    np.testing.assert_allclose(
+        search.cv_results_["bootstrap_loo_error"], plain.cv_results_["bootstrap_loo_error"]
+    )
+
+
+# ---------------------------------------------------------------- n_jobs
+def _record_backend():
+    from joblib import register_parallel_backend
+    from joblib._parallel_backends import SequentialBackend
+
+    calls = []
+
+    class Recording(SequentialBackend):
+        def configure(self, n_jobs=1, parallel=None, **kwargs):
+            calls.append(n_jobs)
+            return super().configure(n_jobs=n_jobs, parallel=parallel, **kwargs)
+
+    register_parallel_backend("skrbf_recording", Recording)
+    return calls
+
+
+@pytest.mark.parametrize(
+    "run",
+    [
+        lambda X, y, **kw: ThinPlateSplineCV(RHOS, n_bootstraps=4, random_state=0, **kw).fit(X, y),
+        lambda X, y, **kw: BootstrapLOOSearchCV(
+            ThinPlateSplineRegressor(), {"rho": RHOS}, n_bootstraps=4, random_state=0, **kw
+        ).fit(X, y),
+        lambda X, y, **kw: bootstrap_loo_error(
+            Ridge(), X, y, cv=BootstrapLOOSplitter(4, random_state=0), **kw
+        ),
+    ],
+)
+def test_n_jobs_none_follows_parallel_config(run):
+    import joblib
+
+    X, y = data(30)
+    calls = _record_backend()
+    with joblib.parallel_config(backend="skrbf_recording", n_jobs=3):
+        inside = run(X, y)
+    assert calls and all(c == 3 for c in calls)  # None took the context's value
+    calls.clear()
+    with joblib.parallel_config(backend="skrbf_recording", n_jobs=3):
+        run(X, y, n_jobs=1)
+    assert calls and all(c == 1 for c in calls)  # an explicit n_jobs wins
+    outside = run(X, y)  # no context: one worker, the same result
+    if isinstance(inside, float):
+        assert inside == outside
+    else:
+        np.testing.assert_array_equal(
+            inside.cv_results_["bootstrap_loo_error"], outside.cv_results_["bootstrap_loo_error"]
+        )
+
+
+class _ThreadsSeen(RegressorMixin, BaseEstimator):
+    """Ridge that records the BLAS thread count it is fitted under."""
+
+    seen = []
+
+    def fit(self, X, y):
+        from threadpoolctl import threadpool_info
+
+        blas = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+        type(self).seen.append(max(blas) if blas else None)
+        self.model_ = Ridge().fit(X, y)
+        return self
+
+    def predict(self, X):
+        return self.model_.predict(X)
+
+
+def test_user_estimators_fit_with_the_callers_blas_threads():
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    X, y = data(30)
+    with threadpoolctl.threadpool_limits(limits=2, user_api="blas"):
+        expected = [
+            i["num_threads"] for i in threadpoolctl.threadpool_info() if i["user_api"] == "blas"
+        ]
+        if not expected or max(expected) < 2:
+            pytest.skip("BLAS has a single thread here")
+        _ThreadsSeen.seen = []
+        bootstrap_loo_error(
+            _ThreadsSeen(), X, y, cv=BootstrapLOOSplitter(3, random_state=0), n_jobs=1
+        )
+    assert _ThreadsSeen.seen == [2, 2, 2]  # skrbf did not limit them to one
+
+
+# --------------------------------------------------------- feature names
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda: ThinPlateSplineCV(RHOS, n_bootstraps=4, random_state=0),
+        lambda: BootstrapLOOSearchCV(
+            ThinPlateSplineRegressor(), {"rho": RHOS}, n_bootstraps=4, random_state=0
+        ),
+        lambda: BootstrapLOOSearchCV(
+            ThinPlateSplineRegressor(), {"rho": RHOS, "degree": [1]}, n_bootstraps=4
+        ),
+    ],
+)
+def test_dataframe_feature_names_are_kept_and_checked(make):
+    pd = pytest.importorskip("pandas")
+    X, y = data(40)
+    df = pd.DataFrame(X, columns=["east", "north"])
+    est = make().fit(df, y)
+    assert list(est.feature_names_in_) == ["east", "north"]
+    assert list(est.best_estimator_.feature_names_in_) == ["east", "north"]
+    assert est.n_features_in_ == 2
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no wrong "feature names" warning
+        pred = est.predict(df)
+    plain = ThinPlateSplineRegressor(rho=est.best_estimator_.rho).fit(X, y).predict(X)
+    np.testing.assert_allclose(pred, plain, rtol=1e-10, atol=1e-12)
+    with pytest.raises(ValueError, match="feature names"):
+        est.predict(df[["north", "east"]])  # swapped columns
+    with pytest.raises(ValueError, match="feature names"):
+        est.predict(df.rename(columns={"east": "x"}))
+
+
+# ------------------------------------- bootstrap sets too small to fit
+def test_bootstrap_sets_that_cannot_fit_the_polynomial_are_redrawn():
+    X, y = data(9, seed=4)  # degree 2 in 2-D needs 6 distinct points
+    rng_splits = list(BootstrapLOOSplitter(40, random_state=0).split(X))
+    assert min(t.size for t, _ in rng_splits) < 6  # plain draws would fail
+    cv = ThinPlateSplineCV(RHOS, degree=2, n_bootstraps=40, random_state=0).fit(X, y)
+    assert np.all(np.isfinite(cv.cv_results_["bootstrap_loo_error"]))
+    search = BootstrapLOOSearchCV(
+        ThinPlateSplineRegressor(degree=2), {"rho": RHOS}, n_bootstraps=40, random_state=0
+    ).fit(X, y)
+    general = BootstrapLOOSearchCV(
+        ThinPlateSplineRegressor(), {"rho": RHOS, "degree": [1, 2]}, n_bootstraps=40
+    ).fit(X, y)
+    assert search.fast_path_ and not general.fast_path_
+    # the same deterministic redraws in the CV, the search and the splitter
+    splits = list(BootstrapLOOSplitter(40, random_state=0, polynomial_degree=2).split(X))
+    assert min(t.size for t, _ in splits) >= 6
+    same = ThinPlateSplineCV(RHOS, degree=2, cv=splits, scale_rho_by_size=True).fit(X, y)
+    np.testing.assert_array_equal(
+        same.cv_results_["bootstrap_loo_error"], cv.cv_results_["bootstrap_loo_error"]
+    )
+    np.testing.assert_allclose(
+        search.cv_results_["bootstrap_loo_error"],
+        ThinPlateSplineCV(RHOS, degree=2, cv=splits, scale_rho_by_size=False)
+        .fit(X, y)
+        .cv_results_["bootstrap_loo_error"],
+        rtol=1e-10,
+    )
+    # sets that needed no redraw are the plain draws
+    np.testing.assert_array_equal(splits[0][0], rng_splits[0][0])
+
+
+def test_engine_draws_for_small_neighbourhoods_fit_degree_2():
+    rng = np.random.default_rng(5)
+    problems = []
+    for _ in range(6):
+        P = rng.uniform(size=(10, 2))
+        problems.append(make_problem(P, np.sin(P.sum(axis=1)), 2)[0])
+    state = np.random.RandomState(0)
+    splits = [draw_determined_bootstrap(d, 30, state) for d in problems]
+    res = many_path_errors(problems, np.array([0.0, 1e-3, 1e-1]), splits=splits)
+    assert np.all(np.isfinite(res["bootstrap_loo_error"]))
+    plain = [draw_bootstrap(10, 30, np.random.RandomState(0)) for _ in problems]
+    with pytest.raises(ValueError, match="split"):
+        many_path_errors(problems, np.array([0.0, 1e-3]), splits=plain)
+
+
+def test_impossible_bootstrap_sets_get_a_clear_error():
+    X, y = data(3)  # degree 1 in 2-D: 3 terms, no point could be left out
+    with pytest.raises(ValueError, match="leaving a point out of the bag"):
+        ThinPlateSplineCV(RHOS, n_bootstraps=3, random_state=0).fit(X, y)
+    with pytest.raises(ValueError, match="leaving a point out of the bag"):
+        BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, n_bootstraps=3).fit(X, y)
+
+
+def test_user_cv_that_cannot_fit_the_polynomial_names_the_split():
+    X, y = data(4, seed=2)
+    bad = [(np.array([0, 1, 2]), np.array([3])), (np.array([0, 1]), np.array([2, 3]))]
+    with pytest.raises(ValueError, match="split 1 trains on 2 distinct points") as info:
+        ThinPlateSplineCV(RHOS, cv=bad).fit(X, y)
+    assert "degree=1" not in str(info.value)  # degree already is 1
+    X2, y2 = data(12, seed=2)
+    bad2 = [(np.arange(4), np.arange(4, 12))]
+    with pytest.raises(ValueError, match="split 0 trains on 4 distinct points") as info:
+        ThinPlateSplineCV(RHOS, degree=2, cv=bad2).fit(X2, y2)
+    assert "degree=1" in str(info.value)
+
+
+def test_four_points_degree_1_default_cv_works():
+    X, y = data(4, seed=7)
+    cv = ThinPlateSplineCV(RHOS, n_bootstraps=20, random_state=0).fit(X, y)
+    assert np.isfinite(cv.best_error_)
+
+
+# ---------------------------------------------------------- messages
+@pytest.mark.parametrize(
+    "run",
+    [
+        lambda X, y, cv: ThinPlateSplineCV(RHOS, cv=cv).fit(X, y),
+        lambda X, y, cv: BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, cv=cv).fit(
+            X, y
+        ),
+        lambda X, y, cv: bootstrap_loo_error(Ridge(), X, y, cv=cv),
+    ],
+)
+def test_overlapping_train_and_test_indices_are_rejected(run):
+    X, y = data(20)
+    cv = [(np.arange(15), np.arange(10, 20))]
+    with pytest.raises(ValueError, match="split 0 has 5 indices in both its training and"):
+        run(X, y, cv)
+
+
+def test_empty_param_grid_is_a_clear_error():
+    X, y = data(20)
+    with pytest.raises(ValueError, match="param_grid has no candidates"):
+        BootstrapLOOSearchCV(ThinPlateSplineRegressor(), []).fit(X, y)
