@@ -401,10 +401,12 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self.bootstrap_computed_ = res.oob is not None
         self.n_splits_ = res.n_splits
         self.effective_dof_ = effective_dof
-        self.noise_std_ = float(noise_std[0]) if inp.y_1d else noise_std
+        if noise_std is not None and inp.y_1d:
+            noise_std = float(noise_std[0])
         _set_or_clear(self, "point_errors_", res.point_errors)
         _set_or_clear(self, "best_estimator_", best_estimator)
         _set_or_clear(self, "n_basis_", path.prob.n_basis if lowrank else None)
+        _set_or_clear(self, "noise_std_", noise_std)
         return self
 
     # -------------------------------------------------------------- predict
@@ -513,10 +515,19 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
 
 
 def _dof_and_noise(path, rho):
-    """``trace(H)`` and the noise std per target of the all-data fit at ``rho``."""
-    sp = path.spectral
+    """``trace(H)`` and the noise std per target of the all-data fit at ``rho``.
+
+    The rank-reduced path has no noise estimate (``None``); its dof comes from
+    its own factor.
+    """
     with np.errstate(over="ignore", under="ignore"):
         rho_n = np.array([rho]) / np.float64(path.scale) / path.scale
+    rho_n = np.minimum(rho_n, np.finfo(float).max)
+    if not hasattr(path, "spectral"):
+        from ._lowrank_fit import fit_at_rho
+
+        return float(fit_at_rho(path.prob, float(rho_n[0]))["effective_dof"]), None
+    sp = path.spectral
     m = sp.R.shape[-1]
     data = path.data
     r0, n = pure_error(data.group_of, data.w, data.y, data.K.shape[0])

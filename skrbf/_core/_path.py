@@ -36,7 +36,7 @@ from ._linalg import (
     project_blocks,
     project_vector,
 )
-from ._tolerances import UNISOLVENT_RTOL
+from ._tolerances import UNISOLVENT_RTOL, rho_is_polynomial_limit
 
 __all__ = [
     "PathFit",
@@ -591,7 +591,8 @@ def _compute_single(arrs, loss):
     def eigen_fallback():
         return _compute_stacked(arrs.stacked(), loss)[0]
 
-    if k < 3 or not np.all(np.isfinite(rhos)):  # nothing to reduce, or rho I (inf)
+    if k < 3 or rho_is_polynomial_limit(float(np.max(rhos)), np.abs(G22).sum(axis=0).max()):
+        # nothing to reduce, or rho beyond every eigenvalue / eps (G + rho I is rho I)
         return eigen_fallback()
     cmat, diag, off, tau, info = lapack.dsytrd(G22, lower=1, lwork=_LAPACK_BLOCK * k)
     V = np.asfortranarray(cmat[1:, : k - 1])

@@ -343,10 +343,16 @@ class RhoPath:
             return np.asarray(rhos_n, dtype=float) * scale * scale
 
     def to_normalized_units(self, rhos):
-        """Rhos in the units of ``X`` normalized (``rho / scale**2``; ``inf`` past the range)."""
+        """Rhos in the units of ``X`` normalized: ``rho / scale**2``.
+
+        Past the float range the result is the largest float, where the fit
+        is the weighted least-squares polynomial to rounding (any rho beyond
+        the largest eigenvalue / eps is), so every criterion stays finite.
+        """
         scale = np.float64(self.scale)
         with np.errstate(over="ignore", under="ignore"):
-            return np.asarray(rhos, dtype=float) / scale / scale
+            rhos_n = np.asarray(rhos, dtype=float) / scale / scale
+        return np.minimum(rhos_n, np.finfo(float).max)
 
     def rcond(self, rhos_n):
         """Reciprocal condition number of ``G + rho I`` for each (normalized) rho."""
@@ -357,7 +363,6 @@ class RhoPath:
         low = ev.min() + rhos_n
         with np.errstate(divide="ignore", invalid="ignore"):
             rc = np.where(top > 0, np.maximum(low, 0.0) / top, 0.0)
-        rc = np.where(np.isinf(rhos_n), 1.0, rc)  # rho I: perfectly conditioned
         return np.where(rc <= singular_tolerance(ev.size), 0.0, rc)
 
     def full_fit(self, rhos_n):
