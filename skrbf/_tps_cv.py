@@ -444,6 +444,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             return self.best_estimator_.predict(X)
         return self.best_estimator_.predict(X, return_std=True, noise_std=noise_std)
 
+    @available_if(refit_available("predict_interval", "ThinPlateSplineRegressor(rho=cv.rho_)"))
     def predict_interval(
         self,
         X,
@@ -462,6 +463,21 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         ``rho_`` with bootstrap multiplicities as weights) and the other
         parameters.
 
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+            Query points.
+        kind : {"confidence", "prediction", "bootstrap"}, default="confidence"
+            The interval (see :meth:`ThinPlateSplineRegressor.predict_interval`).
+        coverage : float, default=0.95
+            Nominal coverage.
+        noise_std : float or array-like of shape (n_targets,), default=None
+            Noise standard deviation instead of the estimate.
+        n_bootstraps : int, default=200
+            Bootstrap refits for ``kind="bootstrap"``.
+        random_state : int, RandomState instance or None, default=None
+            Seeds those refits.
+
         Returns
         -------
         lower, upper : ndarrays of shape (n_queries,) or (n_queries, n_targets)
@@ -476,8 +492,14 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             random_state=random_state,
         )
 
+    @available_if(refit_available("predict_gradient", "ThinPlateSplineRegressor(rho=cv.rho_)"))
     def predict_gradient(self, X):
         """Exact gradient of the refitted spline: ``best_estimator_.predict_gradient(X)``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+            Query points.
 
         Returns
         -------
@@ -486,8 +508,14 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         check_is_fitted(self, "best_estimator_")
         return self.best_estimator_.predict_gradient(X)
 
+    @available_if(refit_available("predict_hessian", "ThinPlateSplineRegressor(rho=cv.rho_)"))
     def predict_hessian(self, X):
         """Hessian of the refitted spline: ``best_estimator_.predict_hessian(X)``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+            Query points.
 
         Returns
         -------
@@ -497,8 +525,14 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         check_is_fitted(self, "best_estimator_")
         return self.best_estimator_.predict_hessian(X)
 
+    @available_if(refit_available("predict_laplacian", "ThinPlateSplineRegressor(rho=cv.rho_)"))
     def predict_laplacian(self, X):
         """Laplacian of the refitted spline: ``best_estimator_.predict_laplacian(X)``.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+            Query points.
 
         Returns
         -------

@@ -134,9 +134,10 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
     criterion : {"bootstrap_loo", "632", "632plus", "split_mean"}, \
             default="bootstrap_loo"
         The error that ranks candidates: Eq. 7, .632, .632+ or the per-split
-        mean (the names of :class:`~skrbf.ThinPlateSplineCV`). Its ``"loo"``
-        and ``"gcv"`` are not offered: they are closed forms of a linear
-        smoother's hat matrix, which a general estimator does not have.
+        mean (the names of :class:`~skrbf.ThinPlateSplineCV`). Its ``"loo"``,
+        ``"gcv"`` and ``"reml"`` are not offered: they are closed forms of a
+        linear smoother's hat matrix (or its spectrum), which a general
+        estimator does not have.
     loss : {"absolute", "squared"} or callable, default="absolute"
         Per-sample loss; ``"absolute"`` is the paper's.
     refit : bool, default=True

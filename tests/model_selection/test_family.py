@@ -77,10 +77,16 @@ def test_refit_false_predict_raises_the_same_error_on_both(make):
 def test_criterion_names_agree_and_the_search_documents_why_it_has_fewer():
     cv = ThinPlateSplineCV._parameter_constraints["criterion"][0].options
     search = BootstrapLOOSearchCV._parameter_constraints["criterion"][0].options
+    from skrbf._core._rho_cv import CRITERIA
+
     assert search < cv
-    assert cv - search == {"loo", "gcv"}
-    doc = BootstrapLOOSearchCV.__doc__
+    closed_form = {n for n, c in CRITERIA.items() if c.role == "select" and c.source == "path"}
+    assert cv - search == closed_form
+    assert {"loo", "gcv"} <= closed_form
+    doc = " ".join(BootstrapLOOSearchCV.__doc__.split())
     assert "hat matrix" in doc  # the reason, stated where a user looks
+    for name in closed_form:
+        assert f'``"{name}"``' in doc
 
 
 def test_rho_scaling_difference_is_documented_and_recorded():
