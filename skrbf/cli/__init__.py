@@ -330,11 +330,18 @@ def _smooth_command(args, progress):
             f"argument --neighbors: {args.neighbors} neighbors need at least as many points; "
             f"{args.input!r} has {points.shape[0]}"
         )
-    progress.update(
+    stage = (
         f"smoothing {points.shape[0]} points (k = {args.neighbors}, "
         f"{args.selection} {args.criterion})"
     )
-    log = progress.writer() if args.verbose else None
+    progress.update(stage)
+    if args.verbose:  # the smoother's messages: lines on stderr
+        log = progress.writer()
+    elif progress.enabled:  # ... or the latest of them in the progress line
+        smoother.set_params(verbose=1)
+        log = progress.writer(lambda line: progress.update(f"{stage}: {line.split('] ', 1)[-1]}"))
+    else:
+        log = None
     try:
         with contextlib.redirect_stdout(log) if log else contextlib.nullcontext():
             out = smoother.fit_transform(points)

@@ -96,9 +96,9 @@ class Progress:
                 _silence(out)
             self._draw()
 
-    def writer(self):
-        """A file-like object whose lines go through :meth:`message`."""
-        return _LineWriter(self)
+    def writer(self, handle=None):
+        """A file-like object whose lines go to ``handle`` (default: :meth:`message`)."""
+        return _LineWriter(self.message if handle is None else handle)
 
 
 def _silence(stream):
@@ -111,17 +111,17 @@ def _silence(stream):
 
 
 class _LineWriter:
-    """Collects writes into lines for :meth:`Progress.message` (for redirect_stdout)."""
+    """Collects writes into lines, each passed to ``handle`` (for redirect_stdout)."""
 
-    def __init__(self, progress):
-        self._progress = progress
+    def __init__(self, handle):
+        self._handle = handle
         self._buffer = ""
 
     def write(self, text):
         self._buffer += text
         *lines, self._buffer = self._buffer.split("\n")
         for line in lines:
-            self._progress.message(line)
+            self._handle(line)
         return len(text)
 
     def flush(self):

@@ -62,6 +62,9 @@ def test_smooth_shows_stages_on_a_terminal(cloud, capsys, monkeypatch):
     shown = term.getvalue()
     for stage in ("reading", "smoothing 200 points (k = 15, pooled loo)", "writing"):
         assert f"skrbf: {stage}" in shown
+    # the smoother's pass messages show in the progress line, not as lines of their own
+    assert "skrbf: smoothing 200 points (k = 15, pooled loo): pass 1: degree" in shown
+    assert "[LocalTPSSmoother]" not in shown
     assert "Smoothed 200 points" in capsys.readouterr().out  # results stay on stdout
 
 
