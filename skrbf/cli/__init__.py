@@ -142,7 +142,7 @@ def _check_output_folder(path, subfolders):
     probe = p
     while not probe.exists():
         probe = probe.parent
-    if not probe.is_dir():  # pragma: no cover - caught by the loop above
+    if not probe.is_dir():
         raise UserError(f"cannot create output folder {path!r}: {str(probe)!r} is not a folder")
     _probe_writable(probe, f"output folder {path!r}")
 
@@ -241,9 +241,14 @@ def _paper_command(args, progress):
         )
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            results = run_study(
-                cfg, progress=out, status=lambda note, s=stage: progress.update(f"{s}: {note}")
-            )
+            try:
+                results = run_study(
+                    cfg,
+                    progress=out,
+                    status=lambda note, s=stage: progress.update(f"{s}: {note}"),
+                )
+            except ValueError as exc:  # the study's message for data it cannot use
+                raise UserError(f"the study cannot run ({name}): {_one_line(exc)}") from None
         for w in caught:
             out(f"  warning: {w.message}")
         outdir = f"{args.outdir}/{name}"

@@ -331,3 +331,29 @@ def test_smooth_in_place_under_a_file_size_limit(files):
     _check_one_line(proc.stderr, f"cannot write '{src}': File too large; '{src}' is unchanged")
     assert src.read_bytes() == before
     assert not [p for p in files.iterdir() if p.name.startswith(".good.xyz")]
+
+
+def test_study_value_error_is_one_line(files, capsys, monkeypatch):
+    # a ValueError from the study's computation (here: the engine's check of a
+    # bootstrap set) is the library's message for data it cannot use
+    def engine(*args, **kwargs):
+        raise ValueError("cv: split 0 trains on 2 distinct points, fewer than the 3 ...")
+
+    monkeypatch.setattr(paper_module, "many_path_errors", engine)
+    argv = ["paper", f"{files}/p", "--points", "12", "--neighbors", "8", "--bootstraps", "2"]
+    assert main([*argv, "--noise", "0", "--neighbor-pool", "sample"]) == 2
+    _check_one_line(
+        capsys.readouterr().err,
+        "skrbf: error: the study cannot run (model-sample): cv: split 0 trains on 2 distinct",
+    )
+
+
+def test_a_bug_still_shows_its_traceback(files, monkeypatch):
+    # only user errors are turned into one line: anything else propagates
+    def engine(*args, **kwargs):
+        raise IndexError("a bug")
+
+    monkeypatch.setattr(paper_module, "many_path_errors", engine)
+    argv = ["paper", f"{files}/p", "--points", "12", "--neighbors", "8", "--bootstraps", "2"]
+    with pytest.raises(IndexError, match="a bug"):
+        main([*argv, "--noise", "0", "--neighbor-pool", "sample"])
