@@ -1,31 +1,33 @@
-"""ThinPlateSplineRegressor vs scipy's RBFInterpolator, side by side.
+"""ThinPlateSplineRegressor.fit vs scipy's RBFInterpolator and vs the floor.
 
-Same data, same rho, several repeats, median wall time; prints the ratio
-skrbf / scipy (below 1 means skrbf is faster). Also the peak memory that
-numpy allocates during ``predict`` (tracemalloc). Absolute times drift on
-shared machines; the ratios are the result.
+Same data, same rho, medians of ``--repeats`` runs in one process; the three
+timings of one repeat run back to back in rotating order, so that a shared
+machine's load affects them alike. The floor is what no exact fit can beat
+with this method: one evaluation of the N x N kernel matrix (skrbf's own
+threaded ``tps_kernel``) plus one Cholesky factorisation (LAPACK ``potrf``) of
+the projected ``(N - m) x (N - m)`` system, with the same BLAS threading as
+the fit (the fit itself evaluates only the upper triangle of the kernel). Prints
+the ratios skrbf / scipy (below 1: skrbf faster) and skrbf / floor. Also the
+prediction time and the peak memory numpy allocates during ``predict``
+(tracemalloc).
 
-Run: ``python benchmarks/bench_regressor.py [--repeats 5]``
+Run: ``python benchmarks/bench_regressor.py [--repeats 9] [--sizes 100 500 ...]``
 """
 
 import argparse
+import os
 import statistics
 import time
 import tracemalloc
 
 import numpy as np
 from scipy.interpolate import RBFInterpolator
+from scipy.linalg import lapack
 
 from skrbf import ThinPlateSplineRegressor
-
-
-def median_time(fn, repeats):
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+from skrbf._core._fit import _projected_blocks, normalize
+from skrbf._core._kernel import blas_context, polynomial_matrix, polynomial_powers, tps_kernel
+from skrbf._core._linalg import nullspace
 
 
 def peak_memory(fn):
@@ -36,25 +38,93 @@ def peak_memory(fn):
     return peak
 
 
+def projected_system(Xn, rho_n, degree=1):
+    """``Q2^T K Q2 + rho I`` (Fortran order, upper triangle), built once."""
+    powers = polynomial_powers(Xn.shape[1], degree)
+    ns = nullspace(polynomial_matrix(Xn, powers))
+    m = powers.shape[0]
+    G, _ = _projected_blocks(ns, tps_kernel(Xn[:m], Xn), np.asfortranarray(tps_kernel(Xn[m:])))
+    G.flat[:: G.shape[0] + 1] += rho_n
+    return G
+
+
+def floor_fit(Xn, G, clock):
+    """The floor: one kernel evaluation (all N x N entries) plus one Cholesky
+    factorisation of the projected system; the copy of ``G`` is not timed."""
+    A = G.copy(order="F")
+    with blas_context(Xn.shape[0]):
+        t0 = clock()
+        tps_kernel(Xn)
+        _, info = lapack.dpotrf(A, lower=0, overwrite_a=1, clean=0)
+        elapsed = clock() - t0
+    assert info == 0, "the projected system must be positive definite"
+    return elapsed
+
+
+def time_interleaved(tasks, repeats, clock=time.perf_counter):
+    """Median time of each task; the order rotates between repeats.
+
+    ``clock`` is ``time.perf_counter`` (wall time) or ``time.process_time``
+    (CPU time of all threads of the process: on a loaded shared machine, the
+    scheduler's time slices dominate the wall time of short runs, the CPU
+    time does not). A task that returns a float reports its own timed part
+    (measured with ``clock``).
+    """
+    names = list(tasks)
+    times = {k: [] for k in names}
+    for r in range(repeats):
+        for k in names[r % len(names) :] + names[: r % len(names)]:
+            t0 = clock()
+            own = tasks[k](clock)
+            elapsed = clock() - t0
+            times[k].append(own if isinstance(own, float) else elapsed)
+    return {k: statistics.median(v) for k, v in times.items()}
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
-    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--repeats", type=int, default=9)
     parser.add_argument("--rho", type=float, default=1e-3)
+    parser.add_argument("--sizes", type=int, nargs="+", default=[100, 500, 1000, 2000, 4000])
+    parser.add_argument("--no-predict", action="store_true")
+    parser.add_argument(
+        "--clock", choices=["wall", "cpu"], default="wall",
+        help="wall time (perf_counter) or CPU time of the process (process_time)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     rng = np.random.default_rng(0)
-    print(f"{'task':<34} {'skrbf s':>9} {'scipy s':>9} {'ratio':>7}")
-    for n in (500, 2000, 4000):
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    clock = time.perf_counter if args.clock == "wall" else time.process_time
+    print(
+        f"# {os.cpu_count()} CPUs, 1-minute load {load:.1f}; {args.clock} time, "
+        f"medians of {args.repeats} runs"
+    )
+    print(
+        f"{'N':>6} {'skrbf s':>9} {'scipy s':>9} {'floor s':>9} "
+        f"{'skrbf/scipy':>12} {'skrbf/floor':>12}"
+    )
+    for n in args.sizes:
         X = rng.uniform(size=(n, 2))
         y = np.sin(6 * X[:, 0]) * np.cos(4 * X[:, 1]) + 0.05 * rng.normal(size=n)
-        reps = args.repeats if n < 4000 else max(3, args.repeats // 2)
-        t_ours = median_time(
-            lambda X=X, y=y: ThinPlateSplineRegressor(rho=args.rho).fit(X, y), reps
+        norm = normalize(X)
+        Xn = norm.apply(X)
+        rho_n = args.rho / norm.scale**2
+        G = projected_system(Xn, rho_n)
+        tasks = {
+            "skrbf": lambda c, X=X, y=y: ThinPlateSplineRegressor(rho=args.rho).fit(X, y),
+            "scipy": lambda c, X=X, y=y: RBFInterpolator(
+                X, y, kernel="thin_plate_spline", smoothing=args.rho
+            ),
+            "floor": lambda c, Xn=Xn, G=G: floor_fit(Xn, G, c),
+        }
+        t = time_interleaved(tasks, args.repeats, clock)
+        print(
+            f"{n:>6} {t['skrbf']:>9.4f} {t['scipy']:>9.4f} {t['floor']:>9.4f} "
+            f"{t['skrbf'] / t['scipy']:>12.2f} {t['skrbf'] / t['floor']:>12.2f}",
+            flush=True,
         )
-        t_scipy = median_time(
-            lambda X=X, y=y: RBFInterpolator(X, y, kernel="thin_plate_spline", smoothing=args.rho),
-            reps,
-        )
-        print(f"{'fit N=' + str(n):<34} {t_ours:>9.4f} {t_scipy:>9.4f} {t_ours / t_scipy:>7.2f}")
+    if args.no_predict:
+        return
 
     n = 2000
     X = rng.uniform(size=(n, 2))
@@ -64,10 +134,13 @@ def main(argv=None):
     theirs = RBFInterpolator(X, y, kernel="thin_plate_spline", smoothing=args.rho)
     err = np.abs(ours.predict(Xq) - theirs(Xq)).max() / np.abs(theirs(Xq)).max()
     reps = max(3, args.repeats // 2)
-    t_ours = median_time(lambda: ours.predict(Xq), reps)
-    t_scipy = median_time(lambda: theirs(Xq), reps)
-    label = "predict 100k from N=2000"
-    print(f"{label:<34} {t_ours:>9.4f} {t_scipy:>9.4f} {t_ours / t_scipy:>7.2f}")
+    t = time_interleaved(
+        {"skrbf": lambda c: ours.predict(Xq), "scipy": lambda c: theirs(Xq)}, reps, clock
+    )
+    print(
+        f"predict 100k from N=2000: skrbf {t['skrbf']:.4f} s, scipy {t['scipy']:.4f} s, "
+        f"ratio {t['skrbf'] / t['scipy']:.2f}"
+    )
     peak = peak_memory(lambda: ours.predict(Xq))
     out_mb = Xq.shape[0] * 8 / 2**20
     print(

@@ -436,3 +436,39 @@ def test_huge_n_gets_a_memory_error_before_allocating(monkeypatch):
         ThinPlateSplineRegressor().fit(X, X[:, 0])
     monkeypatch.setenv("SKRBF_MEMORY_LIMIT", "none")
     ThinPlateSplineRegressor(rho=1e-3).fit(X[:500], X[:500, 0])
+
+
+# ------------------------------------------------ speed path (issue 11): exactness
+@pytest.mark.parametrize("n", [1, 2, 7, 300, 1500])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_upper_kernel_equals_the_full_kernel(n, weighted):
+    from skrbf._core._kernel import tps_kernel_upper
+
+    rng = np.random.default_rng(n)
+    X = rng.uniform(-1, 1, size=(n, 2))
+    d = rng.uniform(0.5, 2.0, size=n) if weighted else None
+    full = tps_kernel(X)
+    if weighted:
+        full = full * d[:, None] * d[None, :]
+    upper = tps_kernel_upper(X, weights=d)
+    assert upper.flags.f_contiguous
+    iu = np.triu_indices(n)
+    np.testing.assert_allclose(upper[iu], full[iu], rtol=1e-15, atol=1e-300)
+
+
+@pytest.mark.parametrize("rho", [0.0, 1e-9, 1e-3, 10.0])
+def test_condition_estimate_is_a_lower_bound_or_lapack(rho):
+    # rcond is LAPACK's estimate, or (when that is certain to exceed
+    # RCOND_WARN) the lower bound rho / (||G|| + rho): never above the truth.
+    X, y, _ = _data(120, 2)
+    reg = ThinPlateSplineRegressor(rho=rho).fit(X, y)
+    from skrbf._core._kernel import polynomial_powers
+
+    Xn = (X - reg.shift_) / reg.scale_
+    P = polynomial_matrix(Xn, polynomial_powers(2, 1))
+    Q, _ = np.linalg.qr(P, mode="complete")
+    G = Q[:, 3:].T @ tps_kernel(Xn) @ Q[:, 3:] + rho / reg.scale_**2 * np.eye(117)
+    ev = np.linalg.eigvalsh(G)
+    true_rcond_2 = ev.min() / ev.max()
+    # 1-norm vs 2-norm condition numbers differ by at most a factor k = 117
+    assert 0 < reg.condition_rcond_ <= 117 * true_rcond_2

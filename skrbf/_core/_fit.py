@@ -15,6 +15,7 @@ from ._kernel import (
     polynomial_matrix,
     polynomial_powers,
     tps_kernel,
+    tps_kernel_upper,
 )
 from ._linalg import (
     lift,
@@ -224,15 +225,21 @@ def _kernel_blocks(Xn, m, d, K=None):
     """Kernel rows of the first ``m`` points and the trailing block, weighted.
 
     Returns ``(Ks, Kb)``: ``Ks = D K[:m, :] D`` (C order) and the trailing
-    ``D K[m:, m:] D`` as a Fortran-ordered array (the transpose of a
-    C-ordered symmetric matrix), ready for in-place BLAS/LAPACK.
+    ``D K[m:, m:] D`` as a Fortran-ordered array of which only the upper
+    triangle is valid (:func:`~._kernel.tps_kernel_upper`), ready for
+    in-place BLAS/LAPACK.
     """
     if K is not None:
         Ks = np.array(K[:m, :])
         Kb = np.array(K[m:, m:], order="F")
     else:
         Ks = tps_kernel(Xn[:m], Xn)
-        Kb = tps_kernel(Xn[m:]).T
+        # only its upper triangle is valid, and read below
+        Kb = tps_kernel_upper(Xn[m:], weights=None if d is None else d[m:])
+        if d is not None:
+            Ks *= d[:m, None]
+            Ks *= d[None, :]
+        return Ks, Kb
     if d is not None:
         Ks *= d[:m, None]
         Ks *= d[None, :]
@@ -253,7 +260,8 @@ def _projected_blocks(ns, Ks, Kb):
     KY = np.empty_like(Y)
     KY[:m] = Ks @ Y
     KY[m:] = Ks[:, m:].T @ Y[:m]
-    KY[m:] += Kb @ Y[m:]
+    if Kb.size:
+        KY[m:] += blas.dsymm(1.0, Kb, Y[m:], side=0, lower=0)  # reads Kb's upper triangle
     W = KY @ T
     S = T.T @ (Y.T @ W)
     Z = W - 0.5 * (Y @ S)

@@ -4,6 +4,7 @@ Plain numpy in, numpy out. Nothing here knows about estimators.
 """
 
 import contextlib
+import math
 import os
 import threading
 from concurrent.futures import ThreadPoolExecutor
@@ -25,6 +26,7 @@ __all__ = [
     "single_blas_thread",
     "tps_from_sqdist",
     "tps_kernel",
+    "tps_kernel_upper",
 ]
 
 #: Default scratch memory for one evaluation chunk, in bytes.
@@ -119,14 +121,38 @@ def single_blas_thread():
 SMALL_SYSTEM = 600
 
 
+def idle_cores():
+    """Cores not busy with other work: ``cpu_count - (1-minute load - 1)``.
+
+    The load average counts runnable threads of every process, this one
+    included (hence the ``- 1``). Where it is unavailable every core counts
+    as idle.
+    """
+    n_cpu = os.cpu_count() or 1
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # pragma: no cover - not on POSIX
+        return float(n_cpu)
+    return float(min(n_cpu, max(n_cpu - max(load - 1.0, 0.0), 1.0)))
+
+
 def blas_context(n):
-    """:func:`single_blas_thread` for systems of at most ``SMALL_SYSTEM`` rows."""
-    return single_blas_thread() if n <= SMALL_SYSTEM else contextlib.nullcontext()
+    """One BLAS thread for small systems and on a busy machine, else the default.
+
+    :func:`single_blas_thread` when ``n <= SMALL_SYSTEM`` (threads cost more
+    than they save) or when fewer than two cores are idle
+    (:func:`idle_cores`): a threaded Cholesky whose threads are preempted by
+    other processes waits for them at every block and ran 4-5x slower than
+    one thread on a loaded 2-core machine (``benchmarks/bench_regressor.py``).
+    """
+    if n <= SMALL_SYSTEM or idle_cores() < 2.0:
+        return single_blas_thread()
+    return contextlib.nullcontext()
 
 
 def default_n_threads():
-    """Threads for chunked kernel work: one per CPU, at most 4."""
-    return min(4, os.cpu_count() or 1)
+    """Threads for chunked kernel work: one per idle core, at most 4."""
+    return max(1, min(4, int(idle_cores())))
 
 
 def run_chunks(work, starts, n_threads=None):
@@ -177,6 +203,68 @@ def tps_kernel(X, Y=None, *, n_threads=None):
 
     run_chunks(work, list(range(0, n, rows)), n_threads)
     return K
+
+
+#: Kernel entries per chunk of :func:`tps_kernel_upper` (512 KiB of float64
+#: per scratch buffer, reused chunk after chunk: no allocation per chunk).
+_UPPER_CHUNK = 65_536
+
+
+def _upper_chunks(n, chunk=_UPPER_CHUNK):
+    """Row ranges ``[s, e)`` whose lower-triangle blocks ``(e - s) x e`` hold
+    about ``chunk`` entries each."""
+    out, s = [], 0
+    while s < n:
+        r = max(1, int((-s + math.sqrt(s * s + 4.0 * chunk)) / 2.0))
+        e = min(n, s + r)
+        out.append((s, e))
+        s = e
+    return out
+
+
+def tps_kernel_upper(X, *, weights=None, n_threads=None):
+    """Upper triangle of the symmetric kernel matrix of ``X``, Fortran-ordered.
+
+    Returns an ``(n, n)`` Fortran-ordered array whose upper triangle (diagonal
+    included) holds ``phi(|x_i - x_j|)``; the strictly lower triangle is
+    uninitialized. That is what LAPACK/BLAS routines reading ``uplo="U"``
+    (``potrf``, ``syr2k``, ``symm``, ``syevd``) need, at half the kernel
+    evaluations of :func:`tps_kernel` and without a copy: it is the lower
+    triangle of a C-ordered array, computed in row chunks of bounded size
+    (squared distances by ``cdist``, exact differences) with reused scratch
+    buffers, threaded like :func:`tps_kernel` when large. With ``weights``
+    ``d`` the entries are ``d_i phi_ij d_j``.
+    """
+    X = np.asarray(X, dtype=float)
+    n = X.shape[0]
+    K = np.empty((n, n))  # C order; its transpose is the F-ordered result
+    if n == 0:
+        return K.T
+    if n * n < 2 * _PARALLEL_MIN_ENTRIES:
+        n_threads = 1
+    elif n_threads is None:
+        n_threads = default_n_threads()
+    chunks = _upper_chunks(n)
+    size = max((e - s) * e for s, e in chunks)
+    scratch = threading.local()
+
+    def work(i):
+        s, e = chunks[i]
+        if not hasattr(scratch, "d2"):
+            scratch.d2, scratch.log = np.empty(size), np.empty(size)
+        d2 = scratch.d2[: (e - s) * e].reshape(e - s, e)
+        half_log = scratch.log[: (e - s) * e].reshape(e - s, e)
+        cdist(X[s:e], X[:e], "sqeuclidean", out=d2)
+        np.maximum(d2, TINY_SQDIST, out=d2)
+        np.log(d2, out=half_log)
+        half_log *= 0.5
+        if weights is not None:
+            d2 *= weights[s:e, None]
+            d2 *= weights[None, :e]
+        np.multiply(d2, half_log, out=K[s:e, :e])
+
+    run_chunks(work, list(range(len(chunks))), n_threads)
+    return K.T
 
 
 def _evaluate_chunk(Xq, centers, sq_centers, coef, poly_coef, powers):

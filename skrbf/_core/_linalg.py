@@ -28,7 +28,7 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import blas, lapack
 
-from ._tolerances import rho_is_polynomial_limit, singular_tolerance
+from ._tolerances import RCOND_WARN, rho_is_polynomial_limit, singular_tolerance
 
 __all__ = [
     "NullSpace",
@@ -178,8 +178,12 @@ def solve_projected(make_G, b, rho):
     epsilon (:func:`~._tolerances.rho_is_polynomial_limit`; ``rho = inf``
     included) ``G + rho I`` is ``rho I`` to rounding: ``c = b / rho``
     (method ``"limit"``, rcond 1), never NaN. Otherwise Cholesky (LAPACK
-    ``potrf``) with a 1-norm condition estimate (``pocon``; the norm is
-    bounded within a factor 2 from the triangle). If the factorisation fails
+    ``potrf``). Since ``G`` is positive semi-definite, the reciprocal
+    condition number of ``G + rho I`` is at least ``rho / (||G|| + rho)``
+    (the norm bounded from the triangle): when that bound already reaches
+    :data:`~._tolerances.RCOND_WARN` it is returned as ``rcond`` (no warning
+    can be due); otherwise the 1-norm condition estimate of ``pocon`` is
+    computed (about a tenth of the Cholesky's time). If the factorisation fails
     or the reciprocal condition number is at most
     :func:`~._tolerances.singular_tolerance` the system is numerically
     singular and a truncated eigendecomposition gives the minimum-norm
@@ -188,25 +192,32 @@ def solve_projected(make_G, b, rho):
     Returns
     -------
     ProjectedSolve
-        ``rcond`` is the estimated reciprocal condition number (0 when the
-        matrix is numerically singular); ``method`` is ``"cholesky"``,
+        ``rcond`` is the estimated reciprocal condition number, or the lower
+        bound above when that exceeds ``RCOND_WARN`` (0 when the matrix is
+        numerically singular); ``method`` is ``"cholesky"``,
         ``"eigh"`` or ``"limit"``.
     """
     M = make_G()
     k = M.shape[0]
     if k == 0:
         return ProjectedSolve(np.zeros_like(b), 1.0, "cholesky")
-    gnorm = lapack.dlantr("1", M) + lapack.dlantr("I", M)
+    gnorm = lapack.dlantr("1", M) + lapack.dlantr("I", M)  # >= ||G||_1 >= lambda_max
     if rho_is_polynomial_limit(rho, gnorm):
         return ProjectedSolve(b / rho, 1.0, "limit")
     M.flat[:: k + 1] += rho
     anorm = gnorm + rho
+    # G is positive semi-definite, so every eigenvalue of G + rho I lies in
+    # [rho, gnorm + rho]: its reciprocal condition number is at least this.
+    bound = rho / anorm
     c, info = lapack.dpotrf(M, lower=0, overwrite_a=1, clean=0)
     rcond = 0.0
     if info == 0:
-        rcond, info = lapack.dpocon(c, anorm)
-        if info != 0 or not np.isfinite(rcond):  # pragma: no cover - LAPACK error
-            rcond = 0.0
+        if bound >= RCOND_WARN:
+            rcond = bound  # guaranteed well conditioned: no estimate needed
+        else:
+            rcond, info = lapack.dpocon(c, anorm)
+            if info != 0 or not np.isfinite(rcond):  # pragma: no cover - LAPACK error
+                rcond = 0.0
     if rcond > singular_tolerance(k):
         x, info = lapack.dpotrs(c, b, lower=0)
         return ProjectedSolve(x, rcond, "cholesky")

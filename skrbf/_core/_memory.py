@@ -16,6 +16,9 @@ The budget is, in this order of precedence:
    physical pages);
 3. when neither can be determined, no limit.
 
+Without the environment variable, requests below :data:`ALWAYS_AFFORDABLE`
+(64 MiB) pass unchecked.
+
 The environment variable is read at every check, so it can be set after
 import (``os.environ["SKRBF_MEMORY_LIMIT"] = "2G"``).
 """
@@ -33,6 +36,8 @@ __all__ = [
 
 #: Fraction of the currently available memory that one dense computation may use.
 MEMORY_FRACTION = 0.8
+#: Without ``SKRBF_MEMORY_LIMIT``, requests up to this many bytes are not checked.
+ALWAYS_AFFORDABLE = 64 * 2**20
 
 _ENV = "SKRBF_MEMORY_LIMIT"
 _UNITS = {"": 1, "B": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
@@ -108,6 +113,8 @@ def check_memory(n_bytes, *, what, hint):
     less.
     >>> del os.environ["SKRBF_MEMORY_LIMIT"]
     """
+    if n_bytes <= ALWAYS_AFFORDABLE and _ENV not in os.environ:
+        return  # not worth reading /proc/meminfo for (fixed cost of small fits)
     budget = memory_budget()
     if budget is None or n_bytes <= budget:
         return

@@ -28,6 +28,8 @@ def test_default_is_a_fraction_of_available(monkeypatch):
     monkeypatch.setattr(_memory, "available_memory", lambda: None)
     assert _memory.memory_budget() is None
     _memory.check_memory(10**15, what="x", hint="y")  # unknown memory: no limit
+    monkeypatch.setattr(_memory, "available_memory", lambda: 1000)
+    _memory.check_memory(2**20, what="x", hint="y")  # small requests pass unchecked
 
 
 def test_available_memory_is_positive():
