@@ -503,6 +503,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         Parameters
         ----------
         X : array-like of shape (n_queries, n_features)
+            Query points, in the units of the training ``X``.
         kind : {"confidence", "prediction", "bootstrap"}, default="confidence"
             ``"confidence"``: Bayesian credible interval for the surface
             ``s(x)``, ``y_pred -+ z std`` with ``std`` from
@@ -556,6 +557,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         Parameters
         ----------
         X : array-like of shape (n_queries, n_features)
+            Query points, in the units of the training ``X``.
 
         Returns
         -------
@@ -592,6 +594,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         Parameters
         ----------
         X : array-like of shape (n_queries, n_features)
+            Query points, in the units of the training ``X``.
 
         Returns
         -------
@@ -609,6 +612,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         Parameters
         ----------
         X : array-like of shape (n_queries, n_features)
+            Query points, in the units of the training ``X``.
 
         Returns
         -------
