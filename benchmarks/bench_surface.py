@@ -10,9 +10,13 @@ input's (lower is better), and the wall time, for
 - CGAL's ``jet_smooth_point_set`` with k = 50 (if the ``cgal`` package is
   installed);
 - a local plane (PCA) projection with k = 50;
-- fixed-rho local TPS (degree 2, rho = 3, one pass).
+- fixed-rho local TPS (degree 2, rho = 3, one pass);
+- ``blend=True``: every local fit evaluated at all of its members, the
+  estimates combined with partition-of-unity weights, rho chosen by the
+  blended output's exact leave-one-out error.
 
-Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]``
+Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
+[--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
 """
 
 import argparse
@@ -48,20 +52,33 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--levels", default="0.25,0.5,1,2")
     parser.add_argument("--criteria", default="bootstrap_loo,loo")
+    parser.add_argument(
+        "--methods",
+        default="auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane",
+        help="comma-separated subset of the methods to run",
+    )
     args = parser.parse_args(argv)
+    chosen = set(args.methods.split(","))
     bunny = load_bunny()
     V, F = bunny.vertices, bunny.faces
     levels = [float(v) for v in args.levels.split(",")]
     methods = {
         f"skrbf auto ({c})": (lambda P, c=c: LocalTPSSmoother(50, criterion=c, random_state=0))
         for c in args.criteria.split(",")
+        if f"auto_{c}" in chosen
     }
-    methods["skrbf degree='average' (loo)"] = lambda P: LocalTPSSmoother(
-        50, degree="average", random_state=0
-    )
-    methods["skrbf fixed degree 2, rho 3"] = lambda P: LocalTPSSmoother(
-        50, rhos=[3.0], degree=2, criterion="loo", n_passes=1, random_state=0
-    )
+    if "average" in chosen:
+        methods["skrbf degree='average' (loo)"] = lambda P: LocalTPSSmoother(
+            50, degree="average", random_state=0
+        )
+    if "fixed" in chosen:
+        methods["skrbf fixed degree 2, rho 3"] = lambda P: LocalTPSSmoother(
+            50, rhos=[3.0], degree=2, criterion="loo", n_passes=1, random_state=0
+        )
+    if "blend" in chosen:
+        methods["skrbf blend=True (loo)"] = lambda P: LocalTPSSmoother(
+            50, blend=True, random_state=0
+        )
     print(f"{'method':<34}" + "".join(f"{'level ' + str(lv):>16}" for lv in levels))
     rows = {}
     for lv in levels:
@@ -74,22 +91,25 @@ def main(argv=None):
             dt = time.perf_counter() - t0
             ratio = distance_to_mesh(out, V, F).mean() / base
             deg = "avg" if smoother.estimators_ else "/".join(map(str, np.unique(smoother.degree_)))
-            detail = f"d{deg} p{smoother.n_passes_}"
+            rho = "" if smoother.estimators_ else f" r{np.median(smoother.rho_):.3g}"
+            detail = f"d{deg} p{smoother.n_passes_}{rho}"
             rows.setdefault(name, []).append(f"{ratio:6.3f} {dt:4.0f}s {detail}")
-        t0 = time.perf_counter()
-        jet = cgal_jet(noisy, 50)
-        dt = time.perf_counter() - t0
-        rows.setdefault("CGAL jet_smooth_point_set k=50", []).append(
-            "not installed"
-            if jet is None
-            else f"{distance_to_mesh(jet, V, F).mean() / base:6.3f} {dt:4.0f}s"
-        )
-        t0 = time.perf_counter()
-        plane = pca_plane(noisy, 50)
-        dt = time.perf_counter() - t0
-        rows.setdefault("PCA plane projection k=50", []).append(
-            f"{distance_to_mesh(plane, V, F).mean() / base:6.3f} {dt:4.0f}s"
-        )
+        if "jet" in chosen:
+            t0 = time.perf_counter()
+            jet = cgal_jet(noisy, 50)
+            dt = time.perf_counter() - t0
+            rows.setdefault("CGAL jet_smooth_point_set k=50", []).append(
+                "not installed"
+                if jet is None
+                else f"{distance_to_mesh(jet, V, F).mean() / base:6.3f} {dt:4.0f}s"
+            )
+        if "plane" in chosen:
+            t0 = time.perf_counter()
+            plane = pca_plane(noisy, 50)
+            dt = time.perf_counter() - t0
+            rows.setdefault("PCA plane projection k=50", []).append(
+                f"{distance_to_mesh(plane, V, F).mean() / base:6.3f} {dt:4.0f}s"
+            )
         print(f"level {lv} done", flush=True)
     for name, cells in rows.items():
         print(f"{name:<34}" + "".join(f"{c:>22}" for c in cells))

@@ -27,8 +27,10 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
 from .._core._bootstrap import draw_bootstrap
+from .._core._fit import group_sums
 from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
 from .._core._multi import make_problem, many_path_errors, stacked_fits
+from .._core._path import decompose, path_fit_criteria
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
@@ -101,11 +103,13 @@ class _Heights(NamedTuple):
     """The height fields at the chosen ``(degree, rho)`` and the smoothed points.
 
     ``coef`` ``(n, k)``: RBF weights; ``poly`` ``(n, 6)``: polynomial
-    coefficients (the first 3 for degree 1); ``smoothed`` ``(n, 3)``.
+    coefficients (the first 3 for degree 1); ``fitted`` ``(n, k)``: each
+    fit's heights at its members; ``smoothed`` ``(n, 3)``.
     """
 
     coef: np.ndarray
     poly: np.ndarray
+    fitted: np.ndarray
     smoothed: np.ndarray
 
 
@@ -210,26 +214,144 @@ def _select_local(local, radius, rhos, rng, settings):
     return _Selection(rhos[rho_idx], degree, score, curves, training, point_curves)
 
 
-def _fit_heights(frames, selection, chunk_size):
-    """Every point's height field at its ``(degree, rho)``; the point projected onto it."""
+def _fit_heights(frames, selection, chunk_size, data_points=None):
+    """Every point's height field at its ``(degree, rho)``; the smoothed points.
+
+    Each point is projected onto its own height field, or, with
+    ``data_points``, the estimates of every fit at its members are blended
+    (:func:`_blend`).
+    """
     local = frames.local
     n, k = local.shape[:2]
     coef = np.zeros((n, k))
     poly = np.zeros((n, 6))
-    w_fit = np.empty(n)
+    w_fit = np.empty((n, k))
     for deg in np.unique(selection.degree):
         sel = np.flatnonzero(selection.degree == deg)
         for start in range(0, sel.size, chunk_size):
             part = sel[start : start + chunk_size]
             L = local[part]
             fitted, lam, a = stacked_fits(L[:, :, :2], L[:, :, 2], selection.rho[part], int(deg))
-            w_fit[part] = fitted[:, 0]
+            w_fit[part] = fitted
             coef[part] = lam
             poly[part, : a.shape[1]] = a
+    if data_points is not None:
+        return _Heights(coef, poly, w_fit, _blend(frames, w_fit, data_points))
     center = local[:, 0, :].copy()
-    center[:, 2] = w_fit
+    center[:, 2] = w_fit[:, 0]
     smoothed = to_world(center[:, None, :], frames.origin, frames.basis, frames.radius)[:, 0, :]
-    return _Heights(coef, poly, smoothed)
+    return _Heights(coef, poly, w_fit, smoothed)
+
+
+# ----------------------------------------------------------------- blending
+def _blend_weights(local):
+    """Partition-of-unity weights ``(n, k)`` of each fit at its members.
+
+    ``(1 - q**2)**2`` with ``q`` a member's tangent-plane distance from the
+    neighborhood's own point over the largest such distance: 1 at the point
+    itself, 0 at the farthest member, smooth in between.
+    """
+    d2 = ((local[:, :, :2] - local[:, :1, :2]) ** 2).sum(axis=-1)
+    q2 = d2 / np.maximum(d2.max(axis=1, keepdims=True), np.finfo(float).tiny)
+    return (1.0 - q2) ** 2
+
+
+def _blend(frames, heights, data_points):
+    """Blend every fit's estimates of its members: ``(n, 3)``.
+
+    Member ``m`` of neighborhood ``i`` is moved along the normal of frame
+    ``i`` onto fit ``i`` (height ``heights[i, m]``); each point is the
+    weighted mean of the estimates of the fits it belongs to
+    (:func:`_blend_weights`, normalized per point).
+    """
+    n = data_points.shape[0]
+    w = _blend_weights(frames.local)
+    move = (heights - frames.local[:, :, 2]) * frames.radius[:, None] * w  # (n, k)
+    rows = frames.idx.reshape(-1)
+    disp = np.zeros((n, 3))
+    for c in range(3):
+        disp[:, c] = np.bincount(
+            rows, weights=(move * frames.basis[:, 2, c][:, None]).reshape(-1), minlength=n
+        )
+    total = np.bincount(rows, weights=w.reshape(-1), minlength=n)
+    return data_points + disp / total[:, None]
+
+
+def _path_fits(local, degree, rhos):
+    """Fitted and exact LOO heights, each ``(P, k, R)``, of the neighborhoods in ``local``."""
+    P, k = local.shape[:2]
+    fitted = np.empty((P, k, rhos.size))
+    loo = np.empty((P, k, rhos.size))
+    problems = [make_problem(L[:, :2], L[:, 2], degree) for L in local]
+    trivial = [p for p in range(P) if problems[p][0].trivial]
+    if trivial:
+        K = np.stack([problems[p][0].K for p in trivial])
+        Pm = np.stack([problems[p][0].P for p in trivial])
+        y = np.stack([problems[p][0].y for p in trivial])
+        rho_n = rhos[None, :] / np.square([problems[p][1] for p in trivial])[:, None]
+        pf = path_fit_criteria(decompose(K, Pm, y), y, rho_n)
+        fitted[trivial] = pf.fitted[..., 0]
+        loo[trivial] = pf.loo[..., 0]
+    for p in (p for p in range(P) if not problems[p][0].trivial):
+        data, scale = problems[p]  # tangent-plane duplicates: grouped locations
+        wg, yg = group_sums(data.group_of, data.w, data.y, data.K.shape[0])
+        pf = path_fit_criteria(decompose(data.K, data.P, yg, np.sqrt(wg)), yg, rhos / scale**2)
+        fitted[p] = pf.fitted[data.group_of, :, 0]
+        loo[p] = pf.loo[data.group_of, :, 0]
+    return fitted, loo
+
+
+def _select_blended(frames, rhos, rng, settings):
+    """Pooled ``(degree, rho)`` by the exact LOO error of the *blended* output.
+
+    Evaluation points: clusters of ``min(10, k)`` nearest members around
+    randomly chosen seeds, about ``n_select`` in all. For each, every fit
+    it belongs to predicts it with the point left out (exact LOO along the
+    whole grid); the blended leave-one-out estimate is the weighted mean of
+    these moves (as in :func:`_blend`), and the criterion is the mean length
+    of its difference from the point (world units). The training curves
+    are the same for the blended fit itself.
+    """
+    local, idx = frames.local, frames.idx
+    n, k = idx.shape
+    m = min(10, k)
+    n_eval = n if settings.n_select is None else min(settings.n_select, n)
+    seeds = np.sort(rng.choice(n, size=max(1, n_eval // m), replace=False))
+    evaluated = np.zeros(n, dtype=bool)
+    evaluated[idx[seeds, :m]] = True
+    hits = evaluated[idx]  # (n, k): member is an evaluation point
+    fits = np.flatnonzero(hits.any(axis=1))
+    hits = hits[fits]
+    w = _blend_weights(local[fits])
+    eval_ids, slot = np.unique(idx[fits][hits], return_inverse=True)
+    total = np.bincount(slot, weights=w[hits], minlength=eval_ids.size)
+    offsets = np.concatenate([[0], np.cumsum(hits.sum(axis=1))])
+    curves, training = {}, {}
+    best = (np.inf, None, None)
+    for deg in settings.degrees:
+        moves = {"fit": np.zeros((eval_ids.size, 3, rhos.size)), "loo": None}
+        moves["loo"] = np.zeros_like(moves["fit"])
+        for start in range(0, fits.size, settings.chunk_size):
+            stop = min(start + settings.chunk_size, fits.size)
+            f = fits[start:stop]
+            h = hits[start:stop]
+            slots = slot[offsets[start] : offsets[stop]]
+            normals = np.broadcast_to(frames.basis[f, None, 2, :], (f.size, k, 3))[h]
+            scale = (frames.radius[f, None] * w[start:stop])[h]
+            for key, heights in zip(("fit", "loo"), _path_fits(local[f], deg, rhos), strict=True):
+                move = (heights - local[f][:, :, 2:3])[h] * scale[:, None]  # (hits, R)
+                np.add.at(moves[key], slots, move[:, None, :] * normals[:, :, None])
+            settings.log(f"blended LOO: {stop}/{fits.size} neighborhoods")
+        err = {key: np.linalg.norm(v / total[:, None, None], axis=1) for key, v in moves.items()}
+        curves[deg] = mean = err["loo"].mean(axis=0)
+        training[deg] = err["fit"].mean(axis=0)
+        j = best_index(mean, "blended loo")
+        if mean[j] < best[0]:
+            best = (float(mean[j]), deg, float(rhos[j]))
+    settings.log(f"blended pooled choice: degree {best[1]}, rho {best[2]:g}")
+    rho = np.full(n, best[2])
+    degree = np.full(n, best[1], dtype=int)
+    return _Selection(rho, degree, best[0], curves, training, None)
 
 
 def _noise_estimate(score, criterion):
@@ -327,6 +449,15 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     store_curves : bool, default=False
         Keep the per-point criterion curves of ``"local"`` selection in
         ``curves_``.
+    blend : bool, default=False
+        Instead of projecting each point onto its own fit, evaluate every
+        local fit at all of its members and combine the estimates of each
+        point with partition-of-unity weights (``(1 - q**2)**2``, ``q`` the
+        distance from the neighborhood's own point over the largest);
+        rho and degree are then chosen by the exact leave-one-out error of
+        the *blended* output (pooled over about ``n_select`` points in
+        clusters). Needs ``selection="pooled"`` and ``criterion="loo"``.
+        :meth:`transform` still projects onto single fits.
     chunk_size : int, default=2000
         Neighborhoods per batch.
     n_jobs : int, default=None
@@ -412,6 +543,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "n_passes": [StrOptions({"auto"}), Interval(Integral, 1, None, closed="left")],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
+        "blend": ["boolean"],
         "chunk_size": [Interval(Integral, 1, None, closed="left")],
         "n_jobs": [Integral, None],
         "random_state": ["random_state"],
@@ -431,6 +563,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         n_passes="auto",
         scale_rho_by_size=True,
         store_curves=False,
+        blend=False,
         chunk_size=2000,
         n_jobs=None,
         random_state=None,
@@ -446,6 +579,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.n_passes = n_passes
         self.scale_rho_by_size = scale_rho_by_size
         self.store_curves = store_curves
+        self.blend = blend
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
         self.random_state = random_state
@@ -514,6 +648,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     def _run_pass(self, X, frame_points, rhos, rng, settings):
         """One pass: neighborhoods and frames from ``frame_points``, fits of ``X``."""
         frames = build_frames(frame_points, X, self.n_neighbors)
+        if self.blend:
+            selection = _select_blended(frames, rhos, rng, settings)
+            return _Pass(
+                frame_points, frames, selection, _fit_heights(frames, selection, self.chunk_size, X)
+            )
         select = _select_pooled if self.selection == "pooled" else _select_local
         selection = select(frames.local, frames.radius, rhos, rng, settings)
         heights = _fit_heights(frames, selection, self.chunk_size)
@@ -549,6 +688,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             return self._fit_average(X)
         rhos = self._grid()
         settings = self._settings()
+        if self.blend and (self.selection != "pooled" or self.criterion != "loo"):
+            raise ValueError(
+                "blend=True chooses rho by the blended output's exact leave-one-out error: it "
+                f"needs selection='pooled' and criterion='loo'; got selection={self.selection!r}, "
+                f"criterion={self.criterion!r}."
+            )
         Xd, row_of, first = self._check_distinct(X)
         rng = check_random_state(self.random_state)
         t0 = time.perf_counter()
