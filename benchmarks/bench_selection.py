@@ -384,6 +384,48 @@ def report_rst(rows, file=None):
         print("   " + ", ".join(cells), file=file)
 
 
+def plot(rows, path):
+    """Box plots of the ratio for the main settings (matplotlib)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    unique = {}
+    for r in rows:
+        unique[(r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"])] = r
+    rows = list(unique.values())
+    main_settings = [
+        "bootstrap_loo|absolute|scaled|min",
+        "bootstrap_loo|absolute|unscaled|min",
+        "bootstrap_loo|squared|scaled|min",
+        "split_mean|squared|scaled|min",
+        "loo|squared|-|min",
+        "reml|-|-|min",
+        "gcv|squared|-|min",
+        "632plus|absolute|scaled|min",
+        "632|absolute|scaled|min",
+        "bootstrap_loo|absolute|scaled|1se",
+    ]
+    sizes = sorted({r["n"] for r in rows})
+    fig, axes = plt.subplots(1, len(sizes), figsize=(4.5 * len(sizes), 4.5), sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, n in zip(axes, sizes, strict=True):
+        data = [
+            [r["ratio"][s] for r in rows if r["n"] == n and s in r["ratio"]] for s in main_settings
+        ]
+        ax.boxplot(data, orientation="horizontal", whis=(5, 95), showfliers=False)
+        ax.set_yticks(range(1, len(main_settings) + 1), main_settings, fontsize=7)
+        ax.axvline(1.05, color="grey", lw=0.8, ls="--")
+        ax.set_xscale("log")
+        ax.set_xticks([1.0, 1.05, 1.2, 1.5, 2.0, 3.0], ["1", "1.05", "1.2", "1.5", "2", "3"])
+        ax.minorticks_off()
+        ax.set_title(f"N = {n} ({sum(r['n'] == n for r in rows)} data sets)")
+        ax.set_xlabel("true RMSE / oracle (whiskers: 5-95%)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="a few minutes")
@@ -403,6 +445,7 @@ def main(argv=None):
         "--report", nargs="+", default=None, help="only print tables of these files"
     )
     parser.add_argument("--rst", action="store_true", help="with --report: an RST table")
+    parser.add_argument("--plot", default=None, help="with --report: write box plots (PNG)")
     parser.add_argument("--skip", type=int, default=0, help="skip the first data sets")
     args = parser.parse_args(argv)
     if args.report:
@@ -410,6 +453,8 @@ def main(argv=None):
         for path in args.report:
             with open(path) as fh:
                 rows += [json.loads(line) for line in fh if line.strip()]
+        if args.plot:
+            plot(rows, args.plot)
         if args.rst:
             report_rst(rows)
         else:
