@@ -551,22 +551,21 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
 def _dof_and_noise(path, rho):
     """``trace(H)`` and the noise std per target of the all-data fit at ``rho``.
 
-    The rank-reduced path has no noise estimate (``None``); its dof comes from
-    its own factor.
+    From the spectral form of :mod:`skrbf._core._criteria`: the exact path's
+    eigendecomposition (plus the pure error of merged duplicates), or the
+    rank-reduced path's pencil (whose residual outside the span includes it).
     """
-    with np.errstate(over="ignore", under="ignore"):
-        rho_n = np.array([rho]) / np.float64(path.scale) / path.scale
-    rho_n = np.minimum(rho_n, np.finfo(float).max)
-    if not hasattr(path, "spectral"):
-        from ._lowrank_fit import fit_at_rho
-
-        return float(fit_at_rho(path.prob, float(rho_n[0]))["effective_dof"]), None
-    sp = path.spectral
-    m = sp.R.shape[-1]
-    data = path.data
-    r0, n = pure_error(data.group_of, data.w, data.y, data.K.shape[0])
-    dof = effective_dof(sp.ev, rho_n, m)
-    var = noise_variance(weighted_rss(sp.ev, sp.beta, rho_n, r0), n, dof)[0]
+    rho_n = np.array([rho / path.scale**2])
+    pencil = getattr(getattr(path, "prob", None), "pencil", None)
+    if pencil is not None:
+        ev, q, m, r0, n = pencil.ev, pencil.q, pencil.n_unpenalised, pencil.r0, pencil.n
+    else:
+        sp = path.spectral
+        data = path.data
+        ev, q, m = sp.ev, sp.beta, sp.R.shape[-1]
+        r0, n = pure_error(data.group_of, data.w, data.y, data.K.shape[0])
+    dof = effective_dof(ev, rho_n, m)
+    var = noise_variance(weighted_rss(ev, q, rho_n, r0), n, dof)[0]
     return float(dof[0]), np.sqrt(var)
 
 

@@ -330,3 +330,15 @@ def test_cv_noise_std_nan_at_interpolation():
     assert np.isfinite(cv.cv_results_["reml"][0])  # ... REML is not
     assert np.isnan(cv.noise_std_)
     assert_allclose(cv.effective_dof_, 20.0)
+
+
+def test_cv_noise_std_and_dof_rank_reduced_with_all_centres_equal_exact():
+    from skrbf import ThinPlateSplineCV
+
+    X, y, _ = _data(40, 2, seed=5)
+    rhos = np.array([1e-3, 1e-2, 0.1])
+    exact = ThinPlateSplineCV(rhos, criterion="reml", refit=False).fit(X, y)
+    low = ThinPlateSplineCV(rhos, criterion="reml", centers=X, refit=False).fit(X, y)
+    assert low.rho_ == exact.rho_
+    assert_allclose(low.effective_dof_, exact.effective_dof_, rtol=1e-7)
+    assert_allclose(low.noise_std_, exact.noise_std_, rtol=1e-6)
