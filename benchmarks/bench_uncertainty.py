@@ -20,6 +20,7 @@ of the coverage on the grid). Usage::
 
     python benchmarks/bench_uncertainty.py --quick
     python benchmarks/bench_uncertainty.py --sizes 200 500 1000 --seeds 50
+    python benchmarks/bench_uncertainty.py --cost --sizes 500 1000 2000
 """
 
 import argparse
@@ -78,6 +79,47 @@ def one_run(name, n, noise, seed, Xg, n_boot, do_boot):
     return row
 
 
+def cost(sizes, n_queries=2000, repeats=3):
+    """Time fit, the first and a cached return_std, predict and gradients side by side."""
+    from skrbf import ThinPlateSplineRegressor
+
+    print(f"# cost (best of {repeats}); {n_queries} queries; ratios to one fit in the same process")
+    head = (
+        f"{'N':>5} | {'fit s':>7} | {'factor s':>8} {'/fit':>5} | {'std s':>7} {'/pred':>6}"
+        f" | {'predict':>7} | {'gradient':>8} {'/pred':>6}"
+    )
+    print(head)
+    print("-" * len(head))
+    for n in sizes:
+        X, y = make_classic("franke", n, noise=0.1, random_state=0)
+        Xq = np.random.default_rng(1).uniform(size=(n_queries, 2))
+
+        def best(fn):
+            out = []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                fn()
+                out.append(time.perf_counter() - t0)
+            return min(out)
+
+        reg = ThinPlateSplineRegressor(rho=1e-3)
+        t_fit = best(lambda reg=reg, X=X, y=y: reg.fit(X, y))
+
+        def first(reg=reg, X=X, y=y, Xq=Xq):
+            reg.fit(X, y)
+            reg.predict(Xq, return_std=True)
+
+        t_std = best(lambda reg=reg, Xq=Xq: reg.predict(Xq, return_std=True))
+        t_factor = best(first) - t_fit - t_std  # the first return_std builds the factor
+        t_pred = best(lambda reg=reg, Xq=Xq: reg.predict(Xq))
+        t_grad = best(lambda reg=reg, Xq=Xq: reg.predict_gradient(Xq))
+        print(
+            f"{n:5d} | {t_fit:7.3f} | {t_factor:8.3f} {t_factor / t_fit:5.2f} | {t_std:7.3f}"
+            f" {t_std / t_pred:6.2f} | {t_pred:7.3f} | {t_grad:8.3f} {t_grad / t_pred:6.2f}",
+            flush=True,
+        )
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="N = 200, 500; 10 seeds; B = 50")
@@ -88,7 +130,13 @@ def main(argv=None):
     parser.add_argument("--n-bootstraps", type=int, default=100)
     parser.add_argument("--bootstrap-max-n", type=int, default=500)
     parser.add_argument("--grid", type=int, default=41, help="points per side of the grid")
+    parser.add_argument(
+        "--cost", action="store_true", help="only time fit / std / gradient for --sizes"
+    )
     args = parser.parse_args(argv)
+    if args.cost:
+        cost(args.sizes)
+        return
     if args.quick:
         args.sizes, args.seeds, args.n_bootstraps = [200, 500], 10, 50
     Xg = grid(args.grid)
