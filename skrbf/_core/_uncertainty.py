@@ -76,7 +76,7 @@ from ._kernel import (
     run_chunks,
     tps_kernel,
 )
-from ._linalg import nullspace, project_vector
+from ._linalg import nullspace, project_vector, projected_system
 from ._lowrank import chunk_rows, design_rows
 from ._lowrank import path as lowrank_path
 
@@ -212,17 +212,16 @@ def posterior_factor(centers, w, rho, powers, K=None):
     with blas_context(n):
         if K is None:
             K = tps_kernel(centers)
-        Kt = K * d[:, None] * d[None, :]
+        Kt = K if np.all(d == 1.0) else K * d[:, None] * d[None, :]
         ns = nullspace(polynomial_matrix(centers, powers) * d[:, None])
-        # Q^T K~ Q from two one-sided applications (K~ symmetric).
-        QtK = np.vstack(project_vector(ns, Kt))
+        # Q1 = Q[:, :m] = E - Y T Y[:m]^T explicitly (n x m), then
+        # [G11; G21] = Q^T (K~ Q1): O(n^2 m). G = Q2^T K~ Q2 (upper triangle,
+        # Fortran order) by the fit's rank-2m update.
+        Q1 = -ns.Y @ (ns.T @ ns.Y[:m].T)
+        Q1[np.arange(m), np.arange(m)] += 1.0
+        G11, G21 = project_vector(ns, Kt @ Q1)
+        B = projected_system(ns, Kt)
         del Kt
-        QtKQ = np.vstack(project_vector(ns, np.ascontiguousarray(QtK.T)))
-        del QtK
-        G11 = QtKQ[:m, :m].copy()
-        G21 = QtKQ[m:, :m].copy()
-        B = np.array(QtKQ[m:, m:], order="F")
-        del QtKQ
         B.flat[:: n - m + 1] += rho
         U, info = lapack.dpotrf(B, lower=0, overwrite_a=1, clean=1)
         if info != 0:
