@@ -4,9 +4,10 @@ Each search runs once with ``n_jobs=1`` (sequential, in this process) and
 once inside ``joblib.parallel_config(backend="dask")`` with a
 ``distributed.Client`` of a two-worker ``LocalCluster`` (worker processes, so
 every task is pickled and shipped), and the results must be *identical*:
-skrbf limits BLAS to one thread inside every task and fixes the work items
-and their order, so neither the number of workers nor where they run may
-change a single bit.
+skrbf's own small systems (every engine task, every regressor fit of a few
+hundred points) run BLAS on one thread, and the work items and their order
+are fixed, so neither the number of workers nor where they run may change a
+single bit.
 
 Needs the optional ``dask`` extra (``pip install "skrbf[dask]"``); skipped
 otherwise.
