@@ -1,6 +1,7 @@
 """The paper's study (``skrbf paper``): its numbers against independent
 fits, the qualitative results the paper reports, and the written outputs."""
 
+import sys
 import warnings
 
 import numpy as np
@@ -292,6 +293,8 @@ def test_failed_write_keeps_previous_outputs(small, tmp_path, monkeypatch, fail_
     from matplotlib.figure import Figure
 
     res = dict(small[0], levels=small[0]["levels"][:1])  # one level: fewer figures
+    if fail_at != "png":  # the failure comes before the figures: tables only (faster)
+        monkeypatch.setitem(sys.modules, "matplotlib", None)
     write_outputs(res, tmp_path, progress=None)
     before = {p.name: p.read_bytes() for p in tmp_path.iterdir()}
     res2 = dict(res, h_clean=2 * res["h_clean"])  # changes tables.md if it gets written
