@@ -45,13 +45,9 @@ EXPECTED_FAILED = {
     "ThinPlateSplineCV": {
         "check_sample_weight_equivalence_on_dense_data": _TOO_FEW_POINTS,
         "check_regressor_multioutput": _BOOTSTRAP_SETS_TOO_SMALL,
-        "check_regressors_no_decision_function": _BOOTSTRAP_SETS_TOO_SMALL,
     },
     "BootstrapLOOSearchCV": {
-        # Bug (owner modelsel, skrbf/model_selection/_search.py): fit does not
-        # set n_features_in_ (GridSearchCV exposes best_estimator_'s).
-        "check_n_features_in_after_fitting": "bug: fit does not set n_features_in_",
-        "check_n_features_in": "bug: fit does not set n_features_in_",
+        "check_sample_weight_equivalence_on_dense_data": _TOO_FEW_POINTS,
     },
     "LocalTPSSmoother": {
         **{

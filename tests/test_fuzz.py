@@ -253,48 +253,31 @@ def _span(X):
         return float(np.abs(X - X.mean(axis=0)).max())
 
 
-def cv_known_bug(X, y, rhos):
-    """ThinPlateSplineCV (skrbf/_tps_cv.py, owner modelsel) bugs K1-K2."""
-    if sp.issparse(y) or np.asarray(y).dtype.kind in "USO":
-        return True  # K1: y not validated by prepare_fit_input
-    span = _span(X)
-    with np.errstate(over="ignore", divide="ignore"):
-        # K2: rhos / scale**2 overflows (RuntimeWarning, then inf in the path)
-        big = np.float64(max(rhos)) / np.float64(max(span, 1e-300)) ** 2 > 1e300
-        return bool(0 < span < 1e-150 or span > 1e150 or big)
-
-
-@pytest.mark.xfail(
-    strict=True,
-    reason="K1 (modelsel, skrbf/_tps_cv.py fit does not use prepare_fit_input): numeric-"
-    "string y gives UFuncTypeError (group_sums), sparse y 'matmul: dimension mismatch' or "
-    "IndexError",
-)
+# Fixed by their owner (modelsel) after the fuzz test found them; kept as
+# regression tests: K1 ThinPlateSplineCV did not validate y (numeric strings
+# gave UFuncTypeError, sparse y "matmul: dimension mismatch" or IndexError);
+# K2 rhos / scale**2 overflowed for huge rho or extreme coordinate spans.
 @pytest.mark.parametrize("kind", ["str", "sparse"])
-def test_known_bug_cv_y_validation(kind):
+def test_found_cv_y_validation(kind):
     X = np.random.default_rng(0).uniform(size=(12, 2))
     y = X[:, 0].astype(str) if kind == "str" else sp.csr_matrix(X[:, :1])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            ThinPlateSplineCV(rhos=[0.0, 0.1], n_bootstraps=5, random_state=0).fit(X, y)
+            cv = ThinPlateSplineCV(rhos=[0.0, 0.1], n_bootstraps=5, random_state=0).fit(X, y)
         except (ValueError, TypeError) as exc:
-            check_error(exc)  # a clear message is the fix
+            check_error(exc)
+        else:
+            assert np.all(np.isfinite(cv.predict(X)))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="K2 (modelsel, skrbf/_tps_cv.py fit: rhos / norm.scale**2): overflows for huge "
-    "rho or coordinate spans below ~1e-154 (RuntimeWarning, inf/NaN in the path) instead "
-    "of the least-squares-polynomial limit the regressor returns; spans above ~1.3e154 "
-    "raise OverflowError (Python float scale**2)",
-)
 @pytest.mark.parametrize(("c", "rho"), [(1.0, 1e308), (1e-300, 1.0), (1e160, 0.0)])
-def test_known_bug_cv_rho_overflow(c, rho):
+def test_found_cv_rho_overflow(c, rho):
     X = np.random.default_rng(0).uniform(size=(12, 2))
     y = X[:, 0] + X[:, 1]
     with warnings.catch_warnings():
         warnings.filterwarnings("error", category=RuntimeWarning)
+        warnings.filterwarnings("ignore", category=UserWarning)
         cv = ThinPlateSplineCV(rhos=[rho], n_bootstraps=5, random_state=0).fit(X * c, y)
     np.testing.assert_allclose(cv.predict(X * c), y, atol=1e-9)
 
@@ -340,7 +323,6 @@ def test_fuzz_regressor(problem, rho, degree):
 )
 def test_fuzz_tps_cv(problem, degree, criterion):
     X, Xc, y, w = problem
-    assume(not cv_known_bug(X, y, [1.0]))
 
     def fit_predict():
         cv = ThinPlateSplineCV(
@@ -363,7 +345,6 @@ def test_fuzz_tps_cv(problem, degree, criterion):
 )
 def test_fuzz_search(problem, grid):
     X, Xc, y, _ = problem
-    assume(not cv_known_bug(X, y, grid["rho"]))  # the search's fast path fits a ThinPlateSplineCV
 
     def fit_predict():
         search = BootstrapLOOSearchCV(
