@@ -26,11 +26,10 @@ from sklearn.utils import check_array, check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
-from .._core._bootstrap import draw_bootstrap
 from .._core._fit import group_sums
 from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
 from .._core._multi import make_problem, many_path_errors, stacked_fits
-from .._core._path import decompose, path_fit_criteria
+from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteria
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
@@ -136,7 +135,9 @@ def _criterion_curves(local, degree, rhos, rng, settings):
         rho_n = rhos[None, :] / np.square(scales)[:, None]
         splits = None
         if settings.criterion == "bootstrap_loo":
-            splits = [draw_bootstrap(L.shape[0], settings.n_bootstraps, rng) for L in chunk]
+            # a set whose distinct points cannot determine the polynomial is
+            # redrawn (deterministically, from rng)
+            splits = [draw_determined_bootstrap(d, settings.n_bootstraps, rng) for d in problems]
         res = many_path_errors(
             problems,
             rho_n,
@@ -432,7 +433,10 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         is undefined at rho = 0, so ``rhos`` must then hold a positive
         value). Exact leave-one-out needs no bootstrap fits.
     n_bootstraps : int, default=50
-        Bootstrap sets per neighborhood (the paper's ``B``).
+        Bootstrap sets per neighborhood (the paper's ``B``). A set whose
+        distinct points cannot determine the polynomial part (possible for
+        small neighborhoods with ``degree=2``) is drawn again, from
+        ``random_state``.
     n_select : int or None, default=1000
         Neighborhoods sampled for the pooled choice (``None``: all).
     n_passes : int or "auto", default="auto"
@@ -802,8 +806,9 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         """Project points onto the fitted local surfaces.
 
         Each point is expressed in the frame of its nearest point of the
-        (last pass's) cloud and moved along that frame's normal onto its
-        height field.
+        fitted cloud and moved along that frame's normal onto its height
+        field, so ``transform`` of the fitted points gives
+        ``smoothed_points_`` (without ``blend``).
 
         Parameters
         ----------
@@ -820,7 +825,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             return 0.5 * sum(s.transform(points) for s in self.estimators_)
         X = self._check_points(points, fitting=False)
         frames = self._pass.frames
-        _, nearest = cKDTree(self._pass.frame_points).query(X)
+        _, nearest = cKDTree(self._data_points).query(X)
         origin, basis, radius = (a[nearest] for a in (frames.origin, frames.basis, frames.radius))
         out = np.empty_like(X)
         for start in range(0, X.shape[0], self.chunk_size):

@@ -637,3 +637,13 @@ def test_n_jobs_follows_joblib_parallel_config(hf_noisy):
     with parallel_config(backend="threading", n_jobs=2):
         inside = LocalTPSSmoother(random_state=0, **kw).fit(noisy[:300])
     np.testing.assert_array_equal(inside.smoothed_points_, ref.smoothed_points_)
+
+
+def test_transform_of_cloud_equals_fit_transform_after_two_passes(sphere_noisy):
+    # transform finds each point's frame by its nearest *fitted* point, not
+    # by the previous pass's smoothed cloud (tests/test_common.py's
+    # check_transformer_general found the difference)
+    _, noisy = sphere_noisy
+    sm = LocalTPSSmoother(n_neighbors=20, n_select=100, n_passes=2, random_state=0)
+    out = sm.fit_transform(noisy)
+    np.testing.assert_allclose(sm.transform(noisy), out, atol=1e-10)

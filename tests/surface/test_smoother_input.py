@@ -117,15 +117,10 @@ def test_gcv_needs_a_positive_rho(slab, selection):
         LocalTPSSmoother(rhos=[0.0], criterion="gcv", selection=selection, **PARAMS).fit(slab)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=ValueError,
-    reason="issue 10 item 7: the engine raises 'split .. trains on .. distinct points' for a "
-    "bootstrap set of a small neighborhood with fewer distinct points than a quadric needs; "
-    "the redraw is modelsel's fix in skrbf/_core/_path.py, not landed yet",
-)
 @pytest.mark.parametrize("n_neighbors, degree", [(10, 2), (12, 2)])
 def test_bootstrap_sets_of_small_neighborhoods(slab, n_neighbors, degree):
+    # issue 10 item 7: used to fail with "cv: split .. trains on 5 distinct
+    # points"; such sets are now redrawn, deterministically
     sm = LocalTPSSmoother(
         n_neighbors,
         degree=degree,
