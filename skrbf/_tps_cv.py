@@ -555,7 +555,9 @@ def _dof_and_noise(path, rho):
     eigendecomposition (plus the pure error of merged duplicates), or the
     rank-reduced path's pencil (whose residual outside the span includes it).
     """
-    rho_n = np.array([rho / path.scale**2])
+    with np.errstate(over="ignore", under="ignore"):
+        rho_n = np.array([rho]) / np.float64(path.scale) / path.scale
+    rho_n = np.minimum(rho_n, np.finfo(float).max)  # the polynomial limit, finite
     pencil = getattr(getattr(path, "prob", None), "pencil", None)
     if pencil is not None:
         ev, q, m, r0, n = pencil.ev, pencil.q, pencil.n_unpenalised, pencil.r0, pencil.n

@@ -846,3 +846,40 @@ def test_cv_results_records_the_rho_scaling():
     assert plain.cv_results_["rho_scaled_by_size"].tolist() == [False] * RHOS.size
     loo = ThinPlateSplineCV(RHOS, criterion="loo").fit(X, y)  # no bootstrap fits to scale
     assert loo.cv_results_["rho_scaled_by_size"].tolist() == [False] * RHOS.size
+
+
+# ------------------------------------- input preparation and rho range
+@pytest.mark.parametrize(("c", "rho"), [(1.0, 1e308), (1e-300, 1.0), (1e160, 0.0)])
+def test_extreme_rho_and_coordinate_scales_give_the_polynomial_limit(c, rho):
+    import warnings
+
+    X = np.random.default_rng(0).uniform(size=(12, 2))
+    y = X[:, 0] + X[:, 1]  # a plane: both rho = 0 and the polynomial limit reproduce it
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", category=RuntimeWarning)
+        cv = ThinPlateSplineCV([rho], n_bootstraps=5, random_state=0).fit(X * c, y)
+    for key in ("training_error", "bootstrap_loo_error", "loo_error", "error_632plus"):
+        assert np.all(np.isfinite(cv.cv_results_[key])), key
+    np.testing.assert_allclose(cv.predict(X * c), y, atol=1e-9)
+
+
+def test_y_is_prepared_as_the_regressor_prepares_it():
+    import scipy.sparse as sp
+
+    X = np.random.default_rng(0).uniform(size=(12, 2))
+    y = X[:, 0] + X[:, 1] ** 2
+    kw = {"n_bootstraps": 5, "random_state": 0}
+    # numeric strings are numbers, as for the regressor
+    as_str = ThinPlateSplineCV([0.0, 0.1], **kw).fit(X, y.astype(str))
+    as_float = ThinPlateSplineCV([0.0, 0.1], **kw).fit(X, y)
+    np.testing.assert_allclose(
+        as_str.cv_results_["bootstrap_loo_error"], as_float.cv_results_["bootstrap_loo_error"]
+    )
+    # sparse or non-numeric y: the regressor's error, word for word
+    for bad in (sp.csr_matrix(y[:, None]), np.array(["a"] * 12)):
+        with pytest.raises((ValueError, TypeError)) as cv_info:
+            ThinPlateSplineCV([0.0, 0.1], **kw).fit(X, bad)
+        with pytest.raises((ValueError, TypeError)) as reg_info:
+            ThinPlateSplineRegressor().fit(X, bad)
+        assert type(cv_info.value) is type(reg_info.value)
+        assert str(cv_info.value) == str(reg_info.value)
