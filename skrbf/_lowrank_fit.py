@@ -41,6 +41,9 @@ HOLD_DESIGN_BYTES = 256 * 2**20
 CANDIDATES_PER_BASIS = 4
 #: ... and at most this many candidates (the eigendecomposition is cubic).
 MAX_CANDIDATES = 2000
+#: With criterion "gcv" or "reml", the row-based columns of ``cv_results_``
+#: are computed only up to this many samples (NaN beyond).
+ROW_PASS_MAX = 20_000
 #: Rows used by the k-check (a random subsample beyond this).
 K_CHECK_ROWS = 5000
 
@@ -293,8 +296,8 @@ class LowRankRhoPath:
     :data:`~skrbf._core._rho_cv.CRITERIA` are computed with the same
     definitions (the closed-form ones through a
     :class:`~skrbf._core._rho_cv.FullPathFit` of the rank-reduced fit), plus
-    ``reml``. Without the row pass (``gcv`` or ``reml`` chosen and the
-    design too large to hold) the row-based columns are NaN and
+    ``reml``. Without the row pass (``gcv`` or ``reml`` chosen and more than
+    ``ROW_PASS_MAX`` samples) the row-based columns are NaN and
     ``fitted_values`` is ``None``.
     """
 
@@ -308,7 +311,10 @@ class LowRankRhoPath:
         self.random_state = random_state
         self.n_basis = n_basis
         self.centers = centers
-        self.rows = criterion not in ("gcv", "reml") or self.prob.source.Z is not None
+        # The row pass (training error, exact LOO, no-information error) is
+        # O(N k R): made when the criterion needs it, or for small N.
+        self.rows = criterion not in ("gcv", "reml") or X.shape[0] <= ROW_PASS_MAX
+
         self._group_of = None
 
     def default_grid(self, n_rhos):

@@ -195,8 +195,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         streamed once into a ``k x k`` factor and one decomposition serves
         every rho and criterion (``"gcv"`` and ``"reml"`` in ``O(k)`` per
         rho; exact LOO and the training error from a second pass over the
-        rows, NaN when that is not needed and the ``N x k`` design is too
-        large to keep; the bootstrap criteria fit each set's own factor).
+        rows, NaN with ``"gcv"`` or ``"reml"`` beyond 20,000 samples; the
+        bootstrap criteria fit each set's own factor).
         ``best_estimator_`` is built from the same factor, without a refit.
     centers : array-like of shape (n_centers, n_features), default=None
         Fixed centres of the rank-reduced basis (``n_basis`` then defaults
