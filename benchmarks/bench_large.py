@@ -23,7 +23,8 @@ Peers, side by side in the same run:
 The machine is shared: read the ratios, not the absolute times.
 
 Run: ``python benchmarks/bench_large.py`` (``--sizes 10000 100000 1000000``,
-``--quick`` for N = 1e4 and 1e5 only).
+``--quick`` for N = 1e4 and 1e5 only); ``--centres 100000`` prints the
+centre-choice measurement of the user guide instead.
 """
 
 import argparse
@@ -74,8 +75,29 @@ def rmse(pred, truth):
 # --------------------------------------------------------------------------
 def _skrbf_cv(X, y, k, criterion):
     from skrbf import ThinPlateSplineCV
+    from skrbf._tps_cv import CV_CRITERIA
 
-    return ThinPlateSplineCV(n_basis=k, criterion=criterion, random_state=SEED).fit(X, y)
+    if criterion in CV_CRITERIA:
+        return ThinPlateSplineCV(n_basis=k, criterion=criterion, random_state=SEED).fit(X, y)
+    # REML before ThinPlateSplineCV accepts criterion="reml": the same path
+    # object ThinPlateSplineCV uses, rho = argmin of its "reml" column.
+    from types import SimpleNamespace
+
+    from sklearn.base import BaseEstimator
+
+    from skrbf._lowrank_fit import LowRankRhoPath
+
+    est = BaseEstimator()
+    est.n_features_in_ = X.shape[1]
+    path = LowRankRhoPath(
+        X, y[:, None], np.ones(X.shape[0]), 1, n_basis=k, centers=None,
+        random_state=SEED, criterion=criterion,
+    )  # fmt: skip
+    rhos = path.default_grid(30)
+    res = path.evaluate(rhos)
+    rho = float(rhos[int(np.nanargmin(res.errors[criterion]))])
+    best = path.refit(rho, est, True)
+    return SimpleNamespace(best_estimator_=best, predict=best.predict, rho_=rho)
 
 
 def run_one(spec):
@@ -192,6 +214,50 @@ def child_main(spec_json):
 
 
 # --------------------------------------------------------------------------
+def centres_table(n):
+    """True RMSE per basis: random knots, farthest-point knots, eigen-truncated.
+
+    Every row fits the same data through the engine, rho by GCV over the
+    pencil's grid; ``oracle`` is the best true RMSE over that grid.
+    """
+    from skrbf._core import _lowrank as lr
+    from skrbf._core._fit import normalize
+    from skrbf._core._kernel import evaluate_tps, polynomial_powers
+
+    X, y = franke_data(n)
+    G, truth = grid()
+    norm = normalize(X)
+    Xn, Gn = norm.apply(X), norm.apply(G)
+    powers = polynomial_powers(2, 1)
+    y2, w = y[:, None], np.ones(n)
+    print(f"# centre choice at N={n}: {'basis':<26} {'k':>4} {'n_c':>5} "
+          f"{'GCV RMSE':>9} {'oracle':>8} {'time s':>7}")  # fmt: skip
+
+    def row(label, idx, k=None):
+        t0 = time.perf_counter()
+        basis = lr.make_basis(Xn[idx], powers, k)
+        pc = lr.pencil(lr.accumulate(lr.RowSource(basis, Xn, y2, w)), basis)
+        rhos = lr.rho_grid(pc, 40)[1:]
+        pf = lr.path(pc, rhos)
+        j = int(np.argmin(lr.gcv_from_path(pf, n)))
+        t = time.perf_counter() - t0
+        errs = [
+            rmse(evaluate_tps(Gn, basis.centers, *lr.spline_coefficients(basis, pf.theta[:, i]),
+                              powers), truth)
+            for i in range(rhos.size)
+        ]  # fmt: skip
+        print(f"# {'':>14} {label:<26} {basis.n_basis:4d} {len(idx):5d} "
+              f"{errs[j]:9.5f} {min(errs):8.5f} {t:7.2f}", flush=True)  # fmt: skip
+
+    for k in (100, 200, 400):
+        row("random knots", np.sort(np.random.RandomState(1).choice(n, k, replace=False)))
+        row("farthest-point knots", lr.select_centers(Xn, k, np.random.RandomState(1)))
+    for k in (50, 100, 150):
+        for mult in (2, 4, 8):
+            cand = lr.select_centers(Xn, mult * k, np.random.RandomState(1))
+            row(f"eigen-truncated, {mult}k cand.", cand, k)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -201,16 +267,23 @@ def main(argv=None):
     parser.add_argument("--gam-max", type=int, default=10_000)
     parser.add_argument("--verde-max", type=int, default=100_000)
     parser.add_argument("--no-peers", action="store_true")
+    parser.add_argument(
+        "--centres", type=int, metavar="N", help="only the centre-choice table at N"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         child_main(args.child)
         return
+    if args.centres:
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        centres_table(args.centres)
+        return
     sizes = [10_000, 100_000] if args.quick else args.sizes
     from skrbf._tps_cv import CV_CRITERIA
 
-    skipped = [c for c in args.criteria if c not in CV_CRITERIA]
-    criteria = [c for c in args.criteria if c in CV_CRITERIA]
+    skipped = [c for c in args.criteria if c not in CV_CRITERIA and c != "reml"]
+    criteria = [c for c in args.criteria if c in CV_CRITERIA or c == "reml"]
     have_r = shutil.which("Rscript") is not None
     try:
         import verde  # noqa: F401
