@@ -30,6 +30,7 @@ __all__ = [
     "fit_at_rho",
     "k_check",
     "prepare_lowrank",
+    "stream_update",
     "validate_lowrank_input",
 ]
 
@@ -48,7 +49,7 @@ ROW_PASS_MAX = 20_000
 K_CHECK_ROWS = 5000
 
 
-def validate_lowrank_input(estimator, X, y, sample_weight):
+def validate_lowrank_input(estimator, X, y, sample_weight, *, reset=True):
     """Validate ``(X, y, sample_weight)`` without merging duplicates.
 
     The same checks and messages as :func:`skrbf._input.prepare_fit_input`
@@ -57,8 +58,9 @@ def validate_lowrank_input(estimator, X, y, sample_weight):
     1-D; zero-weight samples are kept.
     """
     X, y = validate_data(
-        estimator, X, _check_y(y), multi_output=True, y_numeric=True, dtype=np.float64
-    )
+        estimator, X, _check_y(y), reset=reset, multi_output=True, y_numeric=True,
+        dtype=np.float64,
+    )  # fmt: skip
     y = _numeric_y(np.asarray(y))
     w = _check_sample_weight(sample_weight, X, dtype=np.float64, **_SAMPLE_WEIGHT_OPTIONS)
     if not np.any(w > 0):
@@ -98,6 +100,7 @@ class LowRankProblem(NamedTuple):
     powers: np.ndarray
     centers: np.ndarray  # original coordinates
     n_basis: int
+    factor: object = None  # the streamed data factor (for partial_fit)
 
 
 def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=None):
@@ -165,9 +168,10 @@ def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=Non
     if hold is None:
         hold = 8 * X.shape[0] * basis.n_basis <= HOLD_DESIGN_BYTES
     source = lr.RowSource(basis, Xn, y, w, hold=hold)
-    pc = lr.pencil(lr.accumulate(source), basis)
+    factor = lr.accumulate(source)
+    pc = lr.pencil(factor, basis)
     C_orig = Cn * norm.scale + norm.shift
-    return LowRankProblem(basis, source, pc, norm, powers, C_orig, basis.n_basis)
+    return LowRankProblem(basis, source, pc, norm, powers, C_orig, basis.n_basis, factor)
 
 
 def fit_at_rho(prob, rho_n):
@@ -400,3 +404,16 @@ class LowRankRhoPath:
             warnings.simplefilter("ignore", ConditioningWarning)  # the grid warned
             reg._set_lowrank(self.prob, rho / self.scale**2, y_1d)
         return reg
+
+
+def stream_update(prob, X, y, w):
+    """``prob`` with the batch ``(X, y, w)`` folded into its factor (same basis).
+
+    The batch is normalised with ``prob``'s normalisation; the returned
+    problem's ``source`` is the batch (what the k-check reads).
+    """
+    Xn = prob.norm.apply(X)
+    source = lr.RowSource(prob.basis, Xn, y, w)
+    factor = lr.merge_factors(prob.factor, lr.accumulate(source))
+    pc = lr.pencil(factor, prob.basis)
+    return prob._replace(source=source, pencil=pc, factor=factor)

@@ -7,6 +7,7 @@ from typing import NamedTuple
 import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils import check_random_state
+from sklearn.utils._available_if import available_if
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from ._core._criteria import pure_error
@@ -100,6 +101,16 @@ class _UQData(NamedTuple):
 def _uq_data(inp, rho_n):
     r0, n_samples = pure_error(inp.group_of, inp.w, inp.y, inp.centers.shape[0])
     return _UQData(inp.w_centers, inp.y_centers, n_samples, r0, float(rho_n))
+
+
+def _is_rank_reduced(est):
+    """``partial_fit`` exists only on the rank-reduced path."""
+    if est.n_basis is None and est.centers is None:
+        raise AttributeError(
+            "partial_fit needs the rank-reduced path: set n_basis or centers "
+            "(the exact spline has one basis function per point)."
+        )
+    return True
 
 
 class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
@@ -257,6 +268,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         TypeError
             For sparse input.
         """
+        self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
         if self.n_basis is not None or self.centers is not None:
             return self._fit_lowrank(X, y, sample_weight)
         inp = prepare_fit_input(self, X, y, sample_weight)
@@ -282,6 +294,52 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             random_state=self.random_state,
         )  # fmt: skip
         return self._set_lowrank(prob, rho_normalized(self.rho, prob.norm.scale), y_1d)
+
+    @available_if(_is_rank_reduced)
+    def partial_fit(self, X, y, sample_weight=None):
+        """Fold a batch of data into the rank-reduced fit (fixed basis).
+
+        For data that do not fit in memory: each call streams one batch
+        into the ``k x k`` data factor and refits at ``rho``, so after the
+        last batch the model equals ``fit`` on all batches with the same
+        centres (to rounding). The first call fixes the basis: ``centers``
+        when given, otherwise ``n_basis`` centres chosen from the first
+        batch (make it representative); its normalisation is kept. Needs
+        ``n_basis`` or ``centers``. ``k_check_`` reads the last batch.
+        Calling :meth:`fit` starts afresh.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+        y : array-like of shape (n_samples,) or (n_samples, n_targets)
+        sample_weight : array-like of shape (n_samples,), default=None
+
+        Returns
+        -------
+        self : ThinPlateSplineRegressor
+        """
+        from ._lowrank_fit import prepare_lowrank, stream_update, validate_lowrank_input
+
+        prob = self.__dict__.get("_stream")
+        first = prob is None
+        if first:
+            self._validate_params()
+        X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight, reset=first)
+        if not first and (y2.shape[1] != prob.factor.f.shape[1] or y_1d != self._y_1d):
+            raise ValueError(
+                f"y has {y2.shape[1]} target(s) but earlier batches had "
+                f"{prob.factor.f.shape[1]}; every batch needs the same targets."
+            )
+        if first:
+            prob = prepare_lowrank(
+                X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
+                random_state=self.random_state,
+            )  # fmt: skip
+        else:
+            prob = stream_update(prob, X, y2, w)
+        self._set_lowrank(prob, float(self.rho) / prob.norm.scale**2, y_1d, stacklevel=4)
+        self._stream = prob._replace(source=None)  # keep the factor, not the batch
+        return self
 
     def _set_lowrank(self, prob, rho_n, y_1d, *, stacklevel=5):
         """Assign the rank-reduced fit of ``prob`` at ``rho_n`` (normalized units).

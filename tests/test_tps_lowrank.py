@@ -175,3 +175,31 @@ def test_cv_rank_reduced_refine_and_reml_column():
     # the refit is the regressor at the chosen rho with the same centres
     reg = ThinPlateSplineRegressor(cv.rho_, n_basis=60, random_state=0).fit(X, y)
     assert_rel(cv.predict(X[:50]), reg.predict(X[:50]), 1e-10)
+
+
+def test_partial_fit_equals_fit_with_the_same_centres():
+    X, y = data(3000, seed=9, t=2)
+    w = np.random.default_rng(4).uniform(0.5, 2.0, 3000)
+    C = X[:80]
+    full = ThinPlateSplineRegressor(1e-4, centers=C, n_basis=50).fit(X, y, sample_weight=w)
+    part = ThinPlateSplineRegressor(1e-4, centers=C, n_basis=50)
+    for s in range(0, 3000, 700):
+        part.partial_fit(X[s : s + 700], y[s : s + 700], sample_weight=w[s : s + 700])
+    assert_rel(part.predict(X[:100]), full.predict(X[:100]), 1e-8)
+    assert part.effective_dof_ == pytest.approx(full.effective_dof_, rel=1e-8)
+    # fit starts afresh
+    part.fit(X[:500], y[:500])
+    again = ThinPlateSplineRegressor(1e-4, centers=C, n_basis=50).fit(X[:500], y[:500])
+    assert_rel(part.predict(X[:10]), again.predict(X[:10]), 1e-12)
+
+
+def test_partial_fit_bad_input():
+    X, y = data(200, seed=10)
+    with pytest.raises(AttributeError, match="partial_fit"):
+        ThinPlateSplineRegressor(1e-3).partial_fit(X, y)
+    assert not hasattr(ThinPlateSplineRegressor(), "partial_fit")
+    reg = ThinPlateSplineRegressor(1e-3, n_basis=20, random_state=0).partial_fit(X, y)
+    with pytest.raises(ValueError, match="features"):
+        reg.partial_fit(np.ones((5, 3)), np.ones(5))
+    with pytest.raises(ValueError, match="target"):
+        reg.partial_fit(X[:10], np.ones((10, 2)))

@@ -85,6 +85,7 @@ __all__ = [
     "loo_predictions",
     "lowrank_bootstrap",
     "make_basis",
+    "merge_factors",
     "path",
     "path_criteria",
     "pencil",
@@ -239,6 +240,19 @@ class Factor(NamedTuple):
     f: np.ndarray
     r0: np.ndarray
     n: int
+    tri: object = None  # the whole (k + t) x (k + t) triangle, for merging
+
+
+def _factor_from_triangle(A, k, n):
+    A = np.triu(A)
+    return Factor(A[:k, :k].copy(), A[:k, k:].copy(), (A[k:, k:] ** 2).sum(axis=0), n, A)
+
+
+def merge_factors(a, b):
+    """The factor of the union of the rows of two factors (one QR update)."""
+    k = a.R.shape[0]
+    A = _fold(np.array(a.tri, order="F"), np.array(b.tri, order="F"))
+    return _factor_from_triangle(A, k, a.n + b.n)
 
 
 def _fold(A, B):
@@ -341,9 +355,8 @@ def accumulate(source, idx=None, *, n_threads=None):
         A = tri[0]
         for g in range(1, n_groups):
             A = _fold(A, np.asfortranarray(np.triu(tri[g])))
-    A = np.triu(A)
     # tpqrt leaves a triangle with possibly negative diagonal: fine for R.
-    return Factor(A[:k, :k].copy(), A[:k, k:].copy(), (A[k:, k:] ** 2).sum(axis=0), sum(counts))
+    return _factor_from_triangle(A, k, sum(counts))
 
 
 # --------------------------------------------------------------------------
