@@ -40,12 +40,10 @@ import numpy as np
 
 NOISE = 0.05
 SEED = 0
-#: The recommended rule (docs/user_guide/large_n.rst): k = 100 up to N = 1e5,
-#: 150 beyond; check with ``k_check_``.
-RECOMMENDED_K = {10_000: 100, 100_000: 100, 1_000_000: 150}
 
 
 def recommended_k(n):
+    """The rule of docs/user_guide/large_n.rst: 100 up to 1e5 points, 150 beyond."""
     return 100 if n <= 100_000 else 150
 
 

@@ -18,6 +18,7 @@ from ._core import _lowrank as lr
 from ._core._fit import TPSFit, check_unisolvent, normalize, poly_coef_in_original_coordinates
 from ._core._fit import unique_rows as _unique_rows
 from ._core._kernel import n_polynomial_terms, polynomial_powers
+from ._core._memory import memory_budget
 from ._core._tolerances import RCOND_WARN
 from ._input import _SAMPLE_WEIGHT_OPTIONS, ZERO_WEIGHT_MESSAGE, _check_y, _numeric_y
 from .exceptions import ConditioningWarning
@@ -35,8 +36,9 @@ __all__ = [
 ]
 
 #: The N x k design is held in memory (for the second pass over the rows and
-#: the bootstrap sets) when it takes at most this many bytes; otherwise it is
-#: recomputed chunk by chunk.
+#: the bootstrap sets) when it takes at most this many bytes and a quarter of
+#: skrbf's memory budget (:mod:`._core._memory`); otherwise it is recomputed
+#: chunk by chunk.
 HOLD_DESIGN_BYTES = 256 * 2**20
 #: Candidate centres per basis function of the eigen-truncated basis ...
 CANDIDATES_PER_BASIS = 4
@@ -166,7 +168,9 @@ def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=Non
         Cn = Xd[lr.select_centers(Xd, n_cand, rng)]
     basis = lr.make_basis(Cn, powers, k)
     if hold is None:
-        hold = 8 * X.shape[0] * basis.n_basis <= HOLD_DESIGN_BYTES
+        budget = memory_budget()
+        limit = HOLD_DESIGN_BYTES if budget is None else min(HOLD_DESIGN_BYTES, budget // 4)
+        hold = 8 * X.shape[0] * basis.n_basis <= limit
     source = lr.RowSource(basis, Xn, y, w, hold=hold)
     factor = lr.accumulate(source)
     pc = lr.pencil(factor, basis)
@@ -263,30 +267,6 @@ def k_check(prob, pf, j, random_state=None, n_permutations=200):
     k = prob.n_basis
     adequate = not (edf > 0.9 * k and np.isfinite(kidx) and kidx < 1.0 and p < 0.05)
     return {"n_basis": k, "effective_dof": edf, "k_index": kidx, "p_value": p, "adequate": adequate}
-
-
-class _NoUncertainty:
-    """Stands in for the exact path's uncertainty data on rank-reduced fits."""
-
-    def __getattr__(self, name):
-        if name.startswith("__"):
-            raise AttributeError(name)
-        raise NotImplementedError(
-            "Uncertainty (predict(return_std=True), predict_interval, noise_std_) is "
-            "not available for the rank-reduced path (n_basis or centers given); fit "
-            "with n_basis=None and centers=None for it."
-        )
-
-    def __reduce__(self):
-        return (_no_uncertainty, ())
-
-
-def _no_uncertainty():
-    return NO_UNCERTAINTY
-
-
-#: The rank-reduced regressor's ``_uq``.
-NO_UNCERTAINTY = _NoUncertainty()
 
 
 class LowRankRhoPath:
