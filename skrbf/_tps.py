@@ -311,12 +311,16 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         Parameters
         ----------
         X : array-like of shape (n_samples, n_features)
+            One batch of training points.
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
+            Their targets (the same number of targets in every batch).
         sample_weight : array-like of shape (n_samples,), default=None
+            Non-negative weights of the batch.
 
         Returns
         -------
         self : ThinPlateSplineRegressor
+            The estimator, fitted to every batch so far.
         """
         from ._lowrank_fit import prepare_lowrank, stream_update, validate_lowrank_input
 
