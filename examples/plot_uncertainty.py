@@ -22,7 +22,7 @@ X = rng.uniform(size=(300, 2))
 X = X[(X[:, 0] < 0.55) | (X[:, 1] < 0.55) | (rng.uniform(size=300) < 0.15)]  # a sparse corner
 y = franke(X) + 0.05 * rng.normal(size=X.shape[0])
 cv = ThinPlateSplineCV(random_state=0).fit(X, y)
-sigma = cv.best_estimator_.noise_std_  # the refit at the chosen rho
+sigma = cv.noise_std_  # RSS_w / (N - tr H) at the chosen rho
 print(f"{X.shape[0]} points, rho = {cv.rho_:.3g}, noise_std_ = {sigma:.4f} (true 0.05)")
 
 # %%

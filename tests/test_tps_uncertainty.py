@@ -209,6 +209,9 @@ def test_cv_delegates_to_its_best_estimator():
     pred_b, std_b = best.predict(Xq, return_std=True)
     np.testing.assert_array_equal(pred, pred_b)
     np.testing.assert_array_equal(std, std_b)
+    # The CV's noise_std_ (from its spectral path) and the refit's (from its
+    # factor) are the same estimator.
+    np.testing.assert_allclose(cv.noise_std_, best.noise_std_, rtol=1e-8)
     np.testing.assert_array_equal(cv.predict_gradient(Xq), best.predict_gradient(Xq))
     np.testing.assert_array_equal(cv.predict_hessian(Xq), best.predict_hessian(Xq))
     np.testing.assert_array_equal(cv.predict_laplacian(Xq), best.predict_laplacian(Xq))
