@@ -140,7 +140,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         Degree of the polynomial part.
     criterion : {"bootstrap_loo", "632", "632plus", "split_mean", "loo", \
             "gcv", "reml"}, default="bootstrap_loo"
-        The error that chooses rho.
+        The error that chooses rho. Which ones choose well (and why
+        ``"632"`` and ``"632plus"`` are estimates of the prediction error,
+        not choosers) is measured in the :ref:`selection` user guide.
     n_bootstraps : int, default=50
         Number of bootstrap sets when ``cv`` is None.
     cv : splitter or iterable, default=None
