@@ -49,6 +49,20 @@ SMOOTHER_CRITERIA = ("bootstrap_loo", "loo", "gcv")
 
 
 # ---------------------------------------------------------------- the units
+def _power_of_two_scale(X):
+    """``1.0``, or a power of two bringing an extreme extent of ``X`` to about 1.
+
+    Squared coordinates (PCA covariances, radii) underflow for extents
+    below ~1e-150 and overflow above ~1e150; outside ``[1e-100, 1e100]``
+    the cloud is divided by a power of two, which is exact, and the results
+    multiplied back.
+    """
+    extent = float(np.ptp(X, axis=0).max())
+    if extent == 0.0 or 1e-100 <= extent <= 1e100:
+        return 1.0
+    return float(2.0 ** np.round(np.log2(extent)))
+
+
 def _distinct_points(X):
     """Distinct rows of ``X`` in order of first occurrence.
 
@@ -699,14 +713,16 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 f"criterion={self.criterion!r}."
             )
         Xd, row_of, first = self._check_distinct(X)
+        unit = _power_of_two_scale(Xd)  # 1.0 but for extreme extents
+        Xs = Xd / unit
         rng = check_random_state(self.random_state)
         t0 = time.perf_counter()
         auto = self.n_passes == "auto"
         max_passes = 2 if auto else int(self.n_passes)
-        frame_points = Xd
+        frame_points = Xs
         scores = []
         for it in range(max_passes):
-            kept = self._run_pass(Xd, frame_points, rhos, rng, settings)
+            kept = self._run_pass(Xs, frame_points, rhos, rng, settings)
             sel = kept.selection
             scores.append(sel.score)
             self._log(
@@ -716,27 +732,29 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             )
             if it == 0:
                 noise = _noise_estimate(sel.score, self.criterion)
-                if auto and noise <= _AUTO_NOISE_TO_SPACING * mean_nn_distance(Xd):
+                if auto and noise <= _AUTO_NOISE_TO_SPACING * mean_nn_distance(Xs):
                     break  # PCA frames are reliable at this noise: one pass
             frame_points = kept.heights.smoothed
 
         sel, frames = kept.selection, kept.frames
         keep_curves = self.store_curves and sel.point_curves is not None
-        self.smoothed_points_ = kept.heights.smoothed[row_of]
+        world = unit ** _world_power(self.criterion)  # criteria back to world units
+        self.smoothed_points_ = kept.heights.smoothed[row_of] * unit
         self.normals_ = frames.basis[row_of, 2]
         self.rho_ = sel.rho[row_of]
         self.degree_ = sel.degree[row_of]
         self.rhos_ = rhos
-        self.selection_curves_ = sel.curves
-        self.training_curves_ = sel.training_curves
-        self.curves_ = sel.point_curves[row_of] if keep_curves else None
+        self.selection_curves_ = {d: c * world for d, c in sel.curves.items()}
+        self.training_curves_ = {d: c * unit for d, c in sel.training_curves.items()}
+        self.curves_ = sel.point_curves[row_of] * world if keep_curves else None
         self.neighbors_ = first[frames.idx][row_of]
-        self.pass_scores_ = np.asarray(scores)
+        self.pass_scores_ = np.asarray(scores) * world
         self.n_passes_ = len(scores)
-        self.noise_estimate_ = noise
+        self.noise_estimate_ = noise * unit
         self.estimators_ = []
         self.n_features_in_ = 3
         self._pass = kept
+        self._unit = unit
         self._data_points = Xd
         self._row_of = row_of
         return self
@@ -824,15 +842,15 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         if self.estimators_:  # degree="average"
             return 0.5 * sum(s.transform(points) for s in self.estimators_)
         X = self._check_points(points, fitting=False)
-        frames = self._pass.frames
-        _, nearest = cKDTree(self._data_points).query(X)
+        frames, unit = self._pass.frames, self._unit
+        _, nearest = cKDTree(self._data_points / unit).query(X / unit)
         origin, basis, radius = (a[nearest] for a in (frames.origin, frames.basis, frames.radius))
         out = np.empty_like(X)
         for start in range(0, X.shape[0], self.chunk_size):
             sl = slice(start, start + self.chunk_size)
-            loc = np.einsum("nj,nij->ni", X[sl] - origin[sl], basis[sl]) / radius[sl, None]
+            loc = np.einsum("nj,nij->ni", X[sl] / unit - origin[sl], basis[sl]) / radius[sl, None]
             loc[:, 2] = self._height(nearest[sl], loc[:, None, :2])[:, 0]
-            out[sl] = to_world(loc[:, None, :], origin[sl], basis[sl], radius[sl])[:, 0]
+            out[sl] = to_world(loc[:, None, :], origin[sl], basis[sl], radius[sl])[:, 0] * unit
         return out
 
     def local_surface(self, index, grid_size=25):
@@ -890,7 +908,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         origin, basis, radius = (a[i : i + 1] for a in (frames.origin, frames.basis, frames.radius))
         world = to_world(local_grid.reshape(1, -1, 3), origin, basis, radius)
         return {
-            "grid": world.reshape(grid_size, grid_size, 3),
+            "grid": world.reshape(grid_size, grid_size, 3) * self._unit,
             "local_grid": local_grid,
             "points": self._data_points[frames.idx[i]],
             "local_points": L,

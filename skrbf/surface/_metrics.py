@@ -1,5 +1,7 @@
 """Distances from points to a triangle mesh."""
 
+from numbers import Integral
+
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -73,7 +75,10 @@ def distance_to_mesh(points, vertices, faces, *, n_candidates=8):
     Raises
     ------
     ValueError
-        For arrays of the wrong shape.
+        For arrays of the wrong shape, non-finite coordinates, face indices
+        that are not vertex rows, or ``n_candidates < 1``.
+    TypeError
+        If ``n_candidates`` is not an integer.
 
     Examples
     --------
@@ -86,11 +91,25 @@ def distance_to_mesh(points, vertices, faces, *, n_candidates=8):
     """
     P = np.asarray(points, dtype=np.float64)
     V = np.asarray(vertices, dtype=np.float64)
-    F = np.asarray(faces, dtype=np.intp)
+    F_given = np.asarray(faces)
     if P.ndim != 2 or P.shape[1] != 3 or V.ndim != 2 or V.shape[1] != 3:
         raise ValueError("points and vertices must have shape (n, 3).")
-    if F.ndim != 2 or F.shape[1] != 3:
+    if V.shape[0] == 0:
+        raise ValueError("vertices must hold at least one vertex.")
+    if not (np.isfinite(P).all() and np.isfinite(V).all()):
+        raise ValueError("points and vertices must be finite (no NaN or infinity).")
+    if F_given.ndim != 2 or F_given.shape[1] != 3:
         raise ValueError("faces must have shape (n_faces, 3).")
+    F = F_given.astype(np.intp)
+    if F_given.size and (not np.array_equal(F, F_given) or F.min() < 0 or F.max() >= V.shape[0]):
+        raise ValueError(
+            f"faces must hold integer vertex indices in [0, {V.shape[0]}) (0-based rows "
+            "of vertices)."
+        )
+    if isinstance(n_candidates, (bool, np.bool_)) or not isinstance(n_candidates, Integral):
+        raise TypeError(f"n_candidates must be an integer >= 1; got {n_candidates!r}.")
+    if n_candidates < 1:
+        raise ValueError(f"n_candidates must be an integer >= 1; got {n_candidates}.")
     # vertex -> incident faces, as a padded table
     order = np.argsort(F.reshape(-1), kind="stable")
     owners = order // 3

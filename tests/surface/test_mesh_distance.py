@@ -128,3 +128,30 @@ def test_bunny_noisy_distances(bunny):
     # and equal to an exhaustive search over all triangles on a few points
     for i in range(0, sample.size, 200):
         assert d[i] == pytest.approx(_brute_force(noisy[i], V, F), rel=1e-9, abs=1e-15)
+
+
+@pytest.mark.parametrize(
+    "faces, match",
+    [
+        ([[0, 1, 5]], r"integer vertex indices in \[0, 3\)"),
+        ([[0, 1, -1]], r"integer vertex indices in \[0, 3\)"),
+        ([[0, 1, 1.5]], r"integer vertex indices in \[0, 3\)"),
+    ],
+)
+def test_bad_faces(faces, match):
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    with pytest.raises(ValueError, match=match):
+        distance_to_mesh([[0.2, 0.2, 0.5]], V, np.array(faces))
+
+
+def test_bad_points_and_candidates():
+    V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    F = np.array([[0, 1, 2]])
+    with pytest.raises(ValueError, match="finite"):
+        distance_to_mesh([[np.nan, 0, 0]], V, F)
+    with pytest.raises(ValueError, match="n_candidates must be an integer >= 1"):
+        distance_to_mesh([[0, 0, 1.0]], V, F, n_candidates=0)
+    with pytest.raises(TypeError, match="n_candidates must be an integer >= 1"):
+        distance_to_mesh([[0, 0, 1.0]], V, F, n_candidates=2.5)
+    with pytest.raises(ValueError, match="at least one vertex"):
+        distance_to_mesh([[0, 0, 1.0]], np.empty((0, 3)), np.empty((0, 3), dtype=int))

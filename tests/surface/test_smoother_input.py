@@ -134,3 +134,25 @@ def test_bootstrap_sets_of_small_neighborhoods(slab, n_neighbors, degree):
     assert np.isfinite(out).all()
     again = sm.fit_transform(slab[:150])
     np.testing.assert_array_equal(out, again)
+
+
+@pytest.mark.parametrize("factor", [2.0**-600, 1e-170, 1e200])
+def test_extreme_coordinate_scales(slab, slab_smoothed, factor):
+    # squared coordinates used to underflow at 1e-170 ("collinear") and
+    # overflow at 1e200: the smoother works on a power-of-two rescaled cloud
+    sm = LocalTPSSmoother(**PARAMS).fit(slab * factor)
+    np.testing.assert_allclose(
+        sm.smoothed_points_ / factor, slab_smoothed.smoothed_points_, rtol=1e-9, atol=1e-12
+    )
+    np.testing.assert_array_equal(sm.rho_, slab_smoothed.rho_)
+    np.testing.assert_allclose(sm.normals_, slab_smoothed.normals_, atol=1e-9)
+    assert sm.noise_estimate_ / factor == pytest.approx(slab_smoothed.noise_estimate_, rel=1e-9)
+    np.testing.assert_allclose(sm.pass_scores_ / factor, slab_smoothed.pass_scores_, rtol=1e-9)
+    np.testing.assert_allclose(
+        sm.transform(slab[:10] * factor) / factor, slab_smoothed.transform(slab[:10]), rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        sm.local_surface(3, 5)["grid"] / factor,
+        slab_smoothed.local_surface(3, 5)["grid"],
+        rtol=1e-9,
+    )
