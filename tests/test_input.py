@@ -72,3 +72,24 @@ def test_check_rhos():
 def test_check_rhos_rejects(bad):
     with pytest.raises(ValueError, match="rhos"):
         check_rhos(bad)
+
+
+@pytest.mark.parametrize(
+    "X",
+    [
+        np.zeros((1, 2)),
+        np.zeros((0, 2)),
+        np.array([[0.0, 1.0], [-0.0, 1.0], [2.0, 3.0]]),  # -0.0 == 0.0: duplicates
+        np.repeat(np.random.default_rng(0).uniform(size=(4, 3)), 3, axis=0),
+        np.random.default_rng(1).uniform(size=(30, 2)),
+    ],
+)
+def test_unique_rows_matches_numpy(X):
+    from skrbf._core._fit import unique_rows
+
+    Xu, inverse = unique_rows(X)
+    ref = np.unique(X, axis=0)
+    assert Xu.shape == ref.shape
+    np.testing.assert_array_equal(Xu[inverse], X)
+    if Xu.shape[0] == X.shape[0]:
+        assert Xu is X  # distinct rows keep the caller's order

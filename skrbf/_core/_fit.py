@@ -105,11 +105,19 @@ def unique_rows(X):
     """Distinct rows of ``X`` and the map ``X[i] == X_unique[inverse[i]]``.
 
     When all rows are distinct they are returned as given, in the caller's
-    order (``inverse`` is then ``arange(n)``); otherwise sorted.
+    order (``inverse`` is then ``arange(n)``); otherwise sorted. The common
+    case (no duplicates) is detected by one ``lexsort`` and a comparison of
+    neighbours, several times faster than ``np.unique(axis=0)``.
     """
+    n = X.shape[0]
+    if n > 1:
+        order = np.lexsort(X.T[::-1])
+        Xs = X[order]
+        if not np.any(np.all(Xs[1:] == Xs[:-1], axis=1)):
+            return X, np.arange(n)
+    else:
+        return X, np.arange(n)
     Xu, inverse = np.unique(X, axis=0, return_inverse=True)
-    if Xu.shape[0] == X.shape[0]:
-        return X, np.arange(X.shape[0])
     return Xu, inverse.reshape(-1)
 
 
@@ -156,7 +164,8 @@ def check_unisolvent(Xn, degree, *, what="points"):
             f"least {m} distinct {what} with positive weight; got n_samples = {n}."
         )
     P = polynomial_matrix(Xn, polynomial_powers(d, degree))
-    s = np.linalg.svd(P, compute_uv=False)
+    # the singular values of P are those of its triangular QR factor (m x m)
+    s = np.linalg.svd(np.linalg.qr(P, mode="r"), compute_uv=False)
     if s[-1] <= UNISOLVENT_RTOL * s[0]:
         shape = "on a line or plane" if degree == 1 else "on a conic or quadric"
         raise ValueError(
