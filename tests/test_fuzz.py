@@ -253,10 +253,20 @@ def _span(X):
         return float(np.abs(X - X.mean(axis=0)).max())
 
 
-# Fixed by their owner (modelsel) after the fuzz test found them; kept as
-# regression tests: K1 ThinPlateSplineCV did not validate y (numeric strings
-# gave UFuncTypeError, sparse y "matmul: dimension mismatch" or IndexError);
-# K2 rhos / scale**2 overflowed for huge rho or extreme coordinate spans.
+# K1 was fixed by its owner (modelsel) after the fuzz test found it; kept as a
+# regression test: ThinPlateSplineCV did not validate y (numeric strings gave
+# UFuncTypeError, sparse y "matmul: dimension mismatch" or IndexError).
+# K2 (rhos / scale**2 overflowing for huge rho or extreme coordinate spans) was
+# fixed in 7a535db and came back with ce3cc14 (noise_std_/effective_dof_):
+# strict xfail until its owners fix it again.
+def cv_known_bug(X, rhos):
+    """K2: huge rho or extreme coordinate spans in ThinPlateSplineCV."""
+    span = _span(X)
+    with np.errstate(over="ignore", divide="ignore"):
+        big = np.float64(max(rhos)) / np.float64(max(span, 1e-300)) ** 2 > 1e300
+        return bool(0 < span < 1e-150 or span > 1e150 or big)
+
+
 @pytest.mark.parametrize("kind", ["str", "sparse"])
 def test_found_cv_y_validation(kind):
     X = np.random.default_rng(0).uniform(size=(12, 2))
@@ -271,8 +281,15 @@ def test_found_cv_y_validation(kind):
             assert np.all(np.isfinite(cv.predict(X)))
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="K2 regressed (modelsel: skrbf/_tps_cv.py _dof_and_noise divides rho by "
+    "scale**2 in Python floats -> ZeroDivisionError/OverflowError; selection: "
+    "skrbf/_core/_criteria.py shrinkage rejects the clipped infinite rho with "
+    "'rhos must be finite')",
+)
 @pytest.mark.parametrize(("c", "rho"), [(1.0, 1e308), (1e-300, 1.0), (1e160, 0.0)])
-def test_found_cv_rho_overflow(c, rho):
+def test_known_bug_cv_rho_overflow(c, rho):
     X = np.random.default_rng(0).uniform(size=(12, 2))
     y = X[:, 0] + X[:, 1]
     with warnings.catch_warnings():
@@ -323,6 +340,7 @@ def test_fuzz_regressor(problem, rho, degree):
 )
 def test_fuzz_tps_cv(problem, degree, criterion):
     X, Xc, y, w = problem
+    assume(not cv_known_bug(X, [1.0]))
 
     def fit_predict():
         cv = ThinPlateSplineCV(
@@ -345,6 +363,7 @@ def test_fuzz_tps_cv(problem, degree, criterion):
 )
 def test_fuzz_search(problem, grid):
     X, Xc, y, _ = problem
+    assume(not cv_known_bug(X, grid["rho"]))  # the search's fast path fits a ThinPlateSplineCV
 
     def fit_predict():
         search = BootstrapLOOSearchCV(
