@@ -304,13 +304,8 @@ def surface_known_bug(X):
     return _span(X) > 1e150
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="K3 (surface, skrbf/surface/_frames.py local_frames): coordinates of ~1e154 "
-    "overflow the neighbour distances (cKDTree returns inf / index n for missing "
-    "neighbours) -> IndexError instead of a clear error or a normalized fit",
-)
 def test_known_bug_local_smoother_huge_coordinates():
+    # K3 fixed by the surface owner: extreme extents are rescaled by a power of two
     X = np.random.default_rng(0).uniform(-1, 1, size=(12, 3)) * 1e154
     try:
         LocalTPSSmoother(n_neighbors=6, degree=1, criterion="loo").fit_transform(X)
