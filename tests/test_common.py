@@ -67,11 +67,6 @@ EXPECTED_FAILED = {
                 "check_n_features_in",
             )
         },
-        # Bug (owner surface, skrbf/surface/_local.py): on the check's 3-D
-        # data fit_transform(X) and fit(X).transform(X) disagree at a few
-        # entries (4 of 90 beyond atol=0.01).
-        "check_transformer_general": "bug: fit_transform(X) != fit(X).transform(X)",
-        "check_transformer_data_not_an_array": "bug: fit_transform(X) != fit(X).transform(X)",
     },
 }
 

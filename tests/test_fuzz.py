@@ -241,30 +241,60 @@ def check_outcome(result, exc, X, y, w, n_q):
         check_prediction(result, n_q, y)
 
 
-# ------------------------------------------------------ known bugs (xfail)
+# ------------------------------------------------- bugs found in others' code
 # Cases the fuzz test found in code the regressor's owner does not own. Each
-# has a strict xfail regression test below; the fuzz tests skip exactly that
-# class of input (``assume``) so that they keep looking for new failures.
-def _span(X):
+# gets a strict xfail regression test and the fuzz tests skip exactly that
+# class of input (``assume``) until its owner fixes it; then it becomes a
+# plain test (K1-K3 below were fixed that way).
+# Found by this fuzz test in other owners' code and fixed there; kept as
+# regression tests. K1: ThinPlateSplineCV did not validate y (numeric strings
+# gave UFuncTypeError, sparse y "matmul: dimension mismatch" or IndexError).
+# K2: rhos / scale**2 overflowed for huge rho or extreme coordinate spans
+# (RuntimeWarning, ZeroDivisionError, OverflowError). K3: LocalTPSSmoother on
+# coordinates of ~1e154 (neighbour distances overflowed -> IndexError).
+@pytest.mark.xfail(
+    strict=True,
+    reason="K4 (modelsel, skrbf/model_selection/_search.py _general_path, line ~357): "
+    "sparse y with a grid over degree (the general path) gives IndexError 'tuple index "
+    "out of range' instead of the TypeError the estimators give",
+)
+def test_known_bug_search_general_path_sparse_y():
+    X = np.random.default_rng(0).uniform(size=(12, 1))
+    y = sp.csr_matrix(X)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            BootstrapLOOSearchCV(
+                ThinPlateSplineRegressor(),
+                {"rho": [0.1], "degree": [1, 2]},
+                n_bootstraps=5,
+                random_state=0,
+            ).fit(X, y)
+        except (ValueError, TypeError) as exc:
+            check_error(exc)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="K5 (surface, skrbf/surface/_local.py fit, line ~741): criterion='gcv' on "
+    "coordinates of ~1e154 raises OverflowError (a Python float power of the scale) "
+    "instead of fitting as the other criteria now do",
+)
+def test_known_bug_local_smoother_gcv_huge_coordinates():
+    X = np.random.default_rng(0).uniform(-1, 1, size=(12, 3)) * 1e154
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            out = LocalTPSSmoother(n_neighbors=6, degree=1, criterion="gcv").fit_transform(X)
+        except (ValueError, TypeError) as exc:
+            check_error(exc)
+        else:
+            assert np.all(np.isfinite(out))
+
+
+def _huge(X):
     X = np.asarray(X, dtype=float)
-    if X.size == 0 or not np.all(np.isfinite(X)):
-        return 1.0
-    with np.errstate(over="ignore"):
-        return float(np.abs(X - X.mean(axis=0)).max())
-
-
-# K1 was fixed by its owner (modelsel) after the fuzz test found it; kept as a
-# regression test: ThinPlateSplineCV did not validate y (numeric strings gave
-# UFuncTypeError, sparse y "matmul: dimension mismatch" or IndexError).
-# K2 (rhos / scale**2 overflowing for huge rho or extreme coordinate spans) was
-# fixed in 7a535db and came back with ce3cc14 (noise_std_/effective_dof_):
-# strict xfail until its owners fix it again.
-def cv_known_bug(X, rhos):
-    """K2: huge rho or extreme coordinate spans in ThinPlateSplineCV."""
-    span = _span(X)
-    with np.errstate(over="ignore", divide="ignore"):
-        big = np.float64(max(rhos)) / np.float64(max(span, 1e-300)) ** 2 > 1e300
-        return bool(0 < span < 1e-150 or span > 1e150 or big)
+    return X.size > 0 and bool(np.all(np.isfinite(X))) and float(np.abs(X).max()) > 1e150
 
 
 @pytest.mark.parametrize("kind", ["str", "sparse"])
@@ -281,15 +311,8 @@ def test_found_cv_y_validation(kind):
             assert np.all(np.isfinite(cv.predict(X)))
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="K2 regressed (modelsel: skrbf/_tps_cv.py _dof_and_noise divides rho by "
-    "scale**2 in Python floats -> ZeroDivisionError/OverflowError; selection: "
-    "skrbf/_core/_criteria.py shrinkage rejects the clipped infinite rho with "
-    "'rhos must be finite')",
-)
 @pytest.mark.parametrize(("c", "rho"), [(1.0, 1e308), (1e-300, 1.0), (1e160, 0.0)])
-def test_known_bug_cv_rho_overflow(c, rho):
+def test_found_cv_rho_overflow(c, rho):
     X = np.random.default_rng(0).uniform(size=(12, 2))
     y = X[:, 0] + X[:, 1]
     with warnings.catch_warnings():
@@ -299,18 +322,16 @@ def test_known_bug_cv_rho_overflow(c, rho):
     np.testing.assert_allclose(cv.predict(X * c), y, atol=1e-9)
 
 
-def surface_known_bug(X):
-    """LocalTPSSmoother (skrbf/surface/_frames.py, owner surface) bug K3."""
-    return _span(X) > 1e150
-
-
-def test_known_bug_local_smoother_huge_coordinates():
-    # K3 fixed by the surface owner: extreme extents are rescaled by a power of two
+def test_found_local_smoother_huge_coordinates():
     X = np.random.default_rng(0).uniform(-1, 1, size=(12, 3)) * 1e154
-    try:
-        LocalTPSSmoother(n_neighbors=6, degree=1, criterion="loo").fit_transform(X)
-    except (ValueError, TypeError) as exc:
-        check_error(exc)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", category=RuntimeWarning, module=r"skrbf(\.|$)")
+        try:
+            out = LocalTPSSmoother(n_neighbors=6, degree=1, criterion="loo").fit_transform(X)
+        except (ValueError, TypeError) as exc:
+            check_error(exc)
+        else:
+            assert out.shape == X.shape and np.all(np.isfinite(out))
 
 
 # ------------------------------------------------------------------ tests
@@ -335,7 +356,6 @@ def test_fuzz_regressor(problem, rho, degree):
 )
 def test_fuzz_tps_cv(problem, degree, criterion):
     X, Xc, y, w = problem
-    assume(not cv_known_bug(X, [1.0]))
 
     def fit_predict():
         cv = ThinPlateSplineCV(
@@ -358,7 +378,8 @@ def test_fuzz_tps_cv(problem, degree, criterion):
 )
 def test_fuzz_search(problem, grid):
     X, Xc, y, _ = problem
-    assume(not cv_known_bug(X, grid["rho"]))  # the search's fast path fits a ThinPlateSplineCV
+    # K4 (see test_known_bug_search_general_path_sparse_y): skipped until fixed
+    assume(not (sp.issparse(y) and "degree" in grid))
 
     def fit_predict():
         search = BootstrapLOOSearchCV(
@@ -404,7 +425,8 @@ def clouds(draw):
 )
 def test_fuzz_local_smoother(cloud, k, degree, criterion):
     X, Xc = cloud
-    assume(not surface_known_bug(X))
+    # K5 (see test_known_bug_local_smoother_gcv_huge_coordinates): skipped until fixed
+    assume(not (criterion == "gcv" and _huge(X)))
 
     def smooth():
         est = LocalTPSSmoother(
