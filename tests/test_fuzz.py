@@ -29,7 +29,7 @@ import warnings
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
@@ -245,42 +245,29 @@ def check_outcome(result, exc, X, y, w, n_q):
 # Cases the fuzz test found in code the regressor's owner does not own. Each
 # gets a strict xfail regression test and the fuzz tests skip exactly that
 # class of input (``assume``) until its owner fixes it; then it becomes a
-# plain test (K1-K3 below were fixed that way).
+# plain test (K1-K5 below were fixed that way).
 # Found by this fuzz test in other owners' code and fixed there; kept as
 # regression tests. K1: ThinPlateSplineCV did not validate y (numeric strings
 # gave UFuncTypeError, sparse y "matmul: dimension mismatch" or IndexError).
 # K2: rhos / scale**2 overflowed for huge rho or extreme coordinate spans
 # (RuntimeWarning, ZeroDivisionError, OverflowError). K3: LocalTPSSmoother on
 # coordinates of ~1e154 (neighbour distances overflowed -> IndexError).
-@pytest.mark.xfail(
-    strict=True,
-    reason="K4 (modelsel, skrbf/model_selection/_search.py _general_path, line ~357): "
-    "sparse y with a grid over degree (the general path) gives IndexError 'tuple index "
-    "out of range' instead of the TypeError the estimators give",
-)
-def test_known_bug_search_general_path_sparse_y():
+# K4: the search's general path on sparse y (IndexError). K5: LocalTPSSmoother
+# with criterion="gcv" on coordinates of ~1e154 (OverflowError).
+def test_k4_search_general_path_sparse_y():
+    # K4: sparse y with a grid over degree gave IndexError on the general path.
     X = np.random.default_rng(0).uniform(size=(12, 1))
     y = sp.csr_matrix(X)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            BootstrapLOOSearchCV(
-                ThinPlateSplineRegressor(),
-                {"rho": [0.1], "degree": [1, 2]},
-                n_bootstraps=5,
-                random_state=0,
-            ).fit(X, y)
-        except (ValueError, TypeError) as exc:
-            check_error(exc)
+    search = BootstrapLOOSearchCV(
+        ThinPlateSplineRegressor(), {"rho": [0.1], "degree": [1, 2]}, n_bootstraps=5
+    )
+    with pytest.raises(TypeError, match="y must be a dense") as info:
+        search.fit(X, y)
+    check_error(info.value)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="K5 (surface, skrbf/surface/_local.py fit, line ~741): criterion='gcv' on "
-    "coordinates of ~1e154 raises OverflowError (a Python float power of the scale) "
-    "instead of fitting as the other criteria now do",
-)
-def test_known_bug_local_smoother_gcv_huge_coordinates():
+def test_k5_local_smoother_gcv_huge_coordinates():
+    # K5: criterion="gcv" on coordinates of ~1e154 raised OverflowError.
     X = np.random.default_rng(0).uniform(-1, 1, size=(12, 3)) * 1e154
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -290,11 +277,6 @@ def test_known_bug_local_smoother_gcv_huge_coordinates():
             check_error(exc)
         else:
             assert np.all(np.isfinite(out))
-
-
-def _huge(X):
-    X = np.asarray(X, dtype=float)
-    return X.size > 0 and bool(np.all(np.isfinite(X))) and float(np.abs(X).max()) > 1e150
 
 
 @pytest.mark.parametrize("kind", ["str", "sparse"])
@@ -378,8 +360,6 @@ def test_fuzz_tps_cv(problem, degree, criterion):
 )
 def test_fuzz_search(problem, grid):
     X, Xc, y, _ = problem
-    # K4 (see test_known_bug_search_general_path_sparse_y): skipped until fixed
-    assume(not (sp.issparse(y) and "degree" in grid))
 
     def fit_predict():
         search = BootstrapLOOSearchCV(
@@ -425,8 +405,6 @@ def clouds(draw):
 )
 def test_fuzz_local_smoother(cloud, k, degree, criterion):
     X, Xc = cloud
-    # K5 (see test_known_bug_local_smoother_gcv_huge_coordinates): skipped until fixed
-    assume(not (criterion == "gcv" and _huge(X)))
 
     def smooth():
         est = LocalTPSSmoother(

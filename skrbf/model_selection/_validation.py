@@ -4,6 +4,7 @@ from dataclasses import dataclass
 from numbers import Integral
 
 import numpy as np
+import scipy.sparse as sp
 from sklearn.base import clone
 from sklearn.utils import _safe_indexing
 from sklearn.utils._param_validation import HasMethods, StrOptions, validate_params
@@ -101,6 +102,11 @@ def check_xy(X, y):
     """Indexable ``X`` and ``y`` of consistent length."""
     if y is None:
         raise ValueError("y is required: the error estimators compare predictions to y.")
+    if sp.issparse(y):
+        raise TypeError(
+            "y must be a dense array-like: the error estimators compare predictions to y "
+            f"point by point; got a sparse {type(y).__name__}. Use y.toarray()."
+        )
     X, y = indexable(X, y)
     check_consistent_length(X, y)
     return X, y

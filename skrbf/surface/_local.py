@@ -170,6 +170,29 @@ def _world_power(criterion):
     return 2 if criterion == "gcv" else 1
 
 
+def _to_world(values, unit, criterion):
+    """Criterion values back in world units (``unit`` the power-of-two rescaling).
+
+    GCV is a squared length: for coordinates of extent near the float range
+    its world-unit value may not be representable, which gets a
+    ``ValueError`` rather than an overflow or a silent ``inf``.
+    """
+    values = np.asarray(values, dtype=float)
+    if unit == 1.0:
+        return values
+    with np.errstate(over="ignore"):
+        out = values
+        for _ in range(_world_power(criterion)):
+            out = out * unit
+    if np.any(np.isinf(out) & np.isfinite(values)):
+        raise ValueError(
+            f"criterion={criterion!r} values are squared lengths, and for points whose "
+            f"coordinates span about {unit:.1e} they exceed the float64 range. Use "
+            "criterion='loo' or 'bootstrap_loo', or rescale the points."
+        )
+    return out
+
+
 def _mean_defined(values):
     """Column means over the defined (non-NaN) entries; NaN where none is.
 
@@ -738,17 +761,19 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
 
         sel, frames = kept.selection, kept.frames
         keep_curves = self.store_curves and sel.point_curves is not None
-        world = unit ** _world_power(self.criterion)  # criteria back to world units
+        def world(values):  # criteria back to world units
+            return _to_world(values, unit, self.criterion)
+
         self.smoothed_points_ = kept.heights.smoothed[row_of] * unit
         self.normals_ = frames.basis[row_of, 2]
         self.rho_ = sel.rho[row_of]
         self.degree_ = sel.degree[row_of]
         self.rhos_ = rhos
-        self.selection_curves_ = {d: c * world for d, c in sel.curves.items()}
+        self.selection_curves_ = {d: world(c) for d, c in sel.curves.items()}
         self.training_curves_ = {d: c * unit for d, c in sel.training_curves.items()}
-        self.curves_ = sel.point_curves[row_of] * world if keep_curves else None
+        self.curves_ = world(sel.point_curves[row_of]) if keep_curves else None
         self.neighbors_ = first[frames.idx][row_of]
-        self.pass_scores_ = np.asarray(scores) * world
+        self.pass_scores_ = world(scores)
         self.n_passes_ = len(scores)
         self.noise_estimate_ = noise * unit
         self.estimators_ = []
