@@ -761,6 +761,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
 
         sel, frames = kept.selection, kept.frames
         keep_curves = self.store_curves and sel.point_curves is not None
+
         def world(values):  # criteria back to world units
             return _to_world(values, unit, self.criterion)
 
