@@ -150,9 +150,30 @@ def blas_context(n):
     return contextlib.nullcontext()
 
 
+def blas_thread_limit():
+    """The BLAS thread count in force now (threadpoolctl), or ``None``.
+
+    Inside a joblib worker this is the limit joblib set for it (loky gives
+    each worker ``cpu_count // n_jobs`` threads), and inside
+    :func:`single_blas_thread` it is 1: the kernel's own threads follow it,
+    so they never oversubscribe the machine when joblib workers run.
+    """
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController())
+    counts = [info["num_threads"] for info in _CONTROLLER[0].select(user_api="blas").info()]
+    return min(counts) if counts else None
+
+
 def default_n_threads():
-    """Threads for chunked kernel work: one per idle core, at most 4."""
-    return max(1, min(4, int(idle_cores())))
+    """Threads for chunked kernel work: one per idle core, at most 4.
+
+    Never more than the BLAS thread limit in force (:func:`blas_thread_limit`),
+    so that threadpoolctl (and joblib's per-worker limits) govern the kernel's
+    threads as they govern BLAS.
+    """
+    n = max(1, min(4, int(idle_cores())))
+    limit = blas_thread_limit()
+    return n if limit is None else max(1, min(n, int(limit)))
 
 
 def run_chunks(work, starts, n_threads=None):
