@@ -15,7 +15,14 @@ from sklearn.utils import check_array, check_random_state
 from sklearn.utils.validation import _check_sample_weight, validate_data
 
 from ._core import _lowrank as lr
-from ._core._fit import TPSFit, check_unisolvent, normalize, poly_coef_in_original_coordinates
+from ._core._fit import (
+    TPSFit,
+    check_unisolvent,
+    normalize,
+    poly_coef_in_original_coordinates,
+    rho_to_normalized,
+    rho_to_user,
+)
 from ._core._fit import unique_rows as _unique_rows
 from ._core._kernel import n_polynomial_terms, polynomial_powers
 from ._core._memory import memory_budget
@@ -303,7 +310,7 @@ class LowRankRhoPath:
 
     def default_grid(self, n_rhos):
         """:func:`skrbf._core._lowrank.rho_grid` in the units of ``X``."""
-        return lr.rho_grid(self.prob.pencil, n_rhos) * self.scale**2
+        return rho_to_user(lr.rho_grid(self.prob.pencil, n_rhos), self.scale)
 
     def _groups(self):
         if self._group_of is None:
@@ -317,7 +324,7 @@ class LowRankRhoPath:
 
         prob = self.prob
         rhos = np.asarray(rhos, dtype=float).reshape(-1)
-        rhos_n = rhos / self.scale**2
+        rhos_n = rho_to_normalized(rhos, self.scale)
         pf = lr.path(prob.pencil, rhos_n)
         res = lr.path_criteria(
             prob.source, prob.pencil, pf, rhos_n, loss,
@@ -382,7 +389,7 @@ class LowRankRhoPath:
                 setattr(reg, name, getattr(estimator, name))
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConditioningWarning)  # the grid warned
-            reg._set_lowrank(self.prob, rho / self.scale**2, y_1d)
+            reg._set_lowrank(self.prob, float(rho_to_normalized(rho, self.scale)), y_1d)
         return reg
 
 

@@ -18,6 +18,7 @@ from ._core._fit import (
     fit_tps,
     normalize,
     poly_coef_in_original_coordinates,
+    rho_to_normalized,
 )
 from ._core._kernel import DEFAULT_CHUNK_BYTES, evaluate_tps, polynomial_powers
 from ._core._memory import check_memory
@@ -60,17 +61,6 @@ def conditioning_message(rcond, rho):
         + ". Fitted values may be inaccurate. Use rho > 0, merge or remove "
         "near-duplicate points, or fit fewer points."
     )
-
-
-def rho_normalized(rho, scale):
-    """``rho / scale**2`` without Python's OverflowError/ZeroDivisionError.
-
-    rho has units of length squared; the ratio may overflow to ``inf``, which
-    :func:`~._core._fit.fit_tps` treats as the least-squares-polynomial limit.
-    """
-    scale = np.float64(scale)
-    with np.errstate(over="ignore", under="ignore"):
-        return float(np.float64(rho) / scale / scale)
 
 
 class _Fitted(NamedTuple):
@@ -273,7 +263,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             return self._fit_lowrank(X, y, sample_weight)
         inp = prepare_fit_input(self, X, y, sample_weight)
         fitted = self._fit_centers(inp.centers, inp.y_centers, inp.w_centers)
-        uq = _uq_data(inp, rho_normalized(self.rho, fitted.scale))
+        uq = _uq_data(inp, float(rho_to_normalized(self.rho, fitted.scale, clip=False)))
         # Every fitted attribute is assigned here, after all computation:
         # a failed refit leaves no mixture of old and new state.
         self._set_fitted(fitted, inp.y_1d)
@@ -293,7 +283,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
             random_state=self.random_state,
         )  # fmt: skip
-        return self._set_lowrank(prob, rho_normalized(self.rho, prob.norm.scale), y_1d)
+        return self._set_lowrank(prob, float(rho_to_normalized(self.rho, prob.norm.scale)), y_1d)
 
     @available_if(_is_rank_reduced)
     def partial_fit(self, X, y, sample_weight=None):
@@ -341,7 +331,8 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             )  # fmt: skip
         else:
             prob = stream_update(prob, X, y2, w)
-        self._set_lowrank(prob, float(self.rho) / prob.norm.scale**2, y_1d, stacklevel=4)
+        rho_n = float(rho_to_normalized(self.rho, prob.norm.scale))
+        self._set_lowrank(prob, rho_n, y_1d, stacklevel=4)
         self._stream = prob._replace(source=None)  # keep the factor, not the batch
         return self
 
@@ -378,7 +369,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             hint="use n_basis=k (rank-reduced spline) or fewer points",
         )
         scale = np.float64(norm.scale)
-        rho_n = rho_normalized(self.rho, scale)
+        rho_n = float(rho_to_normalized(self.rho, scale, clip=False))
         fit = fit_tps(Xn, yu, wu, rho_n, powers)
         if fit.rcond < RCOND_WARN:
             warnings.warn(

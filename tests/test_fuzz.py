@@ -462,3 +462,17 @@ def test_fuzz_read_adversarial_files(text, suffix):
         pts = result[0] if isinstance(result, tuple) else result
         assert pts.ndim == 2 and pts.shape[1] == 3
         assert np.all(np.isfinite(pts))
+
+
+@pytest.mark.parametrize("rho, factor", [(1e308, 1.0), (1.0, 1e-155), (1.0, 1e150)])
+def test_rank_reduced_path_at_extreme_rho_and_scales(rho, factor):
+    # The rank-reduced path converts rho with the one core conversion
+    # (rho_to_normalized): no OverflowError, no NaN, at any representable scale.
+    X = np.random.default_rng(0).uniform(size=(60, 2)) * factor
+    y = np.sin(3 * X[:, 0] / factor) + X[:, 1] / factor
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        reg = ThinPlateSplineRegressor(rho=rho, n_basis=20, random_state=0).fit(X, y)
+        cv = ThinPlateSplineCV([0.0, rho], n_basis=20, criterion="gcv", random_state=0).fit(X, y)
+    assert np.all(np.isfinite(reg.predict(X)))
+    assert np.all(np.isfinite(cv.predict(X)))

@@ -37,6 +37,8 @@ __all__ = [
     "merge_duplicates",
     "normalize",
     "poly_coef_in_original_coordinates",
+    "rho_to_normalized",
+    "rho_to_user",
     "unique_rows",
 ]
 
@@ -51,6 +53,31 @@ class Normalization(NamedTuple):
 
     def apply(self, X):
         return (np.asarray(X, dtype=float) - self.shift) / self.scale
+
+
+def rho_to_normalized(rho, scale, *, clip=True):
+    """``rho / scale**2``: a rho in the units of ``X`` in normalized units.
+
+    rho has units of length squared. Computed in numpy float64, so that no
+    Python ``OverflowError``/``ZeroDivisionError`` arises. Past the float
+    range the result is the largest float (``clip=True``, for the path
+    computations, where every criterion must stay finite) or ``inf``
+    (``clip=False``: :func:`fit_tps` returns the exact limit for it). Either
+    way the fit is the weighted least-squares polynomial to rounding (any rho
+    beyond the largest eigenvalue / eps is). Returns an ndarray of the shape
+    of ``rho``.
+    """
+    scale = np.float64(scale)
+    with np.errstate(over="ignore", under="ignore"):
+        rho_n = np.asarray(rho, dtype=float) / scale / scale
+    return np.minimum(rho_n, np.finfo(float).max) if clip else rho_n
+
+
+def rho_to_user(rho_n, scale):
+    """``rho_n * scale**2``: normalized rhos back in the units of ``X`` (no overflow error)."""
+    scale = np.float64(scale)
+    with np.errstate(over="ignore", under="ignore"):
+        return np.asarray(rho_n, dtype=float) * scale * scale
 
 
 def normalize(X):

@@ -28,7 +28,14 @@ from ._bootstrap import (
     summarize,
 )
 from ._criteria import reml_criterion, weighted_rss
-from ._fit import check_unisolvent, group_sums, normalize, unique_rows
+from ._fit import (
+    check_unisolvent,
+    group_sums,
+    normalize,
+    rho_to_normalized,
+    rho_to_user,
+    unique_rows,
+)
 from ._kernel import polynomial_matrix, polynomial_powers, tps_kernel
 from ._path import (
     Grouped,
@@ -337,22 +344,12 @@ class RhoPath:
         return self.to_user_units(rho_grid_from_spectrum(self.spectral.ev, n_rhos))
 
     def to_user_units(self, rhos_n):
-        """Normalized rhos in the units of ``X`` (``rho_n * scale**2``, no overflow error)."""
-        scale = np.float64(self.scale)
-        with np.errstate(over="ignore", under="ignore"):
-            return np.asarray(rhos_n, dtype=float) * scale * scale
+        """Normalized rhos in the units of ``X`` (:func:`~._fit.rho_to_user`)."""
+        return rho_to_user(rhos_n, self.scale)
 
     def to_normalized_units(self, rhos):
-        """Rhos in the units of ``X`` normalized: ``rho / scale**2``.
-
-        Past the float range the result is the largest float, where the fit
-        is the weighted least-squares polynomial to rounding (any rho beyond
-        the largest eigenvalue / eps is), so every criterion stays finite.
-        """
-        scale = np.float64(self.scale)
-        with np.errstate(over="ignore", under="ignore"):
-            rhos_n = np.asarray(rhos, dtype=float) / scale / scale
-        return np.minimum(rhos_n, np.finfo(float).max)
+        """Rhos in the units of ``X`` normalized (:func:`~._fit.rho_to_normalized`)."""
+        return rho_to_normalized(rhos, self.scale)
 
     def rcond(self, rhos_n):
         """Reciprocal condition number of ``G + rho I`` for each (normalized) rho."""
