@@ -319,8 +319,7 @@ class LowRankRhoPath:
 
     def evaluate(self, rhos, *, loss="absolute", splits=None, size_scaling=False, n_jobs=None):
         """Every criterion along ``rhos`` (units of ``X``); see ``RhoPath.evaluate``."""
-        from ._core._bootstrap import BOOTSTRAP_COLUMNS, OOBAccumulator, summarize
-        from ._core._rho_cv import CRITERIA, FullPathFit, RhoPathResult
+        from ._core._rho_cv import CRITERIA, FullPathFit, path_result
 
         prob = self.prob
         rhos = np.asarray(rhos, dtype=float).reshape(-1)
@@ -351,29 +350,22 @@ class LowRankRhoPath:
                 errors[c.column] = nan.copy()
         errors["reml"] = res["reml"]
         errors["no_information_error"] = res["no_information_error"]
-        for key in BOOTSTRAP_COLUMNS:
-            errors[key] = nan.copy()
-        acc = None
+        pieces = None
         if splits is not None:
-            acc = OOBAccumulator(prob.source.n, rhos.size)
             pieces = lr.lowrank_bootstrap(
                 prob.source, prob.basis, splits, rhos_n, loss,
                 size_scaling=size_scaling, n_jobs=n_jobs,
             )  # fmt: skip
-            for test, losses in pieces:
-                acc.add(test, losses)
-            s = summarize(acc, errors["training_error"], errors["no_information_error"])
-            for key in BOOTSTRAP_COLUMNS:
-                errors[key] = s[key]
-        return RhoPathResult(
-            rhos=rhos,
-            errors=errors,
+        return path_result(
+            rhos,
+            errors,
             effective_dof=pf.dof,
             fitted_values=fitted,
             rcond=pf.rcond,
-            oob=acc,
-            n_splits=0 if splits is None else len(splits),
-            size_scaled=bool(size_scaling) and splits is not None,
+            n_samples=prob.source.n,
+            splits=splits,
+            pieces=pieces,
+            size_scaling=size_scaling,
         )
 
     def refit(self, rho, estimator, y_1d):

@@ -59,6 +59,7 @@ __all__ = [
     "best_index",
     "criterion_columns",
     "criterion_names",
+    "path_result",
     "rank_errors",
 ]
 
@@ -286,6 +287,41 @@ class RhoPathResult(NamedTuple):
         return None if self.oob is None else self.oob.point_errors()
 
 
+def path_result(
+    rhos, errors, *, effective_dof, fitted_values, rcond, n_samples, splits, pieces, size_scaling
+):
+    """The :class:`RhoPathResult` of one evaluation, bootstrap columns included.
+
+    ``errors`` holds the closed-form columns plus ``training_error`` and
+    ``no_information_error``; the bootstrap columns (Eq. 7, .632, .632+, split
+    mean) are added from the out-of-bag ``(test, losses)`` ``pieces`` of the
+    bootstrap fits over ``splits``, or NaN when there are no splits (``splits``
+    and ``pieces`` None). Serves the
+    exact path and the rank-reduced one.
+    """
+    acc = None
+    if splits is None:
+        for key in BOOTSTRAP_COLUMNS:
+            errors[key] = np.full(rhos.size, np.nan)
+    else:
+        acc = OOBAccumulator(n_samples, rhos.size)
+        for test, losses in pieces:
+            acc.add(test, losses)
+        s = summarize(acc, errors["training_error"], errors["no_information_error"])
+        for key in BOOTSTRAP_COLUMNS:
+            errors[key] = s[key]
+    return RhoPathResult(
+        rhos=rhos,
+        errors=errors,
+        effective_dof=effective_dof,
+        fitted_values=fitted_values,
+        rcond=rcond,
+        oob=acc,
+        n_splits=0 if splits is None else len(splits),
+        size_scaled=bool(size_scaling) and splits is not None,
+    )
+
+
 class RhoPath:
     """The all-data decomposition of one smoothing problem, for any rho grid.
 
@@ -412,27 +448,19 @@ class RhoPath:
         }
         gamma = no_information_error(loss, fit.y, np.transpose(fit.fitted, (0, 2, 1)))
         errors["no_information_error"] = np.atleast_1d(gamma)
-        for key in BOOTSTRAP_COLUMNS:
-            errors[key] = np.full(rhos.size, np.nan)
-        acc = None
+        pieces = None
         if splits is not None:
-            N, R = self.data.y.shape[0], rhos.size
-            acc = OOBAccumulator(N, R)
             pieces = bootstrap_path(
                 self.data, splits, rhos_n, loss, size_scaling=size_scaling, n_jobs=n_jobs
             )
-            for test, losses in pieces:
-                acc.add(test, losses)
-            s = summarize(acc, errors["training_error"], errors["no_information_error"])
-            for key in BOOTSTRAP_COLUMNS:
-                errors[key] = s[key]
-        return RhoPathResult(
-            rhos=rhos,
-            errors=errors,
+        return path_result(
+            rhos,
+            errors,
             effective_dof=fit.dof,
             fitted_values=fit.fitted,
             rcond=self.rcond(rhos_n),
-            oob=acc,
-            n_splits=0 if splits is None else len(splits),
-            size_scaled=bool(size_scaling) and splits is not None,
+            n_samples=self.data.y.shape[0],
+            splits=splits,
+            pieces=pieces,
+            size_scaling=size_scaling,
         )
