@@ -1,6 +1,7 @@
 """Reading and writing point clouds: ``.xyz`` text and ``.ply``."""
 
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -41,24 +42,33 @@ def _check_format(path):
     return suffix
 
 
-def read_point_cloud(path):
+def read_point_cloud(path, return_properties=False):
     """Read the points of a ``.xyz``/``.txt`` or ``.ply`` file.
 
     ``.xyz``: one point per line, the first three whitespace-separated
     numbers are x, y, z (further columns, e.g. normals, are ignored; lines
     starting with ``#`` are comments). ``.ply``: the ``x``, ``y``, ``z``
     properties of the ``vertex`` element (ASCII or binary; needs
-    ``plyfile``).
+    ``plyfile``); other elements (``face``, ``edge``, ...) are not read.
 
     Parameters
     ----------
     path : str or path-like
         The file.
+    return_properties : bool, default=False
+        Also return the other properties of the ``vertex`` element (colours,
+        intensity, normals, labels, ...).
 
     Returns
     -------
-    ndarray of shape (n_points, 3)
+    points : ndarray of shape (n_points, 3)
         The coordinates as float64.
+    properties : dict of str to ndarray of shape (n_points,)
+        Only with ``return_properties=True``: every ``vertex`` property
+        other than ``x``, ``y``, ``z``, in file order, each with the dtype
+        the file stores (``uint8`` colours stay ``uint8``, in native byte
+        order). Always empty for ``.xyz``/``.txt`` (their columns have no
+        names).
 
     Raises
     ------
@@ -67,7 +77,9 @@ def read_point_cloud(path):
         with fewer than three numbers, a field that is not a number, or a
         non-finite coordinate (the message names the file and line); a
         ``.ply`` file that cannot be parsed or whose ``vertex`` element has
-        no ``x``, ``y``, ``z`` (or a non-finite one).
+        no ``x``, ``y``, ``z`` (or a non-finite one); with
+        ``return_properties=True``, a ``vertex`` list property (one list of
+        values per point), which the properties cannot hold.
     OSError
         When the file is missing or cannot be read.
     ImportError
@@ -83,15 +95,26 @@ def read_point_cloud(path):
     array([[1., 0., 0.],
            [0., 1., 0.],
            [0., 0., 1.]])
+
+    The other vertex properties of a PLY file come back with their dtypes:
+
+    >>> path = os.path.join(tempfile.mkdtemp(), "cloud.ply")
+    >>> red = np.array([255, 0, 7], dtype=np.uint8)
+    >>> write_point_cloud(path, np.eye(3), properties={"red": red})
+    >>> points, properties = read_point_cloud(path, return_properties=True)
+    >>> properties
+    {'red': array([255,   0,   7], dtype=uint8)}
     """
     suffix = _suffix(path)
     name = str(path)
     if suffix == ".ply":
-        return _read_ply(path, name)
-    return _read_xyz(path, name)
+        points, properties = _read_ply(path, name, return_properties)
+    else:
+        points, properties = _read_xyz(path, name), {}
+    return (points, properties) if return_properties else points
 
 
-def _read_ply(path, name):
+def _read_ply(path, name, return_properties):
     plyfile = _plyfile()
     try:
         data = plyfile.PlyData.read(str(path))
@@ -101,13 +124,13 @@ def _read_ply(path, name):
         raise ValueError(f"{name!r} has no 'vertex' element.")
     v = data["vertex"]
     have = [p.name for p in v.properties]
-    missing = [c for c in ("x", "y", "z") if c not in have]
+    missing = [c for c in _XYZ if c not in have]
     if missing:
         raise ValueError(
             f"{name!r}: the 'vertex' element has no {', '.join(missing)} property "
             f"(it has {', '.join(have) or 'none'})."
         )
-    pts = np.column_stack([np.asarray(v[c], dtype=np.float64) for c in ("x", "y", "z")])
+    pts = np.column_stack([np.asarray(v[c], dtype=np.float64) for c in _XYZ])
     if pts.shape[0] == 0:
         raise ValueError(f"{name!r} contains no points.")
     bad = ~np.isfinite(pts)
@@ -117,7 +140,21 @@ def _read_ply(path, name):
             f"{name!r}: vertex {i} has a non-finite {'xyz'[j]} ({pts[i, j]!r}); "
             "points must be finite."
         )
-    return pts
+    properties = {}
+    if return_properties:
+        for prop in v.properties:
+            if prop.name in _XYZ:
+                continue
+            if isinstance(prop, plyfile.PlyListProperty):
+                raise ValueError(
+                    f"{name!r}: the vertex property {prop.name!r} is a list property (a list "
+                    "of values per point); only scalar vertex properties can be returned."
+                )
+            values = np.asarray(v[prop.name])
+            properties[prop.name] = np.ascontiguousarray(
+                values, dtype=values.dtype.newbyteorder("=")
+            )
+    return pts, properties
 
 
 def _xyz_lines(path):
@@ -171,8 +208,8 @@ def _read_xyz(path, name):
     return np.ascontiguousarray(pts, dtype=np.float64)
 
 
-def write_point_cloud(path, points, normals=None):
-    """Write points (and optionally normals) to ``.xyz``/``.txt`` or ``.ply``.
+def write_point_cloud(path, points, normals=None, *, properties=None):
+    """Write points (and optionally normals and properties) to ``.xyz``/``.txt`` or ``.ply``.
 
     The file is written atomically: to a temporary file in the same
     directory, which then replaces ``path`` in one rename. A failed write
@@ -185,17 +222,35 @@ def write_point_cloud(path, points, normals=None):
     Parameters
     ----------
     path : str or path-like
-        The file; its suffix chooses the format (``.ply`` is binary).
+        The file; its suffix chooses the format. ``.ply`` is binary (little
+        endian), with the ``vertex`` properties ``x, y, z`` (float64), then
+        ``nx, ny, nz`` (float64) if ``normals`` is given, then
+        ``properties`` in their order. ``.xyz``/``.txt`` has one line per
+        point: ``x y z``, followed by ``nx ny nz`` (three more columns) if
+        ``normals`` is given.
     points : array-like of shape (n_points, 3)
         Coordinates.
     normals : array-like of shape (n_points, 3), optional
         Unit normals, written as ``nx ny nz``.
+    properties : dict of str to array-like of shape (n_points,), optional
+        Further ``vertex`` properties (``.ply`` only), e.g. what
+        ``read_point_cloud(..., return_properties=True)`` returned. Each
+        keeps its dtype, which must be one PLY stores: ``int8``, ``uint8``,
+        ``int16``, ``uint16``, ``int32``, ``uint32``, ``float32`` or
+        ``float64`` (convert others first, e.g. ``labels.astype(np.int32)``).
+        Values are written as they are (a NaN intensity stays NaN).
 
     Raises
     ------
     ValueError
-        For an unknown file type, arrays of the wrong shape, or NaN or
-        infinite values.
+        For an unknown file type, arrays of the wrong shape, NaN or
+        infinite points or normals; ``properties`` for a ``.xyz`` file, a
+        property named ``x``, ``y`` or ``z`` (or ``nx``, ``ny``, ``nz``
+        together with ``normals``), a name PLY cannot hold (empty, or with
+        spaces or non-ASCII characters), a property of the wrong shape or of
+        a dtype PLY does not store.
+    TypeError
+        When ``properties`` is not a mapping, or a name is not a string.
     OSError
         When the directory does not exist or the write fails; ``path`` is
         then unchanged.
@@ -210,6 +265,9 @@ def write_point_cloud(path, points, normals=None):
     >>> write_point_cloud(path, np.zeros((2, 3)))
     >>> open(path).read().splitlines()
     ['0.0 0.0 0.0', '0.0 0.0 0.0']
+    >>> write_point_cloud(path, np.zeros((1, 3)), normals=[[0.0, 0.0, 1.0]])
+    >>> open(path).read().splitlines()
+    ['0.0 0.0 0.0 0.0 0.0 1.0']
     >>> P = np.array([[4.5e6 + 0.1, 5.2e6 / 3, 123.456789012345678]])
     >>> write_point_cloud(path, P)
     >>> bool(np.array_equal(read_point_cloud(path), P))
@@ -226,22 +284,74 @@ def write_point_cloud(path, points, normals=None):
             raise ValueError(f"normals must have shape {P.shape}; got {N.shape}.")
     if not (np.all(np.isfinite(P)) and (N is None or np.all(np.isfinite(N)))):
         raise ValueError("points and normals must be finite (no NaN or infinity).")
+    props = _check_properties(properties, P.shape[0], with_normals=N is not None)
+    if props and suffix != ".ply":
+        raise ValueError(
+            f"properties ({', '.join(props)}) can only be written to .ply; "
+            f"{str(path)!r} is a text point cloud (x y z, and nx ny nz with normals)."
+        )
     if suffix == ".ply":
         plyfile = _plyfile()
-        names = ["x", "y", "z"] + (["nx", "ny", "nz"] if N is not None else [])
-        arr = np.empty(P.shape[0], dtype=[(n, "f8") for n in names])
-        for j, n in enumerate("xyz"):
-            arr[n] = P[:, j]
+        columns = dict(zip(_XYZ, P.T, strict=True))
         if N is not None:
-            for j, n in enumerate(("nx", "ny", "nz")):
-                arr[n] = N[:, j]
-        ply = plyfile.PlyData([plyfile.PlyElement.describe(arr, "vertex")])
+            columns.update(zip(_NXYZ, N.T, strict=True))
+        columns.update(props)
+        arr = np.empty(P.shape[0], dtype=[(k, c.dtype.str) for k, c in columns.items()])
+        for k, c in columns.items():
+            arr[k] = c
+        ply = plyfile.PlyData([plyfile.PlyElement.describe(arr, "vertex")], byte_order="<")
         with atomic_write(path, "wb") as f:
             ply.write(f)
         return
     table = P if N is None else np.hstack([P, N])
     with atomic_write(path) as f:
         _write_xyz(f, table)
+
+
+_XYZ = ("x", "y", "z")
+_NXYZ = ("nx", "ny", "nz")
+_PLY_DTYPES = tuple(np.dtype(t) for t in ("i1", "u1", "i2", "u2", "i4", "u4", "f4", "f8"))
+
+
+def _check_properties(properties, n_points, *, with_normals):
+    """``properties`` as a dict name -> (n_points,) little-endian array of a PLY dtype."""
+    if properties is None:
+        return {}
+    if not isinstance(properties, Mapping):
+        raise TypeError(
+            f"properties must be a dict of name -> array; got {type(properties).__name__}."
+        )
+    reserved = _XYZ + (_NXYZ if with_normals else ())
+    out = {}
+    for key, value in properties.items():
+        if not isinstance(key, str):
+            raise TypeError(f"property names must be strings; got {key!r}.")
+        if key in reserved:
+            also = " or nx, ny, nz when normals are given" if with_normals else ""
+            raise ValueError(
+                f"property {key!r} clashes with the coordinates{also}: pass points "
+                "(and normals) separately, or rename the property."
+            )
+        if not key or not key.isascii() or not key.isprintable() or any(c.isspace() for c in key):
+            raise ValueError(
+                f"property name {key!r} cannot be stored in PLY: names must be non-empty "
+                "printable ASCII without spaces."
+            )
+        arr = np.asarray(value)
+        if arr.shape != (n_points,):
+            raise ValueError(
+                f"property {key!r} must have shape ({n_points},), one value per point; "
+                f"got {arr.shape}."
+            )
+        dtype = arr.dtype.newbyteorder("=") if arr.dtype.kind in "iuf" else arr.dtype
+        if dtype not in _PLY_DTYPES:
+            raise ValueError(
+                f"property {key!r} has dtype {arr.dtype}, which PLY does not store; use one "
+                "of int8, uint8, int16, uint16, int32, uint32, float32, float64 "
+                "(e.g. values.astype(np.int32))."
+            )
+        out[key] = np.ascontiguousarray(arr, dtype=dtype.newbyteorder("<"))
+    return out
 
 
 def _write_xyz(f, table, chunk=20000):

@@ -295,3 +295,188 @@ def _package_root():
     import skrbf
 
     return os.path.dirname(os.path.dirname(os.path.abspath(skrbf.__file__)))
+
+
+# ------------------------------------------------ other vertex properties (issue 12)
+_ODD_TYPES = [
+    ("red", "u1"),
+    ("green", "u1"),
+    ("blue", "u1"),
+    ("intensity", "f4"),
+    ("label", "i4"),
+    ("ring", "u2"),
+    ("flag", "i1"),
+    ("count", "u4"),
+    ("offset", "i2"),
+    ("gps_time", "f8"),
+]
+
+
+def _odd_vertices(n=40, byte_order="<"):
+    """A vertex table with every scalar PLY type, extreme values included."""
+    rng = np.random.default_rng(5)
+    fields = [("x", "f4"), ("red", "u1"), ("y", "f4"), ("z", "f4")] + _ODD_TYPES[1:]
+    arr = np.empty(n, dtype=[(k, byte_order + t) for k, t in fields])
+    for k, t in fields:
+        dt = np.dtype(t)
+        if dt.kind == "f":
+            arr[k] = rng.normal(scale=100.0, size=n)
+        else:
+            info = np.iinfo(dt)
+            arr[k] = rng.integers(info.min, info.max, size=n, endpoint=True)
+            arr[k][:2] = [info.min, info.max]
+    arr["intensity"][3] = np.nan  # properties are written as they are
+    return arr
+
+
+def _expected_properties(arr):
+    return {k: arr[k] for k in arr.dtype.names if k not in ("x", "y", "z")}
+
+
+def _assert_same_properties(got, expected):
+    assert list(got) == list(expected)  # names, in file order
+    for k, v in expected.items():
+        assert got[k].dtype == v.dtype.newbyteorder("="), k
+        assert got[k].dtype.isnative
+        assert got[k].shape == v.shape
+        np.testing.assert_array_equal(got[k], v, err_msg=k)  # NaN == NaN here
+
+
+@needs_plyfile
+@pytest.mark.parametrize(
+    ("text", "byte_order"), [(True, "<"), (False, "<"), (False, ">")], ids=["ascii", "le", "be"]
+)
+def test_ply_properties_round_trip(tmp_path, text, byte_order):
+    arr = _odd_vertices(byte_order=byte_order)
+    face = np.array([([0, 1, 2],), ([1, 2, 3],)], dtype=[("vertex_indices", "i4", (3,))])
+    src = tmp_path / "scan.ply"
+    plyfile.PlyData(
+        [plyfile.PlyElement.describe(arr, "vertex"), plyfile.PlyElement.describe(face, "face")],
+        text=text,
+        byte_order=byte_order if not text else "=",
+    ).write(str(src))
+    header = {True: b"ascii", "<": b"binary_little_endian", ">": b"binary_big_endian"}
+    assert src.read_bytes().startswith(b"ply\nformat " + header[text or byte_order])
+    points, properties = read_point_cloud(src, return_properties=True)
+    assert points.dtype == np.float64
+    np.testing.assert_array_equal(points, np.column_stack([arr["x"], arr["y"], arr["z"]]))
+    expected = _expected_properties(arr)
+    assert list(properties) == [k for k in arr.dtype.names if k not in "xyz"]
+    _assert_same_properties(properties, expected)
+    np.testing.assert_array_equal(read_point_cloud(src), points)  # points alone: the same
+
+    dst = tmp_path / "copy.ply"
+    write_point_cloud(dst, points, properties=properties)
+    data = plyfile.PlyData.read(str(dst))
+    assert [e.name for e in data.elements] == ["vertex"]  # faces are not written
+    assert [p.name for p in data["vertex"].properties] == ["x", "y", "z", *expected]
+    back, back_properties = read_point_cloud(dst, return_properties=True)
+    np.testing.assert_array_equal(back, points)
+    _assert_same_properties(back_properties, expected)
+
+
+@needs_plyfile
+def test_ply_normals_then_properties(tmp_path, points):
+    normals = points / np.linalg.norm(points, axis=1, keepdims=True)
+    rgb = {c: np.arange(57, dtype=np.uint8) + i for i, c in enumerate(("red", "green", "blue"))}
+    path = tmp_path / "cloud.ply"
+    write_point_cloud(path, points, normals=normals, properties=rgb)
+    data = plyfile.PlyData.read(str(path))
+    assert [p.name for p in data["vertex"].properties] == [
+        *("x", "y", "z", "nx", "ny", "nz", "red", "green", "blue")
+    ]
+    back, properties = read_point_cloud(path, return_properties=True)
+    np.testing.assert_array_equal(back, points)
+    assert list(properties) == ["nx", "ny", "nz", "red", "green", "blue"]
+    np.testing.assert_array_equal(
+        np.column_stack([properties[c] for c in ("nx", "ny", "nz")]), normals
+    )
+    for c in ("red", "green", "blue"):
+        assert properties[c].dtype == np.uint8
+        np.testing.assert_array_equal(properties[c], rgb[c])
+    # the normals read back as properties can be written back as properties ...
+    write_point_cloud(path, back, properties=properties)
+    again, again_properties = read_point_cloud(path, return_properties=True)
+    np.testing.assert_array_equal(again, points)
+    _assert_same_properties(again_properties, properties)
+    # ... but not together with new normals
+    with pytest.raises(ValueError, match="property 'nx' clashes with the coordinates or nx"):
+        write_point_cloud(path, back, normals=normals, properties=properties)
+
+
+@needs_plyfile
+def test_empty_properties_and_none_are_the_same(tmp_path, points):
+    a, b = tmp_path / "a.ply", tmp_path / "b.ply"
+    write_point_cloud(a, points)
+    write_point_cloud(b, points, properties={})
+    assert a.read_bytes() == b.read_bytes()
+    assert read_point_cloud(a, return_properties=True)[1] == {}
+
+
+def test_xyz_has_no_properties(tmp_path, points):
+    path = tmp_path / "cloud.xyz"
+    path.write_text("1 2 3 0.5 7\n4 5 6 0.25 8\n")
+    got, properties = read_point_cloud(path, return_properties=True)
+    np.testing.assert_array_equal(got, [[1, 2, 3], [4, 5, 6]])
+    assert properties == {}
+
+
+def test_properties_cannot_go_to_xyz(tmp_path, points):
+    with pytest.raises(ValueError, match=r"properties \(intensity\) can only be written to \.ply"):
+        write_point_cloud(tmp_path / "a.xyz", points, properties={"intensity": points[:, 0]})
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize(
+    ("properties", "error", "match"),
+    [
+        ({"x": np.zeros(57)}, ValueError, "property 'x' clashes with the coordinates"),
+        ({"a b": np.zeros(57)}, ValueError, "property name 'a b' cannot be stored in PLY"),
+        ({"": np.zeros(57)}, ValueError, "property name '' cannot be stored"),
+        ({"café": np.zeros(57)}, ValueError, "cannot be stored in PLY"),
+        ({"a": np.zeros(56)}, ValueError, r"property 'a' must have shape \(57,\).*got \(56,\)"),
+        ({"a": np.zeros((57, 3))}, ValueError, r"must have shape \(57,\)"),
+        ({"a": np.arange(57)}, ValueError, "property 'a' has dtype int64, which PLY does not"),
+        ({"a": np.ones(57, bool)}, ValueError, "dtype bool, which PLY does not store"),
+        ({"a": np.ones(57, np.float16)}, ValueError, "dtype float16"),
+        ({"a": np.array(["s"] * 57)}, ValueError, "dtype <U1, which PLY does not store"),
+        ({"a": np.array([None] * 57)}, ValueError, "dtype object"),
+        ({1: np.zeros(57)}, TypeError, "property names must be strings; got 1"),
+        ([("a", np.zeros(57))], TypeError, "properties must be a dict of name -> array; got list"),
+    ],
+)
+def test_bad_properties(tmp_path, points, properties, error, match):
+    pytest.importorskip("plyfile")
+    with pytest.raises(error, match=match):
+        write_point_cloud(tmp_path / "a.ply", points, properties=properties)
+    assert not list(tmp_path.iterdir())
+
+
+@needs_plyfile
+def test_nx_property_without_normals_is_fine(tmp_path, points):
+    path = tmp_path / "a.ply"
+    write_point_cloud(path, points, properties={"nx": np.ones(57)})
+    assert list(read_point_cloud(path, return_properties=True)[1]) == ["nx"]
+
+
+@needs_plyfile
+def test_big_endian_properties_are_written_as_they_are(tmp_path, points):
+    values = np.arange(57, dtype=">i4") - 20
+    path = tmp_path / "a.ply"
+    write_point_cloud(path, points, properties={"label": values})
+    got = read_point_cloud(path, return_properties=True)[1]["label"]
+    assert got.dtype == np.dtype("i4") and got.dtype.isnative
+    np.testing.assert_array_equal(got, values)
+
+
+@needs_plyfile
+def test_vertex_list_property_is_rejected_clearly(tmp_path):
+    path = tmp_path / "lists.ply"
+    vertex = np.empty(3, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("tags", "O")])
+    vertex["x"], vertex["y"], vertex["z"] = [0, 1, 0], [0, 0, 1], [0, 0, 0]
+    vertex["tags"] = [np.array([1, 2], "i4"), np.array([5, 6, 7], "i4"), np.array([3], "i4")]
+    plyfile.PlyData([plyfile.PlyElement.describe(vertex, "vertex")], text=True).write(str(path))
+    np.testing.assert_array_equal(read_point_cloud(path), [[0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    with pytest.raises(ValueError, match="vertex property 'tags' is a list property") as exc:
+        read_point_cloud(path, return_properties=True)
+    assert str(path) in str(exc.value)
