@@ -158,7 +158,7 @@ def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=Non
                 "use n_basis <= len(centers) (a smaller n_basis truncates the basis on them)."
             )
     else:
-        n_cand = max(k, min(CANDIDATES_PER_BASIS * k, MAX_CANDIDATES))
+        n_cand = max(k, min(round(CANDIDATES_PER_BASIS * k), MAX_CANDIDATES))
         Xd = _distinct_pool(Xpn, 8 * n_cand, rng)
         if Xd.shape[0] < n_cand:
             Xd = _unique_rows(Xpn)[0]

@@ -335,34 +335,37 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             For bad input (as :class:`ThinPlateSplineRegressor`), a negative
             rho in ``rhos``, or a ``cv`` with an empty test set.
         """
-        inp = prepare_fit_input(self, X, y, sample_weight, keep_zero_weight=True)
+        lowrank = self.n_basis is not None or self.centers is not None
+        if lowrank:  # the rank-reduced path (issue 9): same interface
+            from ._lowrank_fit import LowRankRhoPath, validate_lowrank_input
+
+            # no merging of duplicates (O(N log N)): the factor does not need it
+            Xv, yv, wv, y_1d = validate_lowrank_input(self, X, y, sample_weight)
+        else:
+            inp = prepare_fit_input(self, X, y, sample_weight, keep_zero_weight=True)
+            Xv, yv, wv, y_1d = inp.X, inp.y, inp.w, inp.y_1d
         rhos = self.rhos
         rhos = None if rhos is None or isinstance(rhos, Integral) else check_rhos(rhos)
         criterion = CRITERIA[self.criterion]
-        lowrank = self.n_basis is not None or self.centers is not None
-        if lowrank:  # the rank-reduced path (issue 9): same interface
-            from ._lowrank_fit import LowRankRhoPath
-
+        if lowrank:
             path = LowRankRhoPath(
-                inp.X, inp.y, inp.w, self.degree, n_basis=self.n_basis, centers=self.centers,
+                Xv, yv, wv, self.degree, n_basis=self.n_basis, centers=self.centers,
                 random_state=self.random_state, criterion=self.criterion,
             )  # fmt: skip
         else:
-            path = RhoPath(
-                inp.X, inp.y, inp.w, self.degree, locations=inp.centers, group_of=inp.group_of
-            )
+            path = RhoPath(Xv, yv, wv, self.degree, locations=inp.centers, group_of=inp.group_of)
         if rhos is None:
             rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
         splits = None
         if criterion.source == "bootstrap":
             if self.cv is None:
                 rng = check_random_state(self.random_state)
-                accept = polynomial_accept(inp.X, self.degree, inp.w)
+                accept = polynomial_accept(Xv, self.degree, wv)
                 splits = draw_bootstrap(
-                    inp.X.shape[0], self.n_bootstraps, rng, accept=accept, degree=self.degree
+                    Xv.shape[0], self.n_bootstraps, rng, accept=accept, degree=self.degree
                 )
             else:
-                splits = check_splits(self.cv, inp.X, inp.y)
+                splits = check_splits(self.cv, Xv, yv)
         evaluate = partial(
             path.evaluate,
             loss=self.loss,
@@ -389,7 +392,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         effective_dof, noise_std = _dof_and_noise(path, rho)
         best_estimator = None
         if self.refit and lowrank:
-            best_estimator = path.refit(rho, self, inp.y_1d)
+            best_estimator = path.refit(rho, self, y_1d)
         elif self.refit:
             # the caller's X (a DataFrame keeps its feature names in the refit)
             best_estimator = _refit(self.degree, rho, X, y, sample_weight, warned_rho)
@@ -403,7 +406,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self.bootstrap_computed_ = res.oob is not None
         self.n_splits_ = res.n_splits
         self.effective_dof_ = effective_dof
-        if noise_std is not None and inp.y_1d:
+        if noise_std is not None and y_1d:
             noise_std = float(noise_std[0])
         _set_or_clear(self, "point_errors_", res.point_errors)
         _set_or_clear(self, "best_estimator_", best_estimator)

@@ -68,9 +68,9 @@ from ._kernel import (
     polynomial_matrix,
     run_chunks,
     single_blas_thread,
-    tps_from_sqdist,
     tps_kernel,
 )
+from ._tolerances import TINY_SQDIST
 
 __all__ = [
     "Basis",
@@ -99,6 +99,9 @@ __all__ = [
 #: Eigenvalues of the projected centre kernel at or below this fraction of
 #: the largest are numerically zero (functions that vanish at the centres).
 _EIG_DROP = 1e-13
+#: Scratch bytes of one block of the fused kernel evaluation in
+#: :func:`design_rows` (two such arrays per thread: they stay in cache).
+_BLOCK_BYTES = 2 * 2**20
 #: Number of independent TSQR accumulators (fixed, so the result does not
 #: depend on the number of threads).
 _N_GROUPS = 4
@@ -207,15 +210,39 @@ def _make_basis(Cn, powers, n_basis):
 
 
 def design_rows(basis, Xc, out=None):
-    """Basis functions at the rows of ``Xc``: shape ``(rows, k)``."""
+    """Basis functions at the rows of ``Xc``: shape ``(rows, k)``.
+
+    Fused and cache-blocked: the kernel of a block of rows (about
+    ``_BLOCK_BYTES`` of squared distances and logarithms, so both scratch
+    arrays stay in cache) is evaluated and projected onto the basis
+    (``phi @ M``) before the next block, instead of materialising the
+    ``rows x n_c`` kernel. ``phi = 0.5 t log t`` with ``t = max(d2,
+    TINY_SQDIST)`` as :func:`._kernel.tps_from_sqdist`; the factor 0.5 is
+    folded into ``M`` (exact: a power of two). ``out`` may be any
+    ``(rows, k)`` view (e.g. the left columns of a Fortran-ordered chunk).
+    """
     rows = Xc.shape[0]
+    C = basis.centers
+    n_c = C.shape[0]
     r = basis.M.shape[1]
     if out is None:
         out = np.empty((rows, basis.n_basis), order="F")
-    phi = cdist(Xc, basis.centers, "sqeuclidean")
-    tps_from_sqdist(phi, out=phi)
-    out[:, :r] = phi @ basis.M
     out[:, r:] = polynomial_matrix(Xc, basis.powers)
+    if rows == 0 or r == 0:
+        return out
+    Mh = 0.5 * basis.M
+    b = max(16, min(rows, _BLOCK_BYTES // (8 * max(n_c, 1))))
+    d2 = np.empty((b, n_c))
+    lg = np.empty((b, n_c))
+    for s in range(0, rows, b):
+        e = min(s + b, rows)
+        nb = e - s
+        dd, ll = d2[:nb], lg[:nb]
+        cdist(Xc[s:e], C, "sqeuclidean", out=dd)
+        np.maximum(dd, TINY_SQDIST, out=dd)
+        np.log(dd, out=ll)
+        ll *= dd
+        np.matmul(ll, Mh, out=out[s:e, :r])
     return out
 
 
