@@ -148,6 +148,7 @@ def _check_output_folder(path, subfolders):
 
 
 def _read_input(path):
+    """The points and the other vertex properties (PLY; none for .xyz) of the input."""
     from skrbf.surface import read_point_cloud
     from skrbf.surface._io import _check_format
 
@@ -155,7 +156,7 @@ def _read_input(path):
         raise UserError(f"input {path!r} does not exist")
     try:
         _check_format(path)
-        return read_point_cloud(path)
+        return read_point_cloud(path, return_properties=True)
     except (ValueError, ImportError) as exc:
         raise UserError(f"input: {exc}") from None
     except OSError as exc:
@@ -329,7 +330,19 @@ def _smooth_command(args, progress):
     )
     _check_estimator_params(smoother, _SMOOTH_OPTIONS)
     progress.update(f"reading {args.input}")
-    points = _read_input(args.input)
+    points, properties = _read_input(args.input)
+    to_ply = Path(args.output).suffix.lower() == ".ply"
+    with_normals = to_ply if args.normals is None else args.normals
+    if with_normals:  # the new normals replace the input's (stale once the points move)
+        properties = {k: v for k, v in properties.items() if k not in ("nx", "ny", "nz")}
+    if properties and not to_ply:
+        progress.message(
+            f"skrbf: note: {args.input}'s vertex properties ({', '.join(properties)}) are not "
+            f"written to {args.output}: a text point cloud has x y z (and nx ny nz) only; "
+            "write a .ply to keep them",
+            sys.stderr,
+        )
+        properties = {}
     if points.shape[0] < args.neighbors:
         raise UserError(
             f"argument --neighbors: {args.neighbors} neighbors need at least as many points; "
@@ -355,7 +368,12 @@ def _smooth_command(args, progress):
     progress.update(f"writing {args.output}")
     existed = os.path.exists(args.output)
     try:
-        write_point_cloud(args.output, out, normals=smoother.normals_ if args.normals else None)
+        write_point_cloud(
+            args.output,
+            out,
+            normals=smoother.normals_ if with_normals else None,
+            properties=properties,
+        )
     except OSError as exc:
         left = f"{args.output!r} is unchanged" if existed else "nothing was written"
         raise UserError(f"cannot write {args.output!r}: {exc.strerror or exc}; {left}") from None
@@ -466,7 +484,9 @@ def _build_parser():
         parents=[common],
         help="smooth a point cloud (.xyz or .ply)",
         description="Smooth a point cloud with local thin plate splines "
-        "(skrbf.surface.LocalTPSSmoother). OUTPUT may be INPUT: it is written atomically.",
+        "(skrbf.surface.LocalTPSSmoother). OUTPUT may be INPUT: it is written atomically. "
+        "A .ply OUTPUT keeps the other vertex properties of a .ply INPUT (colours, "
+        "intensity, ...) unchanged, row for row, and gets the normals (nx ny nz).",
     )
     smooth.add_argument("input", metavar="INPUT", help="point cloud to read: .xyz, .txt or .ply")
     smooth.add_argument(
@@ -515,7 +535,11 @@ def _build_parser():
         help="passes, at least 1, or auto: a second pass when the noise is large (default: auto)",
     )
     smooth.add_argument(
-        "--normals", action="store_true", help="also write the unit normals (nx ny nz)"
+        "--normals",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="write the unit normals of the smoothed surface (nx ny nz), replacing any "
+        "in the input (default: yes for a .ply OUTPUT, no for .xyz)",
     )
     smooth.add_argument(
         "--seed",

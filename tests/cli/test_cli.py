@@ -210,3 +210,89 @@ def test_smooth_bad_file(tmp_path, capsys):
     assert (
         err.startswith("skrbf: error: input: Unsupported point-cloud file") and err.count("\n") == 1
     )
+
+
+# ------------------------------------------------ vertex properties and normals (issue 12)
+def _ply_scan(path, n=200, seed=2, text=False):
+    """A noisy height field as a PLY scan with colours, intensity and stale normals."""
+    plyfile = pytest.importorskip("plyfile")
+    _, noisy = _noisy_height_field(n, seed=seed)
+    rng = np.random.default_rng(seed)
+    fields = [("x", "f4"), ("y", "f4"), ("z", "f4"), ("nx", "f4"), ("ny", "f4"), ("nz", "f4")]
+    fields += [("red", "u1"), ("green", "u1"), ("blue", "u1"), ("intensity", "f4")]
+    fields += [("return_number", "i2")]
+    v = np.empty(n, dtype=fields)
+    for j, c in enumerate("xyz"):
+        v[c] = noisy[:, j]
+    v["nx"], v["ny"], v["nz"] = 1.0, 0.0, 0.0  # stale: not the surface's
+    for c in ("red", "green", "blue"):
+        v[c] = rng.integers(0, 256, n)
+    v["intensity"] = rng.uniform(0, 1, n)
+    v["return_number"] = rng.integers(-3, 4, n)
+    face = np.array([([0, 1, 2],)], dtype=[("vertex_indices", "i4", (3,))])
+    elements = [plyfile.PlyElement.describe(v, "vertex"), plyfile.PlyElement.describe(face, "face")]
+    plyfile.PlyData(elements, text=text).write(str(path))
+    return v
+
+
+_CARRIED = ("red", "green", "blue", "intensity", "return_number")
+
+
+@pytest.mark.parametrize("text", [False, True], ids=["binary", "ascii"])
+def test_smooth_ply_carries_properties_and_writes_normals(tmp_path, capsys, text):
+    plyfile = pytest.importorskip("plyfile")
+    src, dst = tmp_path / "scan.ply", tmp_path / "out.ply"
+    v = _ply_scan(src, text=text)
+    assert main(["smooth", str(src), str(dst), "--neighbors", "15", "-q"]) == 0
+    assert capsys.readouterr().err == ""
+    data = plyfile.PlyData.read(str(dst))
+    assert [e.name for e in data.elements] == ["vertex"]  # a point cloud: faces dropped
+    names = [p.name for p in data["vertex"].properties]
+    assert names == ["x", "y", "z", "nx", "ny", "nz", *_CARRIED]
+    points, properties = read_point_cloud(dst, return_properties=True)
+    assert points.shape == (200, 3)
+    for c in _CARRIED:  # unchanged, row for row, same dtype
+        assert properties[c].dtype == v[c].dtype
+        np.testing.assert_array_equal(properties[c], v[c])
+    normals = np.column_stack([properties[c] for c in ("nx", "ny", "nz")])
+    np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-7)
+    # the surface's normals replaced the stale (1, 0, 0): a height field, so close to +-z
+    assert np.all(normals[:, 2] > 0.5) or np.all(normals[:, 2] < -0.5)
+
+
+def test_smooth_ply_no_normals_keeps_the_input_ones(tmp_path, capsys):
+    src, dst = tmp_path / "scan.ply", tmp_path / "out.ply"
+    v = _ply_scan(src)
+    assert main(["smooth", str(src), str(dst), "--neighbors", "15", "--no-normals"]) == 0
+    points, properties = read_point_cloud(dst, return_properties=True)
+    assert list(properties) == ["nx", "ny", "nz", *_CARRIED]  # the input's order
+    for c in properties:
+        assert properties[c].dtype == v[c].dtype
+        np.testing.assert_array_equal(properties[c], v[c])
+    moved = np.linalg.norm(points - np.column_stack([v["x"], v["y"], v["z"]]), axis=1)
+    assert moved.max() > 0  # smoothed all the same
+
+
+@pytest.mark.parametrize(("flag", "columns"), [([], 3), (["--normals"], 6)])
+def test_smooth_ply_to_xyz_says_what_is_dropped(tmp_path, capsys, flag, columns):
+    src, dst = tmp_path / "scan.ply", tmp_path / "out.xyz"
+    _ply_scan(src)
+    assert main(["smooth", str(src), str(dst), "--neighbors", "15", *flag]) == 0
+    err = capsys.readouterr().err
+    dropped = ", ".join(_CARRIED if flag else ("nx", "ny", "nz", *_CARRIED))
+    assert err == (
+        f"skrbf: note: {src}'s vertex properties ({dropped}) are not written to {dst}: a text "
+        "point cloud has x y z (and nx ny nz) only; write a .ply to keep them\n"
+    )
+    assert np.loadtxt(dst).shape == (200, columns)
+
+
+def test_smooth_xyz_to_ply_writes_normals_by_default(tmp_path, capsys):
+    pytest.importorskip("plyfile")
+    _, noisy = _noisy_height_field(150, seed=4)
+    src, dst = tmp_path / "in.xyz", tmp_path / "out.ply"
+    write_point_cloud(src, noisy)
+    assert main(["smooth", str(src), str(dst), "--neighbors", "15"]) == 0
+    assert list(read_point_cloud(dst, return_properties=True)[1]) == ["nx", "ny", "nz"]
+    assert main(["smooth", str(src), str(dst), "--neighbors", "15", "--no-normals"]) == 0
+    assert read_point_cloud(dst, return_properties=True)[1] == {}

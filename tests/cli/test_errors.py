@@ -219,6 +219,21 @@ def test_malformed_ply(files, capsys, no_computing):
     _check_one_line(capsys.readouterr().err, "is not a readable PLY file")
 
 
+@pytest.mark.skipif(plyfile is None, reason="needs the optional plyfile")
+def test_vertex_list_property_is_one_line(files, capsys, no_computing):
+    # the smoother would run, but the list could not be carried through: refused up front
+    vertex = np.empty(20, dtype=[("x", "f4"), ("y", "f4"), ("z", "f4"), ("tags", "O")])
+    for c in "xyz":
+        vertex[c] = np.arange(20.0)
+    vertex["tags"] = [np.array([1, 2], "i4")] * 20
+    path = files / "lists.ply"
+    plyfile.PlyData([plyfile.PlyElement.describe(vertex, "vertex")]).write(str(path))
+    assert main(["smooth", str(path), f"{files}/o.ply", "--neighbors", "5"]) == 2
+    _check_one_line(
+        capsys.readouterr().err, f"input: '{path}': the vertex property 'tags' is a list property"
+    )
+
+
 def test_write_failure_after_smoothing_keeps_the_input(files, capsys, monkeypatch):
     import skrbf.surface._io as io_module
 
