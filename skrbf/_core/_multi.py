@@ -7,15 +7,23 @@ batched rho-path engine.
 """
 
 import numpy as np
+from scipy.linalg import lapack
 
 from ._bootstrap import OOBAccumulator
 from ._fit import group_sums, normalize, unique_rows
-from ._kernel import blas_context, polynomial_matrix, polynomial_powers, tps_kernel
+from ._kernel import (
+    polynomial_matrix,
+    polynomial_powers,
+    run_chunks,
+    single_blas_thread,
+    tps_from_sqdist,
+    tps_kernel,
+)
 from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
 from ._path import Grouped, bootstrap_paths, decompose, path_fit_criteria, path_polynomial
 from ._rho_cv import CRITERIA, FullPathFit
 
-__all__ = ["make_problem", "many_path_errors", "stacked_fits"]
+__all__ = ["batched_kernel", "make_problem", "many_path_errors", "stacked_fits"]
 
 
 def make_problem(X, y, degree):
@@ -63,14 +71,18 @@ def _take(batch, j):
     return type(batch)(*fields)
 
 
-def _path_criteria():
-    return [c for c in CRITERIA.values() if c.compute is not None]
+def _path_criteria(columns=None):
+    return [
+        c
+        for c in CRITERIA.values()
+        if c.compute is not None and (columns is None or c.column in columns)
+    ]
 
 
-def _full_errors(problems, rhos, loss, inner=None):
+def _full_errors(problems, rhos, loss, inner=None, columns=None):
     """The closed-form criteria of :data:`CRITERIA` per problem: ``(P, R)`` each."""
     P, R = len(problems), rhos.shape[1]
-    criteria = _path_criteria()
+    criteria = _path_criteria(columns)
     out = {c.column: np.empty((P, R)) for c in criteria}
     points = None if inner is None else slice(0, inner)
     keys = {}
@@ -117,6 +129,7 @@ def many_path_errors(
     size_scaling=True,
     n_jobs=None,
     inner=None,
+    columns=None,
 ):
     """Error curves along a rho path for many problems.
 
@@ -138,6 +151,9 @@ def many_path_errors(
         samples of each problem only (e.g. the points nearest to a
         neighborhood's center, where its fit is used); all points still
         enter every fit.
+    columns : collection of str or None
+        Compute only these all-data criterion columns (``None``: all of
+        them; the bootstrap columns follow ``splits``).
 
     Returns
     -------
@@ -151,7 +167,7 @@ def many_path_errors(
     rhos = np.asarray(rhos, dtype=float)
     if rhos.ndim == 1:
         rhos = np.broadcast_to(rhos, (len(problems), rhos.size))
-    out = _full_errors(problems, rhos, loss, inner)
+    out = _full_errors(problems, rhos, loss, inner, columns)
     if splits is None:
         return out
     losses = bootstrap_paths(problems, splits, rhos, loss, size_scaling=size_scaling, n_jobs=n_jobs)
@@ -170,8 +186,82 @@ def many_path_errors(
     return out
 
 
-def stacked_fits(Xn, y, rho, degree):
+#: Problems per block of :func:`stacked_fits`: the block's kernel matrices
+#: (``block * n * n`` floats, 5 MB for 50 points) stay in cache, and blocks
+#: run on the threads of :func:`~._kernel.run_chunks`. Every problem is solved
+#: on its own, so the results do not depend on the block size.
+FIT_BLOCK = 256
+
+
+def batched_kernel(Xn):
+    """Kernel matrices ``phi(|x_i - x_j|)`` of stacked point sets ``(P, n, d)``.
+
+    The squared distances are summed coordinate by coordinate from exact
+    differences (the same values as :func:`~._kernel.tps_kernel`'s batched
+    path, about 4x faster: no ``(P, n, n, d)`` temporary).
+    """
+    d2 = None
+    for j in range(Xn.shape[-1]):
+        diff = Xn[..., :, None, j] - Xn[..., None, :, j]
+        diff *= diff
+        if d2 is None:
+            d2 = diff
+        else:
+            d2 += diff
+    return tps_from_sqdist(d2, out=d2)
+
+
+def _cholesky_solves(G, b):
+    """Solve ``G_p c_p = b_p`` by LAPACK Cholesky, problem by problem.
+
+    ``G`` ``(P, k, k)`` symmetric (overwritten), ``b`` ``(P, k, 1)``.
+    Returns ``c`` and the indices of the problems whose ``G`` is not
+    numerically positive definite (their rows of ``c`` are undefined).
+    """
+    c = np.empty_like(b)
+    failed = []
+    for p in range(G.shape[0]):
+        # G[p].T is the Fortran-ordered view of the symmetric G[p]: no copy
+        factor, info = lapack.dpotrf(G[p].T, lower=1, clean=0, overwrite_a=1)
+        if info != 0:
+            failed.append(p)
+            continue
+        c[p], info = lapack.dpotrs(factor, b[p], lower=1)
+    return c, np.asarray(failed, dtype=int)
+
+
+def _fit_block(Xn, yy, rho, powers):
+    """:func:`stacked_fits` of one block: ``(fitted, mu, a)``, each ``(P, ., 1)``."""
+    K = batched_kernel(Xn)
+    Pm = polynomial_matrix(Xn, powers)
+    ns = nullspace(Pm)
+    G = project_blocks(ns, K)[0]
+    k = G.shape[-1]
+    G[..., np.arange(k), np.arange(k)] += rho[:, None]
+    _, b = project_vector(ns, yy)
+    c, failed = _cholesky_solves(G, b)
+    c[failed] = 0.0
+    mu = lift(ns, c)
+    a = polynomial_part(ns, yy - K @ mu - rho[:, None, None] * mu)
+    fitted = yy - rho[:, None, None] * mu
+    if failed.size:
+        # numerically singular (duplicates at rho = 0): the minimum-norm
+        # solutions of the eigen path, for these problems only
+        sp = decompose(K[failed], Pm[failed], yy[failed])
+        pf = path_fit_criteria(sp, yy[failed], rho[failed, None])
+        fitted[failed] = pf.fitted[:, :, 0]
+        mu[failed] = pf.mu[:, :, 0]
+        a[failed] = path_polynomial(sp, pf.coef)[:, :, 0]
+    return fitted, mu, a
+
+
+def stacked_fits(Xn, y, rho, degree, *, n_threads=None):
     """Fits of many equal-size problems at one rho each, in one batch.
+
+    Each problem's projected system is solved by Cholesky (LAPACK
+    ``potrf``/``potrs``); the problems go in blocks of :data:`FIT_BLOCK`,
+    threaded, and each is solved on its own: the results do not depend on
+    how many problems are stacked or on the threads.
 
     Parameters
     ----------
@@ -182,6 +272,8 @@ def stacked_fits(Xn, y, rho, degree):
     y : ndarray of shape (P, n)
     rho : ndarray of shape (P,)
     degree : int
+    n_threads : int or None
+        Threads over blocks (:func:`~._kernel.run_chunks`).
 
     Returns
     -------
@@ -192,29 +284,20 @@ def stacked_fits(Xn, y, rho, degree):
     poly_coef : ndarray of shape (P, m)
         Polynomial coefficients for ``polynomial_powers(d, degree)``.
     """
+    Xn = np.asarray(Xn, dtype=float)
     powers = polynomial_powers(Xn.shape[-1], degree)
-    K = tps_kernel(Xn, Xn)
-    Pm = polynomial_matrix(Xn, powers)
-    yy = y[..., None]
-    rho = np.asarray(rho, dtype=float)
-    with blas_context(K.shape[-1]):
-        ns = nullspace(Pm)
-        G = project_blocks(ns, K)[0]
-        k = G.shape[-1]
-        G[..., np.arange(k), np.arange(k)] += rho[:, None]
-        _, b = project_vector(ns, yy)
-        try:
-            # One rho each: a batched Cholesky solve, ~20x cheaper than eigh.
-            L = np.linalg.cholesky(G)
-            c = np.linalg.solve(np.swapaxes(L, -1, -2), np.linalg.solve(L, b))
-        except np.linalg.LinAlgError:
-            # Some problem is numerically singular (duplicates at rho = 0):
-            # the minimum-norm solutions of the eigen path, for all of them.
-            sp = decompose(K, Pm, yy)
-            pf = path_fit_criteria(sp, yy, rho[:, None])
-            a = path_polynomial(sp, pf.coef)
-            return pf.fitted[:, :, 0, 0], pf.mu[:, :, 0, 0], a[:, :, 0, 0]
-        mu = lift(ns, c)
-        a = polynomial_part(ns, yy - K @ mu - rho[:, None, None] * mu)
-    fitted = yy - rho[:, None, None] * mu
-    return fitted[:, :, 0], mu[:, :, 0], a[:, :, 0]
+    P, n = Xn.shape[:2]
+    yy = np.asarray(y, dtype=float).reshape(P, n, 1)
+    rho = np.broadcast_to(np.asarray(rho, dtype=float), (P,))
+    fitted = np.empty((P, n))
+    coef = np.empty((P, n))
+    poly = np.empty((P, powers.shape[0]))
+
+    def work(start):
+        sl = slice(start, start + FIT_BLOCK)
+        f, mu, a = _fit_block(Xn[sl], yy[sl], rho[sl], powers)
+        fitted[sl], coef[sl], poly[sl] = f[..., 0], mu[..., 0], a[..., 0]
+
+    with single_blas_thread():
+        run_chunks(work, list(range(0, P, FIT_BLOCK)), n_threads)
+    return fitted, coef, poly

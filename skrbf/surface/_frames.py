@@ -75,17 +75,37 @@ def orient_normals(points, normals, idx):
     graph = graph.maximum(graph.T)
     tree = minimum_spanning_tree(graph)
     tree = tree + tree.T
-    n_comp, labels = connected_components(tree, directed=False)
-    sign = np.ones(n)
-    for c in range(n_comp):
-        members = np.flatnonzero(labels == c)
-        seed = members[np.argmax(points[members, -1])]
-        sign[seed] = 1.0 if normals[seed, -1] >= 0 else -1.0
-        order, preds = breadth_first_order(tree, seed, directed=False, return_predecessors=True)
-        for node in order[1:]:
-            parent = preds[node]
-            agree = np.dot(normals[node], normals[parent]) >= 0
-            sign[node] = sign[parent] if agree else -sign[parent]
+    _, labels = connected_components(tree, directed=False)
+    # each component's seed: its highest point (the last of its group when
+    # sorted by component, then height); one breadth-first search from a
+    # virtual root joined to every seed gives every node its tree parent
+    by_height = np.lexsort((-np.arange(n), points[:, -1], labels))  # ties: first index
+    seeds = by_height[np.flatnonzero(np.diff(labels[by_height], append=-1))]
+    tree = tree.tocoo()
+    links = np.full(seeds.size, n)
+    joined = coo_matrix(
+        (
+            np.concatenate([tree.data, np.ones(2 * seeds.size)]),
+            (
+                np.concatenate([tree.row, links, seeds]),
+                np.concatenate([tree.col, seeds, links]),
+            ),
+        ),
+        shape=(n + 1, n + 1),
+    ).tocsr()
+    _, preds = breadth_first_order(joined, n, directed=False, return_predecessors=True)
+    parent = preds[:n].copy()
+    parent[seeds] = seeds
+    root_sign = np.where(normals[seeds, -1] >= 0, 1.0, -1.0)[labels]  # seeds[c]: of component c
+    # each node's sign relative to its parent, then the products along the
+    # tree paths to the roots by pointer jumping (exact: factors are +-1)
+    agree = np.einsum("ij,ij->i", normals, normals[parent]) >= 0
+    sign = np.where(agree, 1.0, -1.0)
+    up = parent
+    while not np.all(up[up] == up):
+        sign = sign * sign[up]
+        up = up[up]
+    sign *= root_sign
     return sign < 0
 
 

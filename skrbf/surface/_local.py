@@ -158,6 +158,7 @@ def _criterion_curves(local, degree, rhos, rng, settings):
             splits=splits,
             size_scaling=settings.scale_rho_by_size,
             n_jobs=settings.n_jobs,
+            columns=(column, "training_error"),
         )
         crit.append(res[column])
         train.append(res["training_error"])
