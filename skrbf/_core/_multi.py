@@ -196,19 +196,31 @@ FIT_BLOCK = 256
 def batched_kernel(Xn):
     """Kernel matrices ``phi(|x_i - x_j|)`` of stacked point sets ``(P, n, d)``.
 
-    The squared distances are summed coordinate by coordinate from exact
-    differences (the same values as :func:`~._kernel.tps_kernel`'s batched
-    path, about 4x faster: no ``(P, n, n, d)`` temporary).
+    The squared distances of the pairs ``i < j`` are summed coordinate by
+    coordinate from exact differences, and the kernel of each pair is
+    computed once and written to both triangles: the same values as
+    :func:`~._kernel.tps_kernel`'s batched path (``phi(0)`` on the
+    diagonal), with half the logarithms and no ``(P, n, n, d)`` temporary.
     """
+    P, n, d = Xn.shape
+    iu, ju = np.triu_indices(n, 1)
     d2 = None
-    for j in range(Xn.shape[-1]):
-        diff = Xn[..., :, None, j] - Xn[..., None, :, j]
+    for j in range(d):
+        x = Xn[..., j]
+        diff = x[:, iu] - x[:, ju]
         diff *= diff
         if d2 is None:
             d2 = diff
         else:
             d2 += diff
-    return tps_from_sqdist(d2, out=d2)
+    K = np.empty((P, n, n))
+    if d2 is not None:
+        phi = tps_from_sqdist(d2, out=d2)
+        K[:, iu, ju] = phi
+        K[:, ju, iu] = phi
+    diag = np.arange(n)
+    K[:, diag, diag] = tps_from_sqdist(np.zeros(1))[0]
+    return K
 
 
 def _cholesky_solves(G, b):
