@@ -110,14 +110,17 @@ def _design(quick, sizes, seeds=20):
             blocks = [
                 list(
                     itertools.product(
-                        ("franke", "cliff", "franke_3d"),
+                        ("franke", "cliff", "saddle", "franke_3d"),
                         (noises[1], noises[3], noises[4]),
                         ("uniform",),
                     )
                 )
             ]
         else:
-            blocks = [[("franke", ("gaussian", 0.1), "uniform")]]
+            blocks = [
+                [(fn, ("gaussian", 0.1), "uniform") for fn in ("franke", "cliff", "saddle")],
+                [(fn, noises[3], "uniform") for fn in ("franke", "cliff", "saddle")],
+            ]
         for block in blocks:
             for seed, (fn, (kind, lvl), sites) in itertools.product(range(seeds), block):
                 rows.append((fn, n, lvl, kind, sites, seed))
@@ -187,6 +190,17 @@ def run_dataset(desc, n_bootstraps, spread_seeds=0):
             v = cv.cv_results_["bootstrap_loo_error"]
             choice[f"bootstrap_loo|{loss}|{tag}|1se"] = _one_se(v, cv.point_errors_, rhos)
             boot_pe[(loss, scaled)] = cv.cv_results_["loo_error"]
+    _finish(out, X, y, rhos, choice, refined, boot_pe, Xt, ft, res if has_reml else None)
+    out["time"] = times
+    if spread_seeds:
+        out["spread"] = _spread(X, y, rhos, n_bootstraps, spread_seeds, seed)
+    return out
+
+
+def _finish(out, X, y, rhos, choice, refined, boot_pe, Xt, ft, res):
+    """LOO choices and 1-SE, REML check, the oracle and the ratios (shared by both modes)."""
+    n, d = X.shape
+    has_reml = res is not None
     # One decomposition of the full data: oracle path, LOO per point, REML.
     P = polynomial_matrix(X, polynomial_powers(d, 1))
     y2 = y[:, None]
@@ -233,9 +247,108 @@ def run_dataset(desc, n_bootstraps, spread_seeds=0):
         out["ratio"][k] = float(e / oracle)
         out["log10_rho"][k] = float(np.log10(max(r, 1e-300)))
     out["log10_rho_oracle"] = float(np.log10(max(fine[int(np.argmin(rmse))], 1e-300)))
-    out["time"] = times
-    if spread_seeds:
-        out["spread"] = _spread(X, y, rhos, n_bootstraps, spread_seeds, seed)
+
+
+def _shared_bootstrap(path, rhos, splits):
+    """Out-of-bag pieces of every split for both losses and both scalings.
+
+    One tridiagonal reduction per split serves the unscaled rhos and the
+    size-scaled ones (``rho * len(train) / N``, the expression
+    ``bootstrap_paths`` uses): the library's ``bootstrap_path`` is called per
+    split with both sets of rhos, and a loss callable records the
+    predictions so that both losses come from the same fits.
+    """
+    from skrbf._core._bootstrap import resolve_loss
+    from skrbf._core._path import bootstrap_path
+
+    n = path.data.y.shape[0]
+    rhos_n = path.to_normalized_units(rhos)
+    R = rhos.size
+    pieces = {(loss, sc): [] for loss in ("absolute", "squared") for sc in (True, False)}
+    for train, test in splits:
+        both = np.concatenate([rhos_n, rhos_n * (len(train) / n)])
+        records = []
+
+        def record(y_true, y_pred, records=records):
+            records.append(np.array(y_pred, dtype=float))
+            return np.abs(y_true - y_pred)
+
+        ((test_b, _),) = bootstrap_path(path.data, [(train, test)], both, record)
+        assert len(records) == 2 * R, "one loss call per rho column"
+        F = np.stack(records, axis=1)[:, :, None]  # (q, 2R, 1)
+        yq = path.data.y[test_b]
+        for loss in ("absolute", "squared"):
+            L = resolve_loss(loss)(yq[:, None, :], F).mean(axis=2)  # as losses_per_column
+            pieces[(loss, False)].append((test_b, L[:, :R]))
+            pieces[(loss, True)].append((test_b, L[:, R:]))
+    return pieces
+
+
+def run_dataset_shared(desc, n_bootstraps):
+    """:func:`run_dataset` with the fits' work shared (same choices, verified).
+
+    ``ThinPlateSplineCV`` builds one all-data decomposition per fit and 50
+    bootstrap fits per loss and scaling; here one ``RhoPath`` (the
+    estimator's own core) serves every criterion, ``refine`` and loss, and
+    each bootstrap split is reduced once for both scalings and both losses.
+    The columns are assembled by the library's ``path_result`` and chosen
+    with its ``best_index``/``_refine``, as ``ThinPlateSplineCV.fit`` does.
+    """
+    from functools import partial
+
+    from skrbf._core._bootstrap import draw_bootstrap
+    from skrbf._core._path import polynomial_accept
+    from skrbf._core._rho_cv import RhoPath, best_index, path_result
+    from skrbf._tps_cv import DEFAULT_N_RHOS, _refine
+
+    fn, n, lvl, kind, sites, seed = desc
+    X, y = make_classic(fn, n, noise=lvl, noise_kind=kind, sites=sites, random_state=seed)
+    d = X.shape[1]
+    Xt = _test_points(d)
+    ft = classic_function(fn, Xt)
+    out = {"function": fn, "n": n, "noise": lvl, "kind": kind, "sites": sites, "seed": seed}
+    choice, refined = {}, {}
+    t_start = time.perf_counter()
+    y2 = y[:, None]
+    w = np.ones(n)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        path = RhoPath(X, y2, w, 1)
+        rhos = path.default_grid(DEFAULT_N_RHOS)
+        closed = {loss: path.evaluate(rhos, loss=loss) for loss in ("absolute", "squared")}
+        res = closed["squared"].errors
+        choice["gcv|squared|-|min"] = int(np.nanargmin(res["gcv"]))
+        choice["reml|-|-|min"] = int(np.nanargmin(res["reml"]))
+        for crit, column in (("gcv", "gcv"), ("loo", "loo_error"), ("reml", "reml")):
+            values = res[column]
+            j = best_index(values, crit)
+            evaluate = partial(path.evaluate, loss="squared", splits=None, size_scaling=True)
+            rho, _ = _refine(evaluate, rhos, j, column, float(rhos[j]), float(values[j]))
+            refined[f"{crit}|{'-' if crit == 'reml' else 'squared'}|-|refine"] = rho
+        splits = draw_bootstrap(
+            n,
+            n_bootstraps,
+            np.random.RandomState(seed),
+            accept=polynomial_accept(X, 1, w),
+            degree=1,
+        )
+        pieces = _shared_bootstrap(path, rhos, splits)
+        boot_pe = {}
+        for (loss, scaled), pc in pieces.items():
+            base = closed[loss]
+            errors = {k: v for k, v in base.errors.items()}
+            r = path_result(
+                rhos, errors, effective_dof=base.effective_dof, fitted_values=base.fitted_values,
+                rcond=base.rcond, n_samples=n, splits=splits, pieces=pc, size_scaling=scaled,
+            )  # fmt: skip
+            tag = "scaled" if scaled else "unscaled"
+            for crit in BOOT:
+                choice[f"{crit}|{loss}|{tag}|min"] = int(np.nanargmin(r.errors[COLUMN[crit]]))
+            v = r.errors["bootstrap_loo_error"]
+            choice[f"bootstrap_loo|{loss}|{tag}|1se"] = _one_se(v, r.point_errors, rhos)
+            boot_pe[(loss, scaled)] = r.errors["loo_error"]
+    _finish(out, X, y, rhos, choice, refined, boot_pe, Xt, ft, res)
+    out["time_shared"] = time.perf_counter() - t_start
     return out
 
 
@@ -447,6 +560,22 @@ def main(argv=None):
     parser.add_argument("--rst", action="store_true", help="with --report: an RST table")
     parser.add_argument("--plot", default=None, help="with --report: write box plots (PNG)")
     parser.add_argument("--skip", type=int, default=0, help="skip the first data sets")
+    parser.add_argument(
+        "--shared",
+        action="store_true",
+        help="share the fits' work (run_dataset_shared; no fit times, no spread)",
+    )
+    parser.add_argument(
+        "--verify",
+        type=int,
+        default=1,
+        help="with --shared: also run the plain fits on this many data sets and compare",
+    )
+    parser.add_argument("--seed-start", type=int, default=0, help="first data-set seed")
+    parser.add_argument("--only-n", type=int, nargs="+", default=None, help="keep these N")
+    parser.add_argument(
+        "--exclude", nargs="+", default=None, help="JSON-lines files whose data sets to skip"
+    )
     args = parser.parse_args(argv)
     if args.report:
         rows = []
@@ -460,9 +589,23 @@ def main(argv=None):
         else:
             report(rows)
         return
-    design = _design(args.quick, args.sizes, args.seeds)
+    design = _design(args.quick, args.sizes, args.seed_start + args.seeds)
+    design = [r for r in design if r[5] >= args.seed_start]
     if args.functions:
         design = [r for r in design if r[0] in args.functions]
+    if args.only_n:
+        design = [r for r in design if r[1] in args.only_n]
+    if args.exclude:
+        have = set()
+        for path in args.exclude:
+            with open(path) as fh:
+                for line in fh:
+                    if line.strip():
+                        r = json.loads(line)
+                        have.add(
+                            (r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"])
+                        )
+        design = [r for r in design if r not in have]
     if args.spread_datasets is None:
         args.spread_datasets = 2 if args.quick else 5
     rows, spread_done = [], {}
@@ -474,12 +617,21 @@ def main(argv=None):
         do_spread = spread_done.get(n, 0) < args.spread_datasets and n <= 500
         if do_spread:
             spread_done[n] = spread_done.get(n, 0) + 1
-        row = run_dataset(desc, args.n_bootstraps, args.spread_seeds if do_spread else 0)
+        if args.shared:
+            row = run_dataset_shared(desc, args.n_bootstraps)
+            if i - args.skip < args.verify:
+                plain = run_dataset(desc, args.n_bootstraps)
+                bad = [k for k in plain["ratio"] if plain["ratio"][k] != row["ratio"].get(k)]
+                row["verified"] = {"settings": len(plain["ratio"]), "mismatch": bad}
+                row["time"] = plain["time"]
+                print(f"# verify {desc}: {len(bad)} mismatches {bad}", flush=True)
+        else:
+            row = run_dataset(desc, args.n_bootstraps, args.spread_seeds if do_spread else 0)
         rows.append(row)
         if args.out:
             with open(args.out, "a") as fh:
                 fh.write(json.dumps(row) + "\n")
-        if (i + 1) % 20 == 0:
+        if (i + 1) % 20 == 0 or n >= 1000:
             print(
                 f"[{i + 1}/{len(design)} data sets, {time.perf_counter() - t0:.0f} s]", flush=True
             )
