@@ -426,12 +426,17 @@ def report(rows, file=None):
     p()
     p("Mean fit time [s] (one ThinPlateSplineCV fit; all bootstrap criteria of one")
     p("loss/scaling share a fit, GCV/LOO/REML share the no-bootstrap fit)")
-    tkeys = sorted({k for r in rows for k in r["time"]})
+    p("(plain fits only: the --shared rows time the shared work as 'shared', the")
+    p("plain fits only on the data sets --verify ran them)")
+    for r in rows:
+        if "time_shared" in r:
+            r.setdefault("time", {})["shared"] = r["time_shared"]
+    tkeys = sorted({k for r in rows for k in r.get("time", {})})
     p(f"{'fit':<28}" + "".join(f"{'N=' + str(n):>10}" for n in sizes))
     for k in tkeys:
         line = f"{k:<28}"
         for n in sizes:
-            v = [r["time"][k] for r in rows if r["n"] == n and k in r["time"]]
+            v = [r["time"][k] for r in rows if r["n"] == n and k in r.get("time", {})]
             line += f"{np.mean(v):>10.3f}" if v else " " * 10
         p(line)
     spread = [r for r in rows if "spread" in r]
@@ -456,6 +461,31 @@ def report(rows, file=None):
         diff = pairs[:, 0] - pairs[:, 1]
         half = 1.96 * diff.std(ddof=1) / np.sqrt(diff.size) if diff.size > 1 else np.nan
         p(f"{s:<36}{diff.mean():>+9.4f} +- {half:.4f}   (n = {diff.size})")
+    p()
+    p("The default rule per N: best mean among the settings with p95 <= 1.05")
+    for n in sizes:
+        sub = [r for r in rows if r["n"] == n]
+        stats = {
+            s: (np.mean(v), np.percentile(v, 95))
+            for s in settings
+            if len(v := [r["ratio"][s] for r in sub if s in r["ratio"]]) == len(sub)
+        }
+        ok = {s: m for s, m in stats.items() if m[1] <= 1.05}
+        lowest = min(stats, key=lambda s: stats[s][1])
+        if ok:
+            b = min(ok, key=lambda s: ok[s][0])
+            p(
+                f"  N={n} ({len(sub)} data sets): {len(ok)} eligible; best {b} "
+                f"(mean {ok[b][0]:.3f}, p95 {ok[b][1]:.3f}); eligible: {', '.join(sorted(ok))}"
+            )
+        else:
+            p(
+                f"  N={n} ({len(sub)} data sets): none; lowest p95 {lowest} "
+                f"(mean {stats[lowest][0]:.3f}, p95 {stats[lowest][1]:.3f})"
+            )
+        d = "bootstrap_loo|absolute|scaled|min"
+        if d in stats:
+            p(f"  N={n}: the default {d}: mean {stats[d][0]:.3f}, p95 {stats[d][1]:.3f}")
     p()
     eligible = {s: summary[s] for s in common if summary[s][1] <= 1.05}
     if eligible:
