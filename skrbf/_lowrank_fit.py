@@ -34,7 +34,9 @@ __all__ = [
     "CANDIDATES_PER_BASIS",
     "HOLD_DESIGN_BYTES",
     "MAX_CANDIDATES",
+    "ONE_PASS_CRITERIA",
     "LowRankProblem",
+    "check_one_pass",
     "fit_at_rho",
     "k_check",
     "prepare_lowrank",
@@ -56,6 +58,22 @@ MAX_CANDIDATES = 2000
 ROW_PASS_MAX = 20_000
 #: Rows used by the k-check (a random subsample beyond this).
 K_CHECK_ROWS = 5000
+#: Criteria computed from the data factor alone, in one pass over the data
+#: (what ``partial_fit`` can offer): the rest need the rows again.
+ONE_PASS_CRITERIA = ("gcv", "reml")
+NEEDS_THE_DATA = (
+    "criterion={criterion!r} needs the whole data again (exact leave-one-out and "
+    "the training error make a second pass over the rows; the bootstrap criteria "
+    "refit every bootstrap set), but partial_fit sees each batch once and keeps "
+    "only the k x k data factor. With partial_fit use criterion='gcv' or "
+    "criterion='reml' (the effective dof is reported too), or call fit on all the data."
+)
+
+
+def check_one_pass(criterion):
+    """``ValueError`` unless ``criterion`` is computed from the data factor alone."""
+    if criterion not in ONE_PASS_CRITERIA:
+        raise ValueError(NEEDS_THE_DATA.format(criterion=criterion))
 
 
 def validate_lowrank_input(estimator, X, y, sample_weight, *, reset=True):
@@ -292,21 +310,39 @@ class LowRankRhoPath:
     ``fitted_values`` is ``None``.
     """
 
-    def __init__(self, X, y, w, degree, *, n_basis, centers, random_state, criterion):
+    def __init__(self, X, y, w, degree, *, n_basis, centers, random_state, criterion, prob=None):
         self.X = X
         self.degree = degree
-        self.prob = prepare_lowrank(
-            X, y, w, degree=degree, n_basis=n_basis, centers=centers, random_state=random_state
-        )
+        if prob is None:
+            prob = prepare_lowrank(
+                X, y, w, degree=degree, n_basis=n_basis, centers=centers,
+                random_state=random_state,
+            )  # fmt: skip
+        self.prob = prob
         self.scale = self.prob.norm.scale
         self.random_state = random_state
         self.n_basis = n_basis
         self.centers = centers
         # The row pass (training error, exact LOO, no-information error) is
-        # O(N k R): made when the criterion needs it, or for small N.
-        self.rows = criterion not in ("gcv", "reml") or X.shape[0] <= ROW_PASS_MAX
-
+        # O(N k R): made when the criterion needs it, or for small N; never
+        # for streamed data (X is None: the rows are gone).
+        self.rows = X is not None and (
+            criterion not in ONE_PASS_CRITERIA or X.shape[0] <= ROW_PASS_MAX
+        )
         self._group_of = None
+
+    @classmethod
+    def streamed(cls, prob, degree, *, n_basis, centers, random_state, criterion):
+        """The path of a factor accumulated by ``partial_fit`` (no rows kept).
+
+        Only the one-pass criteria (:data:`ONE_PASS_CRITERIA`, and the
+        effective dof) are computed; the row-based columns are NaN.
+        """
+        check_one_pass(criterion)
+        return cls(
+            None, None, None, degree, n_basis=n_basis, centers=centers,
+            random_state=random_state, criterion=criterion, prob=prob,
+        )  # fmt: skip
 
     def default_grid(self, n_rhos):
         """:func:`skrbf._core._lowrank.rho_grid` in the units of ``X``."""
@@ -352,6 +388,8 @@ class LowRankRhoPath:
         errors["no_information_error"] = res["no_information_error"]
         pieces = None
         if splits is not None:
+            if self.X is None:  # pragma: no cover - check_one_pass rejected it
+                raise ValueError(NEEDS_THE_DATA.format(criterion="bootstrap"))
             pieces = lr.lowrank_bootstrap(
                 prob.source, prob.basis, splits, rhos_n, loss,
                 size_scaling=size_scaling, n_jobs=n_jobs,

@@ -90,6 +90,16 @@ def refit_available(attr, manual):
     return check
 
 
+def _has_fixed_basis(search):
+    """``available_if`` check: ``partial_fit`` exists only on the rank-reduced path."""
+    if search.n_basis is None and search.centers is None:
+        raise AttributeError(
+            "partial_fit needs the rank-reduced path: set n_basis or centers "
+            "(the exact spline has one basis function per point)."
+        )
+    return True
+
+
 class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     """Thin plate spline smoothing with rho chosen over a whole path.
 
@@ -335,6 +345,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             For bad input (as :class:`ThinPlateSplineRegressor`), a negative
             rho in ``rhos``, or a ``cv`` with an empty test set.
         """
+        self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
         lowrank = self.n_basis is not None or self.centers is not None
         if lowrank:  # the rank-reduced path (issue 9): same interface
             from ._lowrank_fit import LowRankRhoPath, validate_lowrank_input
@@ -344,8 +355,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         else:
             inp = prepare_fit_input(self, X, y, sample_weight, keep_zero_weight=True)
             Xv, yv, wv, y_1d = inp.X, inp.y, inp.w, inp.y_1d
-        rhos = self.rhos
-        rhos = None if rhos is None or isinstance(rhos, Integral) else check_rhos(rhos)
+        rhos = self._given_rhos()
         criterion = CRITERIA[self.criterion]
         if lowrank:
             path = LowRankRhoPath(
@@ -354,8 +364,6 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             )  # fmt: skip
         else:
             path = RhoPath(Xv, yv, wv, self.degree, locations=inp.centers, group_of=inp.group_of)
-        if rhos is None:
-            rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
         splits = None
         if criterion.source == "bootstrap":
             if self.cv is None:
@@ -366,6 +374,114 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
                 )
             else:
                 splits = check_splits(self.cv, Xv, yv)
+        refit = partial(_refit, self.degree, X=X, y=y, sample_weight=sample_weight)
+        return self._search(path, rhos, splits, y_1d, lowrank, refit)
+
+    @available_if(_has_fixed_basis)
+    def partial_fit(self, X, y, sample_weight=None):
+        """Fold a batch into the rank-reduced fit and choose rho again (fixed basis).
+
+        For data that do not fit in memory. Each call streams one batch
+        into the ``k x k`` data factor (the basis is fixed by the first
+        call: ``centers`` when given, otherwise ``n_basis`` centres chosen
+        from the first batch, whose normalisation is kept), then evaluates
+        the one-pass criteria along the rho grid from the factor alone and
+        sets every fitted attribute as :meth:`fit` does. After the last
+        batch the result equals ``fit`` on all the batches with the same
+        centres, to rounding. Needs ``n_basis`` or ``centers``, and
+        ``criterion="gcv"`` or ``"reml"``: exact leave-one-out, the training
+        error and the bootstrap criteria need the data again, so their
+        columns of ``cv_results_`` are NaN (and choosing by them is a
+        ``ValueError``). Calling :meth:`fit` starts afresh.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            One batch of training points.
+        y : array-like of shape (n_samples,) or (n_samples, n_targets)
+            Their targets (the same number of targets in every batch).
+        sample_weight : array-like of shape (n_samples,), default=None
+            Non-negative weights of the batch.
+
+        Returns
+        -------
+        self : ThinPlateSplineCV
+            The search, fitted to every batch so far.
+
+        Raises
+        ------
+        ValueError
+            For a criterion that needs the data again, bad input (as
+            :meth:`fit`), or a batch whose features or targets differ from
+            the first batch's.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from skrbf import ThinPlateSplineCV
+        >>> from skrbf.datasets import make_franke
+        >>> X, y = make_franke(3000, noise=0.05, random_state=0)
+        >>> cv = ThinPlateSplineCV(criterion="gcv", centers=X[:200], n_basis=60)
+        >>> for batch in np.array_split(np.arange(3000), 3):  # e.g. read from disk
+        ...     cv = cv.partial_fit(X[batch], y[batch])
+        >>> one_shot = ThinPlateSplineCV(criterion="gcv", centers=X[:200], n_basis=60)
+        >>> one_shot = one_shot.fit(X, y)
+        >>> bool(np.isclose(cv.rho_, one_shot.rho_, rtol=1e-10))
+        True
+        >>> bool(np.allclose(cv.predict(X[:5]), one_shot.predict(X[:5]), rtol=1e-10))
+        True
+        >>> bool(np.isnan(cv.cv_results_["loo_error"]).all())  # needs the data again
+        True
+        """
+        from ._lowrank_fit import (
+            LowRankRhoPath,
+            check_one_pass,
+            prepare_lowrank,
+            stream_update,
+            validate_lowrank_input,
+        )
+
+        prob = self.__dict__.get("_stream")
+        first = prob is None
+        if first:
+            self._validate_params()
+        check_one_pass(self.criterion)
+        X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight, reset=first)
+        if not first and (y2.shape[1] != prob.factor.f.shape[1] or y_1d != self._y_1d):
+            raise ValueError(
+                f"y has {y2.shape[1]} target(s) but earlier batches had "
+                f"{prob.factor.f.shape[1]}; every batch needs the same targets."
+            )
+        if first:
+            prob = prepare_lowrank(
+                X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
+                random_state=self.random_state,
+            )  # fmt: skip
+        else:
+            prob = stream_update(prob, X, y2, w)
+        path = LowRankRhoPath.streamed(
+            prob, self.degree, n_basis=self.n_basis, centers=self.centers,
+            random_state=self.random_state, criterion=self.criterion,
+        )  # fmt: skip
+        self._search(path, self._given_rhos(), None, y_1d, True, None, stacklevel=3)
+        self._stream = prob._replace(source=None)  # keep the factor, not the batch
+        self._y_1d = y_1d
+        return self
+
+    def _given_rhos(self):
+        """``rhos`` validated, or ``None`` for the default grid."""
+        rhos = self.rhos
+        return None if rhos is None or isinstance(rhos, Integral) else check_rhos(rhos)
+
+    def _search(self, path, rhos, splits, y_1d, lowrank, refit, *, stacklevel=4):
+        """Evaluate ``path`` along ``rhos``, choose rho and assign the fitted state.
+
+        ``refit(rho, warned_rho)`` fits the exact ``best_estimator_``; the
+        rank-reduced one is built from ``path``'s factor.
+        """
+        criterion = CRITERIA[self.criterion]
+        if rhos is None:
+            rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
         evaluate = partial(
             path.evaluate,
             loss=self.loss,
@@ -374,9 +490,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             n_jobs=self.n_jobs,
         )
         res = evaluate(rhos)
-        warned_rho = warn_ill_conditioned(res, stacklevel=3)
+        warned_rho = warn_ill_conditioned(res, stacklevel=stacklevel)
         if res.oob is not None:
-            warn_never_out_of_bag(res.oob.counts, stacklevel=3)
+            warn_never_out_of_bag(res.oob.counts, stacklevel=stacklevel)
         values = res.errors[criterion.column]
         best_index_ = best_index(values, self.criterion)
         rho, best = float(rhos[best_index_]), float(values[best_index_])
@@ -395,7 +511,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             best_estimator = path.refit(rho, self, y_1d)
         elif self.refit:
             # the caller's X (a DataFrame keeps its feature names in the refit)
-            best_estimator = _refit(self.degree, rho, X, y, sample_weight, warned_rho)
+            best_estimator = refit(rho=rho, warned_rho=warned_rho)
 
         self.rhos_ = rhos
         self.rho_ = rho

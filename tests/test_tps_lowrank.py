@@ -203,3 +203,75 @@ def test_partial_fit_bad_input():
         reg.partial_fit(np.ones((5, 3)), np.ones(5))
     with pytest.raises(ValueError, match="target"):
         reg.partial_fit(X[:10], np.ones((10, 2)))
+
+
+@pytest.mark.parametrize("criterion", ["gcv", "reml"])
+@pytest.mark.parametrize("t", [1, 2])
+def test_cv_partial_fit_equals_fit_with_the_same_centres(criterion, t):
+    X, y = data(3000, seed=11, t=t)
+    w = np.random.default_rng(5).uniform(0.5, 2.0, 3000)
+    C = X[:90]
+    kw = dict(criterion=criterion, centers=C, n_basis=60)
+    full = ThinPlateSplineCV(**kw).fit(X, y, sample_weight=w)
+    part = ThinPlateSplineCV(**kw)
+    for s in range(0, 3000, 700):
+        assert part.partial_fit(X[s : s + 700], y[s : s + 700], sample_weight=w[s : s + 700])
+    assert part.rho_ == pytest.approx(full.rho_, rel=1e-10)
+    assert part.best_index_ == full.best_index_
+    assert_rel(part.rhos_, full.rhos_, 1e-10)
+    for col in ("gcv", "reml", "effective_dof"):
+        ok = np.isfinite(full.cv_results_[col])
+        np.testing.assert_array_equal(np.isfinite(part.cv_results_[col]), ok)
+        assert_rel(part.cv_results_[col][ok], full.cv_results_[col][ok], 1e-10)
+    assert part.effective_dof_ == pytest.approx(full.effective_dof_, rel=1e-10)
+    np.testing.assert_allclose(part.noise_std_, full.noise_std_, rtol=1e-10)
+    assert_rel(part.predict(X[:100]), full.predict(X[:100]), 1e-10)
+    assert part.n_basis_ == full.n_basis_ == 60
+    # the columns that need the rows again are not computed
+    for col in ("loo_error", "training_error", "bootstrap_loo_error"):
+        assert np.isnan(part.cv_results_[col]).all()
+    # an explicit grid, and refine, work from the factor alone
+    rhos = full.rhos_[1::3]
+    a = ThinPlateSplineCV(rhos, refine=True, **kw).fit(X, y, sample_weight=w)
+    b = ThinPlateSplineCV(rhos, refine=True, **kw)
+    for s in range(0, 3000, 1000):
+        b.partial_fit(X[s : s + 1000], y[s : s + 1000], sample_weight=w[s : s + 1000])
+    assert b.rho_ == pytest.approx(a.rho_, rel=1e-6)
+    assert_rel(b.predict(X[:20]), a.predict(X[:20]), 1e-6)
+
+
+def test_cv_partial_fit_chooses_centres_from_the_first_batch():
+    X, y = data(2000, seed=12)
+    cv = ThinPlateSplineCV(criterion="gcv", n_basis=40, random_state=0)
+    cv.partial_fit(X[:1000], y[:1000]).partial_fit(X[1000:], y[1000:])
+    # the same basis as a fit on the first batch, then the factor of all rows
+    C = ThinPlateSplineCV(criterion="gcv", n_basis=40, random_state=0).fit(X[:1000], y[:1000])
+    C = C.best_estimator_.centers_
+    np.testing.assert_array_equal(cv.best_estimator_.centers_, C)
+    ref = ThinPlateSplineCV(criterion="gcv", n_basis=40, centers=C).fit(X, y)
+    assert_rel(cv.predict(X[:50]), ref.predict(X[:50]), 1e-8)
+    # fit starts afresh (the streamed factor is dropped)
+    cv.fit(X[:500], y[:500])
+    again = ThinPlateSplineCV(criterion="gcv", n_basis=40, random_state=0).fit(X[:500], y[:500])
+    assert_rel(cv.predict(X[:10]), again.predict(X[:10]), 1e-12)
+
+
+@pytest.mark.parametrize("criterion", ["loo", "bootstrap_loo", "632", "632plus", "split_mean"])
+def test_cv_partial_fit_rejects_criteria_that_need_the_data(criterion):
+    X, y = data(300, seed=13)
+    cv = ThinPlateSplineCV(criterion=criterion, n_basis=30, random_state=0)
+    with pytest.raises(ValueError, match="needs the whole data again"):
+        cv.partial_fit(X, y)
+    assert not hasattr(cv, "rho_")
+
+
+def test_cv_partial_fit_bad_input():
+    X, y = data(300, seed=14)
+    assert not hasattr(ThinPlateSplineCV(), "partial_fit")
+    with pytest.raises(AttributeError, match="partial_fit"):
+        ThinPlateSplineCV().partial_fit(X, y)
+    cv = ThinPlateSplineCV(criterion="gcv", n_basis=30, random_state=0).partial_fit(X, y)
+    with pytest.raises(ValueError, match="features"):
+        cv.partial_fit(np.ones((5, 3)), np.ones(5))
+    with pytest.raises(ValueError, match="target"):
+        cv.partial_fit(X[:10], np.ones((10, 2)))
