@@ -21,11 +21,16 @@ classic_function, make_classic
     The classic truth-known test functions of Franke (1979) / Renka & Brown
     (1999), a 1-D curve and a 3-D Franke function, and a sampler with
     Gaussian or heavy-tailed noise at uniform or clustered sites.
+make_surface_cloud
+    Points on a sphere, a torus or a spherical cap (a surface with a
+    boundary), uniform or of uneven density, with the exact distance to the
+    surface.
 """
 
 from ._bunny import load_bunny
 from ._franke import franke, make_franke
 from ._noise import add_noise, mean_nn_distance
+from ._shapes import make_surface_cloud
 from ._test_functions import classic_function, make_classic
 
 __all__ = [
@@ -35,5 +40,6 @@ __all__ = [
     "load_bunny",
     "make_classic",
     "make_franke",
+    "make_surface_cloud",
     "mean_nn_distance",
 ]

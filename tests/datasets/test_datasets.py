@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 import skrbf.datasets
-from skrbf.datasets import add_noise, franke, load_bunny, make_franke, mean_nn_distance
+from skrbf.datasets import (
+    add_noise,
+    franke,
+    load_bunny,
+    make_franke,
+    make_surface_cloud,
+    mean_nn_distance,
+)
 
 N_VERTICES = 35947
 N_FACES = 69451
@@ -62,6 +69,7 @@ def test_public_api():
         "load_bunny",
         "make_classic",
         "make_franke",
+        "make_surface_cloud",
         "mean_nn_distance",
     ]
     for name in skrbf.datasets.__all__:
@@ -423,3 +431,116 @@ def test_add_noise_bad_arguments(level, random_state, param):
 def test_add_noise_bad_points(points, match):
     with pytest.raises(ValueError, match=match):
         add_noise(points, 1.0)
+
+
+# --------------------------------------------------------------------------
+# make_surface_cloud
+# --------------------------------------------------------------------------
+SHAPES = ("sphere", "torus", "cap")
+
+
+def _brute_force_distance(shape, queries, n=400_000):
+    """Distance to a dense sample of the surface: an upper bound within its spacing."""
+    from scipy.spatial import cKDTree
+
+    dense = make_surface_cloud(shape, n, random_state=99).points
+    return cKDTree(dense).query(queries)[0]
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_surface_cloud_points_normals_distance(shape):
+    cloud = make_surface_cloud(shape, 3000, random_state=0)
+    P, N = cloud.points, cloud.normals
+    assert P.shape == N.shape == (3000, 3) and P.dtype == N.dtype == np.float64
+    assert cloud.shape == shape and "3000 points" in cloud.DESCR
+    assert cloud.distance(P).max() < 1e-12  # on the surface
+    np.testing.assert_allclose(np.linalg.norm(N, axis=1), 1.0, atol=1e-12)
+    # moving along the normal moves away from the surface by as much (small steps)
+    for t in (0.01, -0.01):
+        np.testing.assert_allclose(cloud.distance(P + t * N), abs(t), atol=1e-12)
+    # outward: the normal points away from the centre of the sphere / the tube
+    if shape == "torus":
+        rho = np.hypot(P[:, 0], P[:, 1])
+        centre = np.column_stack([P[:, 0] / rho, P[:, 1] / rho, np.zeros(3000)])
+        assert np.all(np.einsum("ij,ij->i", P - centre, N) > 0)
+    else:
+        assert np.all(np.einsum("ij,ij->i", P, N) > 0)
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_surface_cloud_distance_matches_a_dense_sample(shape):
+    rng = np.random.default_rng(1)
+    queries = rng.uniform(-1.6, 1.6, size=(300, 3))
+    exact = make_surface_cloud(shape, 10, random_state=0).distance(queries)
+    dense = _brute_force_distance(shape, queries)
+    assert np.all(exact <= dense + 1e-12)  # the exact distance is the smallest
+    np.testing.assert_allclose(exact, dense, atol=0.01)  # and the dense sample gets close
+
+
+def test_cap_has_a_boundary():
+    cap = make_surface_cloud("cap", 20000, random_state=0)
+    z = cap.points[:, 2]
+    assert z.min() >= 0.5 and z.max() <= 1.0
+    assert z.min() < 0.5005  # points reach the boundary circle z = 0.5
+    # uniform by area: z is uniform on [0.5, 1] for a spherical cap
+    hist, _ = np.histogram(z, bins=5, range=(0.5, 1.0))
+    np.testing.assert_allclose(hist / 20000, 0.2, atol=0.015)
+    # beyond the boundary the nearest point of the cap is on the circle
+    np.testing.assert_allclose(cap.distance([[0.0, 0.0, -1.0]]), np.sqrt(3.0))
+    np.testing.assert_allclose(cap.distance([[0.0, 0.0, 0.0]]), 1.0)
+
+
+def test_torus_is_uniform_by_area():
+    torus = make_surface_cloud("torus", 40000, random_state=0)
+    P = torus.points
+    v = np.arctan2(P[:, 2], np.hypot(P[:, 0], P[:, 1]) - 1.0)  # angle around the tube
+    outer = np.mean(np.abs(v) < np.pi / 2)
+    # area of the outer half over the whole: (pi R + 2 r) / (2 pi R) with R = 1, r = 0.3
+    assert outer == pytest.approx((np.pi + 0.6) / (2 * np.pi), abs=0.01)
+
+
+@pytest.mark.parametrize("shape", SHAPES)
+def test_surface_cloud_uneven_density(shape):
+    even = make_surface_cloud(shape, 20000, random_state=0)
+    uneven = make_surface_cloud(shape, 20000, density_ratio=9.0, random_state=0)
+    assert uneven.distance(uneven.points).max() < 1e-12
+    assert "density ratio 9" in uneven.DESCR
+    # count the points in thin slabs at either side: their ratio grows by ~9 over the even one
+    half = np.abs(even.points[:, 0]).max()
+
+    def side_ratio(P):
+        return np.sum(P[:, 0] > 0.6 * half) / np.sum(P[:, 0] < -0.6 * half)
+
+    assert side_ratio(even.points) == pytest.approx(1.0, rel=0.15)
+    # density 1 + 8 t; in the slabs t is 0.8-1 and 0-0.2: mean density ratio ~ 8.2/1.8
+    assert 3.5 < side_ratio(uneven.points) / side_ratio(even.points) < 6.0
+
+
+def test_surface_cloud_reproducible():
+    a = make_surface_cloud("torus", 100, random_state=3)
+    b = make_surface_cloud("torus", 100, random_state=3)
+    c = make_surface_cloud("torus", 100, random_state=4)
+    assert np.array_equal(a.points, b.points) and not np.array_equal(a.points, c.points)
+    rs = np.random.RandomState(0)
+    assert make_surface_cloud("sphere", 5, random_state=rs).points.shape == (5, 3)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "param"),
+    [
+        ({"shape": "cube"}, "shape"),
+        ({"shape": "sphere", "n_points": 1}, "n_points"),
+        ({"shape": "sphere", "n_points": 2.5}, "n_points"),
+        ({"shape": "sphere", "density_ratio": 0.5}, "density_ratio"),
+        ({"shape": "sphere", "random_state": "seed"}, "random_state"),
+    ],
+)
+def test_surface_cloud_bad_arguments(kwargs, param):
+    with pytest.raises(ValueError, match=f"'{param}' parameter of make_surface_cloud"):
+        make_surface_cloud(**kwargs)
+
+
+def test_surface_cloud_distance_checks_its_input():
+    cloud = make_surface_cloud("sphere", 10, random_state=0)
+    with pytest.raises(ValueError, match=r"points must have shape \(n_points, 3\)"):
+        cloud.distance(np.zeros((4, 2)))
