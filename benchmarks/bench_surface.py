@@ -17,9 +17,15 @@ input's (lower is better), and the wall time, for
 
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
 [--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
+
+``python benchmarks/bench_surface.py --peers [options]``: skrbf's default
+beside MeshLab APSS/RIMLS, CGAL jet/bilateral and Open3D's filters, each
+tuned with the ground truth (benchmarks/_surface_peers.py; ``--peers
+--help`` lists its options).
 """
 
 import argparse
+import sys
 import time
 
 import numpy as np
@@ -49,6 +55,11 @@ def pca_plane(points, k):
 
 
 def main(argv=None):
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--peers" in argv:  # the tuned classical peers beside skrbf's default
+        from _surface_peers import main as peers_main
+
+        return peers_main([a for a in argv if a != "--peers"])
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--levels", default="0.25,0.5,1,2")
     parser.add_argument("--criteria", default="bootstrap_loo,loo")
