@@ -43,8 +43,8 @@ SEED = 0
 
 
 def recommended_k(n):
-    """The rule of docs/user_guide/large_n.rst: 100 up to 1e5 points, 150 beyond."""
-    return 100 if n <= 100_000 else 150
+    """The rule of docs/user_guide/large_n.rst: 120 up to 1e5 points, 150 beyond."""
+    return 120 if n <= 100_000 else 150
 
 
 def franke_data(n, seed=SEED):

@@ -34,11 +34,14 @@ __all__ = [
     "CANDIDATES_PER_BASIS",
     "HOLD_DESIGN_BYTES",
     "MAX_CANDIDATES",
+    "MIN_CANDIDATES",
     "ONE_PASS_CRITERIA",
     "LowRankProblem",
     "check_one_pass",
     "fit_at_rho",
     "k_check",
+    "lowrank_basis",
+    "n_candidates",
     "prepare_lowrank",
     "stream_update",
     "validate_lowrank_input",
@@ -49,9 +52,11 @@ __all__ = [
 #: skrbf's memory budget (:mod:`._core._memory`); otherwise it is recomputed
 #: chunk by chunk.
 HOLD_DESIGN_BYTES = 256 * 2**20
-#: Candidate centres per basis function of the eigen-truncated basis ...
-CANDIDATES_PER_BASIS = 4
-#: ... and at most this many candidates (the eigendecomposition is cubic).
+#: Candidate centres per basis function of the eigen-truncated basis, ...
+CANDIDATES_PER_BASIS = 2
+#: ... at least this many (but at most 4 per basis function) ...
+MIN_CANDIDATES = 200
+#: ... and at most this many (the eigendecomposition is cubic).
 MAX_CANDIDATES = 2000
 #: With criterion "gcv" or "reml", the row-based columns of ``cv_results_``
 #: are computed only up to this many samples (NaN beyond).
@@ -108,15 +113,6 @@ def _check_n_basis(n_basis, m, degree, d):
     return int(n_basis)
 
 
-def _distinct_pool(Xn, size, rng):
-    """Distinct rows of a random subsample of ``size`` rows (all rows if fewer)."""
-    n = Xn.shape[0]
-    if size >= n:
-        return _unique_rows(Xn)[0]
-    pool = np.sort(rng.choice(n, size=size, replace=False))
-    return _unique_rows(Xn[pool])[0]
-
-
 class LowRankProblem(NamedTuple):
     """Everything one rank-reduced fit needs, built once per ``fit``."""
 
@@ -144,15 +140,57 @@ def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=Non
         wrong shape or not determining the polynomial, more basis functions
         than given centres, or data that do not determine the polynomial.
     """
-    d = X.shape[1]
-    m = n_polynomial_terms(d, degree)
-    k = _check_n_basis(n_basis, m, degree, d)
-    powers = polynomial_powers(d, degree)
     pos = w > 0
     Xp = X if pos.all() else X[pos]
     norm = normalize(Xp)
+    basis, powers, C_orig = lowrank_basis(
+        lambda idx: Xp if idx is None else Xp[idx], Xp.shape[0], X.shape[1], norm,
+        degree=degree, n_basis=n_basis, centers=centers, random_state=random_state,
+    )  # fmt: skip
     Xn = norm.apply(X)
-    Xpn = Xn if pos.all() else Xn[pos]
+    if hold is None:
+        budget = memory_budget()
+        limit = HOLD_DESIGN_BYTES if budget is None else min(HOLD_DESIGN_BYTES, budget // 4)
+        hold = 8 * X.shape[0] * basis.n_basis <= limit
+    source = lr.RowSource(basis, Xn, y, w, hold=hold)
+    factor = lr.accumulate(source)
+    pc = lr.pencil(factor, basis)
+    return LowRankProblem(basis, source, pc, norm, powers, C_orig, basis.n_basis, factor)
+
+
+def n_candidates(k):
+    """Candidate centres of the eigen-truncated basis with ``k`` functions.
+
+    ``CANDIDATES_PER_BASIS * k``, at least ``MIN_CANDIDATES`` (but at most
+    ``4 k``) and at most ``MAX_CANDIDATES``; see :ref:`large_n` for the
+    measurement behind it.
+    """
+    n = max(int(CANDIDATES_PER_BASIS * k), min(4 * k, MIN_CANDIDATES))
+    return max(k, min(n, MAX_CANDIDATES))
+
+
+def lowrank_basis(rows, n_pos, d, norm, *, degree, n_basis, centers, random_state):
+    """The basis of a rank-reduced fit from the rows with positive weight.
+
+    ``rows(idx)`` returns the rows (original coordinates) at positions
+    ``idx`` (a sorted index array, or ``None`` for all) among the ``n_pos``
+    rows with positive weight; only a random pool of ``8 x`` the candidates
+    is read, so the same function serves in-memory, streamed and Dask data,
+    and the centres do not depend on any chunking: the pool is drawn from
+    ``random_state`` by position, its distinct rows are normalised by the
+    pool's own :func:`normalize` for the farthest-point choice, and the
+    centres are those rows as given. ``norm`` is the data's normalisation
+    (the basis lives in its coordinates).
+
+    Returns
+    -------
+    basis : Basis
+    powers : ndarray of shape (m, d)
+    centers : ndarray of shape (n_centers, d), original coordinates
+    """
+    m = n_polynomial_terms(d, degree)
+    k = _check_n_basis(n_basis, m, degree, d)
+    powers = polynomial_powers(d, degree)
     rng = check_random_state(random_state)
     if centers is not None:
         C = check_array(centers, dtype=np.float64, input_name="centers")
@@ -160,12 +198,13 @@ def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=Non
             raise ValueError(
                 f"centers must have shape (n_centers, {d}) like X; got shape {C.shape}."
             )
-        Cn = _unique_rows(norm.apply(C))[0]
+        C_orig = _unique_rows(C)[0]
+        Cn = norm.apply(C_orig)
         if Cn.shape[0] < C.shape[0]:
             warnings.warn(
                 f"centers has {C.shape[0] - Cn.shape[0]} duplicate rows; they were merged.",
                 UserWarning,
-                stacklevel=3,
+                stacklevel=4,
             )
         check_unisolvent(Cn, degree, what="centers")
         if k is None:
@@ -176,31 +215,28 @@ def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=Non
                 "use n_basis <= len(centers) (a smaller n_basis truncates the basis on them)."
             )
     else:
-        n_cand = max(k, min(round(CANDIDATES_PER_BASIS * k), MAX_CANDIDATES))
-        Xd = _distinct_pool(Xpn, 8 * n_cand, rng)
-        if Xd.shape[0] < n_cand:
-            Xd = _unique_rows(Xpn)[0]
-        check_unisolvent(Xd, degree)
+        n_cand = n_candidates(k)
+        size = 8 * n_cand
+        if size >= n_pos:
+            Xd = _unique_rows(rows(None))[0]
+        else:
+            Xd = _unique_rows(rows(np.sort(rng.choice(n_pos, size=size, replace=False))))[0]
+            if Xd.shape[0] < n_cand:
+                Xd = _unique_rows(rows(None))[0]
+        Xs = normalize(Xd).apply(Xd)  # the pool's own frame: the same for every chunking
+        check_unisolvent(Xs, degree)
         if k > Xd.shape[0]:
             warnings.warn(
                 f"n_basis={k} is larger than the {Xd.shape[0]} distinct points with "
                 f"positive weight; using n_basis={Xd.shape[0]} (the exact spline).",
                 UserWarning,
-                stacklevel=3,
+                stacklevel=4,
             )
             k = Xd.shape[0]
         n_cand = min(n_cand, Xd.shape[0])
-        Cn = Xd[lr.select_centers(Xd, n_cand, rng)]
-    basis = lr.make_basis(Cn, powers, k)
-    if hold is None:
-        budget = memory_budget()
-        limit = HOLD_DESIGN_BYTES if budget is None else min(HOLD_DESIGN_BYTES, budget // 4)
-        hold = 8 * X.shape[0] * basis.n_basis <= limit
-    source = lr.RowSource(basis, Xn, y, w, hold=hold)
-    factor = lr.accumulate(source)
-    pc = lr.pencil(factor, basis)
-    C_orig = Cn * norm.scale + norm.shift
-    return LowRankProblem(basis, source, pc, norm, powers, C_orig, basis.n_basis, factor)
+        C_orig = Xd[lr.select_centers(Xs, n_cand, rng)]
+        Cn = norm.apply(C_orig)
+    return lr.make_basis(Cn, powers, k), powers, C_orig
 
 
 def fit_at_rho(prob, rho_n):

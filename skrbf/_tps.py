@@ -140,7 +140,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         functions (the polynomial included), fitted to all points by
         penalised least squares in streamed chunks: Wood's (2003)
         eigen-truncated basis on space-filling centres chosen from the data
-        (``min(4 k, max(k, 2000))`` candidates). More than the number of
+        (``2 k`` candidates, at least ``min(4 k, 200)``, at most 2000). More than the number of
         distinct points is clipped to it with a warning. See
         :ref:`large_n`.
     centers : array-like of shape (n_centers, n_features), default=None

@@ -49,8 +49,8 @@ def test_fitted_attributes_and_determinism():
     b = ThinPlateSplineRegressor(1e-4, n_basis=60, random_state=0).fit(X, y)
     np.testing.assert_array_equal(a.predict(X[:50]), b.predict(X[:50]))
     assert a.n_basis_ == 60
-    assert a.centers_.shape == (240, 2)  # 4 k candidates, eigen-truncated to k
-    assert a.rbf_coef_.shape == (240,) and a.poly_coef_.shape == (3,)
+    assert a.centers_.shape == (200, 2)  # MIN_CANDIDATES, eigen-truncated to k
+    assert a.rbf_coef_.shape == (200,) and a.poly_coef_.shape == (3,)
     assert 3 < a.effective_dof_ <= 60
     assert set(a.k_check_) == {"n_basis", "effective_dof", "k_index", "p_value", "adequate"}
     # the attributes describe the spline: evaluate them by hand
