@@ -40,6 +40,7 @@ __all__ = [
     "check_one_pass",
     "fit_at_rho",
     "k_check",
+    "k_check_rows",
     "lowrank_basis",
     "n_candidates",
     "prepare_lowrank",
@@ -69,16 +70,16 @@ ONE_PASS_CRITERIA = ("gcv", "reml")
 NEEDS_THE_DATA = (
     "criterion={criterion!r} needs the whole data again (exact leave-one-out and "
     "the training error make a second pass over the rows; the bootstrap criteria "
-    "refit every bootstrap set), but partial_fit sees each batch once and keeps "
-    "only the k x k data factor. With partial_fit use criterion='gcv' or "
-    "criterion='reml' (the effective dof is reported too), or call fit on all the data."
+    "refit every bootstrap set), but {where}. Use criterion='gcv' or "
+    "criterion='reml' (the effective dof is reported too), or fit in-memory arrays."
 )
+STREAM_KEEPS = "partial_fit sees each batch once and keeps only the k x k data factor"
 
 
-def check_one_pass(criterion):
+def check_one_pass(criterion, where=STREAM_KEEPS):
     """``ValueError`` unless ``criterion`` is computed from the data factor alone."""
     if criterion not in ONE_PASS_CRITERIA:
-        raise ValueError(NEEDS_THE_DATA.format(criterion=criterion))
+        raise ValueError(NEEDS_THE_DATA.format(criterion=criterion, where=where))
 
 
 def validate_lowrank_input(estimator, X, y, sample_weight, *, reset=True):
@@ -124,6 +125,7 @@ class LowRankProblem(NamedTuple):
     centers: np.ndarray  # original coordinates
     n_basis: int
     factor: object = None  # the streamed data factor (for partial_fit)
+    check: object = None  # (RowSource, RandomState state): k-check rows drawn already (Dask)
 
 
 def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=None):
@@ -281,6 +283,19 @@ def warn_conditioning(rcond, rho, stacklevel=3):
         )
 
 
+def k_check_rows(n_pos, random_state):
+    """Positions (among the ``n_pos`` rows of positive weight) the k-check reads.
+
+    ``None`` (all) up to ``K_CHECK_ROWS``, else a sorted random subsample;
+    returns ``(positions, rng)`` with the generator after the draw (it then
+    draws the permutations).
+    """
+    rng = check_random_state(random_state)
+    if n_pos <= K_CHECK_ROWS:
+        return None, rng
+    return np.sort(rng.choice(n_pos, K_CHECK_ROWS, replace=False)), rng
+
+
 def k_check(prob, pf, j, random_state=None, n_permutations=200):
     """mgcv-style check that ``n_basis`` was large enough.
 
@@ -300,10 +315,16 @@ def k_check(prob, pf, j, random_state=None, n_permutations=200):
         ``n_basis``, ``effective_dof``, ``k_index``, ``p_value``,
         ``adequate``.
     """
-    src = prob.source
-    rng = check_random_state(random_state)
-    pos = np.flatnonzero(src.w > 0)
-    rows = pos if pos.size <= K_CHECK_ROWS else np.sort(rng.choice(pos, K_CHECK_ROWS, False))
+    if prob.check is not None:  # the rows were drawn (and gathered) already
+        src, state = prob.check
+        rng = np.random.RandomState()
+        rng.set_state(state)
+        rows = np.arange(src.n)
+    else:
+        src = prob.source
+        pos = np.flatnonzero(src.w > 0)
+        sub, rng = k_check_rows(pos.size, random_state)
+        rows = pos if sub is None else pos[sub]
     sub = lr.LowRankPath(
         pf.u[:, j : j + 1], pf.theta[:, j : j + 1], pf.rss[j : j + 1], pf.dof[j : j + 1],
         pf.inv[:, j : j + 1], pf.rcond[j : j + 1],
@@ -425,7 +446,7 @@ class LowRankRhoPath:
         pieces = None
         if splits is not None:
             if self.X is None:  # pragma: no cover - check_one_pass rejected it
-                raise ValueError(NEEDS_THE_DATA.format(criterion="bootstrap"))
+                raise ValueError(NEEDS_THE_DATA.format(criterion="bootstrap", where="no rows"))
             pieces = lr.lowrank_bootstrap(
                 prob.source, prob.basis, splits, rhos_n, loss,
                 size_scaling=size_scaling, n_jobs=n_jobs,

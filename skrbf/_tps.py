@@ -10,6 +10,7 @@ from sklearn.utils import check_random_state
 from sklearn.utils._available_if import available_if
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from . import _dask
 from ._core._criteria import pure_error
 from ._core._derivatives import evaluate_gradient, evaluate_hessian, near_centre_message
 from ._core._fit import (
@@ -259,6 +260,14 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             For sparse input.
         """
         self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
+        if _dask.any_dask(X, y, sample_weight):  # issue 9: the factor on the workers
+            prob, y_1d = _dask.lowrank_problem(
+                self, X, y, sample_weight, degree=self.degree, n_basis=self.n_basis,
+                centers=self.centers, random_state=self.random_state,
+            )  # fmt: skip
+            return self._set_lowrank(
+                prob, float(rho_to_normalized(self.rho, prob.norm.scale)), y_1d
+            )
         if self.n_basis is not None or self.centers is not None:
             return self._fit_lowrank(X, y, sample_weight)
         inp = prepare_fit_input(self, X, y, sample_weight)
@@ -524,6 +533,8 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             With ``return_std=True`` when ``rho = 0`` (no posterior variance
             exists).
         """
+        if _dask.is_dask_array(X):  # issue 9: a dask array of the same row chunks
+            return _dask.predict(self, X, return_std=return_std, noise_std=noise_std)
         Xn, radius = self._normalized_queries(X, return_radius=True)
         out = evaluate_tps(
             Xn,

@@ -18,6 +18,7 @@ from ._core._path import polynomial_accept
 from ._core._rho_cv import CRITERIA, RhoPath, best_index, criterion_names, rank_errors
 from ._core._spacing import mean_nn_distance
 from ._core._tolerances import RCOND_WARN
+from ._dask import any_dask
 from ._input import NumberInterval, check_rhos, prepare_fit_input
 from ._tps import ThinPlateSplineRegressor, conditioning_message
 from .exceptions import ConditioningWarning
@@ -26,6 +27,11 @@ __all__ = ["ThinPlateSplineCV", "h_rho_grid"]
 
 #: ``criterion=`` values: every criterion of the core table that may choose rho.
 CV_CRITERIA = criterion_names()
+#: What a fit on dask arrays keeps (for the message of the criteria it cannot compute).
+DASK_KEEPS = (
+    "a fit on dask arrays computes only the k x k data factor on the workers "
+    "(the rows never come to this process)"
+)
 DEFAULT_N_RHOS = 30
 
 
@@ -346,6 +352,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             rho in ``rhos``, or a ``cv`` with an empty test set.
         """
         self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
+        if any_dask(X, y, sample_weight):
+            return self._fit_dask(X, y, sample_weight)
         lowrank = self.n_basis is not None or self.centers is not None
         if lowrank:  # the rank-reduced path (issue 9): same interface
             from ._lowrank_fit import LowRankRhoPath, validate_lowrank_input
@@ -467,6 +475,22 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self._stream = prob._replace(source=None)  # keep the factor, not the batch
         self._y_1d = y_1d
         return self
+
+    def _fit_dask(self, X, y, sample_weight):
+        """``fit`` on dask arrays: the rank-reduced factor computed on the workers."""
+        from ._dask import lowrank_problem
+        from ._lowrank_fit import LowRankRhoPath, check_one_pass
+
+        check_one_pass(self.criterion, where=DASK_KEEPS)
+        prob, y_1d = lowrank_problem(
+            self, X, y, sample_weight, degree=self.degree, n_basis=self.n_basis,
+            centers=self.centers, random_state=self.random_state,
+        )  # fmt: skip
+        path = LowRankRhoPath.streamed(
+            prob, self.degree, n_basis=self.n_basis, centers=self.centers,
+            random_state=self.random_state, criterion=self.criterion,
+        )  # fmt: skip
+        return self._search(path, self._given_rhos(), None, y_1d, True, None, stacklevel=5)
 
     def _given_rhos(self):
         """``rhos`` validated, or ``None`` for the default grid."""

@@ -217,3 +217,127 @@ def test_in_process_workers_agree_and_restore_blas():
     # non-main thread, so LAPACK may block differently: equal to rounding.
     assert got[0] == got[1] == got[2]
     np.testing.assert_allclose(got, [ref] * 3, rtol=1e-12)
+
+
+# ------------------------------------- dask arrays in the rank-reduced fit (issue 9)
+def _lowrank_data(n=6000, seed=0, t=1):
+    X, y = make_franke(n, noise=0.05, random_state=seed)
+    if t == 2:
+        y = np.column_stack([y, np.cos(2 * X[:, 1])])
+    w = np.random.default_rng(seed).uniform(0.5, 2.0, n)
+    w[::17] = 0.0  # zero weights: the centres are drawn among the others
+    return X, y, w
+
+
+def _rel(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return float(np.abs(a - b).max() / np.abs(b).max())
+
+
+def _on_workers(client, fn):
+    with distributed.get_task_stream(client) as stream:
+        out = fn()
+    assert len(stream.data) > 0, "no task ran on the Dask cluster"
+    return out
+
+
+@pytest.mark.parametrize("t", [1, 2])
+@pytest.mark.parametrize("chunks", [(700, 1234), (2500, 6000)])
+def test_dask_regressor_equals_in_memory(client, t, chunks):
+    da = pytest.importorskip("dask.array")
+    X, y, w = _lowrank_data(t=t)  # 6000 rows > K_CHECK_ROWS: the k-check subsamples
+    params = dict(rho=1e-4, n_basis=60, random_state=0)
+    ref = ThinPlateSplineRegressor(**params).fit(X, y, sample_weight=w)
+    Xd = da.from_array(X, chunks=(chunks[0], 1))  # column chunks are merged
+    yd = da.from_array(y, chunks=chunks[1])  # rows re-aligned to X's chunks
+    got = _on_workers(
+        client, lambda: ThinPlateSplineRegressor(**params).fit(Xd, yd, sample_weight=w)
+    )
+    # the same centres whatever the chunking
+    np.testing.assert_array_equal(got.centers_, ref.centers_)
+    assert got.n_basis_ == ref.n_basis_ == 60 and got.n_features_in_ == 2
+    assert _rel(got.rbf_coef_, ref.rbf_coef_) < 1e-10
+    assert _rel(got.poly_coef_, ref.poly_coef_) < 1e-10
+    assert got.effective_dof_ == pytest.approx(ref.effective_dof_, rel=1e-10)
+    assert got.k_check_["k_index"] == pytest.approx(ref.k_check_["k_index"], rel=1e-10)
+    assert got.k_check_["p_value"] == ref.k_check_["p_value"]
+    Q = X[:300]
+    assert _rel(got.predict(Q), ref.predict(Q)) < 1e-10
+    # predict on a dask array is a dask array of the same row chunks
+    Qd = da.from_array(Q, chunks=(128, 2))
+    lazy = got.predict(Qd)
+    assert isinstance(lazy, da.Array) and lazy.chunks[0] == Qd.chunks[0]
+    assert lazy.shape == ref.predict(Q).shape
+    np.testing.assert_allclose(_on_workers(client, lazy.compute), got.predict(Q), rtol=1e-12)
+    mean, std = got.predict(Qd, return_std=True)
+    m2, s2 = got.predict(Q, return_std=True)
+    np.testing.assert_allclose(mean.compute(), m2, rtol=1e-12)
+    np.testing.assert_allclose(std.compute(), s2, rtol=1e-12)  # BLAS blocks by query chunk
+
+
+@pytest.mark.parametrize("criterion", ["gcv", "reml"])
+def test_dask_cv_equals_in_memory(client, criterion):
+    da = pytest.importorskip("dask.array")
+    X, y, w = _lowrank_data(4000, seed=1)
+    params = dict(criterion=criterion, n_basis=50, random_state=0)
+    ref = ThinPlateSplineCV(**params).fit(X, y, sample_weight=w)
+    Xd, yd, wd = (da.from_array(a, chunks=900) for a in (X, y, w))
+    got = _on_workers(client, lambda: ThinPlateSplineCV(**params).fit(Xd, yd, sample_weight=wd))
+    assert got.best_index_ == ref.best_index_
+    assert got.rho_ == pytest.approx(ref.rho_, rel=1e-10)
+    assert _rel(got.rhos_, ref.rhos_) < 1e-10
+    for col in ("gcv", "reml", "effective_dof"):
+        ok = np.isfinite(ref.cv_results_[col])
+        assert _rel(got.cv_results_[col][ok], ref.cv_results_[col][ok]) < 1e-10
+    assert got.noise_std_ == pytest.approx(ref.noise_std_, rel=1e-10)
+    np.testing.assert_array_equal(got.best_estimator_.centers_, ref.best_estimator_.centers_)
+    assert _rel(got.predict(X[:200]), ref.predict(X[:200])) < 1e-10
+    lazy = got.predict(da.from_array(X[:200], chunks=64))
+    assert isinstance(lazy, da.Array)
+    assert _rel(lazy.compute(), ref.predict(X[:200])) < 1e-10
+
+
+def test_dask_given_centers_and_unit_weights(client):
+    da = pytest.importorskip("dask.array")
+    X, y, _ = _lowrank_data(3000, seed=2)
+    C = X[:70]
+    ref = ThinPlateSplineRegressor(1e-3, centers=C, n_basis=40).fit(X, y)
+    got = ThinPlateSplineRegressor(1e-3, centers=C, n_basis=40).fit(
+        da.from_array(X, chunks=1000), da.from_array(y, chunks=1000)
+    )
+    np.testing.assert_array_equal(got.centers_, ref.centers_)
+    assert _rel(got.predict(X[:100]), ref.predict(X[:100])) < 1e-10
+
+
+def test_dask_bad_input(client):
+    da = pytest.importorskip("dask.array")
+    X, y, w = _lowrank_data(600, seed=3)
+    Xd, yd = da.from_array(X, chunks=200), da.from_array(y, chunks=200)
+    reg = ThinPlateSplineRegressor(1e-3, n_basis=30, random_state=0)
+    with pytest.raises(ValueError, match="n_basis=k"):
+        ThinPlateSplineRegressor(1e-3).fit(Xd, yd)
+    with pytest.raises(ValueError, match="n_basis=k"):
+        ThinPlateSplineCV(criterion="gcv").fit(Xd, yd)
+    unknown = Xd[Xd[:, 0] > -np.inf]  # boolean indexing: unknown chunk sizes
+    with pytest.raises(ValueError, match="unknown chunk sizes"):
+        reg.fit(unknown, yd)
+    with pytest.raises(ValueError, match="unknown chunk sizes"):
+        reg.fit(Xd, yd[yd > -np.inf])
+    with pytest.raises(ValueError, match="inconsistent numbers of samples"):
+        reg.fit(Xd, yd[:500])
+    bad = X.copy()
+    bad[450, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN or infinity"):
+        reg.fit(da.from_array(bad, chunks=200), yd)
+    with pytest.raises(ValueError, match="Negative"):
+        reg.fit(Xd, yd, sample_weight=da.from_array(-w, chunks=100))
+    with pytest.raises(ValueError, match="zero for every sample"):
+        reg.fit(Xd, yd, sample_weight=da.zeros(600, chunks=200))
+    with pytest.raises(ValueError, match="numeric"):
+        reg.fit(da.from_array(X.astype(str), chunks=200), yd)
+    for criterion in ("loo", "bootstrap_loo"):
+        with pytest.raises(ValueError, match="needs the whole data again"):
+            ThinPlateSplineCV(criterion=criterion, n_basis=30).fit(Xd, yd)
+    fitted = reg.fit(Xd, yd)
+    with pytest.raises(ValueError, match="features"):
+        fitted.predict(da.ones((10, 3), chunks=5))

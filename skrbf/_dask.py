@@ -1,0 +1,355 @@
+"""Dask arrays in the rank-reduced fit: the data factor is computed on the workers.
+
+:class:`~skrbf.ThinPlateSplineRegressor` and :class:`~skrbf.ThinPlateSplineCV`
+with ``n_basis`` (or ``centers``) accept ``dask.array`` inputs in ``fit``:
+
+1. a few reductions over the chunks (row counts, finiteness, the largest
+   coordinate, the centroid, the spread) give the same normalisation as
+   :func:`skrbf._core._fit.normalize` on the rows with positive weight;
+2. the candidate pool (a few thousand rows drawn *by position* among the
+   rows with positive weight, from ``random_state``) and the k-check rows
+   are gathered to the client, so the centres are those of the in-memory
+   fit whatever the chunking;
+3. every chunk folds its rows into its own ``(k + t) x (k + t)`` triangular
+   factor on a worker (:func:`skrbf._core._lowrank.accumulate`), and the
+   triangles are merged pairwise (TSQR) in a fixed tree: only triangles
+   travel, never the ``N x k`` design;
+4. the pencil, the rho path and the fitted spline are computed on the
+   client from the merged factor, as in memory.
+
+``predict`` of a dask array is ``map_blocks`` of the in-memory predict (a
+dask array of the same row chunks). dask is imported only when a dask array
+is passed; it stays an optional extra (``pip install "skrbf[dask]"``).
+"""
+
+import sys
+
+import numpy as np
+import scipy.sparse as sp
+
+from ._core import _lowrank as lr
+from ._core._fit import Normalization
+from ._core._kernel import single_blas_thread
+from ._core._tolerances import TINY
+from ._input import ZERO_WEIGHT_MESSAGE
+
+__all__ = [
+    "any_dask",
+    "is_dask_array",
+    "lowrank_problem",
+    "predict",
+]
+
+NEEDS_N_BASIS = (
+    "X is a dask array: the exact thin plate spline (n_basis=None and centers=None) "
+    "needs the whole N x N kernel in one process. Set n_basis=k for the rank-reduced "
+    "spline, whose k x k data factor is computed chunk by chunk on the workers, or "
+    "pass X.compute() (and y, sample_weight) when the data fit in memory."
+)
+
+
+def is_dask_array(a):
+    """Whether ``a`` is a ``dask.array.Array`` (without importing dask)."""
+    da = sys.modules.get("dask.array")
+    return da is not None and isinstance(a, da.Array)
+
+
+def any_dask(*arrays):
+    """Whether any of ``arrays`` is a dask array."""
+    return any(is_dask_array(a) for a in arrays)
+
+
+def _check_chunks(a, name):
+    if any(np.isnan(c) for axis in a.chunks for c in axis):
+        raise ValueError(
+            f"{name} is a dask array with unknown chunk sizes (e.g. after boolean "
+            f"indexing); call {name}.compute_chunk_sizes() first. The rank-reduced fit "
+            "aligns the rows of X, y and sample_weight and draws its centres by row "
+            "position, so it needs the chunk sizes."
+        )
+
+
+def _numeric(a, name):
+    kind = np.dtype(a.dtype).kind
+    if kind == "c":
+        raise ValueError(f"Complex {name} is not supported; got dtype {a.dtype}.")
+    if kind not in "biuf":
+        raise ValueError(f"{name} must be numeric; got a dask array of dtype {a.dtype}.")
+    return a.astype(np.float64)
+
+
+def _aligned(a, name, X, ndims):
+    """``a`` as a float64 dask array with the row chunks of ``X``."""
+    import dask.array as da
+
+    if sp.issparse(a):
+        raise TypeError(f"Sparse {name} is not supported; convert it with .toarray().")
+    if is_dask_array(a):
+        _check_chunks(a, name)
+    else:
+        a = np.asarray(a)
+        a = da.from_array(a, chunks=(X.chunks[0],) + tuple((s,) for s in a.shape[1:]))
+    if a.ndim not in ndims:
+        raise ValueError(
+            f"{name} must have {' or '.join(map(str, ndims))} dimension(s); got {a.ndim}."
+        )
+    if a.shape[0] != X.shape[0]:
+        raise ValueError(
+            "Found input variables with inconsistent numbers of samples: "
+            f"[{X.shape[0]}, {a.shape[0]}]"
+        )
+    a = _numeric(a, name)
+    return a.rechunk((X.chunks[0],) + tuple((s,) for s in a.shape[1:]))
+
+
+def _inputs(estimator, X, y, sample_weight):
+    """Validated, aligned dask arrays ``X (N, d)``, ``y``, ``w`` (or ``None``)."""
+    import dask.array as da
+
+    if not is_dask_array(X):
+        X = da.from_array(np.asarray(X))
+    _check_chunks(X, "X")
+    if X.ndim != 2:
+        raise ValueError(f"Expected a 2D array for X, got a {X.ndim}D dask array.")
+    if X.shape[0] == 0 or X.shape[1] == 0:
+        raise ValueError(f"Found array with shape {X.shape}; X needs samples and features.")
+    X = _numeric(X, "X").rechunk({1: -1})
+    y = _aligned(y, "y", X, (1, 2))
+    w = None if sample_weight is None else _aligned(sample_weight, "sample_weight", X, (1,))
+    estimator.n_features_in_ = int(X.shape[1])
+    estimator.__dict__.pop("feature_names_in_", None)
+    return X, y, w
+
+
+# --------------------------------------------------------------------------
+# Per-chunk tasks (run on the workers; plain numpy)
+# --------------------------------------------------------------------------
+def _positive(w, n):
+    return np.ones(n, dtype=bool) if w is None else np.asarray(w) > 0
+
+
+def _chunk_stats(x, y, w):
+    x, y = np.asarray(x), np.asarray(y)
+    out = {
+        "n": x.shape[0],
+        "finite_x": bool(np.isfinite(x).all()),
+        "finite_y": bool(np.isfinite(y).all()),
+        "finite_w": True,
+        "negative_w": False,
+    }
+    if w is not None:
+        w = np.asarray(w)
+        out["finite_w"] = bool(np.isfinite(w).all())
+        out["negative_w"] = bool((w < 0).any())
+    pos = _positive(w, x.shape[0])
+    xp = x[pos]
+    out["n_pos"] = int(xp.shape[0])
+    out["big"] = float(np.abs(xp).max()) if xp.size and out["finite_x"] else 0.0
+    return out
+
+
+def _chunk_sum(x, w, big):
+    x = np.asarray(x)
+    return (x[_positive(w, x.shape[0])] / big).sum(axis=0)
+
+
+def _chunk_span(x, w, shift):
+    x = np.asarray(x)
+    D = x[_positive(w, x.shape[0])] - shift
+    return float(np.abs(D).max()) if D.size else 0.0
+
+
+def _chunk_radius(x, w, shift, span):
+    x = np.asarray(x)
+    D = x[_positive(w, x.shape[0])] - shift
+    return float(((D / span) ** 2).sum(axis=1).max()) if D.size else 0.0
+
+
+def _chunk_take(x, y, w, local):
+    """Rows ``local`` (positions among this chunk's rows of positive weight)."""
+    x = np.asarray(x)
+    rows = np.flatnonzero(_positive(w, x.shape[0]))[local]
+    y = np.asarray(y)
+    return x[rows], y[rows], (np.ones(rows.size) if w is None else np.asarray(w)[rows])
+
+
+def _chunk_factor(x, y, w, basis, shift, scale):
+    x = np.asarray(x)
+    y = np.asarray(y, dtype=float)
+    y = y.reshape(-1, 1) if y.ndim == 1 else y
+    w = np.ones(x.shape[0]) if w is None else np.asarray(w, dtype=float)
+    source = lr.RowSource(basis, (x - shift) / scale, y, w)
+    with single_blas_thread():
+        return lr.accumulate(source, n_threads=1)
+
+
+def _merge(a, b):
+    with single_blas_thread():
+        return lr.merge_factors(a, b)
+
+
+# --------------------------------------------------------------------------
+# The client side
+# --------------------------------------------------------------------------
+def _blocks(X, y, w):
+    xb = list(X.to_delayed().ravel())
+    yb = list(y.to_delayed().ravel())
+    wb = [None] * len(xb) if w is None else list(w.to_delayed().ravel())
+    return list(zip(xb, yb, wb, strict=True))
+
+
+def _normalization(blocks, stats, n_pos, d):
+    """:func:`skrbf._core._fit.normalize` of the rows with positive weight, by chunks."""
+    import dask
+    from dask import delayed
+
+    big = max(s["big"] for s in stats)
+    if big == 0.0 or not np.isfinite(big):
+        return Normalization(np.zeros(d), 1.0)
+    sums = dask.compute(*[delayed(_chunk_sum)(x, w, big) for x, _, w in blocks])
+    shift = (np.sum(sums, axis=0) / n_pos) * big
+    overflow = ValueError(
+        "The coordinates of X span more than the largest double (their distances "
+        "from the centroid overflow); rescale X."
+    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = max(dask.compute(*[delayed(_chunk_span)(x, w, shift) for x, _, w in blocks]))
+    if not np.isfinite(span):
+        raise overflow
+    if span == 0.0:
+        return Normalization(shift, 1.0)
+    if span < TINY:
+        raise ValueError(
+            f"The coordinates of X are spread over only {span:.3g}, below the "
+            f"smallest normal double ({TINY:.3g}); rescale X."
+        )
+    radius = max(dask.compute(*[delayed(_chunk_radius)(x, w, shift, span) for x, _, w in blocks]))
+    with np.errstate(over="ignore"):
+        scale = float(span * np.sqrt(radius))
+    if not np.isfinite(scale):
+        raise overflow
+    return Normalization(shift, scale)
+
+
+def _gather(blocks, counts, positions):
+    """Rows at ``positions`` (sorted, among the rows of positive weight; ``None``: all)."""
+    import dask
+    from dask import delayed
+
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    tasks = []
+    for (x, y, w), a, b in zip(blocks, offsets[:-1], offsets[1:], strict=True):
+        if positions is None:
+            local = np.arange(b - a)
+        else:
+            local = positions[(positions >= a) & (positions < b)] - a
+        if local.size:
+            tasks.append(delayed(_chunk_take)(x, y, w, local))
+    parts = dask.compute(*tasks)
+    return tuple(np.concatenate([p[j] for p in parts]) for j in range(3))
+
+
+def _merge_tree(factors):
+    """Pairwise merges in a fixed balanced tree (the same for every scheduler)."""
+    from dask import delayed
+
+    while len(factors) > 1:
+        nxt = [delayed(_merge)(a, b) for a, b in zip(factors[0::2], factors[1::2], strict=False)]
+        if len(factors) % 2:
+            nxt.append(factors[-1])
+        factors = nxt
+    return factors[0]
+
+
+def lowrank_problem(estimator, X, y, sample_weight, *, degree, n_basis, centers, random_state):
+    """The :class:`~skrbf._lowrank_fit.LowRankProblem` of dask inputs.
+
+    Validates the inputs (the same checks as in memory, evaluated chunk by
+    chunk), records ``n_features_in_`` on ``estimator`` and returns
+    ``(problem, y_1d)``. The problem's ``source`` holds the k-check rows
+    only (the data stay on the workers).
+
+    Raises
+    ------
+    ValueError
+        For ``n_basis=None`` without ``centers``, unknown chunk sizes,
+        non-numeric, NaN or infinite values, negative or all-zero weights,
+        misaligned lengths, and everything the in-memory fit rejects.
+    """
+    import dask
+    from dask import delayed
+
+    from ._lowrank_fit import LowRankProblem, k_check_rows, lowrank_basis
+
+    if n_basis is None and centers is None:
+        raise ValueError(NEEDS_N_BASIS)
+    X, y, w = _inputs(estimator, X, y, sample_weight)
+    y_1d = y.ndim == 1
+    blocks = _blocks(X, y, w)
+    stats = dask.compute(*[delayed(_chunk_stats)(x, yy, ww) for x, yy, ww in blocks])
+    if not all(s["finite_x"] for s in stats):
+        raise ValueError("Input X contains NaN or infinity.")
+    if not all(s["finite_y"] for s in stats):
+        raise ValueError("Input y contains NaN or infinity.")
+    if not all(s["finite_w"] for s in stats):
+        raise ValueError("Input sample_weight contains NaN or infinity.")
+    if any(s["negative_w"] for s in stats):
+        raise ValueError("Negative values in data passed to `sample_weight`")
+    counts = np.array([s["n_pos"] for s in stats])
+    n_pos = int(counts.sum())
+    if n_pos == 0:
+        raise ValueError(ZERO_WEIGHT_MESSAGE)
+    d = X.shape[1]
+    norm = _normalization(blocks, stats, n_pos, d)
+    basis, powers, C_orig = lowrank_basis(
+        lambda idx: _gather(blocks, counts, idx)[0], n_pos, d, norm,
+        degree=degree, n_basis=n_basis, centers=centers, random_state=random_state,
+    )  # fmt: skip
+    basis_d = delayed(basis, pure=True)
+    factors = [
+        delayed(_chunk_factor)(x, yy, ww, basis_d, norm.shift, norm.scale) for x, yy, ww in blocks
+    ]
+    factor = dask.compute(_merge_tree(factors))[0]
+    with single_blas_thread():
+        pc = lr.pencil(factor, basis)
+    sub, rng = k_check_rows(n_pos, random_state)
+    Xc, yc, wc = _gather(blocks, counts, sub)
+    yc = yc.reshape(-1, 1) if yc.ndim == 1 else yc
+    check = lr.RowSource(basis, norm.apply(Xc), yc, wc)
+    prob = LowRankProblem(
+        basis, check, pc, norm, powers, C_orig, basis.n_basis, factor, (check, rng.get_state())
+    )
+    return prob, y_1d
+
+
+def predict(estimator, X, **kwargs):
+    """``estimator.predict`` of every chunk of the dask array ``X`` (``map_blocks``).
+
+    Returns a dask array with the row chunks of ``X`` (a tuple of two with
+    ``return_std=True``); nothing is computed until the caller asks.
+    """
+    from sklearn.utils.validation import check_is_fitted
+
+    check_is_fitted(estimator)
+    if X.ndim != 2:
+        raise ValueError(f"Expected a 2D array for X, got a {X.ndim}D dask array.")
+    if X.shape[1] != estimator.n_features_in_:
+        raise ValueError(
+            f"X has {X.shape[1]} features, but {type(estimator).__name__} is expecting "
+            f"{estimator.n_features_in_} features as input."
+        )
+    X = _numeric(X, "X").rechunk({1: -1})
+    y_1d = estimator._y_1d
+    t = estimator._coef_n.shape[1]
+    out_chunks = (X.chunks[0],) if y_1d else (X.chunks[0], (t,))
+    drop = [1] if y_1d else []
+
+    def one(block, which=None):
+        res = estimator.predict(block, **kwargs)
+        return res if which is None else res[which]
+
+    if not kwargs.get("return_std"):
+        return X.map_blocks(one, dtype=np.float64, chunks=out_chunks, drop_axis=drop)
+    return tuple(
+        X.map_blocks(one, j, dtype=np.float64, chunks=out_chunks, drop_axis=drop) for j in (0, 1)
+    )
