@@ -11,10 +11,16 @@ the ratios skrbf / scipy (below 1: skrbf faster) and skrbf / floor. Also the
 prediction time and the peak memory numpy allocates during ``predict``
 (tracemalloc).
 
-Run: ``python benchmarks/bench_regressor.py [--repeats 9] [--sizes 100 500 ...]``
+``--blas-threads k`` runs everything under ``threadpoolctl.threadpool_limits(k)``
+(the user's knob for skrbf's and SciPy's BLAS threads); without it the
+library default is in force (one thread per core for OpenBLAS).
+
+Run: ``python benchmarks/bench_regressor.py [--repeats 9] [--sizes 100 500 ...]
+[--clock cpu] [--blas-threads 1]``
 """
 
 import argparse
+import contextlib
 import os
 import statistics
 import time
@@ -23,6 +29,7 @@ import tracemalloc
 import numpy as np
 from scipy.interpolate import RBFInterpolator
 from scipy.linalg import lapack
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from skrbf import ThinPlateSplineRegressor
 from skrbf._core._fit import _projected_blocks, normalize
@@ -91,13 +98,28 @@ def main(argv=None):
         "--clock", choices=["wall", "cpu"], default="wall",
         help="wall time (perf_counter) or CPU time of the process (process_time)",
     )  # fmt: skip
+    parser.add_argument(
+        "--blas-threads", type=int, default=None,
+        help="run under threadpoolctl.threadpool_limits(k) (default: the library default)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
+    limit = (
+        contextlib.nullcontext()
+        if args.blas_threads is None
+        else threadpool_limits(limits=args.blas_threads, user_api="blas")
+    )
+    with limit:
+        run(args)
+
+
+def run(args):
     rng = np.random.default_rng(0)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     clock = time.perf_counter if args.clock == "wall" else time.process_time
+    blas = sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
     print(
-        f"# {os.cpu_count()} CPUs, 1-minute load {load:.1f}; {args.clock} time, "
-        f"medians of {args.repeats} runs"
+        f"# {os.cpu_count()} CPUs, 1-minute load {load:.1f}; BLAS threads {blas}; "
+        f"{args.clock} time, medians of {args.repeats} runs"
     )
     print(
         f"{'N':>6} {'skrbf s':>9} {'scipy s':>9} {'floor s':>9} "

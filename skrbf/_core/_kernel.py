@@ -85,27 +85,45 @@ def tps_from_sqdist(d2, out=None):
 _CONTROLLER = []
 
 
+def _blas_libraries():
+    """threadpoolctl's controllers of the loaded BLAS libraries (found once).
+
+    Finding the libraries costs ~0.2 ms, so it is done on first use and
+    cached; numpy's and scipy's OpenBLAS are both loaded by then (skrbf's
+    core imports ``scipy.linalg``).
+    """
+    if not _CONTROLLER:
+        _CONTROLLER.append(ThreadpoolController().select(user_api="blas").lib_controllers)
+    return _CONTROLLER[0]
+
+
 _LIMIT_LOCK = threading.Lock()
-_LIMIT_STATE = {"depth": 0, "limiter": None}
+_LIMIT_STATE = {"depth": 0, "saved": None}
 
 
 @contextlib.contextmanager
 def single_blas_thread():
     """Context manager: BLAS/LAPACK on one thread (process-wide).
 
-    Uses one cached ``threadpoolctl.ThreadpoolController`` (finding the
-    libraries costs ~0.2 ms; a limit on the cached controller ~10 us). Small
-    LAPACK problems are much faster single-threaded, and rounding does not
-    then depend on the number of workers. Thread-safe: the limit is a
-    process-wide setting, so nested and concurrent uses (tasks running as
-    threads of one process) share it, the first one in applies it and the
-    last one out restores the original thread counts.
+    Sets every loaded BLAS library to one thread through threadpoolctl's
+    cached library controllers (a few microseconds; a fresh
+    ``threadpool_limits`` costs ~40 us, which matters for small fits) and
+    restores the previous counts on exit. Small LAPACK problems are much
+    faster single-threaded, and rounding does not then depend on the number
+    of workers. Thread-safe: the limit is a process-wide setting, so nested
+    and concurrent uses (tasks running as threads of one process) share it,
+    the first one in applies it and the last one out restores the original
+    thread counts.
     """
     with _LIMIT_LOCK:
         if _LIMIT_STATE["depth"] == 0:
-            if not _CONTROLLER:
-                _CONTROLLER.append(ThreadpoolController())
-            _LIMIT_STATE["limiter"] = _CONTROLLER[0].limit(limits=1, user_api="blas")
+            saved = []
+            for lib in _blas_libraries():
+                n = lib.get_num_threads()
+                if n != 1:
+                    lib.set_num_threads(1)
+                    saved.append((lib, n))
+            _LIMIT_STATE["saved"] = saved
         _LIMIT_STATE["depth"] += 1
     try:
         yield
@@ -113,39 +131,40 @@ def single_blas_thread():
         with _LIMIT_LOCK:
             _LIMIT_STATE["depth"] -= 1
             if _LIMIT_STATE["depth"] == 0:
-                _LIMIT_STATE["limiter"].restore_original_limits()
-                _LIMIT_STATE["limiter"] = None
+                for lib, n in _LIMIT_STATE["saved"]:
+                    lib.set_num_threads(n)
+                _LIMIT_STATE["saved"] = None
 
 
-#: Below this many rows, LAPACK runs faster on one thread than on several.
+#: Systems of at most this many rows are factorised with BLAS on one thread:
+#: below it LAPACK runs faster on one thread than on several.
 SMALL_SYSTEM = 600
 
 
-def idle_cores():
-    """Cores not busy with other work: ``cpu_count - (1-minute load - 1)``.
+def available_cores():
+    """CPUs this process may run on: its affinity mask, else ``os.cpu_count()``.
 
-    The load average counts runnable threads of every process, this one
-    included (hence the ``- 1``). Where it is unavailable every core counts
-    as idle.
+    A fixed property of the process (``taskset``, cgroup cpusets), never of
+    how busy the machine is.
     """
-    n_cpu = os.cpu_count() or 1
     try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # pragma: no cover - not on POSIX
-        return float(n_cpu)
-    return float(min(n_cpu, max(n_cpu - max(load - 1.0, 0.0), 1.0)))
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):  # pragma: no cover - not on Linux
+        return os.cpu_count() or 1
 
 
 def blas_context(n):
-    """One BLAS thread for small systems and on a busy machine, else the default.
+    """BLAS threads for a factorisation of ``n`` rows: one when small, else the limit.
 
     :func:`single_blas_thread` when ``n <= SMALL_SYSTEM`` (threads cost more
-    than they save) or when fewer than two cores are idle
-    (:func:`idle_cores`): a threaded Cholesky whose threads are preempted by
-    other processes waits for them at every block and ran 4-5x slower than
-    one thread on a loaded 2-core machine (``benchmarks/bench_regressor.py``).
+    than they save); otherwise the BLAS thread count in force is left alone:
+    the library default, ``OPENBLAS_NUM_THREADS``, a
+    ``threadpoolctl.threadpool_limits`` context, or the per-worker limit
+    joblib sets in its workers. The choice depends only on ``n`` and those
+    settings, never on the machine's load, so the rounding of a fit is the
+    same however busy the machine is.
     """
-    if n <= SMALL_SYSTEM or idle_cores() < 2.0:
+    if n <= SMALL_SYSTEM:
         return single_blas_thread()
     return contextlib.nullcontext()
 
@@ -158,20 +177,24 @@ def blas_thread_limit():
     :func:`single_blas_thread` it is 1: the kernel's own threads follow it,
     so they never oversubscribe the machine when joblib workers run.
     """
-    if not _CONTROLLER:
-        _CONTROLLER.append(ThreadpoolController())
-    counts = [info["num_threads"] for info in _CONTROLLER[0].select(user_api="blas").info()]
+    counts = [lib.get_num_threads() for lib in _blas_libraries()]
+    counts = [c for c in counts if c is not None]
     return min(counts) if counts else None
 
 
-def default_n_threads():
-    """Threads for chunked kernel work: one per idle core, at most 4.
+#: At most this many threads for chunked kernel work.
+MAX_KERNEL_THREADS = 4
 
-    Never more than the BLAS thread limit in force (:func:`blas_thread_limit`),
-    so that threadpoolctl (and joblib's per-worker limits) govern the kernel's
-    threads as they govern BLAS.
+
+def default_n_threads():
+    """Threads for chunked kernel work.
+
+    ``min(MAX_KERNEL_THREADS, available_cores(), blas_thread_limit())``:
+    fixed by the process's CPUs and the BLAS limit in force, so that
+    threadpoolctl (and joblib's per-worker limits) govern the kernel's
+    threads as they govern BLAS. Never depends on the machine's load.
     """
-    n = max(1, min(4, int(idle_cores())))
+    n = min(MAX_KERNEL_THREADS, available_cores())
     limit = blas_thread_limit()
     return n if limit is None else max(1, min(n, int(limit)))
 

@@ -1,25 +1,69 @@
-"""The kernel's own threads follow threadpoolctl's BLAS limit (issue 11)."""
+"""skrbf's BLAS and kernel threads: fixed by the configuration, never by load (issue 11)."""
 
 import os
 
 import numpy as np
+import pytest
 from joblib import Parallel, delayed
-from threadpoolctl import threadpool_limits
+from threadpoolctl import threadpool_info, threadpool_limits
 
+from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
 from skrbf._core import _kernel
-from skrbf._core._kernel import default_n_threads, single_blas_thread, tps_kernel
+from skrbf._core._kernel import (
+    SMALL_SYSTEM,
+    blas_context,
+    blas_thread_limit,
+    default_n_threads,
+    single_blas_thread,
+    tps_kernel,
+)
+
+#: 1-minute load averages of an idle and of a very busy machine.
+IDLE, BUSY = (0.0, 0.0, 0.0), (64.0, 64.0, 64.0)
+
+
+def _blas_counts():
+    return [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
 
 
 def test_kernel_threads_never_exceed_the_blas_limit(monkeypatch):
-    # Pretend the machine is idle with many cores: the cap is then the limit.
-    monkeypatch.setattr(_kernel, "idle_cores", lambda: 64.0)
+    # Pretend the process may use many cores: the cap is then the BLAS limit.
+    monkeypatch.setattr(_kernel, "available_cores", lambda: 64)
     with threadpool_limits(limits=1, user_api="blas"):
         assert default_n_threads() == 1
     with single_blas_thread():
         assert default_n_threads() == 1
     with threadpool_limits(limits=2, user_api="blas"):
         assert default_n_threads() <= 2
-    assert 1 <= default_n_threads() <= 4
+    assert 1 <= default_n_threads() <= _kernel.MAX_KERNEL_THREADS
+
+
+def test_kernel_threads_never_exceed_the_cores(monkeypatch):
+    monkeypatch.setattr(_kernel, "available_cores", lambda: 1)
+    assert default_n_threads() == 1
+
+
+def test_single_blas_thread_restores_and_nests():
+    before = _blas_counts()
+    with single_blas_thread():
+        assert all(c == 1 for c in _blas_counts())
+        with single_blas_thread():
+            assert all(c == 1 for c in _blas_counts())
+        assert all(c == 1 for c in _blas_counts())  # the outer one still holds
+        assert blas_thread_limit() == 1
+    assert _blas_counts() == before
+
+
+def test_blas_context_depends_on_size_only(monkeypatch):
+    before = _blas_counts()
+    for load in (IDLE, BUSY):
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: load)
+        with blas_context(SMALL_SYSTEM):
+            assert all(c == 1 for c in _blas_counts())
+        with blas_context(SMALL_SYSTEM + 1):
+            assert _blas_counts() == before  # the limit in force, untouched
+        with threadpool_limits(limits=1, user_api="blas"), blas_context(SMALL_SYSTEM + 1):
+            assert all(c == 1 for c in _blas_counts())
 
 
 def _threads_in_worker():
@@ -38,3 +82,43 @@ def test_kernel_same_for_any_thread_count():
     K1 = tps_kernel(X, n_threads=1)
     K3 = tps_kernel(X, n_threads=3)
     np.testing.assert_array_equal(K1, K3)
+
+
+def _data(n, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(size=(n, 2))
+    y = np.sin(6 * X[:, 0]) * np.cos(4 * X[:, 1]) + 0.05 * rng.normal(size=n)
+    return X, y, rng.uniform(size=(3000, 2))
+
+
+def test_fit_bit_identical_on_idle_and_busy_machine(monkeypatch):
+    # 700 distinct points: above SMALL_SYSTEM, where the old rule (threads
+    # from the load average) switched between threaded and one-thread BLAS.
+    X, y, Xq = _data(SMALL_SYSTEM + 100)
+    out = {}
+    for name, load in (("idle", IDLE), ("busy", BUSY)):
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: load)
+        reg = ThinPlateSplineRegressor(rho=1e-3).fit(X, y)
+        out[name] = (reg.rbf_coef_, reg.poly_coef_, reg.condition_rcond_, reg.predict(Xq))
+    for a, b in zip(out["idle"], out["busy"], strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.filterwarnings("ignore:.*in every bootstrap set:UserWarning")
+def test_cv_bit_identical_for_every_n_jobs_and_load(monkeypatch):
+    # 650 points: the all-data decomposition is above SMALL_SYSTEM (BLAS
+    # threads as configured), the bootstrap sets below it (one thread).
+    X, y, Xq = _data(SMALL_SYSTEM + 50, seed=1)
+    kw = {"rhos": [1e-4, 1e-3, 1e-2], "n_bootstraps": 3, "random_state": 0}
+    runs = []
+    for load, n_jobs in ((IDLE, None), (BUSY, 1), (IDLE, 2), (BUSY, 2)):
+        monkeypatch.setattr(os, "getloadavg", lambda load=load: load)
+        cv = ThinPlateSplineCV(**kw, n_jobs=n_jobs).fit(X, y)
+        runs.append((cv.cv_results_, cv.rho_, cv.predict(Xq)))
+    ref = runs[0]
+    for res, rho, pred in runs[1:]:
+        assert rho == ref[1]
+        np.testing.assert_array_equal(pred, ref[2])
+        for key, val in ref[0].items():
+            if isinstance(val, np.ndarray) and val.dtype.kind == "f":
+                np.testing.assert_array_equal(res[key], val, err_msg=key)
