@@ -23,7 +23,7 @@ from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_v
 from ._path import Grouped, bootstrap_paths, decompose, path_fit_criteria, path_polynomial
 from ._rho_cv import CRITERIA, FullPathFit
 
-__all__ = ["batched_kernel", "make_problem", "many_path_errors", "stacked_fits"]
+__all__ = ["batched_kernel", "make_problem", "make_problems", "many_path_errors", "stacked_fits"]
 
 
 def make_problem(X, y, degree):
@@ -50,6 +50,50 @@ def make_problem(X, y, degree):
         degree,
     )
     return data, norm.scale
+
+
+def make_problems(X, y, degree):
+    """:func:`make_problem` for stacked point sets, vectorized over the stack.
+
+    ``X`` ``(P, n, d)``, ``y`` ``(P, n)``. Returns the list of ``(Grouped,
+    scale)``, the same (to the bit) as :func:`make_problem` problem by
+    problem: the normalization repeats :func:`~._fit.normalize`'s
+    operations along the stack, and the kernels come from
+    :func:`batched_kernel`. Problems with a repeated location or a
+    degenerate spread go through :func:`make_problem` itself.
+    """
+    X = np.asarray(X, dtype=float)
+    y = np.asarray(y, dtype=float)
+    P, n, d = X.shape
+    if P == 0:
+        return []
+    big = np.abs(X).max(axis=(1, 2))
+    fine = (big > 0) & np.isfinite(big)
+    bigs = np.where(fine, big, 1.0)[:, None, None]
+    shift = (X / bigs).mean(axis=1, keepdims=True) * bigs
+    D = X - shift
+    span = np.abs(D).max(axis=(1, 2))
+    fine &= np.isfinite(span) & (span >= np.finfo(float).tiny)
+    spans = np.where(fine, span, 1.0)
+    scale = spans * np.sqrt(((D / spans[:, None, None]) ** 2).sum(axis=2).max(axis=1))
+    fine &= np.isfinite(scale)
+    Xn = D / np.where(fine, scale, 1.0)[:, None, None]
+    K = batched_kernel(Xn)
+    if n > 1:  # repeated locations: make_problem merges them
+        iu, ju = np.triu_indices(n, 1)
+        same = np.all(Xn[:, iu] == Xn[:, ju], axis=-1).any(axis=1)
+        fine &= ~same
+    Pm = polynomial_matrix(Xn, polynomial_powers(d, degree))
+    ones = np.ones(n)
+    group = np.arange(n)
+    out = []
+    for p in range(P):
+        if not fine[p]:
+            out.append(make_problem(X[p], y[p], degree))
+            continue
+        data = Grouped(K[p], Pm[p], group, y[p].reshape(n, -1), ones, True, degree)
+        out.append((data, float(scale[p])))
+    return out
 
 
 def _group_targets(data):

@@ -28,7 +28,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from .._core._fit import group_sums
 from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
-from .._core._multi import make_problem, many_path_errors, stacked_fits
+from .._core._multi import make_problems, many_path_errors, stacked_fits
 from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteria
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
@@ -141,11 +141,7 @@ def _criterion_curves(local, degree, rhos, rng, settings):
     crit, train = [], []
     for start in range(0, local.shape[0], settings.chunk_size):
         chunk = local[start : start + settings.chunk_size]
-        problems, scales = [], []
-        for L in chunk:
-            data, scale = make_problem(L[:, :2], L[:, 2], degree)
-            problems.append(data)
-            scales.append(scale)
+        problems, scales = zip(*make_problems(chunk[:, :, :2], chunk[:, :, 2], degree), strict=True)
         rho_n = rhos[None, :] / np.square(scales)[:, None]
         splits = None
         if settings.criterion == "bootstrap_loo":
@@ -321,7 +317,7 @@ def _path_fits(local, degree, rhos):
     P, k = local.shape[:2]
     fitted = np.empty((P, k, rhos.size))
     loo = np.empty((P, k, rhos.size))
-    problems = [make_problem(L[:, :2], L[:, 2], degree) for L in local]
+    problems = make_problems(local[:, :, :2], local[:, :, 2], degree)
     trivial = [p for p in range(P) if problems[p][0].trivial]
     if trivial:
         K = np.stack([problems[p][0].K for p in trivial])
