@@ -41,6 +41,7 @@ __all__ = [
     "evaluate_hessian",
     "near_centre_message",
     "polynomial_derivative_matrix",
+    "stacked_gradient",
 ]
 
 #: Distance to the nearest centre (in the coordinates of the centres, i.e.
@@ -84,6 +85,17 @@ def _differences(Xq, centers):
     return diff, d2
 
 
+def _gradient_factor(d2):
+    """``log t + 1`` from squared distances ``t`` (in place): ``grad phi = factor * (x - c)``.
+
+    ``t`` is clipped at ``TINY_SQDIST``, so at a centre the factor is finite
+    and its product with the zero difference is exactly 0.
+    """
+    L = np.log(np.maximum(d2, TINY_SQDIST, out=d2), out=d2)
+    L += 1.0
+    return L
+
+
 def evaluate_gradient(
     Xq, centers, coef, poly_coef, powers, *, chunk_bytes=DEFAULT_CHUNK_BYTES, n_threads=None
 ):
@@ -120,14 +132,44 @@ def evaluate_gradient(
         stop = min(start + rows, n_q)
         xq = Xq[start:stop]
         diff, d2 = _differences(xq, centers)
-        L = np.log(np.maximum(d2, TINY_SQDIST), out=d2)
-        L += 1.0  # (log t + 1); its product with diff = 0 is exactly 0
+        L = _gradient_factor(d2)
         for k in range(d):
             g = (L * diff[:, :, k]) @ coef
             g += polynomial_derivative_matrix(xq, powers, (k,)) @ poly_coef
             out[start:stop, k] = g
 
     run_chunks(work, list(range(0, n_q, rows)), n_threads)
+    return out
+
+
+def stacked_gradient(Xq, centers, coef, poly_coef, powers):
+    """Gradients of many splines, each at its own query points.
+
+    Spline ``p`` is ``s_p(x) = sum_m poly_coef[p, m] x^powers[m] + sum_j
+    coef[p, j] phi(|x - centers[p, j]|)`` (one target).
+
+    Parameters
+    ----------
+    Xq : ndarray of shape (P, q, d)
+        Query points of each spline.
+    centers : ndarray of shape (P, k, d)
+    coef : ndarray of shape (P, k)
+    poly_coef : ndarray of shape (P, m)
+    powers : ndarray of shape (m, d)
+
+    Returns
+    -------
+    ndarray of shape (P, q, d)
+        Exact, also at a centre (as :func:`evaluate_gradient`).
+    """
+    Xq = np.asarray(Xq, dtype=float)
+    diff = Xq[:, :, None, :] - centers[:, None, :, :]  # (P, q, k, d)
+    L = _gradient_factor(np.einsum("pqkd,pqkd->pqk", diff, diff))
+    L *= coef[:, None, :]
+    out = np.einsum("pqk,pqkd->pqd", L, diff)
+    for k in range(Xq.shape[-1]):
+        D = polynomial_derivative_matrix(Xq, powers, (k,))  # (P, q, m)
+        out[..., k] += np.einsum("pqm,pm->pq", D, poly_coef)
     return out
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.linalg import lapack
 
 from ._bootstrap import OOBAccumulator
+from ._derivatives import polynomial_derivative_matrix
 from ._fit import group_sums, normalize, unique_rows
 from ._kernel import (
     polynomial_matrix,
@@ -22,6 +23,7 @@ from ._kernel import (
 from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
 from ._path import Grouped, bootstrap_paths, decompose, path_fit_criteria, path_polynomial
 from ._rho_cv import CRITERIA, FullPathFit
+from ._tolerances import TINY_SQDIST
 
 __all__ = ["batched_kernel", "make_problem", "make_problems", "many_path_errors", "stacked_fits"]
 
@@ -237,7 +239,7 @@ def many_path_errors(
 FIT_BLOCK = 256
 
 
-def batched_kernel(Xn):
+def batched_kernel(Xn, *, gradient_factor=False):
     """Kernel matrices ``phi(|x_i - x_j|)`` of stacked point sets ``(P, n, d)``.
 
     The squared distances of the pairs ``i < j`` are summed coordinate by
@@ -245,6 +247,9 @@ def batched_kernel(Xn):
     computed once and written to both triangles: the same values as
     :func:`~._kernel.tps_kernel`'s batched path (``phi(0)`` on the
     diagonal), with half the logarithms and no ``(P, n, n, d)`` temporary.
+    With ``gradient_factor`` also ``F = log t + 1`` (``t`` the squared
+    distance; ``grad_x phi(|x - c|) = F (x - c)``), from the same
+    logarithms (``log t = 2 phi / t``; 1 on the diagonal, where ``x - c = 0``).
     """
     P, n, d = Xn.shape
     iu, ju = np.triu_indices(n, 1)
@@ -258,19 +263,25 @@ def batched_kernel(Xn):
         else:
             d2 += diff
     K = np.empty((P, n, n))
+    F = np.ones((P, n, n)) if gradient_factor else None
     if d2 is not None:
+        t = np.maximum(d2, TINY_SQDIST) if gradient_factor else None
         phi = tps_from_sqdist(d2, out=d2)
         K[:, iu, ju] = phi
         K[:, ju, iu] = phi
+        if gradient_factor:
+            f = 2.0 * phi / t + 1.0
+            F[:, iu, ju] = f
+            F[:, ju, iu] = f
     diag = np.arange(n)
     K[:, diag, diag] = tps_from_sqdist(np.zeros(1))[0]
-    return K
+    return (K, F) if gradient_factor else K
 
 
 def _cholesky_solves(G, b):
     """Solve ``G_p c_p = b_p`` by LAPACK Cholesky, problem by problem.
 
-    ``G`` ``(P, k, k)`` symmetric (overwritten), ``b`` ``(P, k, 1)``.
+    ``G`` ``(P, k, k)`` symmetric (overwritten), ``b`` ``(P, k, t)``.
     Returns ``c`` and the indices of the problems whose ``G`` is not
     numerically positive definite (their rows of ``c`` are undefined).
     """
@@ -287,19 +298,33 @@ def _cholesky_solves(G, b):
 
 
 def _fit_block(Xn, yy, rho, powers):
-    """:func:`stacked_fits` of one block: ``(fitted, mu, a)``, each ``(P, ., 1)``."""
-    K = batched_kernel(Xn)
+    """:func:`stacked_fits` of one block.
+
+    Returns ``(fitted, mu, a, loo, grad)``: the first three ``(P, ., 1)``;
+    ``loo`` ``(P,)`` the exact leave-one-out residual of each problem's
+    first point, ``mu_0 / [Q2 (G + rho I)^-1 Q2^T]_00`` (``y_0 - s_(-0)(x_0)``;
+    Rippa's rule at ``rho = 0``); ``grad`` ``(P, n, d)`` the fit's gradient
+    at each of its points, ``x_m (F mu)_m - (F (mu x))_m`` plus the
+    polynomial's (``F`` from :func:`batched_kernel`).
+    """
+    K, F = batched_kernel(Xn, gradient_factor=True)
     Pm = polynomial_matrix(Xn, powers)
     ns = nullspace(Pm)
     G = project_blocks(ns, K)[0]
+    P, n = yy.shape[:2]
     k = G.shape[-1]
     G[..., np.arange(k), np.arange(k)] += rho[:, None]
-    _, b = project_vector(ns, yy)
-    c, failed = _cholesky_solves(G, b)
-    c[failed] = 0.0
+    first = np.zeros((P, n, 1))
+    first[:, 0, 0] = 1.0
+    _, b = project_vector(ns, np.concatenate([yy, first], axis=-1))
+    cz, failed = _cholesky_solves(G, b)
+    cz[failed] = 0.0
+    c = cz[..., :1]
     mu = lift(ns, c)
     a = polynomial_part(ns, yy - K @ mu - rho[:, None, None] * mu)
     fitted = yy - rho[:, None, None] * mu
+    with np.errstate(divide="ignore", invalid="ignore"):
+        loo = mu[:, 0, 0] / np.einsum("pk,pk->p", b[..., 1], cz[..., 1])
     if failed.size:
         # numerically singular (duplicates at rho = 0): the minimum-norm
         # solutions of the eigen path, for these problems only
@@ -308,10 +333,14 @@ def _fit_block(Xn, yy, rho, powers):
         fitted[failed] = pf.fitted[:, :, 0]
         mu[failed] = pf.mu[:, :, 0]
         a[failed] = path_polynomial(sp, pf.coef)[:, :, 0]
-    return fitted, mu, a
+        loo[failed] = yy[failed, 0, 0] - pf.loo[:, 0, 0, 0]
+    grad = Xn * (F @ mu) - F @ (mu * Xn)
+    for j in range(Xn.shape[-1]):
+        grad[..., j] += (polynomial_derivative_matrix(Xn, powers, (j,)) @ a)[..., 0]
+    return fitted, mu, a, loo, grad
 
 
-def stacked_fits(Xn, y, rho, degree, *, n_threads=None):
+def stacked_fits(Xn, y, rho, degree, *, return_loo=False, return_gradient=False, n_threads=None):
     """Fits of many equal-size problems at one rho each, in one batch.
 
     Each problem's projected system is solved by Cholesky (LAPACK
@@ -328,6 +357,12 @@ def stacked_fits(Xn, y, rho, degree, *, n_threads=None):
     y : ndarray of shape (P, n)
     rho : ndarray of shape (P,)
     degree : int
+    return_loo : bool, default=False
+        Also return the exact leave-one-out residual of each problem's
+        first point (one more triangular solve pair per problem, with the
+        same factor).
+    return_gradient : bool, default=False
+        Also return each fit's gradient at each of its points.
     n_threads : int or None
         Threads over blocks (:func:`~._kernel.run_chunks`).
 
@@ -339,6 +374,14 @@ def stacked_fits(Xn, y, rho, degree, *, n_threads=None):
         RBF weights ``lam``.
     poly_coef : ndarray of shape (P, m)
         Polynomial coefficients for ``polynomial_powers(d, degree)``.
+    loo : ndarray of shape (P,)
+        Only with ``return_loo``: ``y[:, 0]`` minus the prediction at
+        ``Xn[:, 0]`` of the fit to the other points (at the same rho). A
+        first point repeated exactly within its problem has no
+        leave-one-out prediction of its own (NaN or inf).
+    gradient : ndarray of shape (P, n, d)
+        Only with ``return_gradient``: the gradient of fit ``p`` at
+        ``Xn[p, i]`` (exact, also at the fit's own centres).
     """
     Xn = np.asarray(Xn, dtype=float)
     powers = polynomial_powers(Xn.shape[-1], degree)
@@ -348,12 +391,16 @@ def stacked_fits(Xn, y, rho, degree, *, n_threads=None):
     fitted = np.empty((P, n))
     coef = np.empty((P, n))
     poly = np.empty((P, powers.shape[0]))
+    loo = np.empty(P)
+    grad = np.empty(Xn.shape)
 
     def work(start):
         sl = slice(start, start + FIT_BLOCK)
-        f, mu, a = _fit_block(Xn[sl], yy[sl], rho[sl], powers)
-        fitted[sl], coef[sl], poly[sl] = f[..., 0], mu[..., 0], a[..., 0]
+        f, mu, a, e, g = _fit_block(Xn[sl], yy[sl], rho[sl], powers)
+        fitted[sl], coef[sl], poly[sl], loo[sl], grad[sl] = f[..., 0], mu[..., 0], a[..., 0], e, g
 
     with single_blas_thread():
         run_chunks(work, list(range(0, P, FIT_BLOCK)), n_threads)
-    return fitted, coef, poly
+    return (
+        (fitted, coef, poly) + ((loo,) if return_loo else ()) + ((grad,) if return_gradient else ())
+    )

@@ -15,7 +15,7 @@ its fitted attributes from the kept pass at the end of ``fit``.
 """
 
 import time
-from numbers import Integral
+from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
@@ -117,13 +117,20 @@ class _Heights(NamedTuple):
 
     ``coef`` ``(n, k)``: RBF weights; ``poly`` ``(n, 6)``: polynomial
     coefficients (the first 3 for degree 1); ``fitted`` ``(n, k)``: each
-    fit's heights at its members; ``smoothed`` ``(n, 3)``.
+    fit's heights at its members; ``smoothed`` ``(n, 3)``; ``normals``
+    ``(n, 3)``: the normalized mean of the unit normals at the point of
+    every fit it belongs to (from their gradients, each on the side of its
+    frame normal); ``loo`` ``(n,)``: the exact
+    leave-one-out residual of each point's height in its own fit (world
+    units, along the frame normal).
     """
 
     coef: np.ndarray
     poly: np.ndarray
     fitted: np.ndarray
     smoothed: np.ndarray
+    normals: np.ndarray
+    loo: np.ndarray
 
 
 class _Pass(NamedTuple):
@@ -261,21 +268,54 @@ def _fit_heights(frames, selection, chunk_size, data_points=None):
     coef = np.zeros((n, k))
     poly = np.zeros((n, 6))
     w_fit = np.empty((n, k))
+    loo = np.empty(n)
+    normal_sum = np.zeros((n, 3))
+    rows = frames.idx
     for deg in np.unique(selection.degree):
         sel = np.flatnonzero(selection.degree == deg)
         for start in range(0, sel.size, chunk_size):
             part = sel[start : start + chunk_size]
             L = local[part]
-            fitted, lam, a = stacked_fits(L[:, :, :2], L[:, :, 2], selection.rho[part], int(deg))
+            fitted, lam, a, e, grad = stacked_fits(
+                L[:, :, :2],
+                L[:, :, 2],
+                selection.rho[part],
+                int(deg),
+                return_loo=True,
+                return_gradient=True,
+            )
             w_fit[part] = fitted
             coef[part] = lam
             poly[part, : a.shape[1]] = a
+            loo[part] = e
+            member_normals = _gradient_normals(frames.basis[part], grad)  # (p, k, 3)
+            for c in range(3):
+                normal_sum[:, c] += np.bincount(
+                    rows[part].reshape(-1), weights=member_normals[..., c].reshape(-1), minlength=n
+                )
+    normals = normal_sum / np.linalg.norm(normal_sum, axis=1, keepdims=True)
+    loo *= frames.radius
     if data_points is not None:
-        return _Heights(coef, poly, w_fit, _blend(frames, w_fit, data_points))
+        smoothed = _blend(frames, w_fit, data_points)
+        return _Heights(coef, poly, w_fit, smoothed, normals, loo)
     center = local[:, 0, :].copy()
     center[:, 2] = w_fit[:, 0]
     smoothed = to_world(center[:, None, :], frames.origin, frames.basis, frames.radius)[:, 0, :]
-    return _Heights(coef, poly, w_fit, smoothed)
+    return _Heights(coef, poly, w_fit, smoothed, normals, loo)
+
+
+def _gradient_normals(basis, grad):
+    """Unit normals ``(n, g, 3)`` of height fields with gradients ``grad`` ``(n, g, 2)``.
+
+    The graph of ``w = s_i(u, v)`` has normal ``(-s_u, -s_v, 1)`` in frame
+    ``i`` (``basis`` ``(n, 3, 3)``; the radius scaling is the same on all
+    three axes, so it does not change the direction), on the side of the
+    frame normal ``e3``: normals oriented consistently over the cloud stay
+    so.
+    """
+    local = np.concatenate([-grad, np.ones(grad.shape[:-1] + (1,))], axis=-1)
+    local /= np.linalg.norm(local, axis=-1, keepdims=True)
+    return np.einsum("ngi,nij->ngj", local, basis)
 
 
 # ----------------------------------------------------------------- blending
@@ -401,6 +441,29 @@ def _noise_estimate(score, criterion):
     return float(score * np.sqrt(np.pi / 2))
 
 
+#: Normal-consistency factor of the median absolute deviation: ``1.4826 *
+#: median |e|`` estimates the standard deviation of Gaussian ``e``.
+_MAD_TO_STD = 1.4826
+
+
+def _outlier_scores(loo, idx):
+    """Each point's leave-one-out residual over its neighborhood's noise scale.
+
+    ``loo`` ``(n,)``: the exact leave-one-out residual of every point in its
+    own fit (world units); the local noise of point ``i`` is the MAD
+    estimate ``1.4826 * median |loo_j|`` over its neighborhood ``idx[i]``
+    (robust while fewer than half of the neighbors are outliers). Where
+    that scale is 0 (an exactly fitted surface) a zero residual scores 0
+    and any other ``inf``.
+    """
+    e = np.abs(loo)
+    sigma = _MAD_TO_STD * np.median(e[idx], axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        score = e / sigma
+    score[(sigma == 0) & (e == 0)] = 0.0
+    return score
+
+
 def _heights_at(local, coef, poly, degree, uv):
     """Height fields ``s_i(u, v)`` of neighborhoods ``i``: ``uv`` (q, g, 2) -> (q, g).
 
@@ -496,6 +559,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         the *blended* output (pooled over about ``n_select`` points in
         clusters). Needs ``selection="pooled"`` and ``criterion="loo"``.
         :meth:`transform` still projects onto single fits.
+    outlier_threshold : float, default=3.0
+        ``outlier_mask_`` flags the points whose ``outlier_score_`` exceeds
+        this (in units of the estimated local noise standard deviation: 3
+        flags about 0.3% of the points of a Gaussian-noise cloud without
+        outliers). Only the mask depends on it; the smoothing does not.
     chunk_size : int, default=2000
         Neighborhoods per batch.
     n_jobs : int, default=None
@@ -512,8 +580,25 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     smoothed_points_ : ndarray of shape (n_points, 3)
         The result (what :meth:`fit_transform` returns).
     normals_ : ndarray of shape (n_points, 3)
-        Unit normals of the kept pass's frames, consistently oriented
-        (``"average"``: the normalized sum of the two smoothers' normals).
+        Unit normals from the fitted surfaces' gradients: the normalized
+        mean of the normals at the point of every local fit it belongs to
+        (each fit's normal ``(-s_u, -s_v, 1)`` in its frame). Consistently
+        oriented, on the side of the frame normals (``"average"``: the
+        normalized sum of the two smoothers' normals).
+    frame_normals_ : ndarray of shape (n_points, 3)
+        Unit normals of the kept pass's PCA frames, consistently oriented
+        (Hoppe et al. 1992): what ``normals_`` held before it came from
+        the gradients.
+    outlier_score_ : ndarray of shape (n_points,)
+        The distance of each point to the surface fitted to its neighbors
+        (exact leave-one-out residual along the frame normal) in units of
+        the estimated local noise standard deviation (``1.4826`` times the
+        median of the same residuals over its neighborhood). Statistical
+        outlier removal keeps the points whose score is small.
+    outlier_mask_ : ndarray of bool, of shape (n_points,)
+        ``outlier_score_ > outlier_threshold``. ``fit_transform`` still
+        returns every row: drop outliers with
+        ``smoothed[~smoother.outlier_mask_]``.
     rho_ : ndarray of shape (n_points,) or (n_points, 2)
         The rho of each point's fit (pooled selection: all equal). With
         ``degree="average"`` column ``j`` belongs to the smoother of
@@ -582,6 +667,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "blend": ["boolean"],
+        "outlier_threshold": [Interval(Real, 0, None, closed="left")],
         "chunk_size": [Interval(Integral, 1, None, closed="left")],
         "n_jobs": [Integral, None],
         "random_state": ["random_state"],
@@ -602,6 +688,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         scale_rho_by_size=True,
         store_curves=False,
         blend=False,
+        outlier_threshold=3.0,
         chunk_size=2000,
         n_jobs=None,
         random_state=None,
@@ -618,6 +705,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.scale_rho_by_size = scale_rho_by_size
         self.store_curves = store_curves
         self.blend = blend
+        self.outlier_threshold = outlier_threshold
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
         self.random_state = random_state
@@ -762,8 +850,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         def world(values):  # criteria back to world units
             return _to_world(values, unit, self.criterion)
 
+        score = _outlier_scores(kept.heights.loo, frames.idx)[row_of]
         self.smoothed_points_ = kept.heights.smoothed[row_of] * unit
-        self.normals_ = frames.basis[row_of, 2]
+        self.normals_ = kept.heights.normals[row_of]
+        self.frame_normals_ = frames.basis[row_of, 2]
+        self.outlier_score_ = score
+        self.outlier_mask_ = score > self.outlier_threshold
         self.rho_ = sel.rho[row_of]
         self.degree_ = sel.degree[row_of]
         self.rhos_ = rhos
@@ -796,10 +888,15 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         for s, scores in zip(subs, in_use, strict=True):
             scores[s.n_passes_ :] = s.pass_scores_[-1]
         normals = subs[0].normals_ + subs[1].normals_
+        frame_normals = subs[0].frame_normals_ + subs[1].frame_normals_
+        score = 0.5 * (subs[0].outlier_score_ + subs[1].outlier_score_)
         curves = [s.curves_ for s in subs]
 
         self.smoothed_points_ = 0.5 * (subs[0].smoothed_points_ + subs[1].smoothed_points_)
         self.normals_ = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        self.frame_normals_ = frame_normals / np.linalg.norm(frame_normals, axis=1, keepdims=True)
+        self.outlier_score_ = score
+        self.outlier_mask_ = score > self.outlier_threshold
         self.rho_ = np.column_stack([s.rho_ for s in subs])
         self.degree_ = np.column_stack([s.degree_ for s in subs])
         self.rhos_ = subs[0].rhos_

@@ -139,3 +139,50 @@ def distance_to_mesh(points, vertices, faces, *, n_candidates=8):
     if missing.any():
         best[missing] = np.sqrt(((P[missing] - V[near[missing, 0]]) ** 2).sum(axis=1))
     return best
+
+
+def vertex_normals(vertices, faces):
+    """Unit vertex normals of a triangle mesh: area-weighted face normals summed.
+
+    The face normals follow the faces' vertex order (counter-clockwise:
+    outwards for a consistently oriented closed mesh); a vertex in no face
+    gets a zero row.
+
+    Parameters
+    ----------
+    vertices : array-like of shape (n_vertices, 3)
+    faces : array-like of int, of shape (n_faces, 3)
+
+    Returns
+    -------
+    ndarray of shape (n_vertices, 3)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf.surface._metrics import vertex_normals
+    >>> V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    >>> vertex_normals(V, np.array([[0, 1, 2]]))[0].tolist()
+    [0.0, 0.0, 1.0]
+    """
+    V = np.asarray(vertices, dtype=float)
+    F = np.asarray(faces, dtype=np.intp)
+    face_n = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # 2 * area * unit
+    out = np.zeros_like(V)
+    for c in range(3):
+        np.add.at(out, F[:, c], face_n)
+    norm = np.linalg.norm(out, axis=1, keepdims=True)
+    return np.divide(out, norm, out=np.zeros_like(out), where=norm > 0)
+
+
+def normal_angle_error(normals, reference):
+    """Angles (degrees) between estimated and reference unit normals.
+
+    Returns ``(angle, flipped)``: ``angle`` ``(n,)`` the unoriented angle
+    ``arccos |n . r|`` in ``[0, 90]``, and ``flipped`` the fraction of the
+    normals that point against their reference (``n . r < 0``), a measure
+    of the orientation's consistency with the reference's.
+    """
+    dots = np.einsum("ij,ij->i", normals, reference)
+    angle = np.degrees(np.arccos(np.clip(np.abs(dots), 0.0, 1.0)))
+    return angle, float(np.mean(dots < 0))

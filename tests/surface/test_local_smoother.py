@@ -312,7 +312,7 @@ def test_transform_projects_along_normal(fitted_hf):
     _, nearest = cKDTree(noisy).query(q)
     # the move is along the normal of the nearest point's frame
     move = out - q
-    n = sm.normals_[nearest]
+    n = sm.frame_normals_[nearest]
     tangential = move - np.einsum("ij,ij->i", move, n)[:, None] * n
     np.testing.assert_allclose(tangential, 0.0, atol=1e-12)
 
