@@ -1,0 +1,449 @@
+"""Patches of a partition-of-unity thin plate spline: cover, fits, queries.
+
+Plain numpy in, numpy out (the estimators are in :mod:`skrbf._pou`).
+
+Cover
+    The distinct locations (already normalised once, globally) are split by
+    a k-d tree (median splits along the widest axis) into cells of at most
+    ``ceil(patch_size / overlap)`` points, so cells adapt to the data
+    density. Each cell gives one patch: its ``patch_size`` nearest locations
+    around the cell's centroid, with the weight support a ball of radius the
+    farthest member's distance (which gets weight 0). So every location
+    inside a patch's ball is one of its members, each location belongs to
+    about ``overlap`` patches, and all patches have the same size (they are
+    decomposed in stacks). A location counts as *covered* when some patch
+    has it at ``q**2 <= COVER_Q2``; one that is not gets a patch centred on
+    it (a deterministic repair, usually at a few boundary points).
+Fits
+    Each patch is an exact thin plate spline of its members (weights:
+    summed sample weights), in its own shifted and scaled coordinates.
+Queries
+    A query ``x`` gets the weights ``phi(q_p(x)**2 / s(x)**2)`` with the
+    dilation ``s(x)**2 = max(1, g(x) / COVER_Q2)``, ``g(x) = min_p q_p(x)**2``:
+    the plain partition-of-unity weights wherever ``g <= COVER_Q2`` (every
+    training location), dilated just enough elsewhere that the weights never
+    all vanish. ``g`` is continuous, so the blended surface is continuous
+    on all of space, and smooth wherever the weights are not dilated.
+"""
+
+from math import ceil
+from typing import NamedTuple
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ._blend import member_weights, patch_weight
+from ._kernel import blas_context, polynomial_matrix, polynomial_powers, tps_from_sqdist
+from ._path import _rho_fraction, decompose, path_fit_criteria, path_polynomial
+from ._tolerances import UNISOLVENT_RTOL, singular_tolerance
+
+__all__ = [
+    "COVER_Q2",
+    "Cover",
+    "LocalFrames",
+    "PatchFits",
+    "PatchPath",
+    "Subset",
+    "build_cover",
+    "check_patches_unisolvent",
+    "evaluate_patches",
+    "evaluation_subset",
+    "kd_cells",
+    "local_frames",
+    "patch_fits",
+    "patch_path",
+    "patch_spectra",
+    "query_weights",
+    "stacked_kernel",
+]
+
+#: A location is covered when some patch holds it at ``q**2`` at most this
+#: (weight ``(1 - 0.81)**2 ~ 0.036`` for the quartic): no location is left
+#: to the rims of the patches alone.
+COVER_Q2 = 0.81
+
+
+class Cover(NamedTuple):
+    """Patches over ``G`` locations: ``P`` patches of ``n`` members each.
+
+    ``centers (P, d)`` and ``radii (P,)`` (``inf``: a single patch holding
+    every location, weight 1 everywhere) in the coordinates of the
+    locations; ``members (P, n)`` indices of the locations (the nearest
+    ``n`` to the centre, nearest first); ``weights (P, n)`` raw weights at
+    the members; ``n_repair`` how many patches the coverage repair added;
+    ``cells`` the k-d tree's leaves (index arrays of locations, in tree
+    order; patch ``j < len(cells)`` belongs to cell ``j``).
+    """
+
+    centers: np.ndarray
+    radii: np.ndarray
+    members: np.ndarray
+    weights: np.ndarray
+    n_repair: int
+    cells: list
+
+
+def kd_cells(X, cap):
+    """Leaves of a k-d tree of ``X`` with at most ``cap`` points each.
+
+    Median split along the axis of largest extent (ties broken by the lowest
+    axis; points ordered stably), depth first, left before right: the
+    leaves are returned in a fixed, spatially coherent order, as index
+    arrays.
+    """
+    X = np.asarray(X, dtype=float)
+    stack = [np.arange(X.shape[0])]
+    leaves = []
+    while stack:
+        idx = stack.pop()
+        if idx.size <= cap:
+            leaves.append(idx)
+            continue
+        pts = X[idx]
+        axis = int(np.argmax(pts.max(axis=0) - pts.min(axis=0)))
+        order = np.argsort(pts[:, axis], kind="stable")
+        half = idx.size // 2
+        stack.append(idx[order[half:]])
+        stack.append(idx[order[:half]])
+    return leaves
+
+
+def _knn(tree, centers, n):
+    dist, members = tree.query(centers, k=n)
+    dist = np.asarray(dist).reshape(centers.shape[0], n)
+    members = np.asarray(members).reshape(centers.shape[0], n)
+    return dist[:, -1], members
+
+
+def build_cover(X, patch_size, overlap, kind="quartic"):
+    """The patches over the distinct locations ``X`` (see the module docs).
+
+    Parameters
+    ----------
+    X : ndarray of shape (G, d)
+        Distinct locations (well scaled: normalised once).
+    patch_size : int
+        Members per patch (``>= G``: one patch of every location, weight 1).
+    overlap : float
+        ``>= 1``: cells hold at most ``ceil(patch_size / overlap)`` points.
+    kind : str
+        The weight function (:data:`~._blend.WEIGHT_FUNCTIONS`).
+
+    Returns
+    -------
+    Cover
+    """
+    X = np.asarray(X, dtype=float)
+    G = X.shape[0]
+    if patch_size >= G:
+        return Cover(
+            X.mean(axis=0)[None],
+            np.array([np.inf]),
+            np.arange(G)[None],
+            np.ones((1, G)),
+            0,
+            [np.arange(G)],
+        )
+    cap = max(1, ceil(patch_size / overlap))
+    cells = kd_cells(X, cap)
+    centers = np.stack([X[c].mean(axis=0) for c in cells])
+    tree = cKDTree(X)
+    radii, members = _knn(tree, centers, patch_size)
+    weights = member_weights(X[members], centers, radii, kind)
+    q2 = _q2(X[members], centers, radii)
+    best = np.full(G, np.inf)
+    np.minimum.at(best, members.reshape(-1), q2.reshape(-1))
+    extra_c, extra_r, extra_m = [], [], []
+    for i in np.flatnonzero(best > COVER_Q2):
+        if best[i] <= COVER_Q2:  # covered by a repair patch added meanwhile
+            continue
+        r, m = _knn(tree, X[i][None], patch_size)
+        extra_c.append(X[i])
+        extra_r.append(r[0])
+        extra_m.append(m[0])
+        q2i = _q2(X[m[0]][None], X[i][None], r)[0]
+        np.minimum.at(best, m[0], q2i)
+    if extra_c:
+        c = np.stack(extra_c)
+        r = np.array(extra_r)
+        m = np.stack(extra_m)
+        centers = np.vstack([centers, c])
+        radii = np.concatenate([radii, r])
+        members = np.vstack([members, m])
+        weights = np.vstack([weights, member_weights(X[m], c, r, kind)])
+    return Cover(centers, radii, members, weights, len(extra_c), cells)
+
+
+def _q2(points, centers, radii):
+    diff = points - centers[..., None, :]
+    d2 = np.einsum("...k,...k->...", diff, diff)
+    r2 = np.maximum(np.square(radii), np.finfo(float).tiny)
+    return d2 / r2[..., None]
+
+
+class LocalFrames(NamedTuple):
+    """Per-patch coordinates ``(x - shift) / scale``: ``shift (P, d)``, ``scale (P,)``."""
+
+    shift: np.ndarray
+    scale: np.ndarray
+
+
+def local_frames(Xm):
+    """The centroid and the largest distance from it, of each patch's members ``(P, n, d)``."""
+    shift = Xm.mean(axis=1)
+    D = Xm - shift[:, None, :]
+    scale = np.sqrt(np.einsum("pnk,pnk->pn", D, D).max(axis=1))
+    return LocalFrames(shift, np.where(scale > 0, scale, 1.0))
+
+
+def _local(Xm, frames):
+    return (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
+
+
+def check_patches_unisolvent(Xl, degree):
+    """Index of the first patch whose members do not determine the polynomial, or -1.
+
+    ``Xl`` ``(P, n, d)`` in the patches' own coordinates; the test of
+    :func:`~._fit.check_unisolvent` (relative smallest singular value).
+    """
+    powers = polynomial_powers(Xl.shape[-1], degree)
+    s = np.linalg.svd(polynomial_matrix(Xl, powers), compute_uv=False)
+    bad = s[:, -1] <= UNISOLVENT_RTOL * s[:, 0]
+    return int(np.flatnonzero(bad)[0]) if bad.any() else -1
+
+
+def stacked_kernel(A, B):
+    """Kernel matrices ``(P, a, b)`` of stacked point sets ``(P, a, d)``, ``(P, b, d)``.
+
+    Exact coordinate differences, accumulated one coordinate at a time
+    (faster than a broadcast ``einsum`` over a short last axis).
+    """
+    d2 = np.zeros(A.shape[:-1] + (B.shape[-2],))
+    for k in range(A.shape[-1]):
+        diff = A[..., :, None, k] - B[..., None, :, k]
+        diff *= diff
+        d2 += diff
+    return tps_from_sqdist(d2, out=d2)
+
+
+def _decompose(Xl, y, d, degree, with_U=True):
+    powers = polynomial_powers(Xl.shape[-1], degree)
+    K = stacked_kernel(Xl, Xl)
+    Pm = polynomial_matrix(Xl, powers)
+    return decompose(K, Pm, y, d, with_U=with_U)
+
+
+def patch_spectra(Xl, degree):
+    """Eigenvalues ``(P, n - m)`` of the patches' projected kernel matrices (unit weights)."""
+    y = np.zeros(Xl.shape[:-1] + (1,))
+    with blas_context(Xl.shape[1]):
+        return _decompose(Xl, y, None, degree, with_U=False).ev
+
+
+class PatchPath(NamedTuple):
+    """Stacked patches along a rho path (shapes ``P`` patches, ``n`` members,
+    ``R`` rhos, ``t`` targets, ``m`` polynomial terms).
+
+    ``fitted``, ``loo`` ``(P, n, R, t)``: the fit and the exact leave-one-out
+    prediction at each member; ``hat`` ``(P, n, R)``: the diagonal of each
+    patch's hat matrix ``H_p`` (1 at ``rho = 0``); ``coef`` ``(P, n, R, t)``
+    and ``poly_coef`` ``(P, m, R, t)``: the splines (``None`` unless asked
+    for); ``rcond`` ``(P, R)``: reciprocal condition numbers.
+    """
+
+    fitted: np.ndarray
+    loo: np.ndarray
+    hat: np.ndarray
+    coef: object
+    poly_coef: object
+    rcond: np.ndarray
+
+
+def _rcond(ev, rhos_n):
+    """``(ev_min + rho) / (ev_max + rho)`` per patch and rho (0: numerically singular)."""
+    if ev.shape[1] == 0:  # as many points as polynomial terms: the polynomial interpolates
+        return np.ones(np.shape(rhos_n))
+    top = np.abs(ev).max(axis=1)[:, None] + rhos_n
+    low = ev.min(axis=1)[:, None] + rhos_n
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rc = np.where(top > 0, np.maximum(low, 0.0) / top, 0.0)
+    return np.where(rc <= singular_tolerance(ev.shape[1]), 0.0, rc)
+
+
+def patch_path(Xl, y, d, rhos_n, degree, *, with_coef=False):
+    """:class:`PatchPath` of stacked patches.
+
+    Parameters
+    ----------
+    Xl : ndarray of shape (P, n, d)
+        Members in each patch's own coordinates.
+    y : ndarray of shape (P, n, t)
+        The members' (weight-averaged) targets.
+    d : ndarray of shape (P, n) or None
+        Square roots of the members' weights (``None``: unit weights).
+    rhos_n : ndarray of shape (P, R)
+        Each patch's rhos in its own units.
+    degree : int
+    with_coef : bool, default=False
+        Also return the splines at every rho.
+
+    Returns
+    -------
+    PatchPath
+    """
+    sp = _decompose(Xl, y, d, degree)
+    pf = path_fit_criteria(sp, y, rhos_n)
+    hat = 1.0 - (sp.U * sp.U) @ _rho_fraction(sp.ev, rhos_n)
+    coef = poly = None
+    if with_coef:
+        coef = pf.mu * sp.d[:, :, None, None]
+        poly = path_polynomial(sp, pf.coef)
+    return PatchPath(pf.fitted, pf.loo, hat, coef, poly, _rcond(sp.ev, rhos_n))
+
+
+class PatchFits(NamedTuple):
+    """Stacked patch splines at one rho each, in the patches' coordinates.
+
+    ``coef (P, n, t)`` kernel weights on the members, ``poly_coef (P, m, t)``,
+    ``fitted (P, n, t)`` the fit at the members, ``rcond (P,)`` reciprocal
+    condition number of each system (0: numerically singular).
+    """
+
+    coef: np.ndarray
+    poly_coef: np.ndarray
+    fitted: np.ndarray
+    rcond: np.ndarray
+
+
+def patch_fits(Xl, y, d, rho_n, degree):
+    """:class:`PatchFits` of stacked patches at ``rho_n`` ``(P,)`` (own units)."""
+    r = np.asarray(rho_n, dtype=float)[:, None]
+    path = patch_path(Xl, y, d, r, degree, with_coef=True)
+    return PatchFits(
+        path.coef[:, :, 0, :], path.poly_coef[:, :, 0, :], path.fitted[:, :, 0, :], path.rcond[:, 0]
+    )
+
+
+def query_weights(centers, radii, Xq, kind="quartic", *, chunk=4096):
+    """Patch-query pairs with positive (dilated) weight, for predictions.
+
+    Parameters
+    ----------
+    centers, radii : ndarray of shape (P, d), (P,)
+    Xq : ndarray of shape (Q, d)
+        Queries, in the coordinates of ``centers``.
+    kind : str
+    chunk : int
+        Queries per brute-force block (the dilated ones only).
+
+    Returns
+    -------
+    patch, query : ndarray of int, shape (E,)
+    weight : ndarray of shape (E,)
+        Raw weights ``phi(q**2 / s**2)`` (module docs); every query has at
+        least one pair, and the pairs are sorted by ``(query, patch)``.
+    """
+    Q = Xq.shape[0]
+    P = centers.shape[0]
+    if Q == 0:
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty, np.zeros(0)
+    if np.isinf(radii).any():  # one patch of everything: weight 1 everywhere
+        return np.zeros(Q, dtype=np.intp), np.arange(Q), np.ones(Q)
+    tree = cKDTree(Xq)
+    hits = tree.query_ball_point(centers, radii)
+    counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=P)
+    patch = np.repeat(np.arange(P), counts)
+    query = (
+        np.concatenate([np.asarray(h, dtype=np.intp) for h in hits])
+        if counts.sum()
+        else np.zeros(0, dtype=np.intp)
+    )
+    q2 = _pair_q2(centers, radii, Xq, patch, query)
+    inside = q2 < 1.0
+    patch, query, q2 = patch[inside], query[inside], q2[inside]
+    g = np.full(Q, np.inf)
+    np.minimum.at(g, query, q2)
+    dilate = np.flatnonzero(g > COVER_Q2)
+    if dilate.size:
+        keep = g[query] <= COVER_Q2
+        patch, query, q2 = patch[keep], query[keep], q2[keep]
+        ep, eq, e2 = [patch], [query], [q2]
+        for start in range(0, dilate.size, chunk):
+            qs = dilate[start : start + chunk]
+            diff = Xq[qs][:, None, :] - centers[None, :, :]
+            Q2 = np.einsum("qpk,qpk->qp", diff, diff) / np.square(radii)[None, :]
+            s2 = np.maximum(1.0, Q2.min(axis=1) / COVER_Q2)
+            Q2 /= s2[:, None]
+            iq, ip = np.nonzero(Q2 < 1.0)
+            ep.append(ip)
+            eq.append(qs[iq])
+            e2.append(Q2[iq, ip])
+        patch, query, q2 = np.concatenate(ep), np.concatenate(eq), np.concatenate(e2)
+    order = np.lexsort((patch, query))
+    return patch[order], query[order], patch_weight(q2[order], kind)
+
+
+def _pair_q2(centers, radii, Xq, patch, query):
+    diff = Xq[query] - centers[patch]
+    return np.einsum("ek,ek->e", diff, diff) / np.square(radii[patch])
+
+
+def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, chunk=2**22):
+    """Values of patch splines at queries, one per pair: ``(E, t)``.
+
+    ``Xm_local (P, n, d)`` the members in each patch's coordinates,
+    ``coef (P, n, t)``, ``poly_coef (P, m, t)``, ``frames`` the patches'
+    :class:`LocalFrames`, ``patch (E,)`` and ``Xq (E, d)`` the pairs'
+    patches and query points (global coordinates). ``chunk`` bounds the
+    scratch entries (pairs times members) per block.
+    """
+    E = patch.size
+    n = Xm_local.shape[1]
+    t = coef.shape[-1]
+    out = np.empty((E, t))
+    powers = polynomial_powers(Xq.shape[1], degree)
+    rows = max(1, chunk // max(n, 1))
+    for start in range(0, E, rows):
+        sl = slice(start, min(start + rows, E))
+        p = patch[sl]
+        xl = (Xq[sl] - frames.shift[p]) / frames.scale[p, None]
+        phi = stacked_kernel(xl[:, None, :], Xm_local[p])[:, 0, :]  # (e, n)
+        out[sl] = np.einsum("en,ent->et", phi, coef[p])
+        out[sl] += np.einsum("em,emt->et", polynomial_matrix(xl, powers), poly_coef[p])
+    return out
+
+
+class Subset(NamedTuple):
+    """Evaluation locations ``(S,)`` (sorted) and the patches ``(Pn,)`` that cover them."""
+
+    locations: np.ndarray
+    patches: np.ndarray
+
+
+def evaluation_subset(cover, W, n_select, group=16):
+    """About ``n_select`` locations, in compact groups spread over the data.
+
+    The k-d tree's cells, in tree order, are taken in runs of ``group``
+    consecutive cells (spatially compact sub-boxes); evenly spaced runs are
+    chosen until they hold about ``n_select`` locations. Returns ``None``
+    when that would be every location. ``W`` ``(P, n)`` are the normalised
+    blend weights at the members: the patches returned are those with a
+    positive weight at some chosen location, so the blend there is complete.
+    Deterministic.
+    """
+    cells = cover.cells
+    G = int(sum(c.size for c in cells))
+    if n_select is None or n_select >= G or len(cells) <= group:
+        return None
+    n_groups = -(-len(cells) // group)
+    per_group = G / n_groups
+    k = min(n_groups, max(1, ceil(n_select / per_group)))
+    if k >= n_groups:
+        return None
+    take = np.unique(np.linspace(0, n_groups - 1, k).round().astype(int))
+    locs = np.sort(np.concatenate([c for g in take for c in cells[g * group : (g + 1) * group]]))
+    mask = np.zeros(G, dtype=bool)
+    mask[locs] = True
+    need = (mask[cover.members] & (W > 0)).any(axis=1)
+    return Subset(locs, np.flatnonzero(need))

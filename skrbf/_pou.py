@@ -1,0 +1,775 @@
+"""Partition-of-unity thin plate splines: local exact splines, blended.
+
+For many points with fine detail: the domain is covered by overlapping
+patches (:mod:`skrbf._core._patches`), an exact thin plate spline is fitted
+on each, and the fits are blended with smooth, compactly supported weights
+(:mod:`skrbf._core._blend`). The cost is linear in the number of samples.
+"""
+
+import warnings
+from numbers import Integral, Real
+from typing import NamedTuple
+
+import numpy as np
+from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
+from sklearn.utils._param_validation import StrOptions
+from sklearn.utils.parallel import Parallel, delayed
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+from ._core._blend import (
+    WEIGHT_FUNCTIONS,
+    BlendAccumulator,
+    blend,
+    blended_criteria,
+    normalize_weights,
+)
+from ._core._bootstrap import losses_per_column
+from ._core._fit import (
+    Normalization,
+    check_unisolvent,
+    normalize,
+    rho_to_normalized,
+    rho_to_user,
+)
+from ._core._kernel import n_polynomial_terms, single_blas_thread
+from ._core._multi import stacked_fits
+from ._core._patches import (
+    LocalFrames,
+    PatchFits,
+    build_cover,
+    check_patches_unisolvent,
+    evaluate_patches,
+    evaluation_subset,
+    local_frames,
+    patch_fits,
+    patch_path,
+    patch_spectra,
+    query_weights,
+)
+from ._core._path import rho_grid_from_spectrum
+from ._core._rho_cv import CRITERIA, best_index, rank_errors
+from ._core._tolerances import RCOND_WARN
+from ._input import NumberInterval, check_rhos, prepare_fit_input
+from ._tps import MAX_QUERY_RADIUS
+from ._tps_cv import DEFAULT_N_RHOS
+from .exceptions import ConditioningWarning
+
+__all__ = ["PartitionOfUnityTPSCV", "PartitionOfUnityTPSRegressor"]
+
+#: Scratch budget of one task: patches per task so that the stacked kernel
+#: matrices hold at most this many entries (fixed, so results do not depend
+#: on ``n_jobs``).
+_TASK_ENTRIES = 2**21
+#: Queries per block of ``predict`` (bounded memory).
+_QUERY_BLOCK = 2**16
+#: Patches whose spectra give the default rho grid.
+_GRID_PATCHES = 32
+#: Largest store of every patch's spline at every rho of the grid (bytes).
+_STORE_BYTES = 2**28
+
+_COMMON_CONSTRAINTS = {
+    "patch_size": [NumberInterval(Integral, 2, None, closed="left")],
+    "overlap": [NumberInterval(Real, 1, None, closed="left")],
+    "degree": [NumberInterval(Integral, 1, 2, closed="both")],
+    "weight": [StrOptions(set(WEIGHT_FUNCTIONS))],
+    "n_jobs": [Integral, None],
+}
+
+
+class _Model(NamedTuple):
+    """Everything ``predict`` needs (patch coordinates, splines)."""
+
+    norm: Normalization  # global: locations -> well-scaled coordinates
+    centers: np.ndarray  # (P, d) patch centres, global normalised coordinates
+    radii: np.ndarray  # (P,)
+    frames: LocalFrames  # per patch, from global normalised coordinates
+    members_local: np.ndarray  # (P, n, d)
+    coef: np.ndarray  # (P, n, t)
+    poly_coef: np.ndarray  # (P, m, t)
+    degree: int
+    weight: str
+
+
+class _Prepared(NamedTuple):
+    """Validated data, the cover and each patch's local problem."""
+
+    inp: object  # FitInput
+    norm: Normalization
+    cover: object  # Cover
+    frames: LocalFrames
+    Xl: np.ndarray  # (P, n, d) members in patch coordinates
+    yl: np.ndarray  # (P, n, t) members' weight-averaged targets
+    dl: np.ndarray | None  # (P, n) sqrt of the members' weights, None if all 1
+    W: np.ndarray  # (P, n) normalised blend weights at the members
+    per_task: int  # patches per task (fixed: results independent of n_jobs)
+
+
+def _prepare(est, X, y, sample_weight):
+    inp = prepare_fit_input(est, X, y, sample_weight)
+    m = n_polynomial_terms(inp.X.shape[1], est.degree)
+    if est.patch_size <= m:
+        raise ValueError(
+            f"patch_size={est.patch_size} is too small: a degree-{est.degree} thin plate "
+            f"spline in {inp.X.shape[1]} dimension(s) has {m} polynomial terms, so each "
+            f"patch needs more than {m} points; use patch_size >= {m + 1} (a few times "
+            "more is better)."
+        )
+    norm = normalize(inp.centers)
+    Xg = norm.apply(inp.centers)
+    check_unisolvent(Xg, est.degree)
+    cover = build_cover(Xg, est.patch_size, float(est.overlap), est.weight)
+    Xm = Xg[cover.members]
+    frames = local_frames(Xm)
+    Xl = (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
+    bad = check_patches_unisolvent(Xl, est.degree)
+    if bad >= 0:
+        raise ValueError(
+            f"The {est.patch_size} points of patch {bad} (around "
+            f"{norm.shift + norm.scale * cover.centers[bad]}) do not determine a "
+            f"polynomial of degree {est.degree}: they lie (numerically) on a line or "
+            "plane of lower dimension. Increase patch_size"
+            + (" or use degree=1." if est.degree == 2 else ".")
+        )
+    G = inp.centers.shape[0]
+    W, _ = normalize_weights(cover.members, cover.weights, G)
+    yl = inp.y_centers[cover.members]
+    unit = bool(np.all(inp.w_centers == 1.0))
+    dl = None if unit else np.sqrt(inp.w_centers[cover.members])
+    n = cover.members.shape[1]
+    per_task = max(1, _TASK_ENTRIES // (n * n))
+    return _Prepared(inp, norm, cover, frames, Xl, yl, dl, W, per_task)
+
+
+def _chunks(patches, per_task):
+    """Blocks of the patch indices ``patches``, one per task."""
+    return [patches[s : s + per_task] for s in range(0, patches.size, per_task)]
+
+
+def _local_rhos(rhos, prep):
+    """Rhos ``(P, R)`` (units of ``X``, per patch) in each patch's own units.
+
+    ``rho / (scale * scale_p)**2`` with ``scale`` the global and ``scale_p``
+    the patch's length (:func:`~skrbf._core._fit.rho_to_normalized` for the
+    global step), clipped to the largest double.
+    """
+    rho_g = rho_to_normalized(np.asarray(rhos, dtype=float), prep.norm.scale)
+    with np.errstate(over="ignore"):
+        out = rho_g / np.square(prep.frames.scale)[:, None]
+    return np.minimum(out, np.finfo(float).max)
+
+
+def _parallel(n_jobs):
+    # Ordered generator: results are accumulated in task order, whatever n_jobs.
+    return Parallel(n_jobs=n_jobs, return_as="generator")
+
+
+def _task_path(Xl, yl, dl, rhos_n, degree, with_coef):
+    with single_blas_thread():
+        return patch_path(Xl, yl, dl, rhos_n, degree, with_coef=with_coef)
+
+
+def _task_fit(Xl, yl, dl, rho_n, degree):
+    with single_blas_thread():
+        if dl is None and yl.shape[-1] == 1:
+            # Unit weights, one target: the batched Cholesky solve of the
+            # small-system engine (no condition estimate).
+            fitted, lam, a = stacked_fits(Xl, yl[..., 0], rho_n, degree)
+            return PatchFits(lam[..., None], a[..., None], fitted[..., None], None)
+        return patch_fits(Xl, yl, dl, rho_n, degree)
+
+
+def _index(j, ndim):
+    """Per-patch grid indices ``(c,)`` shaped to pick axis 2 of a ``(c, n, R, ...)`` array."""
+    return j.reshape((-1, 1, 1) + (1,) * (ndim - 3))
+
+
+def _sub(a, idx):
+    return None if a is None else a[idx]
+
+
+def _path_tasks(est, prep, patches, rhos_n, with_coef):
+    """The path of every patch in ``patches``: ``(indices, PatchPath)`` in a fixed order."""
+    chunks = _chunks(patches, prep.per_task)
+    tasks = (
+        delayed(_task_path)(
+            prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), rhos_n[idx], est.degree, with_coef
+        )
+        for idx in chunks
+    )
+    return zip(chunks, _parallel(est.n_jobs)(tasks), strict=True)
+
+
+def _warn_conditioning(rcond, stacklevel):
+    """One :class:`ConditioningWarning` for the patch systems below ``RCOND_WARN``."""
+    bad = rcond < RCOND_WARN
+    if bad.any():
+        warnings.warn(
+            f"{int(bad.sum())} of {rcond.size} patch systems are "
+            f"{'numerically singular' if np.any(rcond[bad] == 0) else 'ill-conditioned'} "
+            f"(smallest rcond ~ {rcond.min():.1e}); where singular, a truncated "
+            "eigendecomposition (minimum-norm solution) was used. Fitted values may be "
+            "inaccurate. Use rho > 0, or merge near-duplicate points.",
+            ConditioningWarning,
+            stacklevel=stacklevel,
+        )
+
+
+def _model(est, prep, coef, poly):
+    return _Model(
+        prep.norm,
+        prep.cover.centers,
+        prep.cover.radii,
+        prep.frames,
+        prep.Xl,
+        coef,
+        poly,
+        est.degree,
+        est.weight,
+    )
+
+
+def _fit_model(est, prep, rho_per_patch):
+    """Fit every patch at its rho (user units, ``(P,)``); warn if ill-conditioned."""
+    rho_n = _local_rhos(np.asarray(rho_per_patch, dtype=float)[:, None], prep)[:, 0]
+    chunks = _chunks(np.arange(prep.Xl.shape[0]), prep.per_task)
+    tasks = (
+        delayed(_task_fit)(prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), rho_n[idx], est.degree)
+        for idx in chunks
+    )
+    coef, poly, rcond = [], [], []
+    for res in _parallel(est.n_jobs)(tasks):
+        coef.append(res.coef)
+        poly.append(res.poly_coef)
+        if res.rcond is not None:
+            rcond.append(res.rcond)
+    if rcond:
+        _warn_conditioning(np.concatenate(rcond), stacklevel=5)
+    return _model(est, prep, np.concatenate(coef), np.concatenate(poly))
+
+
+def _predict(model, Xg):
+    """Blended predictions ``(Q, t)`` at queries in global normalised coordinates."""
+    Q = Xg.shape[0]
+    out = np.empty((Q, model.coef.shape[-1]))
+    for start in range(0, Q, _QUERY_BLOCK):
+        xq = Xg[start : start + _QUERY_BLOCK]
+        patch, query, w = query_weights(model.centers, model.radii, xq, model.weight)
+        vals = evaluate_patches(
+            model.members_local,
+            model.coef,
+            model.poly_coef,
+            model.degree,
+            model.frames,
+            patch,
+            xq[query],
+        )
+        out[start : start + xq.shape[0]] = blend(query, w, vals, xq.shape[0])
+    return out
+
+
+class _PoUBase(RegressorMixin, BaseEstimator):
+    """Shared fitted-state handling and ``predict``."""
+
+    def _set_common(self, prep, model):
+        inp = prep.inp
+        self._model = model
+        self._y_1d = inp.y_1d
+        scale = prep.norm.scale
+        self.n_patches_ = int(model.centers.shape[0])
+        self.patch_centers_ = prep.norm.shift + scale * model.centers
+        self.patch_radii_ = scale * model.radii
+        self.n_repair_patches_ = int(prep.cover.n_repair)
+
+    def _queries(self, X):
+        check_is_fitted(self, "_model")
+        X = validate_data(self, X, reset=False, dtype=np.float64)
+        with np.errstate(over="ignore", invalid="ignore"):
+            Xg = self._model.norm.apply(X)
+            radius = np.abs(Xg).max(axis=1) if Xg.size else np.zeros(X.shape[0])
+        far = ~(radius <= MAX_QUERY_RADIUS)
+        if np.any(far):
+            i = int(np.flatnonzero(far)[0])
+            raise ValueError(
+                f"The prediction at query point {i} cannot be represented: it lies more "
+                f"than {MAX_QUERY_RADIUS:.0e} training spans from the training centroid, "
+                "where the kernel r^2 log r overflows a double."
+            )
+        return Xg
+
+    def predict(self, X):
+        """Predict with the blended surface.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_queries, n_features)
+
+        Returns
+        -------
+        ndarray of shape (n_queries,) or (n_queries, n_targets)
+        """
+        Xg = self._queries(X)
+        out = _predict(self._model, Xg)
+        return out[:, 0] if self._y_1d else out
+
+    def __sklearn_tags__(self):
+        tags = super().__sklearn_tags__()
+        tags.target_tags.multi_output = True
+        tags.input_tags.sparse = False
+        return tags
+
+
+_SHARED_PARAMETERS = """
+    patch_size : int, default=100
+        Number of (distinct) training points each patch's exact spline is
+        fitted to. Every patch has this size; its weight's support is the
+        ball around its centre through its farthest member. Smaller patches
+        follow finer detail and cost less per point (``O(patch_size**2)``
+        per sample); more than the number of distinct points gives one
+        patch: the exact :class:`ThinPlateSplineRegressor`.
+    overlap : float, default=3.0
+        About how many patches each point belongs to (``>= 1``): the k-d
+        tree's cells hold at most ``ceil(patch_size / overlap)`` points, one
+        patch per cell. More overlap blends more fits (smoother transitions,
+        less variance) at proportionally more cost.
+    degree : {1, 2}, default=1
+        Degree of each patch spline's polynomial part.
+    weight : {"quartic", "wendland"}, default="quartic"
+        The patch weight ``phi(q)`` of the distance ``q`` from the patch
+        centre over its radius: ``(1 - q**2)**2`` (C^1 at the rim) or
+        Wendland's C^2 ``(1 - q)**4 (4 q + 1)``.
+    n_jobs : int, default=None
+        joblib workers over blocks of patches; ``None`` means 1 unless in a
+        ``joblib.parallel_config`` context. The blocks are fixed and their
+        results added in order, so results are identical for every
+        ``n_jobs``.
+"""
+
+
+_SHARED_ATTRIBUTES = """
+    n_patches_ : int
+        Number of patches.
+    patch_centers_ : ndarray of shape (n_patches, n_features)
+        Patch centres (units of ``X``).
+    patch_radii_ : ndarray of shape (n_patches,)
+        Radii of the patches' weight supports (``inf``: one patch).
+    n_repair_patches_ : int
+        Patches added (centred on a training point) because no cell's patch
+        held that point well inside its support.
+    n_features_in_ : int
+        Number of features seen during fit.
+    feature_names_in_ : ndarray of shape (`n_features_in_`,)
+        Names of features seen during fit; only defined when ``X`` has
+        feature names that are all strings.
+"""
+
+
+_NOTES = """
+    The data are normalised once (shift and one scale); distinct locations
+    (exact duplicates merged, weights summed, targets weight-averaged) are
+    split by a k-d tree into cells adapted to the density; each cell's
+    patch is its ``patch_size`` nearest locations, fitted as an exact thin
+    plate spline in its own shifted and scaled coordinates, with ``rho`` in
+    the units of ``X`` (so one ``rho`` means one smoothing functional
+    everywhere). The blended surface is
+    ``s(x) = sum_p W_p(x) s_p(x)`` with ``W_p = w_p / sum_q w_q`` and
+    ``w_p(x) = phi(|x - c_p| / r_p)``: as smooth as the weights and the
+    patch splines wherever some patch holds ``x`` at ``q**2 <= 0.81``
+    (every training point, by construction); elsewhere (outside the data)
+    the supports are dilated just enough that some weight is positive, so
+    the surface is continuous everywhere. Patches are decomposed in stacks
+    of equal size (batched LAPACK), in blocks of bounded memory, under
+    joblib. Cost: about ``overlap * N / patch_size`` patch systems of order
+    ``patch_size``, i.e. linear in ``N``; ``predict`` evaluates about
+    ``overlap`` patches per query.
+"""
+
+
+class PartitionOfUnityTPSRegressor(_PoUBase):
+    __doc__ = (
+        """Partition-of-unity thin plate spline smoother for a fixed rho.
+
+    Overlapping patches adapted to the data density each get an exact thin
+    plate spline (the smoother of :class:`ThinPlateSplineRegressor`) of
+    their points; the patch splines are blended with smooth, compactly
+    supported weights into one continuous surface. For large ``N`` with
+    detail finer than a global rank-reduced basis can follow; cost linear
+    in ``N``. :class:`PartitionOfUnityTPSCV` chooses ``rho``.
+
+    Read more in the :ref:`User Guide <local_n>`.
+
+    Parameters
+    ----------
+    rho : float, default=0.0
+        Smoothing parameter of every patch, ``>= 0``, in the units of
+        :class:`ThinPlateSplineRegressor` (length squared). ``0``
+        interpolates: each patch does, so the blend does too.
+"""
+        + _SHARED_PARAMETERS
+        + """
+    Attributes
+    ----------"""
+        + _SHARED_ATTRIBUTES
+        + """
+    See Also
+    --------
+    PartitionOfUnityTPSCV : Chooses rho by criteria of the blended surface.
+    ThinPlateSplineRegressor : The exact (global) spline.
+
+    Notes
+    -----"""
+        + _NOTES
+        + """
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf import PartitionOfUnityTPSRegressor, ThinPlateSplineRegressor
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(size=(2000, 2))
+    >>> y = np.sin(8 * X[:, 0]) * np.cos(6 * X[:, 1])
+    >>> pou = PartitionOfUnityTPSRegressor(rho=1e-6, patch_size=60).fit(X, y)
+    >>> pou.n_patches_ > 50
+    True
+    >>> Xt = rng.uniform(0.1, 0.9, size=(5, 2))
+    >>> err = pou.predict(Xt) - np.sin(8 * Xt[:, 0]) * np.cos(6 * Xt[:, 1])
+    >>> bool(np.abs(err).max() < 1e-2)
+    True
+
+    With one patch holding every point it is the exact spline:
+
+    >>> one = PartitionOfUnityTPSRegressor(rho=1e-3, patch_size=50).fit(X[:40], y[:40])
+    >>> tps = ThinPlateSplineRegressor(rho=1e-3).fit(X[:40], y[:40])
+    >>> bool(np.allclose(one.predict(Xt), tps.predict(Xt), rtol=1e-9, atol=1e-12))
+    True
+    """
+    )
+
+    _parameter_constraints: dict = {
+        "rho": [NumberInterval(Real, 0, None, closed="left")],
+        **_COMMON_CONSTRAINTS,
+    }
+
+    def __init__(
+        self, rho=0.0, *, patch_size=100, overlap=3.0, degree=1, weight="quartic", n_jobs=None
+    ):
+        self.rho = rho
+        self.patch_size = patch_size
+        self.overlap = overlap
+        self.degree = degree
+        self.weight = weight
+        self.n_jobs = n_jobs
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y, sample_weight=None):
+        """Fit every patch spline and the blend.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+        y : array-like of shape (n_samples,) or (n_samples, n_targets)
+        sample_weight : array-like of shape (n_samples,), default=None
+            Non-negative weights (zero-weight samples are ignored).
+
+        Returns
+        -------
+        self : PartitionOfUnityTPSRegressor
+
+        Raises
+        ------
+        ValueError
+            For bad input (as :class:`ThinPlateSplineRegressor`), a
+            ``patch_size`` not above the number of polynomial terms, or a
+            patch whose points do not determine the polynomial.
+        """
+        prep = _prepare(self, X, y, sample_weight)
+        P = prep.cover.members.shape[0]
+        model = _fit_model(self, prep, np.full(P, float(self.rho)))
+        self._set_common(prep, model)
+        return self
+
+
+class PartitionOfUnityTPSCV(_PoUBase):
+    __doc__ = (
+        """Partition-of-unity thin plate spline with rho chosen over a path.
+
+    The surface of :class:`PartitionOfUnityTPSRegressor`; ``rho`` is chosen
+    over a whole grid by a criterion *of the blended surface*, from one
+    eigendecomposition per patch (every rho of the grid at matrix-vector
+    cost):
+
+    - ``"loo"``: exact leave-one-out error of the blended smoother,
+      ``mean_i loss(y_i, sum_p W_p(x_i) loo_p(i))`` with ``loo_p(i)`` patch
+      ``p``'s exact leave-one-out prediction (Rippa's rule). With the patch
+      geometry held fixed this is exactly the blended surface refitted
+      without point ``i`` (a distinct location is left out with all its
+      copies);
+    - ``"gcv"``: generalized cross-validation of the blended smoother, its
+      hat matrix ``H = sum_p W_p H_p`` entering through
+      ``trace(H) = sum_i sum_p W_p(x_i) H_p[i, i]``.
+
+    The training error is reported too (``cv_results_``). REML and the
+    bootstrap criteria of :class:`ThinPlateSplineCV` are not offered: they
+    need one decomposition of all the data.
+
+    Read more in the :ref:`User Guide <local_n>`.
+
+    Parameters
+    ----------
+    rhos : array-like of float, int or None, default=None
+        The grid (``>= 0``, units of ``X``). ``None`` or an int ``R``: 30
+        (or ``R``) values, 0 and then log-spaced from a tenth of the
+        smallest to 100 times the largest eigenvalue of the projected kernel
+        matrices of up to 32 patches spread over the data (scale-free, as
+        :class:`ThinPlateSplineCV`'s).
+"""
+        + _SHARED_PARAMETERS
+        + """
+    criterion : {"loo", "gcv"}, default="loo"
+        The criterion of the blended surface that chooses rho.
+    loss : {"absolute", "squared"} or callable, default="absolute"
+        Per-sample loss of the leave-one-out and training errors (GCV is
+        squared by definition).
+    rho_selection : {"global", "per_patch"}, default="global"
+        ``"global"``: one rho for the data, by the blended criterion.
+        ``"per_patch"``: each patch takes the grid rho minimising its own
+        criterion (``"loo"``: its leave-one-out losses weighted by the blend
+        weights of its members; ``"gcv"``: its own GCV); ``cv_results_``
+        then still holds the global curves and ``best_error_`` is the
+        blended criterion of the per-patch fit.
+    n_select : int or None, default=20000
+        Evaluate the criteria on about this many training points (all when
+        fewer, or ``None``): runs of neighbouring k-d tree cells spread evenly
+        over the data, with every patch that weighs them, so the blended
+        criteria there are exact; only those patches are decomposed, and the
+        final fit solves every patch once at the chosen rho. It bounds the
+        cost of the choice; ``"per_patch"`` always evaluates every patch.
+
+    Attributes
+    ----------
+    rho_ : float
+        The chosen rho (``"global"``), or the median of ``patch_rhos_``.
+    patch_rhos_ : ndarray of shape (n_patches,)
+        Each patch's rho.
+    rhos_ : ndarray of shape (n_rhos,)
+        The grid searched (units of ``X``).
+    cv_results_ : dict of ndarray
+        Per grid rho: ``param_rho``, ``params``, ``loo_error``, ``gcv``
+        (NaN at ``rho = 0``), ``training_error``, ``effective_dof`` (trace
+        of the blended hat matrix) and ``rank_<column>`` of the criteria.
+    best_index_ : int
+        Index of the chosen grid rho (``"global"``).
+    best_error_ : float
+        The criterion of the blended surface that was fitted.
+    best_score_ : float
+        ``-best_error_``.
+    n_select_ : int
+        Number of distinct training points the criteria were evaluated on."""
+        + _SHARED_ATTRIBUTES
+        + """
+    See Also
+    --------
+    PartitionOfUnityTPSRegressor : The smoother for a fixed rho.
+    ThinPlateSplineCV : The exact (global) spline with rho chosen; with
+        ``n_basis`` the global rank-reduced one.
+
+    Notes
+    -----"""
+        + _NOTES
+        + """
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf import PartitionOfUnityTPSCV
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(size=(3000, 2))
+    >>> f = lambda X: np.sin(8 * X[:, 0]) * np.cos(6 * X[:, 1])
+    >>> y = f(X) + 0.05 * rng.standard_normal(3000)
+    >>> cv = PartitionOfUnityTPSCV(patch_size=60, criterion="gcv").fit(X, y)
+    >>> bool(cv.rho_ > 0), cv.cv_results_["gcv"].shape
+    (True, (30,))
+    >>> Xt = rng.uniform(0.1, 0.9, size=(200, 2))
+    >>> bool(np.sqrt(np.mean((cv.predict(Xt) - f(Xt)) ** 2)) < 0.03)
+    True
+    """
+    )
+
+    _parameter_constraints: dict = {
+        "rhos": [None, NumberInterval(Integral, 2, None, closed="left"), "array-like"],
+        **_COMMON_CONSTRAINTS,
+        "criterion": [StrOptions({"loo", "gcv"})],
+        "loss": [StrOptions({"absolute", "squared"}), callable],
+        "rho_selection": [StrOptions({"global", "per_patch"})],
+        "n_select": [None, NumberInterval(Integral, 1, None, closed="left")],
+    }
+
+    def __init__(
+        self,
+        rhos=None,
+        *,
+        patch_size=100,
+        overlap=3.0,
+        degree=1,
+        weight="quartic",
+        criterion="loo",
+        loss="absolute",
+        rho_selection="global",
+        n_select=20000,
+        n_jobs=None,
+    ):
+        self.rhos = rhos
+        self.patch_size = patch_size
+        self.overlap = overlap
+        self.degree = degree
+        self.weight = weight
+        self.criterion = criterion
+        self.loss = loss
+        self.rho_selection = rho_selection
+        self.n_select = n_select
+        self.n_jobs = n_jobs
+
+    def _grid(self, prep):
+        if self.rhos is not None and not isinstance(self.rhos, Integral):
+            return check_rhos(self.rhos)
+        n_rhos = DEFAULT_N_RHOS if self.rhos is None else int(self.rhos)
+        P = prep.Xl.shape[0]
+        pick = np.unique(np.linspace(0, P - 1, min(P, _GRID_PATCHES)).round().astype(int))
+        ev = patch_spectra(prep.Xl[pick], self.degree)
+        scale = prep.norm.scale * prep.frames.scale[pick]
+        ev_user = np.stack([rho_to_user(e, s) for e, s in zip(ev, scale, strict=True)])
+        if ev_user.size == 0:  # as many points as polynomial terms: nothing to smooth
+            return rho_grid_from_spectrum(ev_user.reshape(-1), n_rhos)
+        top = ev_user.max()
+        positive = ev_user[ev_user > top * 1e-12]
+        low = positive.min() if positive.size else top * 1e-12
+        # rho_grid_from_spectrum's span for the pooled spectrum of the patches.
+        return rho_grid_from_spectrum(np.array([low, top]), n_rhos)
+
+    @_fit_context(prefer_skip_nested_validation=True)
+    def fit(self, X, y, sample_weight=None):
+        """Evaluate the blended criteria along the rho path, choose rho, fit.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+        y : array-like of shape (n_samples,) or (n_samples, n_targets)
+        sample_weight : array-like of shape (n_samples,), default=None
+            Non-negative weights (zero-weight samples are ignored).
+
+        Returns
+        -------
+        self : PartitionOfUnityTPSCV
+
+        Raises
+        ------
+        ValueError
+            For bad input, a bad grid, a ``patch_size`` not above the number
+            of polynomial terms, a patch whose points do not determine the
+            polynomial, or a criterion undefined on every grid rho (GCV on
+            the grid ``[0]``).
+        """
+        prep = _prepare(self, X, y, sample_weight)
+        rhos = self._grid(prep)
+        inp = prep.inp
+        G = inp.centers.shape[0]
+        R, t = rhos.size, inp.y.shape[1]
+        P, n = prep.cover.members.shape
+        m = n_polynomial_terms(prep.Xl.shape[2], self.degree)
+        per_patch = self.rho_selection == "per_patch"
+        sub = None if per_patch else evaluation_subset(prep.cover, prep.W, self.n_select)
+        patches = np.arange(P) if sub is None else sub.patches
+        # Without a subset, keep every patch's spline at every rho when that fits
+        # the budget (then no second pass is needed).
+        store = sub is None and 8 * P * (n + m) * R * t <= _STORE_BYTES
+        rhos_n = _local_rhos(np.broadcast_to(rhos, (P, R)), prep)
+        acc = [BlendAccumulator(G, (R, t)), BlendAccumulator(G, (R, t)), BlendAccumulator(G, (R,))]
+        # The per-patch fit: each patch's values at its own rho.
+        own = [BlendAccumulator(G, (1, t)), BlendAccumulator(G, (1, t)), BlendAccumulator(G, (1,))]
+        choice, coefs, polys, rconds = [], [], [], []
+        for idx, res in _path_tasks(self, prep, patches, rhos_n, store):
+            rows, W = prep.cover.members[idx], prep.W[idx]
+            values = (res.fitted, res.loo, res.hat)
+            for a, v in zip(acc, values, strict=True):
+                a.add(rows, W, v)
+            if per_patch:
+                j = self._patch_choice(prep, idx, res, rhos)
+                choice.append(j)
+                for a, v in zip(own, values, strict=True):
+                    a.add(rows, W, np.take_along_axis(v, _index(j, v.ndim), axis=2))
+            if store:
+                coefs.append(res.coef)
+                polys.append(res.poly_coef)
+                rconds.append(res.rcond)
+        locs = np.arange(G) if sub is None else sub.locations
+        samples = np.flatnonzero(np.isin(inp.group_of, locs)) if sub is not None else slice(None)
+        g = inp.group_of[samples]
+
+        def criteria(accs, grid):
+            return blended_criteria(
+                inp.y[samples],
+                inp.w[samples],
+                accs[0].out[g],
+                accs[1].out[g],
+                accs[2].out[locs].sum(axis=0),
+                grid,
+                self.loss,
+            )
+
+        errors = criteria(acc, rhos)
+        column = CRITERIA[self.criterion].column
+        best = best_index(errors[column], self.criterion)
+        if per_patch:
+            j = np.concatenate(choice)
+            patch_rhos = rhos[j]
+            # GCV's "rho > 0" test: the per-patch fit interpolates only if every patch does.
+            best_error = float(criteria(own, np.array([patch_rhos.max()]))[column][0])
+        else:
+            j = np.full(P, best)
+            patch_rhos = rhos[j]
+            best_error = float(errors[column][best])
+        if store:
+
+            def pick(blocks):
+                return np.take_along_axis(np.concatenate(blocks), _index(j, 4), axis=2)[:, :, 0]
+
+            _warn_conditioning(np.concatenate(rconds)[np.arange(P), j], stacklevel=4)
+            model = _model(self, prep, pick(coefs), pick(polys))
+        else:
+            model = _fit_model(self, prep, patch_rhos)
+        results = {
+            "param_rho": np.ma.MaskedArray(rhos.astype(object), mask=False),
+            "params": [{"rho": float(r)} for r in rhos],
+        }
+        for col, v in errors.items():
+            results[col] = v
+            results[f"rank_{col}"] = rank_errors(v)
+        results["effective_dof"] = acc[2].out[locs].sum(axis=0)
+        self._set_common(prep, model)
+        self.rhos_ = rhos
+        self.cv_results_ = results
+        self.best_index_ = int(best)
+        self.patch_rhos_ = patch_rhos
+        self.rho_ = float(np.median(patch_rhos)) if per_patch else float(rhos[best])
+        self.best_error_ = best_error
+        self.best_score_ = -best_error
+        self.n_select_ = int(locs.size)
+        return self
+
+    def _patch_choice(self, prep, sl, res, rhos):
+        """Grid index per patch of ``sl`` by its own criterion."""
+        fitted, loo, hat = res.fitted, res.loo, res.hat
+        yl = prep.yl[sl]  # (c, n, t)
+        wl = np.ones(yl.shape[:2]) if prep.dl is None else prep.dl[sl] ** 2
+        c, n = yl.shape[:2]
+        if self.criterion == "loo":
+            wt = prep.cover.weights[sl] * wl
+            L = losses_per_column(
+                self.loss, yl.reshape(c * n, -1), loo.reshape((c * n,) + loo.shape[2:])
+            ).reshape(c, n, -1)
+            score = np.einsum("cn,cnr->cr", wt, L) / wt.sum(axis=1, keepdims=True)
+        else:
+            resid = yl[:, :, None, :] - fitted
+            rss = np.einsum("cn,cnrt->cr", wl, resid * resid) / yl.shape[2]
+            trace = hat.sum(axis=1)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                score = np.where(rhos[None, :] > 0, n * rss / (n - trace) ** 2, np.nan)
+        score = np.where(np.isnan(score), np.inf, score)
+        return np.argmin(score, axis=1)

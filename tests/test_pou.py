@@ -1,0 +1,369 @@
+"""PartitionOfUnityTPSRegressor / PartitionOfUnityTPSCV against exact and naive references."""
+
+import warnings
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from skrbf import (
+    PartitionOfUnityTPSCV,
+    PartitionOfUnityTPSRegressor,
+    ThinPlateSplineCV,
+    ThinPlateSplineRegressor,
+)
+from skrbf._core._blend import normalize_weights, patch_weight
+from skrbf._core._patches import COVER_Q2, build_cover, evaluation_subset, query_weights
+
+# The check fits 15 samples with 30 features: a degree-1 spline needs 31
+# affinely independent points (see tests/test_common.py), so fit raises.
+_TOO_FEW_POINTS = (
+    "needs n_features + 1 affinely independent points; the check has 30 features "
+    "and at most 15 samples"
+)
+# The check fits 11 samples with 10 features: exactly the 11 terms of the
+# linear polynomial, which interpolates them. Leaving a point out leaves the
+# polynomial undetermined, and n - trace(H) = 0, so the leave-one-out error
+# and GCV are undefined (NaN) on every rho, and the CV raises the ValueError
+# "criterion ... is undefined on every candidate of the grid".
+_AS_MANY_POINTS_AS_TERMS = (
+    "11 samples in 10 features: the polynomial interpolates them, so LOO and GCV "
+    "are undefined on every rho"
+)
+
+EXPECTED = {
+    "check_sample_weight_equivalence_on_dense_data": _TOO_FEW_POINTS,
+}
+
+
+def _expected_failed(est):
+    if isinstance(est, PartitionOfUnityTPSCV):
+        return {**EXPECTED, "check_regressor_multioutput": _AS_MANY_POINTS_AS_TERMS}
+    return EXPECTED
+
+
+@parametrize_with_checks(
+    [
+        PartitionOfUnityTPSRegressor(),
+        PartitionOfUnityTPSRegressor(rho=0.1, patch_size=12, overlap=2.0),
+        PartitionOfUnityTPSCV(rhos=[0.0, 0.1, 1.0]),
+        PartitionOfUnityTPSCV(patch_size=12, overlap=2.0, criterion="gcv"),
+    ],
+    expected_failed_checks=_expected_failed,
+)
+def test_sklearn_compatible(estimator, check):
+    check(estimator)
+
+
+def _surface(n, d=2, t=1, seed=0, noise=0.05):
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(size=(n, d))
+    f = np.sin(4 * X[:, :1]) * np.cos(3 * X[:, -1:]) * np.arange(1, t + 1)
+    y = f + noise * rng.standard_normal((n, t))
+    return X, (y[:, 0] if t == 1 else y)
+
+
+# ------------------------------------------------------------ one patch
+@pytest.mark.parametrize("degree", [1, 2])
+@pytest.mark.parametrize("t", [1, 3])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_one_patch_equals_the_exact_spline(degree, t, weighted):
+    X, y = _surface(60, t=t, seed=degree + t)
+    X = np.vstack([X, X[:5]])  # duplicates
+    y = np.concatenate([y, y[:5] + 0.1])
+    w = np.random.default_rng(1).uniform(0.5, 2.0, X.shape[0]) if weighted else None
+    Xq = np.random.default_rng(2).uniform(-0.5, 1.5, size=(50, 2))
+    for rho in (0.0, 1e-3, 0.1):
+        pou = PartitionOfUnityTPSRegressor(rho, patch_size=100, degree=degree)
+        pou.fit(X, y, sample_weight=w)
+        tps = ThinPlateSplineRegressor(rho, degree=degree).fit(X, y, sample_weight=w)
+        assert pou.n_patches_ == 1
+        assert_allclose(pou.predict(Xq), tps.predict(Xq), rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("criterion", ["loo", "gcv"])
+def test_one_patch_cv_equals_thin_plate_spline_cv(criterion):
+    X, y = _surface(80, t=2, seed=3)
+    w = np.random.default_rng(4).uniform(0.5, 2.0, 80)
+    rhos = np.concatenate([[0.0], np.geomspace(1e-6, 1.0, 12)])
+    for loss in ("absolute", "squared"):
+        pou = PartitionOfUnityTPSCV(rhos, patch_size=200, criterion=criterion, loss=loss)
+        pou.fit(X, y, sample_weight=w)
+        tps = ThinPlateSplineCV(rhos, criterion=criterion, loss=loss).fit(X, y, sample_weight=w)
+        for col in ("loo_error", "gcv", "training_error", "effective_dof"):
+            assert_allclose(
+                pou.cv_results_[col], tps.cv_results_[col], rtol=1e-8, atol=1e-12, equal_nan=True
+            )
+        assert pou.rho_ == tps.rho_
+        Xq = np.random.default_rng(5).uniform(size=(30, 2))
+        assert_allclose(pou.predict(Xq), tps.predict(Xq), rtol=1e-8, atol=1e-10)
+
+
+# ------------------------------------------------------- naive references
+def _patches_of(est, X):
+    """Members (within the support, farthest included) and raw weights of each patch."""
+    out = []
+    for c, r in zip(est.patch_centers_, est.patch_radii_, strict=True):
+        d2 = ((X - c) ** 2).sum(axis=1)
+        members = np.flatnonzero(d2 <= r * r * (1 + 1e-12))
+        out.append((members, patch_weight(d2[members] / (r * r))))
+    return out
+
+
+def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None):
+    """The blended smoother by its definition: patch splines refitted, blended.
+
+    ``leave_out`` (bool mask) drops samples from every patch fit; ``base``
+    (the per-patch predictions of a fit without ``leave_out``) lets patches
+    that hold none of the left-out samples be reused, as they are unchanged.
+    Returns the blend and the per-patch predictions.
+    """
+    rows = np.concatenate([m for m, _ in patches])
+    W, total = normalize_weights(rows, np.concatenate([v for _, v in patches]), X.shape[0])
+    assert np.all(total > 0)
+    out = np.zeros((X.shape[0],) + y.shape[1:])
+    preds = []
+    start = 0
+    for p, (m, _) in enumerate(patches):
+        if base is not None and not leave_out[m].any():
+            pred = base[p]
+        else:
+            keep = m if leave_out is None else m[~leave_out[m]]
+            est = ThinPlateSplineRegressor(rho).fit(X[keep], y[keep], sample_weight=w[keep])
+            pred = est.predict(X[m])
+        preds.append(pred)
+        Wp = W[start : start + m.size]
+        out[m] += Wp.reshape((-1,) + (1,) * (y.ndim - 1)) * pred
+        start += m.size
+    return out, preds
+
+
+@pytest.mark.parametrize("weighted", [False, True])
+def test_blended_criteria_equal_naive_refits(weighted):
+    X, y = _surface(45, seed=6)
+    X = np.vstack([X, X[:3]])  # duplicate sites: left out with all their copies
+    y = np.concatenate([y, y[:3] - 0.05])
+    N = X.shape[0]
+    w = np.random.default_rng(7).uniform(0.5, 2.0, N) if weighted else np.ones(N)
+    rhos = np.array([1e-4, 1e-1])
+    cv = PartitionOfUnityTPSCV(rhos, patch_size=12, overlap=2.0, n_select=None)
+    cv.fit(X, y, sample_weight=w)
+    assert cv.n_patches_ > 5
+    patches = _patches_of(cv, X)
+    sites = np.unique(X, axis=0, return_inverse=True)[1].reshape(-1)
+    Xu, inv = np.unique(X, axis=0, return_inverse=True)
+    G = Xu.shape[0]
+    wu = np.bincount(inv.reshape(-1), weights=w, minlength=G)
+    pu = _patches_of(cv, Xu)
+    for r, rho in enumerate(rhos):
+        fit, base = _naive_blend(X, y, w, patches, rho)
+        loo = np.array(
+            [
+                _naive_blend(X, y, w, patches, rho, leave_out=sites == sites[i], base=base)[0][i]
+                for i in range(N)
+            ]
+        )
+        assert_allclose(cv.cv_results_["training_error"][r], np.abs(y - fit).mean(), rtol=1e-7)
+        assert_allclose(cv.cv_results_["loo_error"][r], np.abs(y - loo).mean(), rtol=1e-7)
+        # The hat matrix of the blended smoother on the distinct sites.
+        H = np.column_stack([_naive_blend(Xu, e, wu, pu, rho)[0] for e in np.eye(G)])
+        assert_allclose(cv.cv_results_["effective_dof"][r], np.trace(H), rtol=1e-7)
+        gcv = N * np.sum(w * (y - fit) ** 2) / (N - np.trace(H)) ** 2
+        assert_allclose(cv.cv_results_["gcv"][r], gcv, rtol=1e-7)
+
+
+def test_regressor_predicts_the_naive_blend():
+    X, y = _surface(90, t=2, seed=8)
+    reg = PartitionOfUnityTPSRegressor(1e-3, patch_size=20, overlap=2.5).fit(X, y)
+    patches = _patches_of(reg, X)
+    naive = _naive_blend(X, y, np.ones(90), patches, 1e-3)[0]
+    assert_allclose(reg.predict(X), naive, rtol=1e-8, atol=1e-12)
+
+
+def test_cv_equals_regressor_at_the_chosen_rho():
+    X, y = _surface(400, seed=9)
+    for n_select in (None, 100):
+        cv = PartitionOfUnityTPSCV(patch_size=30, n_select=n_select).fit(X, y)
+        reg = PartitionOfUnityTPSRegressor(cv.rho_, patch_size=30).fit(X, y)
+        Xq = np.random.default_rng(1).uniform(size=(100, 2))
+        assert_allclose(cv.predict(Xq), reg.predict(Xq), rtol=1e-9, atol=1e-12)
+
+
+def test_subset_criteria_cover_their_points_completely():
+    X, _ = _surface(3000, seed=10)
+    cover = build_cover(X, 40, 3.0)
+    W, _ = normalize_weights(cover.members, cover.weights, 3000)
+    sub = evaluation_subset(cover, W, 500)
+    assert 400 <= sub.locations.size <= 900
+    need = np.zeros(cover.members.shape[0], dtype=bool)
+    need[sub.patches] = True
+    touching = np.isin(cover.members, sub.locations) & (W > 0)
+    assert np.all(need[touching.any(axis=1)])  # every weighing patch is evaluated
+    assert sub.patches.size < 0.5 * cover.members.shape[0]
+    cv = PartitionOfUnityTPSCV(patch_size=40, n_select=500).fit(X, np.sin(X[:, 0]))
+    assert cv.n_select_ == sub.locations.size
+
+
+# --------------------------------------------------------------- geometry
+def test_every_training_point_is_covered_with_margin():
+    rng = np.random.default_rng(11)
+    # Clusters of very different density and an isolated point.
+    X = np.vstack([rng.normal(0, 0.01, (500, 2)), rng.uniform(-1, 1, (300, 2)), [[5.0, 5.0]]])
+    cover = build_cover(X, 25, 2.0)
+    q2 = np.full(X.shape[0], np.inf)
+    d2 = ((X[cover.members] - cover.centers[:, None]) ** 2).sum(-1) / cover.radii[:, None] ** 2
+    np.minimum.at(q2, cover.members.ravel(), d2.ravel())
+    assert np.all(q2 <= COVER_Q2)
+    assert np.all(cover.members.shape[1] == 25)
+    # every location inside a support is a member of that patch
+    for c, r, m in zip(cover.centers, cover.radii, cover.members, strict=True):
+        inside = np.flatnonzero(((X - c) ** 2).sum(1) < r * r)
+        assert set(inside) <= set(m)
+
+
+@pytest.mark.parametrize("weight", ["quartic", "wendland"])
+def test_surface_is_continuous_across_patch_rims_and_outside(weight):
+    X, y = _surface(600, seed=12)
+    reg = PartitionOfUnityTPSRegressor(1e-4, patch_size=30, weight=weight).fit(X, y)
+    rng = np.random.default_rng(13)
+    eps = 1e-9
+    for p in rng.choice(reg.n_patches_, 20, replace=False):
+        u = rng.standard_normal(2)
+        u /= np.linalg.norm(u)
+        x0 = reg.patch_centers_[p] + reg.patch_radii_[p] * u
+        f = reg.predict(np.stack([x0 - eps * u, x0, x0 + eps * u]))
+        assert np.abs(np.diff(f)).max() < 1e-6
+    # A line from the middle to far outside the data (dilated weights there).
+    s = np.linspace(0.0, 3.0, 30001)[:, None]
+    line = np.array([0.5, 0.5]) + s * np.array([0.8, 0.6])
+    f = reg.predict(line)
+    assert np.all(np.isfinite(f))
+    steps = np.abs(np.diff(f))
+    coarse = np.abs(np.diff(f[::10]))
+    assert steps.max() < 0.2 * coarse.max()  # increments shrink with the step: no jumps
+
+
+def test_query_weights_match_training_weights():
+    X, _ = _surface(500, seed=14)
+    cover = build_cover(X, 30, 3.0)
+    patch, query, w = query_weights(cover.centers, cover.radii, X)
+    ref = {}
+    for p in range(cover.members.shape[0]):
+        for j, v in zip(cover.members[p], cover.weights[p], strict=True):
+            if v > 0:
+                ref[(int(j), p)] = v
+    got = {(int(q), int(p)): v for p, q, v in zip(patch, query, w, strict=True)}
+    assert got.keys() == ref.keys()
+    assert_allclose([got[k] for k in ref], list(ref.values()), rtol=1e-12)
+
+
+def test_interpolates_at_rho_zero():
+    X, y = _surface(500, seed=15)
+    reg = PartitionOfUnityTPSRegressor(0.0, patch_size=40).fit(X, y)
+    assert_allclose(reg.predict(X), y, atol=1e-8)
+
+
+@pytest.mark.parametrize("d", [1, 3])
+def test_one_and_three_dimensions(d):
+    X, y = _surface(1500 if d == 3 else 400, d=d, seed=16, noise=0.02)
+    cv = PartitionOfUnityTPSCV(patch_size=40, overlap=3.0).fit(X, y)
+    Xt, yt = _surface(200, d=d, seed=17, noise=0.0)
+    mid = np.all((Xt > 0.1) & (Xt < 0.9), axis=1)
+    assert np.sqrt(np.mean((cv.predict(Xt[mid]) - yt[mid]) ** 2)) < 0.03
+
+
+def test_multi_output_equals_columns():
+    X, y = _surface(500, t=2, seed=18)
+    both = PartitionOfUnityTPSRegressor(1e-3, patch_size=30).fit(X, y)
+    Xq = np.random.default_rng(0).uniform(size=(40, 2))
+    for j in range(2):
+        one = PartitionOfUnityTPSRegressor(1e-3, patch_size=30).fit(X, y[:, j])
+        assert_allclose(both.predict(Xq)[:, j], one.predict(Xq), rtol=1e-8, atol=1e-11)
+
+
+def test_integer_weights_equal_repeated_rows():
+    X, y = _surface(300, seed=19)
+    k = np.random.default_rng(1).integers(1, 4, 300)
+    a = PartitionOfUnityTPSRegressor(1e-3, patch_size=30).fit(X, y, sample_weight=k)
+    b = PartitionOfUnityTPSRegressor(1e-3, patch_size=30).fit(np.repeat(X, k, 0), np.repeat(y, k))
+    Xq = np.random.default_rng(2).uniform(size=(30, 2))
+    assert_allclose(a.predict(Xq), b.predict(Xq), rtol=1e-9, atol=1e-12)
+    rhos = [1e-4, 1e-2]
+    c = PartitionOfUnityTPSCV(rhos, patch_size=30).fit(X, y, sample_weight=k)
+    d = PartitionOfUnityTPSCV(rhos, patch_size=30).fit(np.repeat(X, k, 0), np.repeat(y, k))
+    # The hat trace is over the distinct sites (sample-based means differ by design).
+    assert_allclose(c.cv_results_["effective_dof"], d.cv_results_["effective_dof"], rtol=1e-9)
+
+
+# ----------------------------------------------------------- determinism
+def test_identical_for_every_n_jobs():
+    X, y = _surface(3000, seed=20)
+    Xq = np.random.default_rng(3).uniform(size=(200, 2))
+    a = PartitionOfUnityTPSCV(patch_size=30, n_jobs=1).fit(X, y)
+    b = PartitionOfUnityTPSCV(patch_size=30, n_jobs=2).fit(X, y)
+    assert a.rho_ == b.rho_
+    assert_array_equal(a.cv_results_["loo_error"], b.cv_results_["loo_error"])
+    assert_array_equal(a.predict(Xq), b.predict(Xq))
+    c = PartitionOfUnityTPSCV(patch_size=30).fit(X[::-1][::-1].copy(), y)
+    assert_array_equal(a.predict(Xq), c.predict(Xq))
+
+
+def test_per_patch_rhos():
+    rng = np.random.default_rng(21)
+    X = rng.uniform(size=(2000, 2))
+    noise = np.where(X[:, 0] < 0.5, 0.01, 0.3)  # two noise levels
+    y = np.sin(6 * X[:, 1]) + noise * rng.standard_normal(2000)
+    cv = PartitionOfUnityTPSCV(patch_size=40, rho_selection="per_patch").fit(X, y)
+    left = cv.patch_centers_[:, 0] < 0.4
+    right = cv.patch_centers_[:, 0] > 0.6
+    assert np.median(cv.patch_rhos_[right]) > 10 * np.median(cv.patch_rhos_[left])
+    assert np.isfinite(cv.best_error_)
+    # one patch: per-patch and global choose the same
+    Xs, ys = _surface(60, seed=22)
+    g = PartitionOfUnityTPSCV(patch_size=100).fit(Xs, ys)
+    p = PartitionOfUnityTPSCV(patch_size=100, rho_selection="per_patch").fit(Xs, ys)
+    assert p.rho_ == g.rho_
+    assert_allclose(p.best_error_, g.best_error_, rtol=1e-12)
+
+
+# -------------------------------------------------------------- bad input
+def test_bad_input_messages():
+    X, y = _surface(200, seed=23)
+    with pytest.raises(ValueError, match="patch_size=3 is too small"):
+        PartitionOfUnityTPSRegressor(patch_size=3).fit(X, y)
+    with pytest.raises(ValueError, match="overlap"):
+        PartitionOfUnityTPSRegressor(overlap=0.5).fit(X, y)
+    with pytest.raises(ValueError, match="weight"):
+        PartitionOfUnityTPSRegressor(weight="gauss").fit(X, y)
+    with pytest.raises(ValueError, match="patch_size"):
+        PartitionOfUnityTPSRegressor(patch_size=True).fit(X, y)
+    with pytest.raises(ValueError, match="NaN"):
+        PartitionOfUnityTPSRegressor().fit(np.where(X > 0.99, np.nan, X), y)
+    with pytest.raises(ValueError, match="rhos must be"):
+        PartitionOfUnityTPSCV(rhos=[-1.0, 1.0]).fit(X, y)
+    with pytest.raises(ValueError, match="undefined on every candidate"):
+        PartitionOfUnityTPSCV(rhos=[0.0], criterion="gcv").fit(X, y)
+    # A patch of collinear points (a line of data beside a cloud).
+    line = np.column_stack([np.linspace(5, 6, 100), np.full(100, 5.0)])
+    Xl = np.vstack([X, line])
+    with pytest.raises(ValueError, match="points of patch .* do not determine a polynomial"):
+        PartitionOfUnityTPSRegressor(patch_size=20).fit(Xl, np.zeros(300))
+    reg = PartitionOfUnityTPSRegressor(patch_size=20).fit(X, y)
+    with pytest.raises(ValueError, match="features"):
+        reg.predict(np.zeros((2, 3)))
+    with pytest.raises(ValueError, match="cannot be represented"):
+        reg.predict([[1e300, 0.0]])
+
+
+def test_near_duplicates_warn_not_nan():
+    X, y = _surface(300, seed=24)
+    X = np.vstack([X, X[:20] + 1e-13])
+    y = np.concatenate([y, y[:20] + 0.3])
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        reg = PartitionOfUnityTPSRegressor(0.0, patch_size=30).fit(
+            X, y, sample_weight=np.ones(320) * 2
+        )
+    assert any("patch systems are" in str(r.message) for r in rec)
+    assert np.all(np.isfinite(reg.predict(X)))
