@@ -297,50 +297,70 @@ def _cholesky_solves(G, b):
     return c, np.asarray(failed, dtype=int)
 
 
-def _fit_block(Xn, yy, rho, powers):
-    """:func:`stacked_fits` of one block.
+def _fit_block(Xn, yy, rho, powers, d=None):
+    """:func:`stacked_fits` of one block (``yy`` ``(P, n, t)``, ``d`` ``(P, n)`` or None).
 
-    Returns ``(fitted, mu, a, loo, grad)``: the first three ``(P, ., 1)``;
-    ``loo`` ``(P,)`` the exact leave-one-out residual of each problem's
-    first point, ``mu_0 / [Q2 (G + rho I)^-1 Q2^T]_00`` (``y_0 - s_(-0)(x_0)``;
-    Rippa's rule at ``rho = 0``); ``grad`` ``(P, n, d)`` the fit's gradient
-    at each of its points, ``x_m (F mu)_m - (F (mu x))_m`` plus the
-    polynomial's (``F`` from :func:`batched_kernel`).
+    Returns ``(fitted, lam, a, loo, grad)``: the first three ``(P, ., t)``;
+    ``loo`` ``(P, t)`` the exact leave-one-out residual of each problem's
+    first point, ``mu_0 / (d_0 [Q2 (G + rho I)^-1 Q2^T]_00)`` (``y_0 -
+    s_(-0)(x_0)``; Rippa's rule at ``rho = 0``); ``grad`` ``(P, n, d, t)``
+    the fit's gradient at each of its points, ``x_m (F lam)_m - (F (lam
+    x))_m`` plus the polynomial's (``F`` from :func:`batched_kernel`).
+    In the transformed form of :mod:`._linalg` (``D = diag(d)``): ``K~ = D K
+    D``, ``P~ = D P``, ``y~ = D y``, ``lam = D mu``.
     """
     K, F = batched_kernel(Xn, gradient_factor=True)
     Pm = polynomial_matrix(Xn, powers)
-    ns = nullspace(Pm)
-    G = project_blocks(ns, K)[0]
-    P, n = yy.shape[:2]
+    P, n, t = yy.shape
+    if d is None:
+        Kt, Pt, yt = K, Pm, yy
+        dd = None
+    else:
+        dd = d[..., None]
+        Kt = K * dd * d[:, None, :]
+        Pt = Pm * dd
+        yt = yy * dd
+    ns = nullspace(Pt)
+    G = project_blocks(ns, Kt)[0]
     k = G.shape[-1]
     G[..., np.arange(k), np.arange(k)] += rho[:, None]
     first = np.zeros((P, n, 1))
     first[:, 0, 0] = 1.0
-    _, b = project_vector(ns, np.concatenate([yy, first], axis=-1))
+    _, b = project_vector(ns, np.concatenate([yt, first], axis=-1))
     cz, failed = _cholesky_solves(G, b)
     cz[failed] = 0.0
-    c = cz[..., :1]
+    c = cz[..., :t]
     mu = lift(ns, c)
-    a = polynomial_part(ns, yy - K @ mu - rho[:, None, None] * mu)
-    fitted = yy - rho[:, None, None] * mu
+    r = rho[:, None, None]
+    a = polynomial_part(ns, yt - Kt @ mu - r * mu)
+    resid = r * mu if dd is None else r * mu / dd
+    fitted = yy - resid
+    q = np.einsum("pk,pk->p", b[..., t], cz[..., t])
+    if dd is not None:
+        q = q * d[:, 0]
     with np.errstate(divide="ignore", invalid="ignore"):
-        loo = mu[:, 0, 0] / np.einsum("pk,pk->p", b[..., 1], cz[..., 1])
+        loo = mu[:, 0, :] / q[:, None]
+    lam = mu if dd is None else mu * dd
     if failed.size:
         # numerically singular (duplicates at rho = 0): the minimum-norm
         # solutions of the eigen path, for these problems only
-        sp = decompose(K[failed], Pm[failed], yy[failed])
+        df = None if d is None else d[failed]
+        sp = decompose(K[failed], Pm[failed], yy[failed], df)
         pf = path_fit_criteria(sp, yy[failed], rho[failed, None])
         fitted[failed] = pf.fitted[:, :, 0]
-        mu[failed] = pf.mu[:, :, 0]
+        mu_f = pf.mu[:, :, 0]
+        lam[failed] = mu_f if df is None else mu_f * df[..., None]
         a[failed] = path_polynomial(sp, pf.coef)[:, :, 0]
-        loo[failed] = yy[failed, 0, 0] - pf.loo[:, 0, 0, 0]
-    grad = Xn * (F @ mu) - F @ (mu * Xn)
+        loo[failed] = yy[failed, 0, :] - pf.loo[:, 0, 0, :]
+    grad = Xn[..., None] * (F @ lam)[:, :, None, :] - np.einsum("pij,pjt,pjd->pidt", F, lam, Xn)
     for j in range(Xn.shape[-1]):
-        grad[..., j] += (polynomial_derivative_matrix(Xn, powers, (j,)) @ a)[..., 0]
-    return fitted, mu, a, loo, grad
+        grad[:, :, j, :] += polynomial_derivative_matrix(Xn, powers, (j,)) @ a
+    return fitted, lam, a, loo, grad
 
 
-def stacked_fits(Xn, y, rho, degree, *, return_loo=False, return_gradient=False, n_threads=None):
+def stacked_fits(
+    Xn, y, rho, degree, *, d=None, return_loo=False, return_gradient=False, n_threads=None
+):
     """Fits of many equal-size problems at one rho each, in one batch.
 
     Each problem's projected system is solved by Cholesky (LAPACK
@@ -350,13 +370,18 @@ def stacked_fits(Xn, y, rho, degree, *, return_loo=False, return_gradient=False,
 
     Parameters
     ----------
-    Xn : ndarray of shape (P, n, d)
+    Xn : ndarray of shape (P, n, dim)
         Points of each problem, already in well-scaled coordinates (exact
         duplicates within a problem are tolerated: the numerically singular
         directions are dropped, the minimum-norm solution).
-    y : ndarray of shape (P, n)
+    y : ndarray of shape (P, n) or (P, n, t)
+        Targets (one, or ``t`` per point).
     rho : ndarray of shape (P,)
     degree : int
+    d : ndarray of shape (P, n) or None
+        Square roots of positive sample weights (as in
+        :func:`~._path.decompose`): the weighted fit, residuals ``rho mu /
+        d`` with ``lam = d mu``. ``None``: unit weights.
     return_loo : bool, default=False
         Also return the exact leave-one-out residual of each problem's
         first point (one more triangular solve pair per problem, with the
@@ -368,39 +393,47 @@ def stacked_fits(Xn, y, rho, degree, *, return_loo=False, return_gradient=False,
 
     Returns
     -------
-    fitted : ndarray of shape (P, n)
+    fitted : ndarray of shape (P, n) or (P, n, t)
         The fit at each point.
-    coef : ndarray of shape (P, n)
+    coef : ndarray of shape (P, n) or (P, n, t)
         RBF weights ``lam``.
-    poly_coef : ndarray of shape (P, m)
-        Polynomial coefficients for ``polynomial_powers(d, degree)``.
-    loo : ndarray of shape (P,)
+    poly_coef : ndarray of shape (P, m) or (P, m, t)
+        Polynomial coefficients for ``polynomial_powers(dim, degree)``.
+    loo : ndarray of shape (P,) or (P, t)
         Only with ``return_loo``: ``y[:, 0]`` minus the prediction at
         ``Xn[:, 0]`` of the fit to the other points (at the same rho). A
         first point repeated exactly within its problem has no
         leave-one-out prediction of its own (NaN or inf).
-    gradient : ndarray of shape (P, n, d)
+    gradient : ndarray of shape (P, n, dim) or (P, n, dim, t)
         Only with ``return_gradient``: the gradient of fit ``p`` at
         ``Xn[p, i]`` (exact, also at the fit's own centres).
     """
     Xn = np.asarray(Xn, dtype=float)
     powers = polynomial_powers(Xn.shape[-1], degree)
-    P, n = Xn.shape[:2]
-    yy = np.asarray(y, dtype=float).reshape(P, n, 1)
+    P, n, dim = Xn.shape
+    y = np.asarray(y, dtype=float)
+    single = y.ndim == 2
+    yy = y.reshape(P, n, -1)
+    t = yy.shape[-1]
     rho = np.broadcast_to(np.asarray(rho, dtype=float), (P,))
-    fitted = np.empty((P, n))
-    coef = np.empty((P, n))
-    poly = np.empty((P, powers.shape[0]))
-    loo = np.empty(P)
-    grad = np.empty(Xn.shape)
+    if d is not None:
+        d = np.asarray(d, dtype=float).reshape(P, n)
+    fitted = np.empty((P, n, t))
+    coef = np.empty((P, n, t))
+    poly = np.empty((P, powers.shape[0], t))
+    loo = np.empty((P, t))
+    grad = np.empty((P, n, dim, t))
 
     def work(start):
         sl = slice(start, start + FIT_BLOCK)
-        f, mu, a, e, g = _fit_block(Xn[sl], yy[sl], rho[sl], powers)
-        fitted[sl], coef[sl], poly[sl], loo[sl], grad[sl] = f[..., 0], mu[..., 0], a[..., 0], e, g
+        f, lam, a, e, g = _fit_block(Xn[sl], yy[sl], rho[sl], powers, None if d is None else d[sl])
+        fitted[sl], coef[sl], poly[sl], loo[sl], grad[sl] = f, lam, a, e, g
 
     with single_blas_thread():
         run_chunks(work, list(range(0, P, FIT_BLOCK)), n_threads)
-    return (
+    out = (
         (fitted, coef, poly) + ((loo,) if return_loo else ()) + ((grad,) if return_gradient else ())
     )
+    if single:
+        out = tuple(v[..., 0] for v in out)
+    return out

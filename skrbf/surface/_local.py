@@ -26,6 +26,7 @@ from sklearn.utils import check_array, check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
+from .._core._blend import BlendAccumulator, blend, member_weights
 from .._core._fit import group_sums
 from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
 from .._core._multi import make_problems, many_path_errors, stacked_fits
@@ -322,34 +323,26 @@ def _gradient_normals(basis, grad):
 def _blend_weights(local):
     """Partition-of-unity weights ``(n, k)`` of each fit at its members.
 
-    ``(1 - q**2)**2`` with ``q`` a member's tangent-plane distance from the
+    :func:`~skrbf._core._blend.member_weights` (``(1 - q**2)**2``) of the
+    members' tangent-plane positions, ``q`` a member's distance from the
     neighborhood's own point over the largest such distance: 1 at the point
     itself, 0 at the farthest member, smooth in between.
     """
-    d2 = ((local[:, :, :2] - local[:, :1, :2]) ** 2).sum(axis=-1)
-    q2 = d2 / np.maximum(d2.max(axis=1, keepdims=True), np.finfo(float).tiny)
-    return (1.0 - q2) ** 2
+    return member_weights(local[:, :, :2], local[:, 0, :2])
 
 
 def _blend(frames, heights, data_points):
     """Blend every fit's estimates of its members: ``(n, 3)``.
 
     Member ``m`` of neighborhood ``i`` is moved along the normal of frame
-    ``i`` onto fit ``i`` (height ``heights[i, m]``); each point is the
-    weighted mean of the estimates of the fits it belongs to
-    (:func:`_blend_weights`, normalized per point).
+    ``i`` onto fit ``i`` (height ``heights[i, m]``); each point is moved by
+    the partition-of-unity blend (:func:`~skrbf._core._blend.blend`) of the
+    moves of the fits it belongs to (weights :func:`_blend_weights`).
     """
     n = data_points.shape[0]
-    w = _blend_weights(frames.local)
-    move = (heights - frames.local[:, :, 2]) * frames.radius[:, None] * w  # (n, k)
-    rows = frames.idx.reshape(-1)
-    disp = np.zeros((n, 3))
-    for c in range(3):
-        disp[:, c] = np.bincount(
-            rows, weights=(move * frames.basis[:, 2, c][:, None]).reshape(-1), minlength=n
-        )
-    total = np.bincount(rows, weights=w.reshape(-1), minlength=n)
-    return data_points + disp / total[:, None]
+    move = (heights - frames.local[:, :, 2]) * frames.radius[:, None]  # (n, k)
+    moves = move[:, :, None] * frames.basis[:, None, 2, :]  # (n, k, 3)
+    return data_points + blend(frames.idx, _blend_weights(frames.local), moves, n)
 
 
 def _path_fits(local, degree, rhos):
@@ -404,8 +397,7 @@ def _select_blended(frames, rhos, rng, settings):
     curves, training = {}, {}
     best = (np.inf, None, None)
     for deg in settings.degrees:
-        moves = {"fit": np.zeros((eval_ids.size, 3, rhos.size)), "loo": None}
-        moves["loo"] = np.zeros_like(moves["fit"])
+        moves = {key: BlendAccumulator(eval_ids.size, (3, rhos.size)) for key in ("fit", "loo")}
         for start in range(0, fits.size, settings.chunk_size):
             stop = min(start + settings.chunk_size, fits.size)
             f = fits[start:stop]
@@ -414,10 +406,12 @@ def _select_blended(frames, rhos, rng, settings):
             normals = np.broadcast_to(frames.basis[f, None, 2, :], (f.size, k, 3))[h]
             scale = (frames.radius[f, None] * w[start:stop])[h]
             for key, heights in zip(("fit", "loo"), _path_fits(local[f], deg, rhos), strict=True):
-                move = (heights - local[f][:, :, 2:3])[h] * scale[:, None]  # (hits, R)
-                np.add.at(moves[key], slots, move[:, None, :] * normals[:, :, None])
+                move = (heights - local[f][:, :, 2:3])[h]  # (hits, R)
+                moves[key].add(slots, scale, move[:, None, :] * normals[:, :, None])
             settings.log(f"blended LOO: {stop}/{fits.size} neighborhoods")
-        err = {key: np.linalg.norm(v / total[:, None, None], axis=1) for key, v in moves.items()}
+        err = {
+            key: np.linalg.norm(v.out / total[:, None, None], axis=1) for key, v in moves.items()
+        }
         curves[deg] = mean = err["loo"].mean(axis=0)
         training[deg] = err["fit"].mean(axis=0)
         j = best_index(mean, "blended loo")

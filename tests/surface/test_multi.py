@@ -169,3 +169,38 @@ def test_stacked_fits_with_exact_duplicates():
     assert np.all(np.isfinite(fitted0)) and np.all(np.isfinite(coef0))
     # distinct sites are still interpolated
     np.testing.assert_allclose(fitted0[:, 4:14], y[:, 4:14], atol=1e-6)
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+def test_stacked_fits_weighted_multi_output_equal_eigen_path(degree):
+    from skrbf._core._path import decompose, path_fit_criteria, path_polynomial
+
+    rng = np.random.default_rng(11 + degree)
+    P, n, t = 5, 16, 3
+    Xn = rng.uniform(-1, 1, size=(P, n, 2))
+    y = np.stack([np.sin(Xn[..., 0] * (j + 1)) + Xn[..., 1] for j in range(t)], axis=-1)
+    y += rng.normal(scale=0.05, size=y.shape)
+    d = np.sqrt(rng.uniform(0.5, 3.0, size=(P, n)))
+    rho = np.array([0.0, 1e-3, 0.1, 1.0, 50.0])
+    from skrbf._core._kernel import polynomial_matrix, polynomial_powers, tps_kernel
+
+    K = tps_kernel(Xn, Xn)
+    Pm = polynomial_matrix(Xn, polynomial_powers(2, degree))
+    sp = decompose(K, Pm, y, d)
+    pf = path_fit_criteria(sp, y, rho[:, None])
+    ref_a = path_polynomial(sp, pf.coef)[:, :, 0]
+    for weights in (d, None):
+        fitted, lam, a, loo = stacked_fits(Xn, y, rho, degree, d=weights, return_loo=True)
+        assert fitted.shape == lam.shape == (P, n, t) and loo.shape == (P, t)
+        if weights is None:
+            # each target column alone gives the same as the stack
+            for j in range(t):
+                f1, l1, a1 = stacked_fits(Xn, y[..., j], rho, degree)
+                np.testing.assert_allclose(fitted[..., j], f1, atol=1e-12)
+                np.testing.assert_allclose(lam[..., j], l1, atol=1e-9)
+                np.testing.assert_allclose(a[..., j], a1, atol=1e-9)
+            continue
+        np.testing.assert_allclose(fitted, pf.fitted[:, :, 0], atol=1e-8)
+        np.testing.assert_allclose(lam, pf.mu[:, :, 0] * d[..., None], atol=1e-6)
+        np.testing.assert_allclose(a, ref_a, atol=1e-6)
+        np.testing.assert_allclose(loo, y[:, 0] - pf.loo[:, 0, 0], atol=1e-8)
