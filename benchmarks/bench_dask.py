@@ -18,6 +18,15 @@ are identical:
 The numbers are quoted in ``docs/user_guide/scaling.rst``.
 
 Run: ``python benchmarks/bench_dask.py [--n-points 35947] [--repeats 3]``
+
+``--large N [N ...]`` times the rank-reduced fit on dask arrays instead
+(issue 9): Franke data as in ``benchmarks/bench_large.py``,
+``ThinPlateSplineCV(criterion="gcv", n_basis=k)`` with the recommended
+``k``, in memory and on a ``LocalCluster`` of 2 single-threaded worker
+processes (the data persisted on the workers first, in ``--chunk-rows``
+row chunks; only the k x k factors come back), and the largest relative
+difference of their predictions on the 100 x 100 grid. Numbers quoted in
+``docs/user_guide/large_n.rst``.
 """
 
 import argparse
@@ -43,7 +52,11 @@ def main(argv=None):
     parser.add_argument("--n-select", type=int, default=1000)
     parser.add_argument("--n-iter", default="auto")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--large", type=int, nargs="+", metavar="N")
+    parser.add_argument("--chunk-rows", type=int, default=100_000)
     args = parser.parse_args(argv)
+    if args.large:
+        return large(args.large, args.chunk_rows, args.repeats)
 
     vertices = load_bunny().vertices
     rng = np.random.default_rng(0)
@@ -95,6 +108,58 @@ def main(argv=None):
         same = np.array_equal(out, ref)
         print(f"{label:<40} {t:7.2f} s  {t / t_seq:5.2f}x sequential  identical: {same}")
     shipped(params, noisy)
+
+
+def large(sizes, chunk_rows, repeats):
+    """In-memory vs Dask rank-reduced ``ThinPlateSplineCV`` at each N."""
+    import os
+    import sys
+
+    import dask.array as da
+    from distributed import Client, LocalCluster, wait
+
+    sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+    from bench_large import franke_data, grid, recommended_k
+
+    from skrbf import ThinPlateSplineCV
+
+    print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+    print(f"# load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    G, _ = grid()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        cluster = LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            silence_logs=logging.ERROR,
+        )
+    print(f"{'N':>8} {'k':>4} {'in-memory s':>12} {'dask s':>8} {'ratio':>6} {'max rel diff':>13}")
+    with cluster, Client(cluster) as client:
+        for n in sizes:
+            X, y = franke_data(n)
+            k = recommended_k(n)
+            params = dict(criterion="gcv", n_basis=k, random_state=0)
+            t_mem, t_dask = [], []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                ref = ThinPlateSplineCV(**params).fit(X, y)
+                t_mem.append(time.perf_counter() - t0)
+            Xd = da.from_array(X, chunks=(chunk_rows, 2))
+            yd = da.from_array(y, chunks=chunk_rows)
+            Xd, yd = client.persist([Xd, yd])
+            wait([Xd, yd])
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                got = ThinPlateSplineCV(**params).fit(Xd, yd)
+                t_dask.append(time.perf_counter() - t0)
+            a, b = got.predict(G), ref.predict(G)
+            diff = float(np.abs(a - b).max() / np.abs(b).max())
+            tm, td = statistics.median(t_mem), statistics.median(t_dask)
+            print(f"{n:>8} {k:>4} {tm:12.2f} {td:8.2f} {td / tm:6.2f} {diff:13.1e}", flush=True)
+    print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    print(f"# median of {repeats} runs each; chunks of {chunk_rows} rows; 2 worker processes")
 
 
 def _nbytes(arrs):

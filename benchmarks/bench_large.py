@@ -104,18 +104,20 @@ def run_one(spec):
     kind = spec["kind"]
     out = {}
     if kind == "skrbf":
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         cv = _skrbf_cv(X, y, spec["k"], spec["criterion"])
         out["time"] = time.perf_counter() - t0
+        out["cpu"] = time.process_time() - c0
         out["rmse"] = rmse(cv.predict(G), truth)
         kc = cv.best_estimator_.k_check_
         out["info"] = f"edf {kc['effective_dof']:.0f}, k-index {kc['k_index']:.2f}"
     elif kind == "exact":
         from skrbf import ThinPlateSplineCV
 
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         cv = ThinPlateSplineCV(criterion="gcv").fit(X, y)
         out["time"] = time.perf_counter() - t0
+        out["cpu"] = time.process_time() - c0
         out["rmse"] = rmse(cv.predict(G), truth)
         out["info"] = f"edf {cv.cv_results_['effective_dof'][cv.best_index_]:.0f}"
     elif kind == "scipy":
@@ -127,10 +129,11 @@ def run_one(spec):
             e = rmse(f(G), truth)
             if best is None or e < best[1]:
                 best = (s, e)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         f = RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=best[0])
         pred = f(G)
         out["time"] = time.perf_counter() - t0
+        out["cpu"] = time.process_time() - c0
         out["rmse"] = rmse(pred, truth)
         out["info"] = f"smoothing {best[0]:g} chosen with the truth"
     elif kind == "verde":
@@ -146,10 +149,11 @@ def run_one(spec):
             e = rmse(sp.predict((G[:, 0], G[:, 1])), truth)
             if best is None or e < best[1]:
                 best = (d, e)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         sp = vd.Spline(damping=best[0], force_coords=fc).fit(coords, y)
         pred = sp.predict((G[:, 0], G[:, 1]))
         out["time"] = time.perf_counter() - t0
+        out["cpu"] = time.process_time() - c0
         out["rmse"] = rmse(pred, truth)
         out["info"] = f"{spec['k']} forces, damping {best[0]:g} chosen with the truth"
     elif kind in ("bam", "gam"):
@@ -171,15 +175,16 @@ def _mgcv(X, y, G, truth, kind, k):
 suppressMessages(library(mgcv))
 d <- read.csv("{tmp}/d.csv", header=FALSE, col.names=c("x1","x2","y"))
 g <- read.csv("{tmp}/g.csv", header=FALSE, col.names=c("x1","x2"))
-t <- system.time(m <- {model})[["elapsed"]]
+st <- system.time(m <- {model})
 p <- predict(m, newdata=g)
 write.csv(data.frame(p=p), "{tmp}/p.csv", row.names=FALSE)
-cat(t, sum(m$edf), "\\n")
+cat(st[["elapsed"]], st[["user.self"]] + st[["sys.self"]], sum(m$edf), "\\n")
 """
         res = subprocess.run(["Rscript", "-e", script], capture_output=True, text=True, check=True)
-        t, edf = map(float, res.stdout.split()[-2:])
+        t, cpu, edf = map(float, res.stdout.split()[-3:])
         pred = np.loadtxt(os.path.join(tmp, "p.csv"), delimiter=",", skiprows=1)
-        return {"time": t, "rmse": rmse(pred, truth), "info": f"edf {edf:.0f}, fit time in R"}
+        info = f"edf {edf:.0f}, fit time in R"
+        return {"time": t, "cpu": cpu, "rmse": rmse(pred, truth), "info": info}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -291,9 +296,10 @@ def main(argv=None):
         have_verde = False
     print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
     print(f"# Franke + N(0, {NOISE}^2), true RMSE on a 100 x 100 grid; cpus={os.cpu_count()}")
+    print(f"# load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     header = (
-        f"{'N':>8} {'method':<34} {'time s':>8} {'ratio':>7} {'true RMSE':>10} "
-        f"{'peak MB':>8}  notes"
+        f"{'N':>8} {'method':<34} {'time s':>8} {'ratio':>7} {'cpu s':>8} {'cpu ratio':>9} "
+        f"{'true RMSE':>10} {'peak MB':>8}  notes"
     )
     rows = []
 
@@ -301,10 +307,12 @@ def main(argv=None):
         if "error" in res:
             print(f"{n:>8} {label:<34} failed: {res['error']}", flush=True)
             return
-        ratio = res["time"] / base if base else 1.0
+        ratio = res["time"] / base[0] if base else 1.0
+        cratio = res["cpu"] / base[1] if base else 1.0
         print(
-            f"{n:>8} {label:<34} {res['time']:8.2f} {ratio:7.2f} {res['rmse']:10.5f} "
-            f"{res['peak_mb']:8.0f}  {res.get('info', '')}",
+            f"{n:>8} {label:<34} {res['time']:8.2f} {ratio:7.2f} {res['cpu']:8.2f} "
+            f"{cratio:9.2f} {res['rmse']:10.5f} {res['peak_mb']:8.0f}  {res.get('info', '')}"
+            f"; load {os.getloadavg()[0]:.1f}",
             flush=True,
         )
         rows.append((n, label, res))
@@ -315,7 +323,7 @@ def main(argv=None):
         k = recommended_k(n)
         low = measure({"kind": "skrbf", "n": n, "k": k, "criterion": "gcv"})
         ex = measure({"kind": "exact", "n": n})
-        base = low.get("time")
+        base = (low["time"], low["cpu"]) if "time" in low else None
         report(n, f"skrbf n_basis={k} GCV", low, base)
         report(n, "skrbf exact ThinPlateSplineCV GCV", ex, base)
         if "rmse" in low and "rmse" in ex:
@@ -328,7 +336,7 @@ def main(argv=None):
         base = None
         for crit in criteria:
             res = measure({"kind": "skrbf", "n": n, "k": k, "criterion": crit})
-            base = base or res.get("time")
+            base = base or ((res["time"], res["cpu"]) if "time" in res else None)
             report(n, f"skrbf n_basis={k} {crit.upper()}", res, base)
         if args.no_peers:
             continue
@@ -349,7 +357,9 @@ def main(argv=None):
         print("# mgcv: Rscript not found, skipped")
     if not have_verde:
         print("# verde: not installed, skipped")
-    print("# ratio = time / time of the first skrbf row of the same N (below 1 is faster)")
+    print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    print("# ratio = time / time of the first skrbf row of the same N (below 1 is faster);")
+    print("# cpu = CPU seconds of the fit (all threads; R: user + system), less load-sensitive")
 
 
 if __name__ == "__main__":
