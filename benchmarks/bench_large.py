@@ -24,7 +24,9 @@ The machine is shared: read the ratios, not the absolute times.
 
 Run: ``python benchmarks/bench_large.py`` (``--sizes 10000 100000 1000000``,
 ``--quick`` for N = 1e4 and 1e5 only); ``--centres 100000`` prints the
-centre-choice measurement of the user guide instead.
+centre-choice measurement of the user guide instead, ``--candidates N``
+the candidates-per-basis-function measurement (``--ks``, ``--mults``,
+``--seeds``).
 """
 
 import argparse
@@ -261,6 +263,57 @@ def centres_table(n):
             row(f"eigen-truncated, {mult}k cand.", cand, k)
 
 
+def candidates_table(n, ks, mults, n_seeds):
+    """True RMSE and CPU time of the eigen-truncated basis by candidates per basis function.
+
+    For each data seed, ``k`` and ``c``: the estimator's own basis
+    (:func:`skrbf._lowrank_fit.prepare_lowrank`, ``random_state=0``) with
+    ``CANDIDATES_PER_BASIS = c`` (the floor ``min(4 k, 200)`` applies), rho by
+    GCV over the pencil's default grid, BLAS on one thread; ``cpu`` is the
+    CPU time of centres + basis + factor + path. Then the mean and the worst
+    RMSE over the seeds.
+    """
+    from threadpoolctl import threadpool_limits
+
+    from skrbf import _lowrank_fit as lf
+    from skrbf._core import _lowrank as lr
+    from skrbf._core._kernel import evaluate_tps
+
+    G, truth = grid()
+    default = lf.CANDIDATES_PER_BASIS
+    res = {}
+    print(f"# candidates per basis function at N={n}, {n_seeds} data seed(s)")
+    print(f"# {'seed':>4} {'k':>4} {'c':>4} {'n_c':>5} {'true RMSE':>10} {'cpu s':>7}")
+    try:
+        for seed in range(n_seeds):
+            X, y = franke_data(n, seed)
+            for k in ks:
+                for c in mults:
+                    lf.CANDIDATES_PER_BASIS = c
+                    c0 = time.process_time()
+                    with threadpool_limits(1):
+                        prob = lf.prepare_lowrank(
+                            X, y[:, None], np.ones(n), degree=1, n_basis=k, centers=None,
+                            random_state=0, hold=False,
+                        )  # fmt: skip
+                        rhos = lr.rho_grid(prob.pencil, 30)[1:]
+                        pf = lr.path(prob.pencil, rhos)
+                        j = int(np.argmin(lr.gcv_from_path(pf, n)))
+                    cpu = time.process_time() - c0
+                    lam, a = lr.spline_coefficients(prob.basis, pf.theta[:, j])
+                    pred = evaluate_tps(prob.norm.apply(G), prob.basis.centers, lam, a, prob.powers)
+                    e = rmse(pred, truth)
+                    res.setdefault((k, c), []).append((e, cpu))
+                    n_c = prob.basis.centers.shape[0]
+                    print(f"# {seed:4d} {k:4d} {c:4g} {n_c:5d} {e:10.5f} {cpu:7.2f}", flush=True)
+    finally:
+        lf.CANDIDATES_PER_BASIS = default
+    print(f"# {'k':>4} {'c':>4} {'mean RMSE':>10} {'worst':>8} {'mean cpu s':>10}")
+    for (k, c), v in sorted(res.items()):
+        v = np.array(v)
+        print(f"# {k:4d} {c:4g} {v[:, 0].mean():10.5f} {v[:, 0].max():8.5f} {v[:, 1].mean():10.2f}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -273,6 +326,12 @@ def main(argv=None):
     parser.add_argument(
         "--centres", type=int, metavar="N", help="only the centre-choice table at N"
     )
+    parser.add_argument(
+        "--candidates", type=int, metavar="N", help="only the candidates-per-basis table at N"
+    )
+    parser.add_argument("--ks", type=int, nargs="+", default=[100, 120, 150])
+    parser.add_argument("--mults", type=float, nargs="+", default=[2, 3, 4])
+    parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -281,6 +340,10 @@ def main(argv=None):
     if args.centres:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
         centres_table(args.centres)
+        return
+    if args.candidates:
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        candidates_table(args.candidates, args.ks, args.mults, args.seeds)
         return
     sizes = [10_000, 100_000] if args.quick else args.sizes
     from skrbf._tps_cv import CV_CRITERIA

@@ -370,22 +370,23 @@ class LowRankRhoPath:
     def __init__(self, X, y, w, degree, *, n_basis, centers, random_state, criterion, prob=None):
         self.X = X
         self.degree = degree
-        if prob is None:
-            prob = prepare_lowrank(
-                X, y, w, degree=degree, n_basis=n_basis, centers=centers,
-                random_state=random_state,
-            )  # fmt: skip
-        self.prob = prob
-        self.scale = self.prob.norm.scale
-        self.random_state = random_state
-        self.n_basis = n_basis
-        self.centers = centers
         # The row pass (training error, exact LOO, no-information error) is
         # O(N k R): made when the criterion needs it, or for small N; never
         # for streamed data (X is None: the rows are gone).
         self.rows = X is not None and (
             criterion not in ONE_PASS_CRITERIA or X.shape[0] <= ROW_PASS_MAX
         )
+        if prob is None:
+            # without a second pass the design is not held (one pass, no copy)
+            prob = prepare_lowrank(
+                X, y, w, degree=degree, n_basis=n_basis, centers=centers,
+                random_state=random_state, hold=None if self.rows else False,
+            )  # fmt: skip
+        self.prob = prob
+        self.scale = self.prob.norm.scale
+        self.random_state = random_state
+        self.n_basis = n_basis
+        self.centers = centers
         self._group_of = None
 
     @classmethod

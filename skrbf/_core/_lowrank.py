@@ -314,9 +314,13 @@ class RowSource:
 
             def work(start):
                 stop = min(start + self.rows, Xn.shape[0])
-                Z[start:stop] = design_rows(basis, Xn[start:stop])
+                design_rows(basis, Xn[start:stop], out=Z[start:stop])
 
-            run_chunks(work, list(range(0, Xn.shape[0], self.rows)))
+            # BLAS on one thread: the blocks are small, and a threaded BLAS
+            # whose threads wait for each other on a busy machine burnt 3x
+            # the CPU time here (threads over chunks use the cores instead).
+            with single_blas_thread():
+                run_chunks(work, list(range(0, Xn.shape[0], self.rows)))
             self.Z = Z
 
     @property
