@@ -88,6 +88,35 @@ def time_interleaved(tasks, repeats, clock=time.perf_counter):
     return {k: statistics.median(v) for k, v in times.items()}
 
 
+def fixed_cost(rng, n=100, runs=300):
+    """Minimum times at small N: the fit, SciPy's fit and the parts of the fit
+    that scikit-learn's conventions require (parameter and input validation),
+    all in this process, interleaved."""
+    from sklearn.utils.validation import validate_data
+
+    X = rng.uniform(size=(n, 2))
+    y = np.sin(6 * X[:, 0]) * np.cos(4 * X[:, 1])
+    reg = ThinPlateSplineRegressor(rho=1e-3)
+    tasks = {
+        "skrbf fit": lambda: ThinPlateSplineRegressor(rho=1e-3).fit(X, y),
+        "scipy fit": lambda: RBFInterpolator(X, y, kernel="thin_plate_spline", smoothing=1e-3),
+        "validate_data": lambda: validate_data(
+            reg, X, y, multi_output=True, y_numeric=True, dtype=np.float64
+        ),
+        "_validate_params": reg._validate_params,
+    }
+    best = {k: float("inf") for k in tasks}
+    for _ in range(runs):
+        for k, f in tasks.items():
+            t0 = time.perf_counter()
+            f()
+            best[k] = min(best[k], time.perf_counter() - t0)
+    print(
+        f"fixed cost at N={n} (min of {runs} wall-time runs): "
+        + ", ".join(f"{k} {v * 1e6:.0f} us" for k, v in best.items())
+    )
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--repeats", type=int, default=9)
@@ -145,6 +174,7 @@ def run(args):
             f"{t['skrbf'] / t['scipy']:>12.2f} {t['skrbf'] / t['floor']:>12.2f}",
             flush=True,
         )
+    fixed_cost(rng)
     if args.no_predict:
         return
 

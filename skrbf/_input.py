@@ -176,7 +176,10 @@ def prepare_fit_input(estimator, X, y, sample_weight, *, keep_zero_weight=False)
         estimator, X, _check_y(y), multi_output=True, y_numeric=True, dtype=np.float64
     )
     y = _numeric_y(np.asarray(y))
-    w = _check_sample_weight(sample_weight, X, dtype=np.float64, **_SAMPLE_WEIGHT_OPTIONS)
+    if sample_weight is None:  # what _check_sample_weight returns, without its cost
+        w = np.ones(X.shape[0])
+    else:
+        w = _check_sample_weight(sample_weight, X, dtype=np.float64, **_SAMPLE_WEIGHT_OPTIONS)
     y_1d = y.ndim == 1
     y2 = y.reshape(-1, 1) if y_1d else y
     positive = w > 0

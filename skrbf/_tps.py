@@ -21,7 +21,12 @@ from ._core._fit import (
     poly_coef_in_original_coordinates,
     rho_to_normalized,
 )
-from ._core._kernel import DEFAULT_CHUNK_BYTES, evaluate_tps, polynomial_powers
+from ._core._kernel import (
+    DEFAULT_CHUNK_BYTES,
+    evaluate_tps,
+    polynomial_matrix,
+    polynomial_powers,
+)
 from ._core._memory import check_memory
 from ._core._tolerances import RCOND_WARN
 from ._core._uncertainty import (
@@ -90,7 +95,10 @@ class _UQData(NamedTuple):
 
 
 def _uq_data(inp, rho_n):
-    r0, n_samples = pure_error(inp.group_of, inp.w, inp.y, inp.centers.shape[0])
+    if inp.trivial:  # distinct points, unit weights: no pure error (exactly 0)
+        r0, n_samples = np.zeros(inp.y.shape[1]), inp.X.shape[0]
+    else:
+        r0, n_samples = pure_error(inp.group_of, inp.w, inp.y, inp.centers.shape[0])
     return _UQData(inp.w_centers, inp.y_centers, n_samples, r0, float(rho_n))
 
 
@@ -169,8 +177,10 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
     scale_ : float
         Length by which the shifted points are divided internally.
     condition_rcond_ : float
-        Estimated reciprocal condition number (1-norm) of the projected
-        system; 0 when it was numerically singular.
+        Reciprocal condition number of the projected system: the guaranteed
+        lower bound ``rho / (tr G + rho)`` when that is at least ``1e-12``,
+        otherwise LAPACK's 1-norm estimate; 0 when the system was
+        numerically singular (see :ref:`conditioning`).
     n_basis_ : int
         Number of basis functions (the number of distinct points for the
         exact spline).
@@ -369,8 +379,9 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         """Fit on validated, distinct points with 2-D targets; returns a _Fitted."""
         norm = normalize(Xu)
         Xn = norm.apply(Xu)
-        check_unisolvent(Xn, self.degree)
         powers = polynomial_powers(Xn.shape[1], self.degree)
+        P = polynomial_matrix(Xn, powers) if Xn.shape[0] >= powers.shape[0] else None
+        check_unisolvent(Xn, self.degree, P=P)
         n = Xn.shape[0]
         check_memory(
             dense_fit_bytes(n, yu.shape[1], powers.shape[0]),
@@ -379,7 +390,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         )
         scale = np.float64(norm.scale)
         rho_n = float(rho_to_normalized(self.rho, scale, clip=False))
-        fit = fit_tps(Xn, yu, wu, rho_n, powers)
+        fit = fit_tps(Xn, yu, wu, rho_n, powers, P=P)
         if fit.rcond < RCOND_WARN:
             warnings.warn(
                 conditioning_message(fit.rcond, self.rho), ConditioningWarning, stacklevel=3

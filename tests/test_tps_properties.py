@@ -37,7 +37,10 @@ def test_polynomials_of_the_degree_are_reproduced_for_every_rho(seed, d, degree,
     Xq = rng.uniform(-1.5, 1.5, size=(40, d))
     expected = polynomial_matrix(Xq, powers) @ coef
     np.testing.assert_allclose(reg.predict(Xq), expected, atol=1e-8 * (1 + np.abs(coef).sum()))
-    np.testing.assert_allclose(reg.rbf_coef_, 0.0, atol=1e-8 * (1 + np.abs(coef).sum()))
+    # zero up to the rounding of y, amplified by the condition of the system
+    # (at rho = 0 on clustered points rcond reaches ~1e-9: seed 83772724, d = 1)
+    rounding = 10 * np.finfo(float).eps / reg.condition_rcond_ * np.abs(y).max()
+    np.testing.assert_allclose(reg.rbf_coef_, 0.0, atol=1e-8 * (1 + np.abs(coef).sum()) + rounding)
 
 
 @SETTINGS

@@ -83,6 +83,8 @@ J. R. Statist. Soc. B 73 (2011).
 
 import numpy as np
 
+from ._tolerances import singular_tolerance
+
 __all__ = [
     "effective_dof",
     "noise_variance",
@@ -99,8 +101,7 @@ def _zero_eigenvalues(ev):
     """Mask of numerically zero (or rounded negative) eigenvalues, per problem."""
     p = ev.shape[-1]
     top = np.abs(ev).max(axis=-1, keepdims=True) if p else np.ones(ev.shape[:-1] + (1,))
-    tol = max(p, 1) * np.finfo(float).eps * np.maximum(top, np.finfo(float).tiny)
-    return ev <= tol
+    return ev <= singular_tolerance(max(p, 1), top)
 
 
 def _as_rhos(rhos):

@@ -3,11 +3,12 @@
 Plain numpy in, numpy out; the estimators call these functions.
 """
 
+import functools
 from math import comb
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import blas
+from scipy.linalg import blas, lapack
 
 from ._kernel import (
     blas_context,
@@ -181,8 +182,11 @@ def merge_duplicates(X, y, w):
     return Xu, yu, wu, inverse
 
 
-def check_unisolvent(Xn, degree, *, what="points"):
-    """Raise ``ValueError`` unless the rows determine a degree-``degree`` polynomial."""
+def check_unisolvent(Xn, degree, *, what="points", P=None):
+    """Raise ``ValueError`` unless the rows determine a degree-``degree`` polynomial.
+
+    ``P`` is the polynomial matrix of ``Xn`` when the caller has it already.
+    """
     n, d = Xn.shape
     m = n_polynomial_terms(d, degree)
     if n < m:
@@ -190,9 +194,10 @@ def check_unisolvent(Xn, degree, *, what="points"):
             f"A thin plate spline with degree={degree} in {d} dimension(s) needs at "
             f"least {m} distinct {what} with positive weight; got n_samples = {n}."
         )
-    P = polynomial_matrix(Xn, polynomial_powers(d, degree))
+    if P is None:
+        P = polynomial_matrix(Xn, polynomial_powers(d, degree))
     # the singular values of P are those of its triangular QR factor (m x m)
-    s = np.linalg.svd(np.linalg.qr(P, mode="r"), compute_uv=False)
+    s = lapack.dgesdd(np.triu(lapack.dgeqrf(P)[0][:m]), compute_uv=0)[1]
     if s[-1] <= UNISOLVENT_RTOL * s[0]:
         shape = "on a line or plane" if degree == 1 else "on a conic or quadric"
         raise ValueError(
@@ -217,7 +222,7 @@ class TPSFit(NamedTuple):
     method: str
 
 
-def fit_tps(Xn, y, w, rho_n, powers, K=None):
+def fit_tps(Xn, y, w, rho_n, powers, K=None, *, P=None):
     """Solve the weighted smoothing system on distinct, normalized points.
 
     Parameters
@@ -237,13 +242,15 @@ def fit_tps(Xn, y, w, rho_n, powers, K=None):
     K : ndarray of shape (n, n), optional
         Precomputed kernel matrix of ``Xn`` (otherwise only the blocks the
         solve needs are evaluated, with no full ``n x n`` copy).
+    P : ndarray of shape (n, m), optional
+        Precomputed ``polynomial_matrix(Xn, powers)`` (not modified).
 
     Returns
     -------
     TPSFit
     """
     with blas_context(Xn.shape[0]):
-        return _fit_tps(Xn, y, w, rho_n, powers, K)
+        return _fit_tps(Xn, y, w, rho_n, powers, K, P)
 
 
 def dense_fit_bytes(n, n_targets=1, n_terms=3):
@@ -308,14 +315,15 @@ def _projected_blocks(ns, Ks, Kb):
     return G22, G12
 
 
-def _fit_tps(Xn, y, w, rho_n, powers, K):
+def _fit_tps(Xn, y, w, rho_n, powers, K, P=None):
     m = powers.shape[0]
     unit = bool(np.all(w == 1.0))
     d = None if unit else np.sqrt(w)
-    P = polynomial_matrix(Xn, powers)
+    if P is None:
+        P = polynomial_matrix(Xn, powers)
     yt = y
     if d is not None:
-        P *= d[:, None]
+        P = P * d[:, None]
         yt = y * d[:, None]
     ns = nullspace(P)
     h1, b = project_vector(ns, yt)
@@ -335,6 +343,23 @@ def _fit_tps(Xn, y, w, rho_n, powers, K):
     return TPSFit(coef, a, sol.rcond, sol.method)
 
 
+@functools.lru_cache(maxsize=32)
+def _expansion_plan(powers_key):
+    """The terms of :func:`_change_of_variables` for one set of exponents.
+
+    ``powers_key`` is ``tuple(map(tuple, powers))``. Returns, for every
+    normalized monomial ``t`` and every monomial ``q`` of its binomial
+    expansion: ``(row q, column t, ((comb(p_j, q_j), p_j - q_j), ...), sum(q))``.
+    """
+    index = {p: i for i, p in enumerate(powers_key)}
+    plan = []
+    for t, p in enumerate(powers_key):
+        for q in np.ndindex(*[k + 1 for k in p]):
+            factors = tuple((comb(pj, qj), pj - qj) for pj, qj in zip(p, q, strict=True))
+            plan.append((index[q], t, factors, sum(q)))
+    return tuple(plan)
+
+
 def _change_of_variables(powers, shift, scale):
     """Matrix ``C`` with ``p_n((x - shift) / scale) = p(x)`` for ``p = C @ a_n``.
 
@@ -344,17 +369,17 @@ def _change_of_variables(powers, shift, scale):
     ``(-s_j / c)`` and ``1 / c`` so that no power of ``c`` overflows first.
     """
     m = powers.shape[0]
-    index = {tuple(p): i for i, p in enumerate(powers.tolist())}
     C = np.zeros((m, m))
-    ratio = -np.asarray(shift, dtype=float) / scale
-    for t, p in enumerate(powers.tolist()):
-        for q in np.ndindex(*[k + 1 for k in p]):
-            coef = 1.0
-            for j, (pj, qj) in enumerate(zip(p, q, strict=True)):
-                coef *= comb(pj, qj) * ratio[j] ** (pj - qj)
-            for _ in range(sum(q)):
-                coef /= scale
-            C[index[q], t] += coef
+    # numpy scalars (not Python floats): overflow gives inf, as the caller expects
+    ratio = list(-np.asarray(shift, dtype=float) / scale)
+    scale = np.float64(scale)
+    for q, t, factors, n_div in _expansion_plan(tuple(map(tuple, powers.tolist()))):
+        coef = 1.0
+        for j, (binom, k) in enumerate(factors):
+            coef *= binom * ratio[j] ** k
+        for _ in range(n_div):
+            coef /= scale
+        C[q, t] += coef
     return C
 
 

@@ -61,9 +61,12 @@ def polynomial_matrix(X, powers):
     """Monomials evaluated at the rows of ``X``: shape ``(..., n, n_terms)``."""
     X = np.asarray(X, dtype=float)
     out = np.ones(X.shape[:-1] + (powers.shape[0],))
-    for t, p in enumerate(powers):
-        for j in np.flatnonzero(p):
-            out[..., t] *= X[..., j] ** p[j]
+    for t, p in enumerate(powers.tolist()):  # Python ints: no numpy scalar overhead
+        for j, pj in enumerate(p):
+            if pj == 1:
+                out[..., t] *= X[..., j]
+            elif pj:
+                out[..., t] *= X[..., j] ** pj
     return out
 
 

@@ -63,9 +63,14 @@ class NullSpace(NamedTuple):
 def nullspace(P):
     """Householder QR of ``P`` in compact WY form (batched)."""
     P = np.asarray(P, dtype=float)
-    m = P.shape[-1]
-    h, tau = np.linalg.qr(P, mode="raw")
-    h = np.swapaxes(h, -1, -2)  # (..., n, m), LAPACK's column-major result
+    n, m = P.shape[-2:]
+    if P.ndim == 2 and n >= m > 0:
+        # LAPACK dgeqrf directly: the routine numpy's qr(mode="raw") calls
+        # (the same bits), without its Python overhead (matters for small fits).
+        h, tau, _, _ = lapack.dgeqrf(P)
+    else:
+        h, tau = np.linalg.qr(P, mode="raw")
+        h = np.swapaxes(h, -1, -2)  # (..., n, m), LAPACK's column-major result
     R = np.triu(h[..., :m, :])
     Y = np.tril(h, -1)
     idx = np.arange(m)
@@ -136,7 +141,16 @@ def polynomial_part(ns, resid):
 def linalg_solve_triangular(R, B):
     """Solve ``R X = B`` for upper triangular ``R`` (batched)."""
     if R.ndim == 2:
-        return linalg.solve_triangular(R, B, lower=False, check_finite=False)
+        # LAPACK trtrs directly: what scipy.linalg.solve_triangular calls, without
+        # its Python overhead (a fixed cost of every small fit)
+        # (for C-ordered R the transposed system, as scipy does: the same bits)
+        if R.flags.f_contiguous:
+            X, info = lapack.dtrtrs(R, B, lower=0)
+        else:
+            X, info = lapack.dtrtrs(R.T, B, lower=1, trans=1)
+        if info == 0 and B.size:
+            return X
+        return linalg.solve_triangular(R, B, lower=False, check_finite=False)  # raises
     # Batched: numpy's solve is fine for the tiny m x m factors.
     return np.linalg.solve(R, B)
 
@@ -178,12 +192,13 @@ def solve_projected(make_G, b, rho):
     epsilon (:func:`~._tolerances.rho_is_polynomial_limit`; ``rho = inf``
     included) ``G + rho I`` is ``rho I`` to rounding: ``c = b / rho``
     (method ``"limit"``, rcond 1), never NaN. Otherwise Cholesky (LAPACK
-    ``potrf``). Since ``G`` is positive semi-definite, the reciprocal
-    condition number of ``G + rho I`` is at least ``rho / (||G|| + rho)``
-    (the norm bounded from the triangle): when that bound already reaches
-    :data:`~._tolerances.RCOND_WARN` it is returned as ``rcond`` (no warning
-    can be due); otherwise the 1-norm condition estimate of ``pocon`` is
-    computed (about a tenth of the Cholesky's time). If the factorisation fails
+    ``potrf``). Since ``G`` is positive semi-definite, its largest eigenvalue
+    is at most its trace, and the reciprocal condition number of
+    ``G + rho I`` is at least ``rho / (tr G + rho)``: when that bound already
+    reaches :data:`~._tolerances.RCOND_WARN` it is returned as ``rcond`` (no
+    warning can be due; it costs ``O(k)``); otherwise the 1-norm condition
+    estimate of ``pocon`` is computed (about a tenth of the Cholesky's time,
+    with the 1-norm bounded from the triangle). If the factorisation fails
     or the reciprocal condition number is at most
     :func:`~._tolerances.singular_tolerance` the system is numerically
     singular and a truncated eigendecomposition gives the minimum-norm
@@ -201,18 +216,23 @@ def solve_projected(make_G, b, rho):
     k = M.shape[0]
     if k == 0:
         return ProjectedSolve(np.zeros_like(b), 1.0, "cholesky")
-    gnorm = lapack.dlantr("1", M) + lapack.dlantr("I", M)  # >= ||G||_1 >= lambda_max
-    if rho_is_polynomial_limit(rho, gnorm):
+    diag = M.flat[:: k + 1]
+    # G is positive semi-definite: its trace bounds its largest eigenvalue
+    # (O(k), and tighter than a norm of the triangle for these kernels).
+    top = max(float(diag.sum()), 0.0)
+    if rho_is_polynomial_limit(rho, top):
         return ProjectedSolve(b / rho, 1.0, "limit")
+    # Every eigenvalue of G + rho I lies in [rho, top + rho]: its reciprocal
+    # condition number is at least this.
+    bound = rho / (top + rho) if top + rho > 0 else 0.0
+    anorm = None
+    if bound < RCOND_WARN:  # the estimate will be needed: the 1-norm, before potrf
+        anorm = lapack.dlantr("1", M) + lapack.dlantr("I", M) + rho  # >= ||G + rho I||_1
     M.flat[:: k + 1] += rho
-    anorm = gnorm + rho
-    # G is positive semi-definite, so every eigenvalue of G + rho I lies in
-    # [rho, gnorm + rho]: its reciprocal condition number is at least this.
-    bound = rho / anorm
     c, info = lapack.dpotrf(M, lower=0, overwrite_a=1, clean=0)
     rcond = 0.0
     if info == 0:
-        if bound >= RCOND_WARN:
+        if anorm is None:
             rcond = bound  # guaranteed well conditioned: no estimate needed
         else:
             rcond, info = lapack.dpocon(c, anorm)

@@ -26,6 +26,7 @@ import numpy as np
 from scipy import linalg
 from scipy.linalg import lapack
 
+from ._criteria import effective_dof
 from ._fit import group_sums
 from ._kernel import blas_context, single_blas_thread
 from ._linalg import (
@@ -36,7 +37,7 @@ from ._linalg import (
     project_blocks,
     project_vector,
 )
-from ._tolerances import UNISOLVENT_RTOL, rho_is_polynomial_limit
+from ._tolerances import UNISOLVENT_RTOL, rho_is_polynomial_limit, singular_tolerance
 
 __all__ = [
     "PathFit",
@@ -137,7 +138,7 @@ def _truncation(ev):
     """Eigenvalues at or below this are numerically zero (per problem)."""
     k = ev.shape[-1]
     top = np.abs(ev).max(axis=-1, keepdims=True) if k else np.ones(ev.shape[:-1] + (1,))
-    return k * np.finfo(float).eps * np.maximum(top, np.finfo(float).tiny)
+    return singular_tolerance(k, top)
 
 
 def _inverse_denominator(ev, rhos):
@@ -199,10 +200,12 @@ def path_hat_diag(sp, rhos):
 
 
 def path_trace_hat(sp, rhos):
-    """``trace(H) = m + sum_k ev_k / (ev_k + rho)`` of shape ``(..., R)``."""
-    m = sp.R.shape[-1]
-    frac = sp.ev[..., :, None] * _inverse_denominator(sp.ev, rhos)
-    return m + frac.sum(axis=-2)
+    """``trace(H) = m + sum_k ev_k / (ev_k + rho)`` of shape ``(..., R)``.
+
+    The effective degrees of freedom of :func:`._criteria.effective_dof` (the
+    one definition) for the spectral form ``sp``.
+    """
+    return effective_dof(sp.ev, rhos, sp.R.shape[-1])
 
 
 class PathFit(NamedTuple):
