@@ -430,6 +430,21 @@ def _row(row):
     )
 
 
+def rows_from_log(lines):
+    """The table rows back from the lines :func:`run` printed (``_row``'s fixed columns)."""
+    rows = []
+    for line in lines:
+        parts = line[51:].split(None, 5) if len(line) > 51 else []
+        try:
+            surface, rms, vertex, dt, ratio = map(float, parts[:5])
+        except ValueError:
+            continue
+        setting = parts[5].strip() if len(parts) > 5 else ""
+        metrics = {"surface": surface, "rms_h": rms, "vertex": vertex}
+        rows.append((line[:24].strip(), line[25:51].strip(), setting, metrics, dt, ratio))
+    return rows
+
+
 def rst_table(rows):
     """The rows as an RST list-table (for docs/user_guide/surface_benchmark.rst)."""
     lines = [
@@ -563,7 +578,21 @@ def main(argv=None):
     parser.add_argument("--only", default=None, help="comma-separated peer names to run")
     parser.add_argument("--outliers", action="store_true", help="also the outlier masks")
     parser.add_argument("--rst", default=None, help="also write the table as RST to this file")
+    parser.add_argument(
+        "--rst-from",
+        nargs="+",
+        default=None,
+        metavar="LOG",
+        help="only print the RST table of the rows in these saved outputs of earlier runs",
+    )
     args = parser.parse_args(argv)
+    if args.rst_from:
+        lines = []
+        for path in args.rst_from:
+            with open(path) as f:
+                lines += f.read().splitlines()
+        print(rst_table(rows_from_log(lines)))
+        return
     levels = [float(v) for v in args.levels.split(",")]
     shape_levels = [float(v) for v in args.shape_levels.split(",")]
     names = None if args.only is None else set(args.only.split(","))

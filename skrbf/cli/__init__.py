@@ -295,6 +295,7 @@ _SMOOTH_OPTIONS = {
     "criterion": "--criterion",
     "n_bootstraps": "--bootstraps",
     "n_passes": "--iterations",
+    "outlier_threshold": "--outlier-threshold",
     "random_state": "--seed",
 }
 
@@ -328,6 +329,10 @@ def _smooth_command(args, progress):
         random_state=args.seed,
         verbose=args.verbose,
     )
+    if args.outlier_threshold is not None:
+        if not args.remove_outliers:
+            raise UserError("argument --outlier-threshold: only used with --remove-outliers")
+        smoother.set_params(outlier_threshold=args.outlier_threshold)
     _check_estimator_params(smoother, _SMOOTH_OPTIONS)
     progress.update(f"reading {args.input}")
     points, properties = _read_input(args.input)
@@ -365,25 +370,36 @@ def _smooth_command(args, progress):
             out = smoother.fit_transform(points)
     except ValueError as exc:  # the smoother's message for data it cannot smooth
         raise UserError(f"cannot smooth {args.input!r}: {_one_line(exc)}") from None
+    normals = smoother.normals_ if with_normals else None
+    n_points, removed = points.shape[0], ""
+    if args.remove_outliers:  # rows dropped from every column alike
+        keep = ~np.asarray(smoother.outlier_mask_, dtype=bool)
+        if not keep.any():
+            raise UserError(
+                f"--remove-outliers: every point of {args.input!r} is an outlier (outlier score "
+                f"above {smoother.outlier_threshold:g}); nothing was written"
+            )
+        points, out = points[keep], out[keep]
+        normals = None if normals is None else normals[keep]
+        properties = {k: v[keep] for k, v in properties.items()}
+        removed = (
+            f"; removed {keep.size - keep.sum()} outlier(s) (outlier score above "
+            f"{smoother.outlier_threshold:g})"
+        )
     progress.update(f"writing {args.output}")
     existed = os.path.exists(args.output)
     try:
-        write_point_cloud(
-            args.output,
-            out,
-            normals=smoother.normals_ if with_normals else None,
-            properties=properties,
-        )
+        write_point_cloud(args.output, out, normals=normals, properties=properties)
     except OSError as exc:
         left = f"{args.output!r} is unchanged" if existed else "nothing was written"
         raise UserError(f"cannot write {args.output!r}: {exc.strerror or exc}; {left}") from None
     moved = np.sqrt(((out - points) ** 2).sum(axis=1))
     progress.message(
-        f"Smoothed {points.shape[0]} points from {args.input} with k = {args.neighbors}, "
+        f"Smoothed {n_points} points from {args.input} with k = {args.neighbors}, "
         f"{args.selection} {args.criterion} selection: degree "
         f"{_describe(smoother.degree_, 'degree')}, rho {_describe(smoother.rho_, 'rho')}, "
         f"{smoother.n_passes_} pass(es); mean displacement "
-        f"{moved.mean():.4g} (max {moved.max():.4g}); wrote {args.output} "
+        f"{moved.mean():.4g} (max {moved.max():.4g}){removed}; wrote {args.output} "
         f"in {time.perf_counter() - t0:.1f} s",
         sys.stdout,
     )
@@ -540,6 +556,21 @@ def _build_parser():
         default=None,
         help="write the unit normals of the smoothed surface (nx ny nz), replacing any "
         "in the input (default: yes for a .ply OUTPUT, no for .xyz)",
+    )
+    smooth.add_argument(
+        "--remove-outliers",
+        action="store_true",
+        help="leave out of OUTPUT the points whose distance to the local surface, in units "
+        "of the estimated noise, is above the outlier threshold (the smoother's outlier_mask_), "
+        "with their normals and properties",
+    )
+    smooth.add_argument(
+        "--outlier-threshold",
+        type=float,
+        default=None,
+        metavar="T",
+        help="the outlier score above which --remove-outliers leaves a point out "
+        "(default: LocalTPSSmoother's outlier_threshold)",
     )
     smooth.add_argument(
         "--seed",

@@ -296,3 +296,61 @@ def test_smooth_xyz_to_ply_writes_normals_by_default(tmp_path, capsys):
     assert list(read_point_cloud(dst, return_properties=True)[1]) == ["nx", "ny", "nz"]
     assert main(["smooth", str(src), str(dst), "--neighbors", "15", "--no-normals"]) == 0
     assert read_point_cloud(dst, return_properties=True)[1] == {}
+
+
+# ------------------------------------------------ --remove-outliers (issue 12)
+def _scan_with_outliers(path, n=300, n_out=6, seed=7):
+    """A noisy height field with a few points far off it, as PLY with an id per row."""
+    plyfile = pytest.importorskip("plyfile")
+    _, noisy = _noisy_height_field(n, seed=seed)
+    far = np.arange(0, n, n // n_out)[:n_out]
+    noisy[far, 2] += 0.5  # 25 noise sds above the surface
+    v = np.empty(n, dtype=[("x", "f8"), ("y", "f8"), ("z", "f8"), ("id", "i4"), ("red", "u1")])
+    v["x"], v["y"], v["z"] = noisy.T
+    v["id"] = np.arange(n)
+    v["red"] = np.arange(n) % 256
+    plyfile.PlyData([plyfile.PlyElement.describe(v, "vertex")]).write(str(path))
+    return noisy, far
+
+
+def test_smooth_remove_outliers_drops_rows_consistently(tmp_path, capsys):
+    from skrbf.surface import LocalTPSSmoother
+
+    src, dst, kept_all = tmp_path / "scan.ply", tmp_path / "out.ply", tmp_path / "all.ply"
+    noisy, far = _scan_with_outliers(src)
+    argv = ["smooth", str(src), str(dst), "--neighbors", "20", "--remove-outliers"]
+    assert main(argv) == 0
+    summary = capsys.readouterr().out
+    # the same smoothing from Python: its outlier_mask_ says which rows go
+    reference = LocalTPSSmoother(n_neighbors=20, random_state=0)
+    expected = reference.fit_transform(noisy)
+    mask = reference.outlier_mask_
+    assert mask[far].all()  # the far points are flagged ...
+    assert mask.sum() < 0.1 * mask.size  # ... and not much else
+    points, properties = read_point_cloud(dst, return_properties=True)
+    np.testing.assert_array_equal(properties["id"], np.flatnonzero(~mask))
+    np.testing.assert_array_equal(properties["red"], np.flatnonzero(~mask) % 256)
+    np.testing.assert_allclose(points, expected[~mask], rtol=0, atol=1e-12)
+    normals = np.column_stack([properties[c] for c in ("nx", "ny", "nz")])
+    np.testing.assert_allclose(normals, reference.normals_[~mask], rtol=0, atol=1e-12)
+    threshold = reference.outlier_threshold
+    assert f"removed {mask.sum()} outlier(s) (outlier score above {threshold:g})" in summary
+    assert "Smoothed 300 points" in summary
+    # without the option every row is written
+    assert main(["smooth", str(src), str(kept_all), "--neighbors", "20"]) == 0
+    assert read_point_cloud(kept_all).shape == (300, 3)
+
+
+def test_smooth_outlier_threshold(tmp_path, capsys):
+    from skrbf.surface import LocalTPSSmoother
+
+    src, dst = tmp_path / "scan.ply", tmp_path / "out.xyz"
+    noisy, _ = _scan_with_outliers(src)
+    argv = ["smooth", str(src), str(dst), "--neighbors", "20", "--remove-outliers"]
+    assert main([*argv, "--outlier-threshold", "1e9"]) == 0  # nothing is that far
+    assert np.loadtxt(dst).shape == (300, 3)
+    assert "removed 0 outlier(s) (outlier score above 1e+09)" in capsys.readouterr().out
+    assert main([*argv, "--outlier-threshold", "2"]) == 0
+    reference = LocalTPSSmoother(n_neighbors=20, outlier_threshold=2.0, random_state=0)
+    reference.fit(noisy)
+    assert np.loadtxt(dst).shape == ((~reference.outlier_mask_).sum(), 3)

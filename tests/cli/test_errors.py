@@ -79,6 +79,18 @@ SMOOTH_ERRORS = [
     (["smooth", "{d}/good.xyz", "{d}/o.xyz", "--seed", "-1"], "--seed: must be an integer from 0"),
     (["smooth", "{d}/good.xyz", "{d}/o.xyz", "--criterion", "aic"], "invalid choice: 'aic'"),
     (["smooth", "{d}/good.xyz"], "the following arguments are required: OUTPUT"),
+    (
+        ["smooth", "{d}/good.xyz", "{d}/o.xyz", "--outlier-threshold", "3"],
+        "argument --outlier-threshold: only used with --remove-outliers",
+    ),
+    (
+        ["smooth", "{d}/good.xyz", "{d}/o.xyz", "--remove-outliers", "--outlier-threshold", "x"],
+        "argument --outlier-threshold: invalid float value: 'x'",
+    ),
+    (
+        ["smooth", "{d}/good.xyz", "{d}/o.xyz", "--remove-outliers", "--outlier-threshold=-1"],
+        "argument --outlier-threshold: must be",
+    ),
 ]
 PAPER_ERRORS = [
     (["paper", "{d}/p", "--points", "0"], "--points=0 must be at least 2"),
@@ -232,6 +244,21 @@ def test_vertex_list_property_is_one_line(files, capsys, no_computing):
     _check_one_line(
         capsys.readouterr().err, f"input: '{path}': the vertex property 'tags' is a list property"
     )
+
+
+def test_every_point_an_outlier_is_one_line(files, capsys, monkeypatch):
+    original = LocalTPSSmoother.fit_transform
+
+    def all_outliers(self, points, y=None):
+        out = original(self, points)
+        self.outlier_mask_ = np.ones(out.shape[0], dtype=bool)
+        return out
+
+    monkeypatch.setattr(LocalTPSSmoother, "fit_transform", all_outliers)
+    argv = ["smooth", f"{files}/good.xyz", f"{files}/o.xyz", "--neighbors", "15"]
+    assert main([*argv, "--remove-outliers"]) == 2
+    _check_one_line(capsys.readouterr().err, "--remove-outliers: every point of")
+    assert not (files / "o.xyz").exists()
 
 
 def test_write_failure_after_smoothing_keeps_the_input(files, capsys, monkeypatch):
