@@ -18,6 +18,21 @@ input's (lower is better), and the wall time, for
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
 [--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
 
+Times are wall seconds and, with ``plane`` among the methods, the ratio to
+the PCA plane projection timed in the same process (a machine-independent
+measure on a shared machine); the 1-minute load average is printed.
+
+``--normals``: for the skrbf methods, the mean / median angle (degrees)
+between the estimated normals and the clean mesh's vertex normals, for
+``normals_`` (from the fitted gradients) and ``frame_normals_`` (PCA), and
+the fraction oriented against the mesh's.
+
+``--outliers F``: move a fraction ``F`` of the points (chosen at random)
+along the clean mesh's normal by 6 to 20 noise standard deviations (random
+sign) before smoothing, and report the detection and false-positive rates
+of ``outlier_mask_`` (``outlier_threshold`` 3 and 4); the surface distance
+is then over the other points.
+
 ``python benchmarks/bench_surface.py --peers [options]``: skrbf's default
 beside MeshLab APSS/RIMLS, CGAL jet/bilateral and Open3D's filters, each
 tuned with the ground truth (benchmarks/_surface_peers.py; ``--peers
@@ -25,14 +40,17 @@ tuned with the ground truth (benchmarks/_surface_peers.py; ``--peers
 """
 
 import argparse
+import os
 import sys
 import time
 
 import numpy as np
 
+from skrbf._core._spacing import mean_nn_distance
 from skrbf.datasets import add_noise, load_bunny
 from skrbf.surface import LocalTPSSmoother, distance_to_mesh
 from skrbf.surface._frames import local_frames, neighborhoods
+from skrbf.surface._metrics import normal_angle_error, vertex_normals
 
 
 def cgal_jet(points, k):
@@ -54,6 +72,14 @@ def pca_plane(points, k):
     return points - np.einsum("ij,ij->i", points - origin, n)[:, None] * n
 
 
+def _timed(timings, name, run, *args):
+    """``run(*args)``, its wall time stored in ``timings[name]``."""
+    t0 = time.perf_counter()
+    result = run(*args)
+    timings[name] = time.perf_counter() - t0
+    return result
+
+
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else list(argv)
     if "--peers" in argv:  # the tuned classical peers beside skrbf's default
@@ -68,6 +94,8 @@ def main(argv=None):
         default="auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane",
         help="comma-separated subset of the methods to run",
     )
+    parser.add_argument("--normals", action="store_true", help="normal angle errors")
+    parser.add_argument("--outliers", type=float, default=0.0, help="fraction of outliers")
     args = parser.parse_args(argv)
     chosen = set(args.methods.split(","))
     bunny = load_bunny()
@@ -90,41 +118,83 @@ def main(argv=None):
         methods["skrbf blend=True (loo)"] = lambda P: LocalTPSSmoother(
             50, blend=True, random_state=0
         )
-    print(f"{'method':<34}" + "".join(f"{'level ' + str(lv):>16}" for lv in levels))
-    rows = {}
+    ref_normals = vertex_normals(V, F)
+    in_mesh = np.linalg.norm(ref_normals, axis=1) > 0  # vertices of some face
+    h = mean_nn_distance(V)
+    rng = np.random.default_rng(0)
+    rows, normal_rows, outlier_rows = {}, {}, {}
     for lv in levels:
         noisy = add_noise(V, lv, random_state=0)
-        base = distance_to_mesh(noisy, V, F).mean()
+        keep = np.ones(len(V), dtype=bool)
+        if args.outliers:
+            out = rng.choice(np.flatnonzero(in_mesh), int(args.outliers * len(V)), replace=False)
+            amount = rng.choice([-1.0, 1.0], out.size) * rng.uniform(6, 20, out.size) * lv * h
+            noisy[out] += ref_normals[out] * amount[:, None]
+            keep[out] = False
+        base = distance_to_mesh(noisy[keep], V, F).mean()
+        timings = {}
+        if "plane" in chosen:
+            plane = _timed(timings, "plane", pca_plane, noisy, 50)
         for name, make in methods.items():
-            t0 = time.perf_counter()
             smoother = make(noisy)
-            out = smoother.fit_transform(noisy)
-            dt = time.perf_counter() - t0
-            ratio = distance_to_mesh(out, V, F).mean() / base
+            out_pts = _timed(timings, name, smoother.fit_transform, noisy)
+            ratio = distance_to_mesh(out_pts[keep], V, F).mean() / base
             deg = "avg" if smoother.estimators_ else "/".join(map(str, np.unique(smoother.degree_)))
             rho = "" if smoother.estimators_ else f" r{np.median(smoother.rho_):.3g}"
-            detail = f"d{deg} p{smoother.n_passes_}{rho}"
-            rows.setdefault(name, []).append(f"{ratio:6.3f} {dt:4.0f}s {detail}")
+            rows.setdefault(name, []).append((ratio, name, f"d{deg} p{smoother.n_passes_}{rho}"))
+            if args.normals:
+                cells = []
+                for nrm in (smoother.normals_, smoother.frame_normals_):
+                    ok = in_mesh & keep
+                    angle, flipped = normal_angle_error(nrm[ok], ref_normals[ok])
+                    cells.append(f"{angle.mean():5.2f}/{np.median(angle):5.2f}/{flipped:.3f}")
+                normal_rows.setdefault(name, []).append(" ".join(cells))
+            if args.outliers:
+                truth = ~keep
+                cells = [
+                    f"{(smoother.outlier_score_[truth] > t).mean():.3f}/"
+                    f"{(smoother.outlier_score_[~truth] > t).mean():.4f}"
+                    for t in (3.0, 4.0)
+                ]
+                outlier_rows.setdefault(name, []).append(" ".join(cells))
         if "jet" in chosen:
-            t0 = time.perf_counter()
-            jet = cgal_jet(noisy, 50)
-            dt = time.perf_counter() - t0
+            jet = _timed(timings, "jet", cgal_jet, noisy, 50)
             rows.setdefault("CGAL jet_smooth_point_set k=50", []).append(
-                "not installed"
+                None
                 if jet is None
-                else f"{distance_to_mesh(jet, V, F).mean() / base:6.3f} {dt:4.0f}s"
+                else (distance_to_mesh(jet[keep], V, F).mean() / base, "jet", "")
             )
         if "plane" in chosen:
-            t0 = time.perf_counter()
-            plane = pca_plane(noisy, 50)
-            dt = time.perf_counter() - t0
             rows.setdefault("PCA plane projection k=50", []).append(
-                f"{distance_to_mesh(plane, V, F).mean() / base:6.3f} {dt:4.0f}s"
+                (distance_to_mesh(plane[keep], V, F).mean() / base, "plane", "")
             )
-        print(f"level {lv} done", flush=True)
+        for name in list(rows):
+            cell = rows[name][-1]
+            if cell is None or isinstance(cell, str):
+                rows[name][-1] = "not installed"
+                continue
+            ratio, key, detail = cell
+            dt = timings[key]
+            rel = f" ({dt / timings['plane']:.0f}x)" if "plane" in timings else ""
+            rows[name][-1] = f"{ratio:6.3f} {dt:5.1f}s{rel} {detail}".rstrip()
+        print(f"level {lv} done (load average {os.getloadavg()[0]:.1f})", flush=True)
+    print(f"{'method':<34}" + "".join(f"{'level ' + str(lv):>34}" for lv in levels))
     for name, cells in rows.items():
-        print(f"{name:<34}" + "".join(f"{c:>22}" for c in cells))
-    print("(ratio of mean distance to the clean surface, smoothed / noisy; wall time)")
+        print(f"{name:<34}" + "".join(f"{c:>34}" for c in cells))
+    print(
+        "(ratio of mean distance to the clean surface, smoothed / noisy; wall time and its "
+        "ratio to the PCA plane projection's; degree, passes, rho)"
+    )
+    if normal_rows:
+        print("\nnormal angle error vs the clean mesh: normals_ | frame_normals_ (PCA), ")
+        print("each mean/median degrees/fraction flipped")
+        for name, cells in normal_rows.items():
+            print(f"{name:<34}" + "".join(f"{c:>40}" for c in cells))
+    if outlier_rows:
+        print(f"\noutliers ({args.outliers:g} of the points): detection/false-positive rate")
+        print("at outlier_threshold 3 | 4")
+        for name, cells in outlier_rows.items():
+            print(f"{name:<34}" + "".join(f"{c:>30}" for c in cells))
 
 
 if __name__ == "__main__":

@@ -19,6 +19,11 @@ __all__ = [
 ]
 
 
+#: Rows per chunk of :func:`build_frames` (bounded temporaries: a few
+#: ``(chunk, k, 3)`` arrays).
+FRAME_CHUNK = 8192
+
+
 def neighborhoods(points, k, *, workers=-1):
     """Indices of the ``k`` nearest neighbors of every point (itself first).
 
@@ -141,9 +146,12 @@ def self_first(idx):
 
 def check_surface(local, idx):
     """Raise ``ValueError`` if some neighborhood spans no surface (collinear)."""
-    uv = local[:, :, :2] - local[:, :, :2].mean(axis=1, keepdims=True)
-    ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", uv, uv))  # ascending
-    flat = ev[:, 0] <= 1e-20 * ev[:, 1]  # singular values 1e-10 apart
+    flat = np.zeros(local.shape[0], dtype=bool)
+    for start in range(0, local.shape[0], FRAME_CHUNK):
+        uv = local[start : start + FRAME_CHUNK, :, :2]
+        uv = uv - uv.mean(axis=1, keepdims=True)
+        ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", uv, uv))  # ascending
+        flat[start : start + FRAME_CHUNK] = ev[:, 0] <= 1e-20 * ev[:, 1]  # sv 1e-10 apart
     if np.any(flat):
         i = int(np.flatnonzero(flat)[0])
         raise ValueError(
@@ -174,12 +182,23 @@ class Frames(NamedTuple):
 def build_frames(frame_points, data_points, k):
     """Neighborhoods and frames from ``frame_points``; ``data_points`` in them.
 
-    Raises ``ValueError`` if a neighborhood is collinear (no surface).
+    The frames are computed in chunks of :data:`FRAME_CHUNK` neighborhoods
+    (row by row the same values). Raises ``ValueError`` if a neighborhood
+    is collinear (no surface).
     """
     idx = self_first(neighborhoods(frame_points, k)[0])
-    origin, basis, radius = local_frames(frame_points, idx)
+    n = idx.shape[0]
+    origin = np.empty((n, frame_points.shape[1]))
+    basis = np.empty((n, 3, 3))
+    radius = np.empty(n)
+    for start in range(0, n, FRAME_CHUNK):
+        sl = slice(start, start + FRAME_CHUNK)
+        origin[sl], basis[sl], radius[sl] = local_frames(frame_points, idx[sl])
     flip = orient_normals(frame_points, basis[:, 2], idx)
     basis[flip, 1:] *= -1  # flip normal and e2: the frame stays right-handed
-    local = to_local(data_points, idx, origin, basis, radius)
+    local = np.empty((n, k, 3))
+    for start in range(0, n, FRAME_CHUNK):
+        sl = slice(start, start + FRAME_CHUNK)
+        local[sl] = to_local(data_points, idx[sl], origin[sl], basis[sl], radius[sl])
     check_surface(local, idx)
     return Frames(idx, origin, basis, radius, local)

@@ -26,7 +26,7 @@ from sklearn.utils import check_array, check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
-from .._core._blend import BlendAccumulator, blend, member_weights
+from .._core._blend import BlendAccumulator, member_weights, normalize_weights
 from .._core._fit import group_sums
 from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
 from .._core._multi import make_problems, many_path_errors, stacked_fits
@@ -297,7 +297,7 @@ def _fit_heights(frames, selection, chunk_size, data_points=None):
     normals = normal_sum / np.linalg.norm(normal_sum, axis=1, keepdims=True)
     loo *= frames.radius
     if data_points is not None:
-        smoothed = _blend(frames, w_fit, data_points)
+        smoothed = _blend(frames, w_fit, data_points, chunk_size)
         return _Heights(coef, poly, w_fit, smoothed, normals, loo)
     center = local[:, 0, :].copy()
     center[:, 2] = w_fit[:, 0]
@@ -331,18 +331,25 @@ def _blend_weights(local):
     return member_weights(local[:, :, :2], local[:, 0, :2])
 
 
-def _blend(frames, heights, data_points):
+def _blend(frames, heights, data_points, chunk_size):
     """Blend every fit's estimates of its members: ``(n, 3)``.
 
     Member ``m`` of neighborhood ``i`` is moved along the normal of frame
     ``i`` onto fit ``i`` (height ``heights[i, m]``); each point is moved by
-    the partition-of-unity blend (:func:`~skrbf._core._blend.blend`) of the
-    moves of the fits it belongs to (weights :func:`_blend_weights`).
+    the partition-of-unity blend of the moves of the fits it belongs to
+    (weights :func:`_blend_weights`, normalized by
+    :func:`~skrbf._core._blend.normalize_weights`, accumulated
+    ``chunk_size`` neighborhoods at a time by
+    :class:`~skrbf._core._blend.BlendAccumulator`).
     """
     n = data_points.shape[0]
-    move = (heights - frames.local[:, :, 2]) * frames.radius[:, None]  # (n, k)
-    moves = move[:, :, None] * frames.basis[:, None, 2, :]  # (n, k, 3)
-    return data_points + blend(frames.idx, _blend_weights(frames.local), moves, n)
+    W, _ = normalize_weights(frames.idx, _blend_weights(frames.local), n)
+    acc = BlendAccumulator(n, (3,))
+    for start in range(0, n, chunk_size):
+        sl = slice(start, start + chunk_size)
+        move = (heights[sl] - frames.local[sl, :, 2]) * frames.radius[sl, None]  # (c, k)
+        acc.add(frames.idx[sl], W[sl], move[:, :, None] * frames.basis[sl, None, 2, :])
+    return data_points + acc.out
 
 
 def _path_fits(local, degree, rhos):

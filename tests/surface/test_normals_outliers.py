@@ -185,3 +185,17 @@ def test_uneven_density_half_sphere():
         assert dist[part].mean() < 0.75 * base[part].mean()
     assert _angles(sm.normals_, clean).mean() < 6.0
     assert sm.outlier_mask_.mean() < 0.03
+
+
+# ------------------------------------------------------------------ chunking
+@pytest.mark.parametrize(
+    "params",
+    [{}, {"blend": True}, {"selection": "local", "degree": 1, "n_passes": 2}],
+)
+def test_chunked_equals_unchunked(params):
+    _, noisy = _sphere(600, 0.02, 9)
+    big = LocalTPSSmoother(20, n_select=100, random_state=0, **params).fit(noisy)
+    small = LocalTPSSmoother(20, n_select=100, chunk_size=7, random_state=0, **params).fit(noisy)
+    for name in ("smoothed_points_", "normals_", "outlier_score_", "rho_"):
+        np.testing.assert_allclose(getattr(small, name), getattr(big, name), rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(small.outlier_mask_, big.outlier_mask_)
