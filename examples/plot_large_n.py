@@ -24,7 +24,7 @@ X = rng.uniform(size=(100_000, 2))
 y = franke(X) + 0.05 * rng.normal(size=X.shape[0])
 
 t0 = time.perf_counter()
-cv = ThinPlateSplineCV(n_basis=100, criterion="gcv", random_state=0).fit(X, y)
+cv = ThinPlateSplineCV(n_basis=120, criterion="gcv", random_state=0).fit(X, y)
 elapsed = time.perf_counter() - t0
 check = cv.best_estimator_.k_check_
 print(

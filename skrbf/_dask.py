@@ -144,25 +144,24 @@ def _chunk_stats(x, y, w):
     pos = _positive(w, x.shape[0])
     xp = x[pos]
     out["n_pos"] = int(xp.shape[0])
-    out["big"] = float(np.abs(xp).max()) if xp.size and out["finite_x"] else 0.0
+    big = float(np.abs(xp).max()) if xp.size and out["finite_x"] else 0.0
+    out["big"] = big
+    # the column sums in units of this chunk's largest coordinate (no overflow)
+    out["sum"] = (xp / big).sum(axis=0) if big > 0 else np.zeros(x.shape[1])
     return out
 
 
-def _chunk_sum(x, w, big):
-    x = np.asarray(x)
-    return (x[_positive(w, x.shape[0])] / big).sum(axis=0)
-
-
-def _chunk_span(x, w, shift):
+def _chunk_spread(x, w, shift):
+    """This chunk's ``max |x - shift|`` and largest squared radius in units of it."""
     x = np.asarray(x)
     D = x[_positive(w, x.shape[0])] - shift
-    return float(np.abs(D).max()) if D.size else 0.0
-
-
-def _chunk_radius(x, w, shift, span):
-    x = np.asarray(x)
-    D = x[_positive(w, x.shape[0])] - shift
-    return float(((D / span) ** 2).sum(axis=1).max()) if D.size else 0.0
+    if not D.size:
+        return 0.0, 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        span = float(np.abs(D).max())
+        if span == 0.0 or not np.isfinite(span):
+            return span, 0.0
+        return span, float(((D / span) ** 2).sum(axis=1).max())
 
 
 def _chunk_take(x, y, w, local):
@@ -199,21 +198,27 @@ def _blocks(X, y, w):
 
 
 def _normalization(blocks, stats, n_pos, d):
-    """:func:`skrbf._core._fit.normalize` of the rows with positive weight, by chunks."""
+    """:func:`skrbf._core._fit.normalize` of the rows with positive weight, by chunks.
+
+    The same quantities (centroid of ``X / big``, the largest offset
+    ``span``, the largest radius in units of ``span``) from per-chunk
+    partial results in two passes; equal to the in-memory normalisation to
+    rounding.
+    """
     import dask
     from dask import delayed
 
     big = max(s["big"] for s in stats)
     if big == 0.0 or not np.isfinite(big):
         return Normalization(np.zeros(d), 1.0)
-    sums = dask.compute(*[delayed(_chunk_sum)(x, w, big) for x, _, w in blocks])
-    shift = (np.sum(sums, axis=0) / n_pos) * big
+    total = np.sum([s["sum"] * (s["big"] / big) for s in stats if s["big"] > 0], axis=0)
+    shift = (total / n_pos) * big
     overflow = ValueError(
         "The coordinates of X span more than the largest double (their distances "
         "from the centroid overflow); rescale X."
     )
-    with np.errstate(over="ignore", invalid="ignore"):
-        span = max(dask.compute(*[delayed(_chunk_span)(x, w, shift) for x, _, w in blocks]))
+    parts = dask.compute(*[delayed(_chunk_spread)(x, w, shift) for x, _, w in blocks])
+    span = max(p[0] for p in parts)
     if not np.isfinite(span):
         raise overflow
     if span == 0.0:
@@ -223,7 +228,7 @@ def _normalization(blocks, stats, n_pos, d):
             f"The coordinates of X are spread over only {span:.3g}, below the "
             f"smallest normal double ({TINY:.3g}); rescale X."
         )
-    radius = max(dask.compute(*[delayed(_chunk_radius)(x, w, shift, span) for x, _, w in blocks]))
+    radius = max(r * (sp / span) ** 2 for sp, r in parts if sp > 0)
     with np.errstate(over="ignore"):
         scale = float(span * np.sqrt(radius))
     if not np.isfinite(scale):
@@ -231,8 +236,12 @@ def _normalization(blocks, stats, n_pos, d):
     return Normalization(shift, scale)
 
 
-def _gather(blocks, counts, positions):
-    """Rows at ``positions`` (sorted, among the rows of positive weight; ``None``: all)."""
+def _gather(blocks, counts, positions, *, compute=True):
+    """Rows at ``positions`` (sorted, among the rows of positive weight; ``None``: all).
+
+    ``compute=False`` returns the tasks and the function that assembles
+    their results (to compute them together with other work).
+    """
     import dask
     from dask import delayed
 
@@ -245,8 +254,13 @@ def _gather(blocks, counts, positions):
             local = positions[(positions >= a) & (positions < b)] - a
         if local.size:
             tasks.append(delayed(_chunk_take)(x, y, w, local))
-    parts = dask.compute(*tasks)
-    return tuple(np.concatenate([p[j] for p in parts]) for j in range(3))
+
+    def assemble(parts):
+        return tuple(np.concatenate([p[j] for p in parts]) for j in range(3))
+
+    if not compute:
+        return tasks, assemble
+    return assemble(dask.compute(*tasks))
 
 
 def _merge_tree(factors):
@@ -309,11 +323,12 @@ def lowrank_problem(estimator, X, y, sample_weight, *, degree, n_basis, centers,
     factors = [
         delayed(_chunk_factor)(x, yy, ww, basis_d, norm.shift, norm.scale) for x, yy, ww in blocks
     ]
-    factor = dask.compute(_merge_tree(factors))[0]
+    sub, rng = k_check_rows(n_pos, random_state)
+    take, assemble = _gather(blocks, counts, sub, compute=False)
+    factor, parts = dask.compute(_merge_tree(factors), take)  # one round trip
     with single_blas_thread():
         pc = lr.pencil(factor, basis)
-    sub, rng = k_check_rows(n_pos, random_state)
-    Xc, yc, wc = _gather(blocks, counts, sub)
+    Xc, yc, wc = assemble(parts)
     yc = yc.reshape(-1, 1) if yc.ndim == 1 else yc
     check = lr.RowSource(basis, norm.apply(Xc), yc, wc)
     prob = LowRankProblem(
