@@ -148,8 +148,11 @@ def large(sizes, chunk_rows, repeats):
                 t_mem.append(time.perf_counter() - t0)
             Xd = da.from_array(X, chunks=(chunk_rows, 2))
             yd = da.from_array(y, chunks=chunk_rows)
-            Xd, yd = client.persist([Xd, yd])
-            wait([Xd, yd])
+            with warnings.catch_warnings():
+                # the benchmark's data come from this process (a large graph once)
+                warnings.filterwarnings("ignore", message="Sending large graph")
+                Xd, yd = client.persist([Xd, yd])
+                wait([Xd, yd])
             for _ in range(repeats):
                 t0 = time.perf_counter()
                 got = ThinPlateSplineCV(**params).fit(Xd, yd)
