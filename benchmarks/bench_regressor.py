@@ -88,10 +88,11 @@ def time_interleaved(tasks, repeats, clock=time.perf_counter):
     return {k: statistics.median(v) for k, v in times.items()}
 
 
-def fixed_cost(rng, n=100, runs=300):
+def fixed_cost(rng, n, runs, clock=time.perf_counter):
     """Minimum times at small N: the fit, SciPy's fit and the parts of the fit
     that scikit-learn's conventions require (parameter and input validation),
-    all in this process, interleaved."""
+    all in this process, interleaved; the minimum is the least disturbed by a
+    shared machine's load."""
     from sklearn.utils.validation import validate_data
 
     X = rng.uniform(size=(n, 2))
@@ -108,12 +109,13 @@ def fixed_cost(rng, n=100, runs=300):
     best = {k: float("inf") for k in tasks}
     for _ in range(runs):
         for k, f in tasks.items():
-            t0 = time.perf_counter()
+            t0 = clock()
             f()
-            best[k] = min(best[k], time.perf_counter() - t0)
+            best[k] = min(best[k], clock() - t0)
     print(
-        f"fixed cost at N={n} (min of {runs} wall-time runs): "
+        f"fixed cost at N={n} (min of {runs} runs): "
         + ", ".join(f"{k} {v * 1e6:.0f} us" for k, v in best.items())
+        + f"; skrbf/scipy {best['skrbf fit'] / best['scipy fit']:.2f}"
     )
 
 
@@ -174,7 +176,8 @@ def run(args):
             f"{t['skrbf'] / t['scipy']:>12.2f} {t['skrbf'] / t['floor']:>12.2f}",
             flush=True,
         )
-    fixed_cost(rng)
+    fixed_cost(rng, 100, 300, clock)
+    fixed_cost(rng, 500, 60, clock)
     if args.no_predict:
         return
 

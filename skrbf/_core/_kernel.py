@@ -124,7 +124,7 @@ def single_blas_thread():
             for lib in _blas_libraries():
                 n = lib.get_num_threads()
                 if n != 1:
-                    lib.set_num_threads(1)
+                    _set_threads(lib, 1)
                     saved.append((lib, n))
             _LIMIT_STATE["saved"] = saved
         _LIMIT_STATE["depth"] += 1
@@ -135,8 +135,25 @@ def single_blas_thread():
             _LIMIT_STATE["depth"] -= 1
             if _LIMIT_STATE["depth"] == 0:
                 for lib, n in _LIMIT_STATE["saved"]:
-                    lib.set_num_threads(n)
+                    _set_threads(lib, n)
                 _LIMIT_STATE["saved"] = None
+
+
+def _set_threads(lib, n):
+    """Set a library's (process-wide) thread count from whichever thread calls.
+
+    threadpoolctl lets only one Python thread (the first that set a limit)
+    change OpenBLAS's process-wide count and silently ignores the others, so
+    a limit taken in a worker thread (joblib's threading backend) would do
+    nothing. skrbf serialises its own changes under ``_LIMIT_LOCK``: it takes
+    control for the change and gives it up afterwards.
+    """
+    clear = getattr(lib, "clear_controlling_thread", None)
+    if clear is not None:
+        clear(force=True)
+    lib.set_num_threads(n)
+    if clear is not None:
+        clear(force=True)
 
 
 #: Systems of at most this many rows are factorised with BLAS on one thread:

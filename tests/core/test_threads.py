@@ -1,6 +1,7 @@
 """skrbf's BLAS and kernel threads: fixed by the configuration, never by load (issue 11)."""
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 import pytest
@@ -51,6 +52,27 @@ def test_single_blas_thread_restores_and_nests():
             assert all(c == 1 for c in _blas_counts())
         assert all(c == 1 for c in _blas_counts())  # the outer one still holds
         assert blas_thread_limit() == 1
+    assert _blas_counts() == before
+
+
+def test_single_blas_thread_works_in_worker_threads():
+    # threadpoolctl ignores limits set by a thread other than the first one
+    # that set any; the engine's tasks run as threads under joblib's
+    # threading backend and must still get one BLAS thread.
+    before = _blas_counts()
+    with single_blas_thread():  # the main thread sets a limit first
+        pass
+
+    def in_thread():
+        with single_blas_thread():
+            return _blas_counts()
+
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        inside = pool.submit(in_thread).result()
+    assert all(c == 1 for c in inside)
+    assert _blas_counts() == before
+    with threadpool_limits(limits=1, user_api="blas"):  # the main thread still controls
+        assert all(c == 1 for c in _blas_counts())
     assert _blas_counts() == before
 
 
