@@ -210,7 +210,7 @@ def check_rhos(rhos, *, name="rhos", sort=False):
         Parameter name for the messages.
     sort : bool, default=False
         Return the distinct values in increasing order (for callers that
-        refine between neighbours of the grid); otherwise in the given
+        refine between neighbors of the grid); otherwise in the given
         order, duplicates kept.
 
     Returns

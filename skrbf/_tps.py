@@ -72,7 +72,7 @@ def conditioning_message(rcond, rho):
 class _Fitted(NamedTuple):
     """Everything one fit computes (2-D coefficients), before assignment."""
 
-    centers_n: np.ndarray  # centres in normalized coordinates
+    centers_n: np.ndarray  # centers in normalized coordinates
     coef_n: np.ndarray  # RBF weights in normalized units (n, t)
     poly_coef_n: np.ndarray  # polynomial in normalized coordinates (m, t)
     centers: np.ndarray
@@ -126,7 +126,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         \begin{bmatrix} a \\ \lambda \end{bmatrix} =
         \begin{bmatrix} 0 \\ y \end{bmatrix}.
 
-    This is the minimiser of ``sum_i w_i (y_i - s(x_i))^2 + rho * J(s)``
+    This is the minimizer of ``sum_i w_i (y_i - s(x_i))^2 + rho * J(s)``
     with ``J(s) = lam^T A lam`` the (scaled) bending energy. ``rho = 0``
     interpolates. With unit weights the fit equals
     ``scipy.interpolate.RBFInterpolator(X, y, kernel="thin_plate_spline",
@@ -148,16 +148,16 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         An int ``k``: the rank-reduced thin plate spline with ``k`` basis
         functions (the polynomial included), fitted to all points by
         penalised least squares in streamed chunks: Wood's (2003)
-        eigen-truncated basis on space-filling centres chosen from the data
+        eigen-truncated basis on space-filling centers chosen from the data
         (``2 k`` candidates, at least ``min(4 k, 200)``, at most 2000). More than the number of
         distinct points is clipped to it with a warning. See
         :ref:`large_n`.
     centers : array-like of shape (n_centers, n_features), default=None
-        Fix the centres of the rank-reduced basis; ``n_basis`` then
+        Fix the centers of the rank-reduced basis; ``n_basis`` then
         defaults to their number, and a smaller ``n_basis`` truncates the
         basis on them.
     random_state : int, RandomState instance or None, default=None
-        Seeds the choice of centres (rank-reduced path only).
+        Seeds the choice of centers (rank-reduced path only).
 
     Attributes
     ----------
@@ -311,9 +311,9 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         For data that do not fit in memory: each call streams one batch
         into the ``k x k`` data factor and refits at ``rho``, so after the
         last batch the model equals ``fit`` on all batches with the same
-        centres (to rounding). The first call fixes the basis: ``centers``
-        when given, otherwise ``n_basis`` centres chosen from the first
-        batch (make it representative); its normalisation is kept. Needs
+        centers (to rounding). The first call fixes the basis: ``centers``
+        when given, otherwise ``n_basis`` centers chosen from the first
+        batch (make it representative); its normalization is kept. Needs
         ``n_basis`` or ``centers``. ``k_check_`` reads the last batch.
         Calling :meth:`fit` starts afresh.
 
@@ -482,7 +482,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         (the pure error of duplicates included), ``N`` the number of samples
         with positive weight and ``H`` the hat matrix; with weights it
         estimates ``sigma`` in ``var(e_i) = sigma^2 / w_i``. Computed on first
-        access and cached (it needs ``tr H``, an ``O(N^3)`` factorisation
+        access and cached (it needs ``tr H``, an ``O(N^3)`` factorization
         that ``fit`` does not make). NaN at ``rho = 0``, where the spline
         interpolates and no estimate exists. A float for 1-D ``y``, an array
         of shape ``(n_targets,)`` otherwise.
@@ -663,7 +663,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         """Hessian of the fitted spline, away from the training points.
 
         The second derivatives of ``r^2 log r`` are singular (like
-        ``log r``) at every centre: queries within ``1e-8 * scale_`` of a
+        ``log r``) at every center: queries within ``1e-8 * scale_`` of a
         training point get NaN and a ``UserWarning``.
 
         Parameters

@@ -29,7 +29,7 @@ shrinkage factors
   ``trace(H) = n_null + sum_j t_j`` (:func:`effective_dof`);
 - the weighted residual sum of squares is
   ``RSS_w = r0 + sum_j q_j^2 (1 - t_j)^2`` (:func:`weighted_rss`);
-- the minimised objective is
+- the minimized objective is
   ``RSS_w + rho J = r0 + sum_j q_j^2 (1 - t_j)`` (:func:`penalized_rss`).
 
 For the exact thin plate spline (:mod:`._path`): ``ev`` are the eigenvalues
@@ -60,7 +60,7 @@ where ``N`` counts the samples with positive weight (duplicates included).
 :func:`reml_criterion` returns ``-l_R`` (half of this; lower is better).
 This is exactly minus the log density of the orthonormal contrasts: the
 rho-independent constants ``-1/2 sum_i log w_i`` (the weights' Jacobian)
-and ``1/2 log|P~^T P~|`` (Harville's normalisation of the contrasts) are
+and ``1/2 log|P~^T P~|`` (Harville's normalization of the contrasts) are
 left out. In Wood's (2011) notation with ``s_j = 1 / ev_j`` the log
 determinant term is ``sum_j log(1 + 1 / (rho s_j))``.
 
@@ -204,7 +204,7 @@ def weighted_rss(ev, q, rhos, r0=0.0):
 
 
 def penalized_rss(ev, q, rhos, r0=0.0):
-    """The minimised objective ``RSS_w + rho J = r0 + sum_j q_j^2 (1 - t_j)``.
+    """The minimized objective ``RSS_w + rho J = r0 + sum_j q_j^2 (1 - t_j)``.
 
     Same arguments and shape as :func:`weighted_rss`.
     """

@@ -135,7 +135,7 @@ def unique_rows(X):
     When all rows are distinct they are returned as given, in the caller's
     order (``inverse`` is then ``arange(n)``); otherwise sorted. The common
     case (no duplicates) is detected by one ``lexsort`` and a comparison of
-    neighbours, several times faster than ``np.unique(axis=0)``.
+    neighbors, several times faster than ``np.unique(axis=0)``.
     """
     n = X.shape[0]
     if n > 1:
@@ -228,7 +228,7 @@ def fit_tps(Xn, y, w, rho_n, powers, K=None, *, P=None):
     Parameters
     ----------
     Xn : ndarray of shape (n, d)
-        Distinct centres, already normalized.
+        Distinct centers, already normalized.
     y : ndarray of shape (n, t)
     w : ndarray of shape (n,)
         Positive weights.
@@ -257,7 +257,7 @@ def dense_fit_bytes(n, n_targets=1, n_terms=3):
     """Peak memory (bytes) of :func:`fit_tps` on ``n`` distinct points.
 
     The ``(n - m)^2`` projected system (the kernel block is evaluated into
-    it and factorised in place) plus the scratch of the kernel's row blocks
+    it and factorized in place) plus the scratch of the kernel's row blocks
     (at most half the matrix) and the ``O(n (m + t))`` vectors.
     """
     k = max(n - n_terms, 0)

@@ -145,7 +145,7 @@ def _set_threads(lib, n):
     threadpoolctl lets only one Python thread (the first that set a limit)
     change OpenBLAS's process-wide count and silently ignores the others, so
     a limit taken in a worker thread (joblib's threading backend) would do
-    nothing. skrbf serialises its own changes under ``_LIMIT_LOCK``: it takes
+    nothing. skrbf serializes its own changes under ``_LIMIT_LOCK``: it takes
     control for the change and gives it up afterwards.
     """
     clear = getattr(lib, "clear_controlling_thread", None)
@@ -156,7 +156,7 @@ def _set_threads(lib, n):
         clear(force=True)
 
 
-#: Systems of at most this many rows are factorised with BLAS on one thread:
+#: Systems of at most this many rows are factorized with BLAS on one thread:
 #: below it LAPACK runs faster on one thread than on several.
 SMALL_SYSTEM = 600
 
@@ -174,7 +174,7 @@ def available_cores():
 
 
 def blas_context(n):
-    """BLAS threads for a factorisation of ``n`` rows: one when small, else the limit.
+    """BLAS threads for a factorization of ``n`` rows: one when small, else the limit.
 
     :func:`single_blas_thread` when ``n <= SMALL_SYSTEM`` (threads cost more
     than they save); otherwise the BLAS thread count in force is left alone:

@@ -1,10 +1,10 @@
-"""Null-space projection and factorisations for the smoothing system.
+"""Null-space projection and factorizations for the smoothing system.
 
 The thin plate spline smoothing system (the paper's Eq. 5, with weights)
 
     [[0, P^T], [P, A + rho W^-1]] [a; lam] = [0; y]
 
-is solved without ever factorising the indefinite saddle-point matrix.
+is solved without ever factorizing the indefinite saddle-point matrix.
 With ``D = W^(1/2)`` and ``lam = D mu`` it becomes the unit-weight system for
 ``A~ = D A D``, ``P~ = D P`` and ``y~ = D y``. The constraint ``P~^T mu = 0``
 says ``mu = Q2 c`` for an orthonormal basis ``Q2`` of the null space of
@@ -198,7 +198,7 @@ def solve_projected(make_G, b, rho):
     reaches :data:`~._tolerances.RCOND_WARN` it is returned as ``rcond`` (no
     warning can be due; it costs ``O(k)``); otherwise the 1-norm condition
     estimate of ``pocon`` is computed (about a tenth of the Cholesky's time,
-    with the 1-norm bounded from the triangle). If the factorisation fails
+    with the 1-norm bounded from the triangle). If the factorization fails
     or the reciprocal condition number is at most
     :func:`~._tolerances.singular_tolerance` the system is numerically
     singular and a truncated eigendecomposition gives the minimum-norm
