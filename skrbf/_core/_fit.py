@@ -31,6 +31,8 @@ __all__ = [
     "RCOND_WARN",
     "Normalization",
     "TPSFit",
+    "check_scale",
+    "check_span",
     "check_unisolvent",
     "dense_fit_bytes",
     "fit_tps",
@@ -109,24 +111,46 @@ def normalize(X):
     with np.errstate(over="ignore", invalid="ignore"):
         D = X - shift
         span = float(np.abs(D).max())
-    overflow = ValueError(
-        "The coordinates of X span more than the largest double (their distances "
-        "from the centroid overflow); rescale X."
-    )
-    if not np.isfinite(span):
-        raise overflow
-    if span == 0.0:
+    if not check_span(span):
         return Normalization(shift, 1.0)
+    with np.errstate(over="ignore"):
+        scale = float(span * np.sqrt(((D / span) ** 2).sum(axis=1).max()))
+    return Normalization(shift, check_scale(scale))
+
+
+_OVERFLOW_MESSAGE = (
+    "The coordinates of X span more than the largest double (their distances "
+    "from the centroid overflow); rescale X."
+)
+
+
+def check_span(span):
+    """The checks of :func:`normalize` on ``span``, the largest coordinate offset.
+
+    ``span`` is ``max |X - shift|`` over all coordinates. Raises the
+    ``ValueError`` of :func:`normalize` when it overflowed or is below the
+    smallest normal double; returns ``False`` when it is 0 (all points equal:
+    ``scale = 1``), ``True`` otherwise. For every computation of the
+    normalization (in memory here, by chunks for Dask arrays).
+    """
+    if not np.isfinite(span):
+        raise ValueError(_OVERFLOW_MESSAGE)
+    if span == 0.0:
+        return False
     if span < TINY:
         raise ValueError(
             f"The coordinates of X are spread over only {span:.3g}, below the "
             f"smallest normal double ({TINY:.3g}); rescale X."
         )
-    with np.errstate(over="ignore"):
-        scale = float(span * np.sqrt(((D / span) ** 2).sum(axis=1).max()))
+    return True
+
+
+def check_scale(scale):
+    """``scale`` (the largest distance from the centroid), or the ``ValueError``
+    of :func:`normalize` when it overflowed."""
     if not np.isfinite(scale):
-        raise overflow
-    return Normalization(shift, scale)
+        raise ValueError(_OVERFLOW_MESSAGE)
+    return scale
 
 
 def unique_rows(X):
