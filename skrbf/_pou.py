@@ -38,6 +38,7 @@ from ._core._patches import (
     PatchFits,
     build_cover,
     check_patches_unisolvent,
+    covering_patches,
     evaluate_patches,
     evaluation_subset,
     local_frames,
@@ -104,12 +105,21 @@ class _Prepared(NamedTuple):
     per_task: int  # patches per task (fixed: results independent of n_jobs)
 
 
-def _prepare(est, X, y, sample_weight):
+class _Data(NamedTuple):
+    """Validated input, normalised once."""
+
+    inp: object  # FitInput
+    norm: Normalization
+    Xg: np.ndarray  # (G, d) distinct locations, normalised
+
+
+def _validate(est, X, y, sample_weight, patch_sizes):
     inp = prepare_fit_input(est, X, y, sample_weight)
     m = n_polynomial_terms(inp.X.shape[1], est.degree)
-    if est.patch_size <= m:
+    small = [p for p in patch_sizes if p <= m]
+    if small:
         raise ValueError(
-            f"patch_size={est.patch_size} is too small: a degree-{est.degree} thin plate "
+            f"patch_size={small[0]} is too small: a degree-{est.degree} thin plate "
             f"spline in {inp.X.shape[1]} dimension(s) has {m} polynomial terms, so each "
             f"patch needs more than {m} points; use patch_size >= {m + 1} (a few times "
             "more is better)."
@@ -117,14 +127,20 @@ def _prepare(est, X, y, sample_weight):
     norm = normalize(inp.centers)
     Xg = norm.apply(inp.centers)
     check_unisolvent(Xg, est.degree)
-    cover = build_cover(Xg, est.patch_size, float(est.overlap), est.weight)
+    return _Data(inp, norm, Xg)
+
+
+def _prepare(est, data, patch_size):
+    """The cover of ``patch_size`` and each patch's local problem."""
+    inp, norm, Xg = data
+    cover = build_cover(Xg, patch_size, float(est.overlap), est.weight)
     Xm = Xg[cover.members]
     frames = local_frames(Xm)
     Xl = (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
     bad = check_patches_unisolvent(Xl, est.degree)
     if bad >= 0:
         raise ValueError(
-            f"The {est.patch_size} points of patch {bad} (around "
+            f"The {patch_size} points of patch {bad} (around "
             f"{norm.shift + norm.scale * cover.centers[bad]}) do not determine a "
             f"polynomial of degree {est.degree}: they lie (numerically) on a line or "
             "plane of lower dimension. Increase patch_size"
@@ -138,6 +154,20 @@ def _prepare(est, X, y, sample_weight):
     n = cover.members.shape[1]
     per_task = max(1, _TASK_ENTRIES // (n * n))
     return _Prepared(inp, norm, cover, frames, Xl, yl, dl, W, per_task)
+
+
+class _Evaluation(NamedTuple):
+    """One cover's criteria along its grid and its choice (CV)."""
+
+    rhos: np.ndarray
+    errors: dict
+    dof: np.ndarray
+    best: int  # grid index chosen (global choice)
+    error: float  # the criterion of the chosen fit
+    patch_rhos: np.ndarray  # (P,)
+    coef: object  # (P, n, t) at the chosen rhos when stored, else None
+    poly_coef: object
+    rcond: object
 
 
 def _chunks(patches, per_task):
@@ -318,7 +348,7 @@ class _PoUBase(RegressorMixin, BaseEstimator):
         return tags
 
 
-_SHARED_PARAMETERS = """
+_PATCH_SIZE = """
     patch_size : int, default=100
         Number of (distinct) training points each patch's exact spline is
         fitted to. Every patch has this size; its weight's support is the
@@ -326,6 +356,20 @@ _SHARED_PARAMETERS = """
         follow finer detail and cost less per point (``O(patch_size**2)``
         per sample); more than the number of distinct points gives one
         patch: the exact :class:`ThinPlateSplineRegressor`.
+"""
+
+_PATCH_SIZES = """
+    patch_size : int or list of int, default=100
+        Number of (distinct) training points each patch's exact spline is
+        fitted to (see :class:`PartitionOfUnityTPSRegressor`). A list gives
+        candidates: each is evaluated along its whole rho path on the same
+        evaluation points, and the pair ``(patch_size, rho)`` with the best
+        criterion is chosen. Larger patches approach the global spline on
+        smooth data (a size above the number of distinct points is the exact
+        spline); smaller ones follow finer detail at less cost.
+"""
+
+_SHARED_PARAMETERS = """
     overlap : float, default=3.0
         About how many patches each point belongs to (``>= 1``): the k-d
         tree's cells hold at most ``ceil(patch_size / overlap)`` points, one
@@ -404,6 +448,7 @@ class PartitionOfUnityTPSRegressor(_PoUBase):
         :class:`ThinPlateSplineRegressor` (length squared). ``0``
         interpolates: each patch does, so the blend does too.
 """
+        + _PATCH_SIZE
         + _SHARED_PARAMETERS
         + """
     Attributes
@@ -480,7 +525,8 @@ class PartitionOfUnityTPSRegressor(_PoUBase):
             ``patch_size`` not above the number of polynomial terms, or a
             patch whose points do not determine the polynomial.
         """
-        prep = _prepare(self, X, y, sample_weight)
+        data = _validate(self, X, y, sample_weight, [self.patch_size])
+        prep = _prepare(self, data, self.patch_size)
         P = prep.cover.members.shape[0]
         model = _fit_model(self, prep, np.full(P, float(self.rho)))
         self._set_common(prep, model)
@@ -521,6 +567,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         matrices of up to 32 patches spread over the data (scale-free, as
         :class:`ThinPlateSplineCV`'s).
 """
+        + _PATCH_SIZES
         + _SHARED_PARAMETERS
         + """
     criterion : {"loo", "gcv"}, default="loo"
@@ -550,13 +597,16 @@ class PartitionOfUnityTPSCV(_PoUBase):
     patch_rhos_ : ndarray of shape (n_patches,)
         Each patch's rho.
     rhos_ : ndarray of shape (n_rhos,)
-        The grid searched (units of ``X``).
+        The grid searched for the chosen patch size (units of ``X``).
+    patch_size_ : int
+        The chosen patch size.
     cv_results_ : dict of ndarray
-        Per grid rho: ``param_rho``, ``params``, ``loo_error``, ``gcv``
-        (NaN at ``rho = 0``), ``training_error``, ``effective_dof`` (trace
-        of the blended hat matrix) and ``rank_<column>`` of the criteria.
+        Per candidate ``(patch_size, rho)``: ``param_patch_size``,
+        ``param_rho``, ``params``, ``loo_error``, ``gcv`` (NaN at
+        ``rho = 0``), ``training_error``, ``effective_dof`` (trace of the
+        blended hat matrix) and ``rank_<column>`` of the criteria.
     best_index_ : int
-        Index of the chosen grid rho (``"global"``).
+        Index of the chosen candidate in ``cv_results_`` (``"global"``).
     best_error_ : float
         The criterion of the blended surface that was fitted.
     best_score_ : float
@@ -595,6 +645,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
     _parameter_constraints: dict = {
         "rhos": [None, NumberInterval(Integral, 2, None, closed="left"), "array-like"],
         **_COMMON_CONSTRAINTS,
+        "patch_size": [NumberInterval(Integral, 2, None, closed="left"), "array-like"],
         "criterion": [StrOptions({"loo", "gcv"})],
         "loss": [StrOptions({"absolute", "squared"}), callable],
         "rho_selection": [StrOptions({"global", "per_patch"})],
@@ -666,19 +717,82 @@ class PartitionOfUnityTPSCV(_PoUBase):
             polynomial, or a criterion undefined on every grid rho (GCV on
             the grid ``[0]``).
         """
-        prep = _prepare(self, X, y, sample_weight)
-        rhos = self._grid(prep)
+        sizes = self._patch_sizes()
+        data = _validate(self, X, y, sample_weight, sizes)
+        inp = data.inp
+        per_patch = self.rho_selection == "per_patch"
+        locs = everything = None  # evaluation locations: one set for every patch size
+        rows, best, offset = [], None, 0
+        for size in sizes:
+            prep = _prepare(self, data, size)
+            if locs is None:
+                sub = None if per_patch else evaluation_subset(prep.cover, prep.W, self.n_select)
+                locs = np.arange(inp.centers.shape[0]) if sub is None else sub.locations
+                everything = sub is None
+            ev = self._evaluate(prep, self._grid(prep), locs, everything)
+            rows.append((size, ev))
+            if best is None or ev.error < best[1].error:
+                best = (prep, ev, offset + ev.best, size)
+            offset += ev.rhos.size
+        prep, ev, best_index_, best_size = best
+        if ev.coef is not None:
+            _warn_conditioning(ev.rcond, stacklevel=4)
+            model = _model(self, prep, ev.coef, ev.poly_coef)
+        else:
+            model = _fit_model(self, prep, ev.patch_rhos)
+        results = {
+            "param_patch_size": np.ma.MaskedArray(
+                np.concatenate([np.full(e.rhos.size, s) for s, e in rows]).astype(object),
+                mask=False,
+            ),
+            "param_rho": np.ma.MaskedArray(
+                np.concatenate([e.rhos for _, e in rows]).astype(object), mask=False
+            ),
+            "params": [{"patch_size": int(s), "rho": float(r)} for s, e in rows for r in e.rhos],
+        }
+        for col in rows[0][1].errors:
+            v = np.concatenate([e.errors[col] for _, e in rows])
+            results[col] = v
+            results[f"rank_{col}"] = rank_errors(v)
+        results["effective_dof"] = np.concatenate([e.dof for _, e in rows])
+        self._set_common(prep, model)
+        self.rhos_ = ev.rhos
+        self.cv_results_ = results
+        self.best_index_ = int(best_index_)
+        self.patch_size_ = int(best_size)
+        self.patch_rhos_ = ev.patch_rhos
+        self.rho_ = float(np.median(ev.patch_rhos)) if per_patch else float(ev.rhos[ev.best])
+        self.best_error_ = float(ev.error)
+        self.best_score_ = -float(ev.error)
+        self.n_select_ = int(locs.size)
+        return self
+
+    def _patch_sizes(self):
+        sizes = self.patch_size
+        if isinstance(sizes, Integral):
+            return [int(sizes)]
+        sizes = list(sizes)
+        if not sizes or not all(
+            isinstance(p, Integral) and not isinstance(p, bool) and p >= 2 for p in sizes
+        ):
+            raise ValueError(
+                "patch_size must be an int >= 2 or a non-empty list of them; "
+                f"got {self.patch_size!r}."
+            )
+        return sorted(set(int(p) for p in sizes))
+
+    def _evaluate(self, prep, rhos, locs, everything):
+        """The blended criteria of one cover along ``rhos`` at ``locs``; the choice."""
         inp = prep.inp
         G = inp.centers.shape[0]
         R, t = rhos.size, inp.y.shape[1]
         P, n = prep.cover.members.shape
         m = n_polynomial_terms(prep.Xl.shape[2], self.degree)
         per_patch = self.rho_selection == "per_patch"
-        sub = None if per_patch else evaluation_subset(prep.cover, prep.W, self.n_select)
-        patches = np.arange(P) if sub is None else sub.patches
+        patches = np.arange(P) if everything else covering_patches(prep.cover, prep.W, locs)
         # Without a subset, keep every patch's spline at every rho when that fits
         # the budget (then no second pass is needed).
-        store = sub is None and 8 * P * (n + m) * R * t <= _STORE_BYTES
+        store = everything and 8 * P * (n + m) * R * t <= _STORE_BYTES
         rhos_n = _local_rhos(np.broadcast_to(rhos, (P, R)), prep)
         acc = [BlendAccumulator(G, (R, t)), BlendAccumulator(G, (R, t)), BlendAccumulator(G, (R,))]
         # The per-patch fit: each patch's values at its own rho.
@@ -698,8 +812,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 coefs.append(res.coef)
                 polys.append(res.poly_coef)
                 rconds.append(res.rcond)
-        locs = np.arange(G) if sub is None else sub.locations
-        samples = np.flatnonzero(np.isin(inp.group_of, locs)) if sub is not None else slice(None)
+        samples = slice(None) if everything else np.flatnonzero(np.isin(inp.group_of, locs))
         g = inp.group_of[samples]
 
         def criteria(accs, grid):
@@ -718,40 +831,22 @@ class PartitionOfUnityTPSCV(_PoUBase):
         best = best_index(errors[column], self.criterion)
         if per_patch:
             j = np.concatenate(choice)
-            patch_rhos = rhos[j]
             # GCV's "rho > 0" test: the per-patch fit interpolates only if every patch does.
-            best_error = float(criteria(own, np.array([patch_rhos.max()]))[column][0])
+            error = float(criteria(own, np.array([rhos[j].max()]))[column][0])
         else:
             j = np.full(P, best)
-            patch_rhos = rhos[j]
-            best_error = float(errors[column][best])
+            error = float(errors[column][best])
+        coef = poly = rcond = None
         if store:
 
             def pick(blocks):
                 return np.take_along_axis(np.concatenate(blocks), _index(j, 4), axis=2)[:, :, 0]
 
-            _warn_conditioning(np.concatenate(rconds)[np.arange(P), j], stacklevel=4)
-            model = _model(self, prep, pick(coefs), pick(polys))
-        else:
-            model = _fit_model(self, prep, patch_rhos)
-        results = {
-            "param_rho": np.ma.MaskedArray(rhos.astype(object), mask=False),
-            "params": [{"rho": float(r)} for r in rhos],
-        }
-        for col, v in errors.items():
-            results[col] = v
-            results[f"rank_{col}"] = rank_errors(v)
-        results["effective_dof"] = acc[2].out[locs].sum(axis=0)
-        self._set_common(prep, model)
-        self.rhos_ = rhos
-        self.cv_results_ = results
-        self.best_index_ = int(best)
-        self.patch_rhos_ = patch_rhos
-        self.rho_ = float(np.median(patch_rhos)) if per_patch else float(rhos[best])
-        self.best_error_ = best_error
-        self.best_score_ = -best_error
-        self.n_select_ = int(locs.size)
-        return self
+            coef, poly = pick(coefs), pick(polys)
+            rcond = np.concatenate(rconds)[np.arange(P), j]
+        return _Evaluation(
+            rhos, errors, acc[2].out[locs].sum(axis=0), best, error, rhos[j], coef, poly, rcond
+        )
 
     def _patch_choice(self, prep, sl, res, rhos):
         """Grid index per patch of ``sl`` by its own criterion."""

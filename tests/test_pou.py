@@ -367,3 +367,22 @@ def test_near_duplicates_warn_not_nan():
         )
     assert any("patch systems are" in str(r.message) for r in rec)
     assert np.all(np.isfinite(reg.predict(X)))
+
+
+def test_patch_size_candidates():
+    X, y = _surface(300, seed=25)
+    rhos = np.geomspace(1e-5, 1e-1, 6)
+    both = PartitionOfUnityTPSCV(rhos, patch_size=[1000, 25], n_select=None).fit(X, y)
+    small = PartitionOfUnityTPSCV(rhos, patch_size=25).fit(X, y)
+    exact = ThinPlateSplineCV(rhos, criterion="loo").fit(X, y)
+    res = both.cv_results_
+    assert list(res["param_patch_size"]) == [25] * 6 + [1000] * 6
+    assert_allclose(res["loo_error"][:6], small.cv_results_["loo_error"], rtol=1e-12)
+    assert_allclose(res["loo_error"][6:], exact.cv_results_["loo_error"], rtol=1e-8)
+    assert both.best_index_ == int(np.argmin(res["loo_error"]))
+    assert both.patch_size_ == res["params"][both.best_index_]["patch_size"]
+    assert both.best_error_ == res["loo_error"][both.best_index_]
+    with pytest.raises(ValueError, match="patch_size must be an int >= 2 or a non-empty list"):
+        PartitionOfUnityTPSCV(patch_size=[]).fit(X, y)
+    with pytest.raises(ValueError, match="patch_size=2 is too small"):
+        PartitionOfUnityTPSCV(patch_size=[2, 50]).fit(X, y)

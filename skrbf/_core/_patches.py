@@ -46,6 +46,7 @@ __all__ = [
     "Subset",
     "build_cover",
     "check_patches_unisolvent",
+    "covering_patches",
     "evaluate_patches",
     "evaluation_subset",
     "kd_cells",
@@ -84,28 +85,42 @@ class Cover(NamedTuple):
 
 
 def kd_cells(X, cap):
-    """Leaves of a k-d tree of ``X`` with at most ``cap`` points each.
+    """Leaves of a k-d tree of ``X``: ``ceil(N / cap)`` cells of nearly equal size.
 
-    Median split along the axis of largest extent (ties broken by the lowest
-    axis; points ordered stably), depth first, left before right: the
-    leaves are returned in a fixed, spatially coherent order, as index
-    arrays.
+    A cell of ``s`` points that is to become ``L > 1`` leaves is split along
+    its axis of largest extent (ties: the lowest axis; points ordered
+    stably) into ``L // 2`` leaves' worth of points,
+    ``round(s * (L // 2) / L)``, on its lower side and the rest on its upper
+    side, so every leaf holds ``N / L`` points to within one and at most
+    ``cap``. All cells of one level are split at once (one stable sort per
+    level): ``O(N log(N / cap))`` in a few numpy calls. The leaves come out
+    in depth-first order, lower side first (a fixed, spatially coherent
+    order), as index arrays.
     """
     X = np.asarray(X, dtype=float)
-    stack = [np.arange(X.shape[0])]
-    leaves = []
-    while stack:
-        idx = stack.pop()
-        if idx.size <= cap:
-            leaves.append(idx)
-            continue
-        pts = X[idx]
-        axis = int(np.argmax(pts.max(axis=0) - pts.min(axis=0)))
-        order = np.argsort(pts[:, axis], kind="stable")
-        half = idx.size // 2
-        stack.append(idx[order[half:]])
-        stack.append(idx[order[:half]])
-    return leaves
+    N = X.shape[0]
+    order = np.arange(N)
+    starts = np.array([0], dtype=np.intp)
+    sizes = np.array([N], dtype=np.intp)
+    leaves = np.array([max(1, ceil(N / cap))], dtype=np.intp)
+    while np.any(leaves > 1):
+        split = leaves > 1
+        Xo = X[order]
+        width = np.maximum.reduceat(Xo, starts, axis=0) - np.minimum.reduceat(Xo, starts, axis=0)
+        axis = np.argmax(width, axis=1)
+        seg = np.repeat(np.arange(starts.size), sizes)
+        key = np.where(split[seg], Xo[np.arange(N), axis[seg]], 0.0)
+        order = order[np.lexsort((key, seg))]
+        low_leaves = leaves // 2
+        low = np.where(split, np.rint(sizes * low_leaves / leaves).astype(np.intp), sizes)
+        starts = np.stack([starts, starts + low], axis=1).reshape(-1)
+        sizes = np.stack([low, sizes - low], axis=1).reshape(-1)
+        leaves = np.stack(
+            [np.where(split, low_leaves, leaves), np.where(split, leaves - low_leaves, 0)], axis=1
+        ).reshape(-1)
+        keep = leaves > 0
+        starts, sizes, leaves = starts[keep], sizes[keep], leaves[keep]
+    return np.split(order, starts[1:])
 
 
 def _knn(tree, centers, n):
@@ -146,7 +161,9 @@ def build_cover(X, patch_size, overlap, kind="quartic"):
         )
     cap = max(1, ceil(patch_size / overlap))
     cells = kd_cells(X, cap)
-    centers = np.stack([X[c].mean(axis=0) for c in cells])
+    sizes = np.array([c.size for c in cells])
+    starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    centers = np.add.reduceat(X[np.concatenate(cells)], starts, axis=0) / sizes[:, None]
     tree = cKDTree(X)
     radii, members = _knn(tree, centers, patch_size)
     weights = member_weights(X[members], centers, radii, kind)
@@ -421,7 +438,7 @@ class Subset(NamedTuple):
     patches: np.ndarray
 
 
-def evaluation_subset(cover, W, n_select, group=16):
+def evaluation_subset(cover, W, n_select, group=64):
     """About ``n_select`` locations, in compact groups spread over the data.
 
     The k-d tree's cells, in tree order, are taken in runs of ``group``
@@ -443,7 +460,12 @@ def evaluation_subset(cover, W, n_select, group=16):
         return None
     take = np.unique(np.linspace(0, n_groups - 1, k).round().astype(int))
     locs = np.sort(np.concatenate([c for g in take for c in cells[g * group : (g + 1) * group]]))
+    return Subset(locs, covering_patches(cover, W, locs))
+
+
+def covering_patches(cover, W, locations):
+    """Indices of the patches with a positive weight ``W`` at some of ``locations``."""
+    G = int(max(cover.members.max() + 1, np.max(locations, initial=-1) + 1))
     mask = np.zeros(G, dtype=bool)
-    mask[locs] = True
-    need = (mask[cover.members] & (W > 0)).any(axis=1)
-    return Subset(locs, np.flatnonzero(need))
+    mask[locations] = True
+    return np.flatnonzero((mask[cover.members] & (W > 0)).any(axis=1))
