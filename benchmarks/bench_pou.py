@@ -1,0 +1,251 @@
+"""Partition-of-unity thin plate splines against scipy's local RBF and the global splines.
+
+Rows (one process, methods side by side, the same data for each):
+
+- ``bumps``: 300 Gaussian bumps (widths 0.01-0.05, amplitudes N(0, 1)) on
+  the unit square, noise sd 0.05; N scattered training points, held-out
+  error against the noise-free surface at 10,000 uniform points.
+- ``fbm``: a fractional-Brownian surface (Hurst 0.8, spectral synthesis on a
+  1024 x 1024 grid over the unit square, scaled to sd 1; the truth is its
+  bilinear interpolant), noise sd 0.05; held out as ``bumps``.
+- ``bunny``: the Stanford bunny's front (vertices whose area-weighted
+  normal has z-component > 0.5), heights ``z(x, y)``: 80% of them for
+  training, with noise sd 0.5 h (h = 0.001, the mean vertex spacing) added,
+  20% held out (error against their scanned heights).
+- ``franke``: smooth data, Franke's function, N = 2000, noise sd 0.05; error
+  on a 100 x 100 grid.
+
+Methods; ``time`` is ``fit`` + ``predict`` of the 10,000 held-out points,
+``map`` adds a prediction on a 316 x 316 grid (1e5 points, as for a map):
+scipy's local mode costs per query, the patch fits per training point:
+
+- ``pou``: ``PartitionOfUnityTPSCV()`` with its defaults, rho chosen from the
+  data (blended exact leave-one-out);
+- ``scipy``: ``RBFInterpolator(kernel="thin_plate_spline", neighbors=50,
+  smoothing=s)`` at its best ``s`` of a grid **chosen with the truth** (an
+  oracle choice skrbf does not get); the time is one fit + predict at that s;
+- ``lowrank``: the global rank-reduced ``ThinPlateSplineCV(n_basis=k,
+  criterion="gcv")``;
+- ``franke`` only: the exact ``ThinPlateSplineCV(criterion="loo")`` and
+  ``PartitionOfUnityTPSCV(patch_size=[100, 300, 1000])``.
+
+The machine is shared: read the ratios, not the absolute times.
+
+Run: ``python benchmarks/bench_pou.py`` (``--sizes 10000 30000 100000``,
+``--rows bumps fbm bunny franke``, ``--basis 1000``).
+"""
+
+import argparse
+import time
+
+import numpy as np
+
+NOISE = 0.05
+SEED = 0
+N_TEST = 10_000
+
+
+# ---------------------------------------------------------------- surfaces
+def bumps_surface(seed=1, n_bumps=300):
+    rng = np.random.default_rng(seed)
+    C = rng.uniform(size=(n_bumps, 2))
+    S = rng.uniform(0.01, 0.05, n_bumps)
+    A = rng.standard_normal(n_bumps)
+
+    def f(X):
+        out = np.empty(X.shape[0])
+        for s in range(0, X.shape[0], 10_000):
+            d2 = ((X[s : s + 10_000, None, :] - C[None]) ** 2).sum(-1)
+            out[s : s + 10_000] = np.exp(-d2 / (2 * S**2)) @ A
+        return out
+
+    return f
+
+
+def fbm_surface(seed=2, size=1024, hurst=0.8):
+    from scipy.interpolate import RegularGridInterpolator
+
+    rng = np.random.default_rng(seed)
+    k = np.fft.fftfreq(size) * size
+    kk = np.sqrt(k[:, None] ** 2 + k[None, :] ** 2)
+    kk[0, 0] = np.inf
+    amp = kk ** (-(hurst + 1.0))
+    phase = np.exp(2j * np.pi * rng.uniform(size=(size, size)))
+    field = np.fft.ifft2(amp * phase * rng.standard_normal((size, size))).real
+    field = (field - field.mean()) / field.std()
+    g = np.linspace(0.0, 1.0, size)
+    interp = RegularGridInterpolator((g, g), field)
+    return lambda X: interp(np.clip(X, 0.0, 1.0))
+
+
+def synthetic(name, n, seed=SEED):
+    f = bumps_surface() if name == "bumps" else fbm_surface()
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(size=(n, 2))
+    y = f(X) + NOISE * rng.standard_normal(n)
+    Xt = rng.uniform(size=(N_TEST, 2))
+    return X, y, Xt, f(Xt)
+
+
+def bunny_heights(seed=SEED):
+    from skrbf.datasets import load_bunny
+
+    b = load_bunny()
+    V, F = b.vertices, b.faces
+    fn = np.cross(V[F[:, 1]] - V[F[:, 0]], V[F[:, 2]] - V[F[:, 0]])  # area-weighted
+    vn = np.zeros_like(V)
+    for j in range(3):
+        np.add.at(vn, F[:, j], fn)
+    norm = np.linalg.norm(vn, axis=1)
+    front = np.flatnonzero(norm > 0)
+    front = front[vn[front, 2] / norm[front] > 0.5]
+    rng = np.random.default_rng(seed)
+    perm = rng.permutation(front)
+    n_train = int(0.8 * perm.size)
+    tr, te = perm[:n_train], perm[n_train:]
+    h = 0.001
+    y = V[tr, 2] + 0.5 * h * rng.standard_normal(tr.size)
+    return V[tr, :2], y, V[te, :2], V[te, 2]
+
+
+def franke_data(n=2000, seed=SEED):
+    from skrbf.datasets import franke, make_franke
+
+    X, y = make_franke(n, noise=NOISE, random_state=seed)
+    g = np.linspace(0, 1, 100)
+    G = np.column_stack([a.ravel() for a in np.meshgrid(g, g)])
+    return X, y, G, franke(G)
+
+
+# ----------------------------------------------------------------- methods
+def rmse(a, b):
+    return float(np.sqrt(np.mean((a - b) ** 2)))
+
+
+MAP_SIDE = 316
+GRID = np.column_stack([a.ravel() for a in np.meshgrid(*[np.linspace(0, 1, MAP_SIDE)] * 2)])
+MAP = {}
+
+
+def timed(make, X, y, Xt):
+    """Time of fit + predict(Xt), and of a further predict on the map grid."""
+    t0 = time.perf_counter()
+    est = make().fit(X, y)
+    pred = est.predict(Xt)
+    t = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    est.predict(_map_points(X))
+    MAP["last"] = t + time.perf_counter() - t0
+    return t, pred, est
+
+
+def _map_points(X):
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    return lo + GRID * (hi - lo)
+
+
+def run_pou(X, y, Xt, ft, **kw):
+    from skrbf import PartitionOfUnityTPSCV
+
+    t, pred, est = timed(lambda: PartitionOfUnityTPSCV(**kw), X, y, Xt)
+    extra = f"P={est.n_patches_}, patch={est.patch_size_}, rho={est.rho_:.3g}"
+    return t, rmse(pred, ft), extra
+
+
+def run_scipy(X, y, Xt, ft, span2):
+    from scipy.interpolate import RBFInterpolator
+
+    best = None
+    for s in span2 * np.array([0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2]):
+        t0 = time.perf_counter()
+        rbf = RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=s)
+        pred = rbf(Xt)
+        t = time.perf_counter() - t0
+        e = rmse(pred, ft)
+        if best is None or e < best[1]:
+            best = (t, e, f"s={s:.3g} (oracle)", rbf, t)
+    t0 = time.perf_counter()
+    best[3](_map_points(X))
+    MAP["last"] = best[4] + time.perf_counter() - t0
+    return best[:3]
+
+
+def run_lowrank(X, y, Xt, ft, k):
+    from skrbf import ThinPlateSplineCV
+
+    t, pred, est = timed(
+        lambda: ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=0), X, y, Xt
+    )
+    return t, rmse(pred, ft), f"k={k}, rho={est.rho_:.3g}"
+
+
+def run_exact(X, y, Xt, ft):
+    from skrbf import ThinPlateSplineCV
+
+    t, pred, est = timed(lambda: ThinPlateSplineCV(criterion="loo"), X, y, Xt)
+    return t, rmse(pred, ft), f"rho={est.rho_:.3g}"
+
+
+def table(rows):
+    head = f"{'data':8s} {'N':>7s} {'method':26s} {'RMSE':>9s} {'time s':>7s} {'map s':>7s} " + (
+        f"{'RMSE/pou':>8s} {'time/pou':>8s} {'map/pou':>8s}  notes"
+    )
+    print(head)
+    print("-" * len(head))
+    for data, n, method, t, tm, e, ref, extra in rows:
+        print(
+            f"{data:8s} {n:7d} {method:26s} {e:9.5f} {t:7.2f} {tm:7.2f} "
+            f"{e / ref[1]:8.2f} {t / ref[0]:8.2f} {tm / ref[3]:8.2f}  {extra}",
+            flush=True,
+        )
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 30_000, 100_000])
+    parser.add_argument("--rows", nargs="+", default=["bumps", "fbm", "bunny", "franke"])
+    parser.add_argument("--basis", type=int, default=400, help="k of the rank-reduced spline")
+    parser.add_argument("--lowrank-max", type=int, default=30_000, help="largest N for lowrank")
+    args = parser.parse_args(argv)
+    rows = []
+
+    def block(data, X, y, Xt, ft, span2, *, lowrank=True):
+        n = X.shape[0]
+        ref = run_pou(X, y, Xt, ft) + (MAP["last"],)
+        out = [(data, n, "pou (defaults, LOO)", ref[0], ref[3], ref[1], ref, ref[2])]
+        t, e, extra = run_scipy(X, y, Xt, ft, span2)
+        out.append((data, n, "scipy neighbors=50", t, MAP["last"], e, ref, extra))
+        if lowrank and n <= args.lowrank_max:
+            t, e, extra = run_lowrank(X, y, Xt, ft, args.basis)
+            out.append((data, n, f"lowrank GCV k={args.basis}", t, MAP["last"], e, ref, extra))
+        table(out)
+        rows.extend(out)
+
+    for name in ("bumps", "fbm"):
+        if name in args.rows:
+            for n in args.sizes:
+                X, y, Xt, ft = synthetic(name, n)
+                block(name, X, y, Xt, ft, 1.0)
+    if "bunny" in args.rows:
+        X, y, Xt, ft = bunny_heights()
+        span2 = float(np.ptp(X, axis=0).max()) ** 2
+        block("bunny", X, y, Xt, ft, span2)
+    if "franke" in args.rows:
+        X, y, G, fg = franke_data()
+        ref = run_pou(X, y, G, fg) + (MAP["last"],)
+        out = [("franke", 2000, "pou (defaults, LOO)", ref[0], ref[3], ref[1], ref, ref[2])]
+        t, e, extra = run_pou(X, y, G, fg, patch_size=[100, 300, 1000])
+        out.append(("franke", 2000, "pou patch=[100,300,1000]", t, MAP["last"], e, ref, extra))
+        t, e, extra = run_exact(X, y, G, fg)
+        out.append(("franke", 2000, "exact ThinPlateSplineCV", t, MAP["last"], e, ref, extra))
+        t, e, extra = run_scipy(X, y, G, fg, 1.0)
+        out.append(("franke", 2000, "scipy neighbors=50", t, MAP["last"], e, ref, extra))
+        table(out)
+        rows.extend(out)
+    print()
+    print("Full table:")
+    table(rows)
+
+
+if __name__ == "__main__":
+    main()
