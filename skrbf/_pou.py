@@ -332,10 +332,12 @@ class _PoUBase(RegressorMixin, BaseEstimator):
         Parameters
         ----------
         X : array-like of shape (n_queries, n_features)
+            Query points (anywhere: the surface is continuous everywhere).
 
         Returns
         -------
         ndarray of shape (n_queries,) or (n_queries, n_targets)
+            The blended surface at ``X``.
         """
         Xg = self._queries(X)
         out = _predict(self._model, Xg)
@@ -510,13 +512,16 @@ class PartitionOfUnityTPSRegressor(_PoUBase):
         Parameters
         ----------
         X : array-like of shape (n_samples, n_features)
+            Training points.
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
+            Targets.
         sample_weight : array-like of shape (n_samples,), default=None
             Non-negative weights (zero-weight samples are ignored).
 
         Returns
         -------
         self : PartitionOfUnityTPSRegressor
+            The fitted smoother.
 
         Raises
         ------
@@ -701,13 +706,16 @@ class PartitionOfUnityTPSCV(_PoUBase):
         Parameters
         ----------
         X : array-like of shape (n_samples, n_features)
+            Training points.
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
+            Targets.
         sample_weight : array-like of shape (n_samples,), default=None
             Non-negative weights (zero-weight samples are ignored).
 
         Returns
         -------
         self : PartitionOfUnityTPSCV
+            The fitted smoother.
 
         Raises
         ------

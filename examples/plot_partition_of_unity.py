@@ -1,0 +1,76 @@
+"""
+Fine detail at large N: the partition-of-unity spline
+=====================================================
+
+A surface with many narrow bumps, sampled at 10,000 scattered points with
+noise. :class:`~skrbf.PartitionOfUnityTPSCV` covers the data with
+overlapping patches, fits an exact thin plate spline on each, blends them
+with smooth weights and chooses rho by the exact leave-one-out error of the
+*blended* surface. The figure shows the truth, the fit, the patches'
+centres and supports, and the criterion along the rho path.
+"""
+
+import time
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from skrbf import PartitionOfUnityTPSCV
+
+rng = np.random.default_rng(0)
+centres = rng.uniform(size=(120, 2))
+widths = rng.uniform(0.02, 0.05, 120)
+heights = rng.standard_normal(120)
+
+
+def surface(X):
+    d2 = ((X[:, None, :] - centres[None]) ** 2).sum(-1)
+    return np.exp(-d2 / (2 * widths**2)) @ heights
+
+
+X = rng.uniform(size=(10_000, 2))
+y = surface(X) + 0.05 * rng.standard_normal(X.shape[0])
+
+t0 = time.perf_counter()
+cv = PartitionOfUnityTPSCV(patch_size=100).fit(X, y)
+seconds = time.perf_counter() - t0
+
+g = np.linspace(0, 1, 150)
+G = np.column_stack([a.ravel() for a in np.meshgrid(g, g)])
+truth = surface(G)
+fit = cv.predict(G)
+rmse = np.sqrt(np.mean((fit - truth) ** 2))
+print(f"{cv.n_patches_} patches of {cv.patch_size_} points, rho = {cv.rho_:.3g}")
+print(f"fit in {seconds:.1f} s; RMSE against the truth on a 150 x 150 grid: {rmse:.4f}")
+
+# %%
+# The truth, the blended fit and the patches
+# ------------------------------------------
+fig, axes = plt.subplots(1, 3, figsize=(12, 4), layout="constrained")
+kw = {"extent": (0, 1, 0, 1), "origin": "lower", "vmin": truth.min(), "vmax": truth.max()}
+axes[0].imshow(truth.reshape(150, 150), **kw)
+axes[0].set_title("truth")
+axes[1].imshow(fit.reshape(150, 150), **kw)
+axes[1].set_title(f"blended fit (RMSE {rmse:.3f})")
+axes[2].scatter(*cv.patch_centers_.T, s=2, color="k")
+for c, r in zip(cv.patch_centers_[::15], cv.patch_radii_[::15], strict=True):
+    axes[2].add_patch(plt.Circle(c, r, fill=False, lw=0.6, color="tab:blue"))
+axes[2].set(xlim=(0, 1), ylim=(0, 1), aspect="equal", title="centres (every 15th support)")
+for ax in axes:
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+# %%
+# The blended leave-one-out error along the rho path
+# --------------------------------------------------
+# One eigendecomposition per patch gives the whole path; the error is that
+# of the blended surface, exact for it (no refits).
+res = cv.cv_results_
+rhos = np.array(res["param_rho"], dtype=float)
+fig, ax = plt.subplots(figsize=(5, 3.5), layout="constrained")
+ax.semilogx(rhos[1:], res["loo_error"][1:], "o-", ms=3, label="blended LOO")
+ax.semilogx(rhos[1:], res["training_error"][1:], "s-", ms=3, label="training")
+ax.axvline(cv.rho_, color="k", lw=0.8, ls="--")
+ax.set(xlabel="rho", ylabel="mean absolute error")
+ax.legend()
+plt.show()
