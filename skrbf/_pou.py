@@ -200,11 +200,12 @@ def _task_path(Xl, yl, dl, rhos_n, degree, with_coef):
 
 def _task_fit(Xl, yl, dl, rho_n, degree):
     with single_blas_thread():
-        if dl is None and yl.shape[-1] == 1:
-            # Unit weights, one target: the batched Cholesky solve of the
-            # small-system engine (no condition estimate).
-            fitted, lam, a = stacked_fits(Xl, yl[..., 0], rho_n, degree)
-            return PatchFits(lam[..., None], a[..., None], fitted[..., None], None)
+        if np.all(rho_n > 0):
+            # The batched Cholesky solves of the small-system engine (no
+            # condition estimate: G + rho I with rho > 0).
+            fitted, lam, a = stacked_fits(Xl, yl, rho_n, degree, d=dl)
+            return PatchFits(lam, a, fitted, None)
+        # Interpolation: the eigendecomposition, with condition numbers.
         return patch_fits(Xl, yl, dl, rho_n, degree)
 
 
