@@ -341,7 +341,16 @@ class _PoUBase(RegressorMixin, BaseEstimator):
             The blended surface at ``X``.
         """
         Xg = self._queries(X)
-        out = _predict(self._model, Xg)
+        with np.errstate(over="ignore", invalid="ignore"):
+            out = _predict(self._model, Xg)
+        bad = ~np.isfinite(out).all(axis=1)
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"The prediction at query point {i} cannot be represented: it lies so far "
+                "from the patches (in units of their radii) that the kernel r^2 log r "
+                "overflows a double."
+            )
         return out[:, 0] if self._y_1d else out
 
     def __sklearn_tags__(self):

@@ -354,6 +354,9 @@ def test_bad_input_messages():
         reg.predict(np.zeros((2, 3)))
     with pytest.raises(ValueError, match="cannot be represented"):
         reg.predict([[1e300, 0.0]])
+    with pytest.raises(ValueError, match="cannot be represented"):
+        reg.predict([[1e152, 0.0]])  # within the global limit, beyond the patches'
+    assert np.all(np.isfinite(reg.predict([[1e100, -1e100]])))
 
 
 def test_near_duplicates_warn_not_nan():
