@@ -200,9 +200,10 @@ def _task_path(Xl, yl, dl, rhos_n, degree, with_coef):
 
 def _task_fit(Xl, yl, dl, rho_n, degree):
     with single_blas_thread():
-        if np.all(rho_n > 0):
+        if np.all(rho_n > 0) and Xl.shape[1] > n_polynomial_terms(Xl.shape[2], degree):
             # The batched Cholesky solves of the small-system engine (no
-            # condition estimate: G + rho I with rho > 0).
+            # condition estimate: G + rho I with rho > 0). Not for patches of
+            # as many points as polynomial terms (no kernel part to solve).
             fitted, lam, a = stacked_fits(Xl, yl, rho_n, degree, d=dl)
             return PatchFits(lam, a, fitted, None)
         # Interpolation: the eigendecomposition, with condition numbers.
