@@ -32,7 +32,9 @@ scipy's local mode costs per query, the patch fits per training point:
 The machine is shared: read the ratios, not the absolute times.
 
 Run: ``python benchmarks/bench_pou.py`` (``--sizes 10000 30000 100000``,
-``--rows bumps fbm bunny franke``, ``--basis 1000``).
+``--rows bumps fbm bunny franke``, ``--basis 400``; ``--repeats 3`` times
+pou and scipy as the minimum of alternating runs, against the load of a
+shared machine).
 """
 
 import argparse
@@ -170,6 +172,23 @@ def run_scipy(X, y, Xt, ft, span2):
     return best[:3]
 
 
+def duel(X, y, Xt, s, repeats):
+    """Minimum over ``repeats`` alternating runs of pou and scipy (at ``s``): fit + predict."""
+    from scipy.interpolate import RBFInterpolator
+
+    from skrbf import PartitionOfUnityTPSCV
+
+    tp, ts = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        PartitionOfUnityTPSCV().fit(X, y).predict(Xt)
+        tp.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=s)(Xt)
+        ts.append(time.perf_counter() - t0)
+    return min(tp), min(ts)
+
+
 def run_lowrank(X, y, Xt, ft, k):
     from skrbf import ThinPlateSplineCV
 
@@ -205,6 +224,9 @@ def main(argv=None):
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 30_000, 100_000])
     parser.add_argument("--rows", nargs="+", default=["bumps", "fbm", "bunny", "franke"])
     parser.add_argument("--basis", type=int, default=400, help="k of the rank-reduced spline")
+    parser.add_argument(
+        "--repeats", type=int, default=1, help="time pou and scipy as the min of alternating runs"
+    )
     parser.add_argument("--lowrank-max", type=int, default=30_000, help="largest N for lowrank")
     args = parser.parse_args(argv)
     rows = []
@@ -215,6 +237,15 @@ def main(argv=None):
         out = [(data, n, "pou (defaults, LOO)", ref[0], ref[3], ref[1], ref, ref[2])]
         t, e, extra = run_scipy(X, y, Xt, ft, span2)
         out.append((data, n, "scipy neighbors=50", t, MAP["last"], e, ref, extra))
+        if args.repeats > 1:
+            s_best = float(extra.split("=")[1].split()[0])
+            tp, ts = duel(X, y, Xt, s_best, args.repeats)
+            ref = (tp,) + ref[1:]
+            out = [
+                (r[0], r[1], r[2], tp if i == 0 else ts, *r[4:6], ref, r[7])
+                for i, r in enumerate(out)
+            ]
+            out = [r[:7] + (r[7] + f", time: min of {args.repeats} alternating runs",) for r in out]
         if lowrank and n <= args.lowrank_max:
             t, e, extra = run_lowrank(X, y, Xt, ft, args.basis)
             out.append((data, n, f"lowrank GCV k={args.basis}", t, MAP["last"], e, ref, extra))
