@@ -150,7 +150,9 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         penalised least squares in streamed chunks: Wood's (2003)
         eigen-truncated basis on space-filling centers chosen from the data
         (``2 k`` candidates, at least ``min(4 k, 200)``, at most 2000). More than the number of
-        distinct points is clipped to it with a warning. See
+        distinct points is clipped to it with a warning. Then ``fit``
+        also accepts ``dask.array`` inputs (each chunk's factor is computed
+        on a worker) and ``predict`` of a dask array returns one. See
         :ref:`large_n`.
     centers : array-like of shape (n_centers, n_features), default=None
         Fix the centers of the rank-reduced basis; ``n_basis`` then

@@ -216,6 +216,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         rows, NaN with ``"gcv"`` or ``"reml"`` beyond 20,000 samples; the
         bootstrap criteria fit each set's own factor).
         ``best_estimator_`` is built from the same factor, without a refit.
+        Then ``fit`` also accepts ``dask.array`` inputs (the factor is
+        computed chunk by chunk on the workers; criteria ``"gcv"`` and
+        ``"reml"``), and ``partial_fit`` streams batches.
     centers : array-like of shape (n_centers, n_features), default=None
         Fixed centres of the rank-reduced basis (``n_basis`` then defaults
         to their number).
