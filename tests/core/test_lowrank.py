@@ -308,3 +308,26 @@ def test_reml_matches_dense_restricted_likelihood(weighted):
     dense = np.array(dense)
     np.testing.assert_allclose(got - got[0], dense - dense[0], rtol=1e-8, atol=1e-8)
     assert np.isinf(lr.reml_from_path(pc, np.array([0.0]))[0])
+
+
+@pytest.mark.parametrize("n_c, rows", [(200, 3000), (37, 100_000 // 7)])
+def test_fused_design_equals_kernel_times_projection(n_c, rows):
+    # several cache blocks (and a ragged last one): the fused evaluation is
+    # the kernel matrix times the projection plus the polynomial, written
+    # into any (rows, k) view
+    from skrbf._core._kernel import polynomial_matrix, tps_kernel
+
+    X, _ = points(rows, seed=21)
+    C = X[lr.select_centers(X, n_c, np.random.RandomState(0))]
+    basis = lr.make_basis(C, polynomial_powers(2, 1), n_c // 2)
+    expected = np.hstack(
+        [tps_kernel(X, basis.centers) @ basis.M, polynomial_matrix(X, basis.powers)]
+    )
+    assert rows > lr._BLOCK_BYTES // (8 * n_c)  # more than one block
+    assert_rel(lr.design_rows(basis, X), expected, 1e-13)
+    out = np.full((rows, basis.n_basis + 3), np.nan, order="F")
+    lr.design_rows(basis, X, out=out[:, 1 : basis.n_basis + 1])
+    assert_rel(out[:, 1 : basis.n_basis + 1], expected, 1e-13)
+    assert np.isnan(out[:, 0]).all() and np.isnan(out[:, -2:]).all()
+    # a row at a centre: phi(0) = 0 exactly, no NaN from log(0)
+    assert np.isfinite(lr.design_rows(basis, basis.centers)).all()
