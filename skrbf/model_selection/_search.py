@@ -28,7 +28,7 @@ from .._core._rho_cv import (
     criterion_names,
     rank_errors,
 )
-from .._input import NumberInterval, prepare_fit_input
+from .._input import _SAMPLE_WEIGHT_OPTIONS, ZERO_WEIGHT_MESSAGE, NumberInterval, prepare_fit_input
 from .._tps import ThinPlateSplineRegressor
 from .._tps_cv import refit_available, warn_ill_conditioned
 from ..exceptions import ConditioningWarning
@@ -44,16 +44,6 @@ SEARCH_CRITERIA = criterion_names(sources=GENERAL_SOURCES)
 #: Ranked columns of ``cv_results_``.
 _RANKED_COLUMNS = criterion_columns(sources=GENERAL_SOURCES)
 
-_ERROR_COLUMNS = (
-    "training_error",
-    "bootstrap_loo_error",
-    "error_632",
-    "error_632plus",
-    "split_mean_error",
-    "no_information_error",
-    "relative_overfitting_rate",
-)
-
 
 def check_param_grid_names(estimator, candidates, name="param_grid"):
     """Raise ``ValueError`` naming any grid key the estimator does not have."""
@@ -68,8 +58,26 @@ def check_param_grid_names(estimator, candidates, name="param_grid"):
                 )
 
 
-def results_table(candidates, summary, split_errors, criterion_column, fit_time=None):
-    """``cv_results_`` in scikit-learn's format from per-candidate arrays."""
+def check_search_weights(sample_weight, X):
+    """``sample_weight`` checked as :func:`~skrbf._input.prepare_fit_input` checks it.
+
+    The same options and messages as every skrbf estimator (non-negative,
+    finite, one per sample, :data:`~skrbf._input.ZERO_WEIGHT_MESSAGE` when
+    all are zero), without validating ``X``: a general estimator may take
+    any ``X``. Only its length is used.
+    """
+    w = _check_sample_weight(sample_weight, X, **_SAMPLE_WEIGHT_OPTIONS)
+    if not np.any(w > 0):
+        raise ValueError(ZERO_WEIGHT_MESSAGE)
+    return w
+
+
+def results_table(candidates, summary, split_errors):
+    """``cv_results_`` in scikit-learn's format from per-candidate arrays.
+
+    ``summary`` is :func:`~skrbf._core._bootstrap.summarize`'s dict: each of
+    its columns becomes one entry.
+    """
     n = len(candidates)
     results = {"params": candidates}
     names = sorted({k for c in candidates for k in c})
@@ -79,14 +87,12 @@ def results_table(candidates, summary, split_errors, criterion_column, fit_time=
             if name in c:
                 col[i] = c[name]
         results[f"param_{name}"] = col
-    for key in _ERROR_COLUMNS:
-        results[key] = np.asarray(summary[key], dtype=float)
+    for key, values in summary.items():
+        results[key] = np.asarray(values, dtype=float)
     for k, errs in enumerate(split_errors):
         results[f"split{k}_error"] = np.asarray(errs, dtype=float)
     for key in _RANKED_COLUMNS:
         results[f"rank_{key}"] = rank_errors(results[key])
-    if fit_time is not None:
-        results["mean_fit_time"] = np.asarray(fit_time, dtype=float)
     return results
 
 
@@ -295,7 +301,7 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
             )
         check_param_grid_names(self.estimator, candidates)
         if sample_weight is not None:
-            sample_weight = _check_sample_weight(sample_weight, X, ensure_non_negative=True)
+            sample_weight = check_search_weights(sample_weight, X)
         splits = self._splits(X, y, candidates)
         y_arr = np.asarray(y)
         if self.verbose > 0:
@@ -317,7 +323,7 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         summary = summarize(acc, train_err, gamma)
         split_errors = list(np.vstack(acc.split_errors))
         column = CRITERIA[self.criterion].column
-        results = results_table(candidates, summary, split_errors, column)
+        results = results_table(candidates, summary, split_errors)
         best = best_index(results[column], self.criterion)
         best_estimator = full_fits(best) if self.refit else None
 

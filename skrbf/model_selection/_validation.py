@@ -270,13 +270,7 @@ def _result_from(acc, y, full_pred, loss, missing, column):
     gamma = no_information_error(loss, y, full_pred)
     s = summarize(acc, [train_err] * acc.sums.shape[1], [gamma] * acc.sums.shape[1])
     return BootstrapLOOResult(
-        bootstrap_loo_error=float(s["bootstrap_loo_error"][column]),
-        training_error=float(s["training_error"][column]),
-        error_632=float(s["error_632"][column]),
-        error_632plus=float(s["error_632plus"][column]),
-        split_mean_error=float(s["split_mean_error"][column]),
-        no_information_error=float(s["no_information_error"][column]),
-        relative_overfitting_rate=float(s["relative_overfitting_rate"][column]),
+        **{key: float(values[column]) for key, values in s.items()},  # the scalar fields
         point_errors=acc.point_errors()[:, column],
         point_counts=acc.counts.copy(),
         split_errors=np.vstack(acc.split_errors)[:, column],

@@ -7,7 +7,7 @@ from sklearn.linear_model import Ridge
 from sklearn.pipeline import Pipeline
 from sklearn.preprocessing import StandardScaler
 
-from skrbf import ThinPlateSplineRegressor
+from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
 from skrbf.model_selection import (
     BootstrapLOOSearchCV,
     BootstrapLOOSplitter,
@@ -167,3 +167,43 @@ def test_bad_estimator_and_n_jobs(data):
         bootstrap_loo_error(Ridge(), X, y, n_jobs=1.5)
     with pytest.raises(ValueError, match="estimator"):
         BootstrapLOOSearchCV(object(), {"alpha": [1.0]}).fit(X, y)
+
+
+BAD_SAMPLE_WEIGHTS = {
+    "all zero": lambda n: np.zeros(n),
+    "negative": lambda n: np.r_[-1.0, np.ones(n - 1)],
+    "NaN": lambda n: np.r_[np.nan, np.ones(n - 1)],
+    "infinite": lambda n: np.r_[np.inf, np.ones(n - 1)],
+    "too short": lambda n: np.ones(n - 1),
+    "2-D": lambda n: np.ones((n, 2)),
+}
+
+SEARCHES = {
+    "fast path": lambda: BootstrapLOOSearchCV(
+        ThinPlateSplineRegressor(), {"rho": [0.0, 0.1]}, n_bootstraps=4, random_state=0
+    ),
+    "general path": lambda: BootstrapLOOSearchCV(
+        ThinPlateSplineRegressor(), {"rho": [0.1], "degree": [1]}, n_bootstraps=4, random_state=0
+    ),
+    "other estimator": lambda: BootstrapLOOSearchCV(
+        Ridge(), {"alpha": [1.0]}, n_bootstraps=4, random_state=0
+    ),
+}
+
+
+@pytest.mark.parametrize("search", SEARCHES.values(), ids=SEARCHES.keys())
+@pytest.mark.parametrize("weight", BAD_SAMPLE_WEIGHTS.values(), ids=BAD_SAMPLE_WEIGHTS.keys())
+def test_search_bad_sample_weight_message_as_tps_cv(weight, search, data):
+    """The search rejects bad ``sample_weight`` with ThinPlateSplineCV's message."""
+    X, y = data
+    w = weight(len(y))
+    with pytest.raises(ValueError) as cv_error:
+        ThinPlateSplineCV(rhos=[0.0, 0.1], n_bootstraps=4, random_state=0).fit(
+            X, y, sample_weight=w
+        )
+    est = search()
+    with pytest.raises(ValueError) as search_error:
+        est.fit(X, y, sample_weight=w)
+    assert str(search_error.value) == str(cv_error.value)
+    assert "sample_weight" in str(cv_error.value) or "Sample weights" in str(cv_error.value)
+    assert not hasattr(est, "cv_results_")
