@@ -18,9 +18,11 @@ input's (lower is better), and the wall time, for
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
 [--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
 
-Times are wall seconds and, with ``plane`` among the methods, the ratio to
-the PCA plane projection timed in the same process (a machine-independent
-measure on a shared machine); the 1-minute load average is printed.
+Times are wall seconds, CPU seconds of all threads (on a machine shared
+with other work the CPU time is close to the wall time the run would take
+alone, single-threaded) and, with ``plane`` among the methods, the ratio of
+the CPU time to that of the PCA plane projection timed in the same process;
+the 1-minute load average is printed.
 
 ``--normals``: for the skrbf methods, the mean / median angle (degrees)
 between the estimated normals and the clean mesh's vertex normals, for
@@ -73,10 +75,10 @@ def pca_plane(points, k):
 
 
 def _timed(timings, name, run, *args):
-    """``run(*args)``, its wall time stored in ``timings[name]``."""
-    t0 = time.perf_counter()
+    """``run(*args)``; its wall and CPU (all threads) times in ``timings[name]``."""
+    t0, c0 = time.perf_counter(), time.process_time()
     result = run(*args)
-    timings[name] = time.perf_counter() - t0
+    timings[name] = (time.perf_counter() - t0, time.process_time() - c0)
     return result
 
 
@@ -174,16 +176,17 @@ def main(argv=None):
                 rows[name][-1] = "not installed"
                 continue
             ratio, key, detail = cell
-            dt = timings[key]
-            rel = f" ({dt / timings['plane']:.0f}x)" if "plane" in timings else ""
-            rows[name][-1] = f"{ratio:6.3f} {dt:5.1f}s{rel} {detail}".rstrip()
+            dt, cpu = timings[key]
+            rel = f" ({cpu / timings['plane'][1]:.0f}x)" if "plane" in timings else ""
+            rows[name][-1] = f"{ratio:6.3f} {dt:5.1f}s {cpu:5.1f}c{rel} {detail}".rstrip()
         print(f"level {lv} done (load average {os.getloadavg()[0]:.1f})", flush=True)
     print(f"{'method':<34}" + "".join(f"{'level ' + str(lv):>34}" for lv in levels))
     for name, cells in rows.items():
         print(f"{name:<34}" + "".join(f"{c:>34}" for c in cells))
     print(
-        "(ratio of mean distance to the clean surface, smoothed / noisy; wall time and its "
-        "ratio to the PCA plane projection's; degree, passes, rho)"
+        "(ratio of mean distance to the clean surface, smoothed / noisy; wall time (s), "
+        "CPU time of all threads (c) and its ratio to the PCA plane projection's; degree, "
+        "passes, rho)"
     )
     if normal_rows:
         print("\nnormal angle error vs the clean mesh: normals_ | frame_normals_ (PCA), ")

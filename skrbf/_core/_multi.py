@@ -352,7 +352,8 @@ def _fit_block(Xn, yy, rho, powers, d=None):
         lam[failed] = mu_f if df is None else mu_f * df[..., None]
         a[failed] = path_polynomial(sp, pf.coef)[:, :, 0]
         loo[failed] = yy[failed, 0, :] - pf.loo[:, 0, 0, :]
-    grad = Xn[..., None] * (F @ lam)[:, :, None, :] - np.einsum("pij,pjt,pjd->pidt", F, lam, Xn)
+    lam_x = (Xn[..., :, None] * lam[..., None, :]).reshape(P, n, -1)  # (P, n, dim * t)
+    grad = Xn[..., None] * (F @ lam)[:, :, None, :] - (F @ lam_x).reshape(P, n, -1, t)
     for j in range(Xn.shape[-1]):
         grad[:, :, j, :] += polynomial_derivative_matrix(Xn, powers, (j,)) @ a
     return fitted, lam, a, loo, grad

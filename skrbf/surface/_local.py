@@ -316,7 +316,7 @@ def _gradient_normals(basis, grad):
     """
     local = np.concatenate([-grad, np.ones(grad.shape[:-1] + (1,))], axis=-1)
     local /= np.linalg.norm(local, axis=-1, keepdims=True)
-    return np.einsum("ngi,nij->ngj", local, basis)
+    return local @ basis
 
 
 # ----------------------------------------------------------------- blending
