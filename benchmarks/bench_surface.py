@@ -29,7 +29,8 @@ between the estimated normals and the clean mesh's vertex normals, for
 ``normals_`` (from the fitted gradients) and ``frame_normals_`` (PCA), and
 the fraction oriented against the mesh's.
 
-``--outliers F``: move a fraction ``F`` of the points (chosen at random)
+``--outliers F``: move a fraction ``F`` of the points (chosen at random;
+``F = 0``: none, which prints the fraction flagged in a clean run)
 along the clean mesh's normal by 6 to 20 noise standard deviations (random
 sign) before smoothing, and report the detection and false-positive rates
 of ``outlier_mask_`` (``outlier_threshold`` 3 and 4); the surface distance
@@ -97,7 +98,9 @@ def main(argv=None):
         help="comma-separated subset of the methods to run",
     )
     parser.add_argument("--normals", action="store_true", help="normal angle errors")
-    parser.add_argument("--outliers", type=float, default=0.0, help="fraction of outliers")
+    parser.add_argument(
+        "--outliers", type=float, default=None, help="fraction of outliers (0: none injected)"
+    )
     args = parser.parse_args(argv)
     chosen = set(args.methods.split(","))
     bunny = load_bunny()
@@ -128,7 +131,7 @@ def main(argv=None):
     for lv in levels:
         noisy = add_noise(V, lv, random_state=0)
         keep = np.ones(len(V), dtype=bool)
-        if args.outliers:
+        if args.outliers:  # None or 0: none injected
             out = rng.choice(np.flatnonzero(in_mesh), int(args.outliers * len(V)), replace=False)
             amount = rng.choice([-1.0, 1.0], out.size) * rng.uniform(6, 20, out.size) * lv * h
             noisy[out] += ref_normals[out] * amount[:, None]
@@ -151,12 +154,13 @@ def main(argv=None):
                     angle, flipped = normal_angle_error(nrm[ok], ref_normals[ok])
                     cells.append(f"{angle.mean():5.2f}/{np.median(angle):5.2f}/{flipped:.3f}")
                 normal_rows.setdefault(name, []).append(" ".join(cells))
-            if args.outliers:
+            if args.outliers is not None:
                 truth = ~keep
+                score = smoother.outlier_score_
+                detected = [(score[truth] > t).mean() if truth.any() else np.nan for t in (3, 4)]
                 cells = [
-                    f"{(smoother.outlier_score_[truth] > t).mean():.3f}/"
-                    f"{(smoother.outlier_score_[~truth] > t).mean():.4f}"
-                    for t in (3.0, 4.0)
+                    f"{d:.3f}/{(score[~truth] > t).mean():.4f}"
+                    for d, t in zip(detected, (3.0, 4.0), strict=True)
                 ]
                 outlier_rows.setdefault(name, []).append(" ".join(cells))
         if "jet" in chosen:

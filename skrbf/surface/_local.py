@@ -34,7 +34,7 @@ from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteri
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
-from ._frames import Frames, build_frames, to_world
+from ._frames import Frames, build_frames, to_local, to_world
 
 __all__ = ["LocalTPSSmoother"]
 
@@ -447,22 +447,52 @@ def _noise_estimate(score, criterion):
 _MAD_TO_STD = 1.4826
 
 
-def _outlier_scores(loo, idx):
-    """Each point's leave-one-out residual over its neighborhood's noise scale.
+def _mad_scores(residual, idx):
+    """``|residual|`` over its neighborhood's MAD scale ``1.4826 * median |residual_j|``.
 
-    ``loo`` ``(n,)``: the exact leave-one-out residual of every point in its
-    own fit (world units); the local noise of point ``i`` is the MAD
-    estimate ``1.4826 * median |loo_j|`` over its neighborhood ``idx[i]``
-    (robust while fewer than half of the neighbors are outliers). Where
-    that scale is 0 (an exactly fitted surface) a zero residual scores 0
-    and any other ``inf``.
+    Robust while fewer than half of the neighbors are outliers. Where the
+    scale is 0 (an exactly fitted surface) a zero residual scores 0 and any
+    other ``inf``.
     """
-    e = np.abs(loo)
+    e = np.abs(residual)
     sigma = _MAD_TO_STD * np.median(e[idx], axis=1)
     with np.errstate(divide="ignore", invalid="ignore"):
         score = e / sigma
     score[(sigma == 0) & (e == 0)] = 0.0
     return score
+
+
+def _neighbor_residuals(frames, heights, degree, data_points, chunk_size):
+    """Each point's height over the fit of its nearest neighbor, in that fit's frame.
+
+    A gross outlier dominates the PCA of its own neighborhood (its frame's
+    "tangent plane" then contains it, and its own fit's residual is small),
+    but not the frames of the points of the surface next to it: ``(n,)``
+    world units, ``w_i - s_j(u_i, v_i)`` with ``j`` the nearest other point.
+    """
+    n = data_points.shape[0]
+    out = np.empty(n)
+    for start in range(0, n, chunk_size):
+        rows = np.arange(start, min(start + chunk_size, n))
+        j = frames.idx[rows, 1]
+        origin, basis, radius = frames.origin[j], frames.basis[j], frames.radius[j]
+        loc = to_local(data_points, rows[:, None], origin, basis, radius)  # (c, 1, 3)
+        s = _heights_at(
+            frames.local[j], heights.coef[j], heights.poly[j], degree[j], loc[:, :, :2]
+        )[:, 0]
+        out[rows] = (loc[:, 0, 2] - s) * radius
+    return out
+
+
+def _outlier_scores(loo, neighbor, idx):
+    """The larger of the two residuals' scores (:func:`_mad_scores`).
+
+    ``loo``: the exact leave-one-out residual of every point in its own fit
+    (catches outliers near the surface, which do not tilt their frame);
+    ``neighbor``: its residual over its nearest neighbor's fit
+    (:func:`_neighbor_residuals`; catches the far ones).
+    """
+    return np.maximum(_mad_scores(loo, idx), _mad_scores(neighbor, idx))
 
 
 def _heights_at(local, coef, poly, degree, uv):
@@ -591,11 +621,14 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         (Hoppe et al. 1992): what ``normals_`` held before it came from
         the gradients.
     outlier_score_ : ndarray of shape (n_points,)
-        The distance of each point to the surface fitted to its neighbors
-        (exact leave-one-out residual along the frame normal) in units of
-        the estimated local noise standard deviation (``1.4826`` times the
-        median of the same residuals over its neighborhood). Statistical
-        outlier removal keeps the points whose score is small.
+        The distance of each point to the local surface in units of the
+        estimated local noise standard deviation: the larger of two
+        residuals, each divided by ``1.4826`` times the median of the same
+        residuals over the point's neighborhood: the exact leave-one-out
+        residual in its own fit (along its frame normal), and its height
+        over the fit of its nearest neighbor (whose frame a far outlier
+        does not tilt). Statistical outlier removal keeps the points whose
+        score is small.
     outlier_mask_ : ndarray of bool, of shape (n_points,)
         ``outlier_score_ > outlier_threshold``. ``fit_transform`` still
         returns every row: drop outliers with
@@ -851,7 +884,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         def world(values):  # criteria back to world units
             return _to_world(values, unit, self.criterion)
 
-        score = _outlier_scores(kept.heights.loo, frames.idx)[row_of]
+        neighbor = _neighbor_residuals(frames, kept.heights, sel.degree, Xs, self.chunk_size)
+        score = _outlier_scores(kept.heights.loo, neighbor, frames.idx)[row_of]
         self.smoothed_points_ = kept.heights.smoothed[row_of] * unit
         self.normals_ = kept.heights.normals[row_of]
         self.frame_normals_ = frames.basis[row_of, 2]
