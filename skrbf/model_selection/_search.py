@@ -2,12 +2,12 @@
 
 import time
 import warnings
-from numbers import Integral, Real
+from numbers import Integral
 
 import numpy as np
 from sklearn.base import BaseEstimator, MetaEstimatorMixin, _fit_context, clone
 from sklearn.model_selection import ParameterGrid
-from sklearn.utils._param_validation import HasMethods, StrOptions
+from sklearn.utils._param_validation import HasMethods, StrOptions, make_constraint
 from sklearn.utils.metaestimators import available_if
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import _check_sample_weight, check_is_fitted
@@ -451,9 +451,9 @@ def _try_fast_path(search, X, y, sample_weight, candidates, splits):
     if any(set(c) != {"rho"} for c in candidates):
         return None
     rhos = [c["rho"] for c in candidates]
-    if not all(
-        isinstance(r, Real) and not isinstance(r, bool) and np.isfinite(r) and r >= 0 for r in rhos
-    ):
+    # The regressor's own rho constraint; rho = inf is left to the general path.
+    accepts = [make_constraint(c) for c in ThinPlateSplineRegressor._parameter_constraints["rho"]]
+    if not all(any(c.is_satisfied_by(r) for c in accepts) and np.isfinite(r) for r in rhos):
         return None
     # The regressor's own input preparation (on a throwaway clone).
     inp = prepare_fit_input(clone(est), X, y, sample_weight, keep_zero_weight=True)
