@@ -2,7 +2,7 @@
 Fine detail at large N: the partition-of-unity spline
 =====================================================
 
-A surface with many narrow bumps, sampled at 10,000 scattered points with
+A surface with many narrow bumps, sampled at 6,000 scattered points with
 noise. :class:`~skrbf.PartitionOfUnityTPSCV` covers the data with
 overlapping patches, fits an exact thin plate spline on each, blends them
 with smooth weights and chooses rho by the exact leave-one-out error of the
@@ -28,29 +28,29 @@ def surface(X):
     return np.exp(-d2 / (2 * widths**2)) @ heights
 
 
-X = rng.uniform(size=(10_000, 2))
+X = rng.uniform(size=(6_000, 2))
 y = surface(X) + 0.05 * rng.standard_normal(X.shape[0])
 
 t0 = time.perf_counter()
 cv = PartitionOfUnityTPSCV(patch_size=100).fit(X, y)
 seconds = time.perf_counter() - t0
 
-g = np.linspace(0, 1, 150)
+g = np.linspace(0, 1, 120)
 G = np.column_stack([a.ravel() for a in np.meshgrid(g, g)])
 truth = surface(G)
 fit = cv.predict(G)
 rmse = np.sqrt(np.mean((fit - truth) ** 2))
 print(f"{cv.n_patches_} patches of {cv.patch_size_} points, rho = {cv.rho_:.3g}")
-print(f"fit in {seconds:.1f} s; RMSE against the truth on a 150 x 150 grid: {rmse:.4f}")
+print(f"fit in {seconds:.1f} s; RMSE against the truth on a 120 x 120 grid: {rmse:.4f}")
 
 # %%
 # The truth, the blended fit and the patches
 # ------------------------------------------
 fig, axes = plt.subplots(1, 3, figsize=(12, 4), layout="constrained")
 kw = {"extent": (0, 1, 0, 1), "origin": "lower", "vmin": truth.min(), "vmax": truth.max()}
-axes[0].imshow(truth.reshape(150, 150), **kw)
+axes[0].imshow(truth.reshape(120, 120), **kw)
 axes[0].set_title("truth")
-axes[1].imshow(fit.reshape(150, 150), **kw)
+axes[1].imshow(fit.reshape(120, 120), **kw)
 axes[1].set_title(f"blended fit (RMSE {rmse:.3f})")
 axes[2].scatter(*cv.patch_centers_.T, s=2, color="k")
 for c, r in zip(cv.patch_centers_[::15], cv.patch_radii_[::15], strict=True):
