@@ -178,14 +178,23 @@ def duel(X, y, Xt, s, repeats):
 
     from skrbf import PartitionOfUnityTPSCV
 
-    tp, ts = [], []
+    tp, ts, cp, cs = [], [], [], []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         PartitionOfUnityTPSCV().fit(X, y).predict(Xt)
         tp.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
+        cp.append(time.process_time() - c0)
+        t0, c0 = time.perf_counter(), time.process_time()
         RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=s)(Xt)
         ts.append(time.perf_counter() - t0)
+        cs.append(time.process_time() - c0)
+    print(
+        f"  duel ({repeats} alternating runs, fit + predict of the held-out points): "
+        f"pou wall {min(tp):.2f} s, CPU {min(cp):.2f} s; "
+        f"scipy wall {min(ts):.2f} s, CPU {min(cs):.2f} s; "
+        f"CPU ratio scipy/pou {min(cs) / min(cp):.2f}",
+        flush=True,
+    )
     return min(tp), min(ts)
 
 
