@@ -33,7 +33,7 @@ from .._tps import ThinPlateSplineRegressor
 from .._tps_cv import refit_available, warn_ill_conditioned
 from ..exceptions import ConditioningWarning
 from ._split import BootstrapLOOSplitter, check_bootstrap_splits
-from ._validation import _fit_full, _fit_kwargs, _fit_predict, check_xy
+from ._validation import LOSS_CONSTRAINT, _fit_full, _fit_kwargs, _fit_predict, check_xy
 
 __all__ = ["SEARCH_CRITERIA", "BootstrapLOOSearchCV"]
 
@@ -222,7 +222,7 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         "n_bootstraps": [NumberInterval(Integral, 1, None, closed="left")],
         "cv": [None, HasMethods(["split"]), HasMethods(["__iter__"])],
         "criterion": [StrOptions(set(SEARCH_CRITERIA))],
-        "loss": [StrOptions({"absolute", "squared"}), callable],
+        "loss": LOSS_CONSTRAINT,
         "refit": ["boolean"],
         "n_jobs": [Integral, None],
         "random_state": ["random_state"],

@@ -12,6 +12,7 @@ from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_consistent_length, indexable
 
 from .._core._bootstrap import (
+    BUILTIN_LOSSES,
     OOBAccumulator,
     no_information_error,
     pointwise_loss,
@@ -22,7 +23,8 @@ from ._split import check_bootstrap_splits
 
 __all__ = ["BootstrapLOOResult", "bootstrap_loo_error", "training_error"]
 
-_LOSS_CONSTRAINT = [StrOptions({"absolute", "squared"}), callable]
+#: ``loss=`` of every estimate: a built-in name or ``loss(y_true, y_pred)``.
+LOSS_CONSTRAINT = [StrOptions(set(BUILTIN_LOSSES)), callable]
 
 
 def _fit_kwargs(sample_weight, idx=None):
@@ -117,7 +119,7 @@ def check_xy(X, y):
         "estimator": [HasMethods(["fit", "predict"])],
         "X": ["array-like"],
         "y": ["array-like"],
-        "loss": _LOSS_CONSTRAINT,
+        "loss": LOSS_CONSTRAINT,
     },
     prefer_skip_nested_validation=False,
 )
@@ -168,7 +170,7 @@ def training_error(estimator, X, y, *, loss="absolute"):
         "X": ["array-like"],
         "y": ["array-like"],
         "cv": [None, HasMethods(["split"]), HasMethods(["__iter__"])],
-        "loss": _LOSS_CONSTRAINT,
+        "loss": LOSS_CONSTRAINT,
         "n_jobs": [Integral, None],
         "return_details": ["boolean"],
     },
