@@ -12,7 +12,7 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from . import _dask
 from ._core._criteria import pure_error
-from ._core._derivatives import evaluate_gradient, evaluate_hessian, near_centre_message
+from ._core._derivatives import evaluate_gradient, evaluate_hessian, near_center_message
 from ._core._fit import (
     check_unisolvent,
     dense_fit_bytes,
@@ -658,7 +658,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             laplacian_only=laplacian_only,
         )
         if near.any():
-            warnings.warn(near_centre_message(near.sum(), near.size), UserWarning, stacklevel=3)
+            warnings.warn(near_center_message(near.sum(), near.size), UserWarning, stacklevel=3)
         return self._shape_out(out / self.scale_ / self.scale_)
 
     def predict_hessian(self, X):

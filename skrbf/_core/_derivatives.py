@@ -39,7 +39,7 @@ __all__ = [
     "CENTRE_TOL",
     "evaluate_gradient",
     "evaluate_hessian",
-    "near_centre_message",
+    "near_center_message",
     "polynomial_derivative_matrix",
     "stacked_gradient",
 ]
@@ -249,7 +249,7 @@ def evaluate_hessian(
     return out, near
 
 
-def near_centre_message(n_near, n_queries):
+def near_center_message(n_near, n_queries):
     """Text of the warning for second derivatives requested at a centre."""
     return (
         f"{int(n_near)} of {int(n_queries)} queries lie within {CENTRE_TOL:g} * scale_ "
