@@ -87,6 +87,37 @@ def test_zero_weights_and_duplicates():
 # --------------------------------------------------------------------------
 # Bad input
 # --------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    "bad",
+    [
+        pytest.param(lambda n: np.r_[np.nan, np.ones(n - 1)], id="nan"),
+        pytest.param(lambda n: np.r_[-1.0, np.ones(n - 1)], id="negative"),
+        pytest.param(lambda n: np.zeros(n), id="all-zero"),
+        pytest.param(lambda n: np.r_[np.inf, np.ones(n - 1)], id="inf"),
+        pytest.param(lambda n: np.ones(n - 1), id="short"),
+    ],
+)
+def test_bad_weights_same_message_as_exact(bad):
+    X, y = data(60)
+    w = bad(60)
+    messages = []
+    for est in (
+        ThinPlateSplineRegressor(1e-3),
+        ThinPlateSplineRegressor(1e-3, n_basis=30, random_state=0),
+        ThinPlateSplineCV([1e-3, 1e-1], n_basis=30, random_state=0),
+    ):
+        with pytest.raises(ValueError) as exc:
+            est.fit(X, y, sample_weight=w)
+        messages.append(str(exc.value))
+    assert messages[0]  # a message, and the same one on every path
+    assert messages[1] == messages[0]
+    assert messages[2] == messages[0]
+    part = ThinPlateSplineRegressor(1e-3, n_basis=30, random_state=0)
+    with pytest.raises(ValueError) as exc:
+        part.partial_fit(X, y, sample_weight=w)
+    assert str(exc.value) == messages[0]
+
+
 def test_n_basis_not_above_polynomial():
     X, y = data(50)
     with pytest.raises(ValueError, match="n_basis"):

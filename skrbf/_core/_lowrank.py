@@ -70,7 +70,7 @@ from ._kernel import (
     single_blas_thread,
     tps_kernel,
 )
-from ._tolerances import TINY_SQDIST
+from ._tolerances import TINY, TINY_SQDIST, singular_tolerance
 
 __all__ = [
     "Basis",
@@ -97,7 +97,13 @@ __all__ = [
 ]
 
 #: Eigenvalues of the projected centre kernel at or below this fraction of
-#: the largest are numerically zero (functions that vanish at the centres).
+#: the largest (times the number of centres) are numerically zero (functions
+#: that vanish at the centres). Deliberately looser than
+#: :func:`~._tolerances.singular_tolerance` (``n_c * 1e-13 * top`` instead of
+#: ``n_c * eps * top``): it decides once, when the basis is built, which
+#: functions exist (dropped with a ConditioningWarning), not whether a later
+#: solve is singular; a function whose bending energy is this far below the
+#: largest is a near-duplicate-centre artefact, not a smooth direction.
 _EIG_DROP = 1e-13
 #: Scratch bytes of one block of the fused kernel evaluation in
 #: :func:`design_rows` (two such arrays per thread: they stay in cache).
@@ -195,7 +201,7 @@ def _make_basis(Cn, powers, n_basis):
     r = n_c - m if n_basis is None else int(n_basis) - m
     e, U = e[:r], U[:, :r]
     top = float(e[0]) if e.size else 1.0
-    keep = e > _EIG_DROP * max(top, np.finfo(float).tiny) * max(n_c, 1)
+    keep = e > _EIG_DROP * max(top, TINY) * max(n_c, 1)
     if not keep.all():
         warnings.warn(
             f"{int((~keep).sum())} of the {r} penalised basis functions vanish "
@@ -319,8 +325,11 @@ class RowSource:
             # BLAS on one thread: the blocks are small, and a threaded BLAS
             # whose threads wait for each other on a busy machine burnt 3x
             # the CPU time here (threads over chunks use the cores instead).
+            # The thread count is read before the one-thread BLAS limit,
+            # which would otherwise make it 1.
+            n_threads = default_n_threads()
             with single_blas_thread():
-                run_chunks(work, list(range(0, Xn.shape[0], self.rows)))
+                run_chunks(work, list(range(0, Xn.shape[0], self.rows)), n_threads)
             self.Z = Z
 
     @property
@@ -381,6 +390,8 @@ def accumulate(source, idx=None, *, n_threads=None):
         tri[g] = A
         counts[g] = n_pos
 
+    if n_threads is None:
+        n_threads = default_n_threads()  # before the one-thread BLAS limit
     with single_blas_thread():
         run_chunks(work, list(range(n_groups)), n_threads)
         A = tri[0]
@@ -433,7 +444,7 @@ def _pencil(factor, basis):
     k = R.shape[0]
     r = basis.M.shape[1]
     pen = basis.penalty
-    alpha = float((R * R).sum() / max(pen.sum(), np.finfo(float).tiny)) if r else 1.0
+    alpha = float((R * R).sum() / max(pen.sum(), TINY)) if r else 1.0
     if not np.isfinite(alpha) or alpha <= 0:
         alpha = 1.0
     Sh = np.zeros((r, k))
@@ -444,7 +455,7 @@ def _pencil(factor, basis):
     if diag.size and diag.min() > 0:
         rcond, _ = lapack.dtrcon(np.asfortranarray(Lt), norm="1", uplo="U", diag="N")
         rcond = float(rcond)
-    if rcond < np.finfo(float).eps * k:
+    if rcond < singular_tolerance(k):
         # L is numerically singular (the centres do not determine the
         # polynomial on these rows): regularise the zero pivots.
         warnings.warn(
@@ -453,7 +464,7 @@ def _pencil(factor, basis):
             ConditioningWarning,
             stacklevel=4,
         )
-        tiny = np.finfo(float).eps * k * max(diag.max(), np.finfo(float).tiny)
+        tiny = singular_tolerance(k, diag.max())
         Lt[np.arange(k), np.arange(k)] = np.where(diag < tiny, tiny, Lt.diagonal())
     Li = linalg.solve_triangular(Lt, np.eye(k), lower=False, check_finite=False)  # L^-T
     C2 = Sh @ Li
@@ -467,7 +478,7 @@ def _pencil(factor, basis):
     # The spectral form of _criteria: rotate to a data-orthonormal basis
     # (u'_j = sqrt(b_j) u_j); directions the data do not see (b_j = 0) are
     # fully penalised (ev = 0, q = 0).
-    seen = b > np.finfo(float).eps * k * max(float(b.max(initial=0.0)), np.finfo(float).tiny)
+    seen = b > singular_tolerance(k, float(b.max(initial=0.0)))
     sb = np.where(seen, b, 1.0)
     with np.errstate(divide="ignore"):
         ratio = np.where(seen, s / (alpha * sb), np.inf)
@@ -484,7 +495,7 @@ def _denominators(pc, rhos_n):
 def _inverse(den):
     """``1 / den`` with numerically zero entries (per column) dropped."""
     k = den.shape[0]
-    tol = k * np.finfo(float).eps * np.maximum(den.max(axis=0, keepdims=True), 1e-300)
+    tol = singular_tolerance(k, den.max(axis=0, keepdims=True))
     ok = den > tol
     return np.where(ok, 1.0 / np.where(ok, den, 1.0), 0.0)
 
@@ -555,6 +566,8 @@ def row_path(source, pc, pf, idx=None, *, want_hat=True, n_threads=None):
             E *= E
             q[a:b] = E @ pf.inv
 
+    if n_threads is None:
+        n_threads = default_n_threads()  # before the one-thread BLAS limit
     with single_blas_thread():
         run_chunks(work, list(range(len(chunks))), n_threads)
     return fitted, q
@@ -631,8 +644,11 @@ def lowrank_bootstrap(source, basis, splits, rhos_n, loss, *, size_scaling=False
             train, test, r = tasks[j]
             out[j] = _split_losses(source, basis, train, test, r, loss)
 
+        # The thread count is read before the one-thread BLAS limit (inside
+        # it default_n_threads() is 1 and the splits would run serially).
+        n_threads = default_n_threads()
         with single_blas_thread():
-            run_chunks(work, list(range(len(tasks))), default_n_threads())
+            run_chunks(work, list(range(len(tasks))), n_threads)
     else:
 
         def one(train, test, r):
@@ -650,7 +666,8 @@ def rho_grid(pc, n_rhos=30):
     grid runs from a tenth of the smallest such value to 100 times the
     largest, with ``0`` prepended (normalised units).
     """
-    pen = pc.s > np.finfo(float).eps * pc.s.size
+    # s_j = sigma_j^2 lies in [0, 1] (C1^T C1 + C2^T C2 = I): top = 1.
+    pen = pc.s > singular_tolerance(pc.s.size)
     ratio = pc.alpha * pc.b[pen] / pc.s[pen]
     top = float(ratio.max()) if ratio.size else 1.0
     if not np.isfinite(top) or top <= 0:

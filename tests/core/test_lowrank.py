@@ -199,6 +199,40 @@ def test_bootstrap_same_for_every_n_jobs():
             np.testing.assert_array_equal(a, b)
 
 
+def test_bootstrap_threads_for_n_jobs_none_and_bit_identical(monkeypatch):
+    """n_jobs=None runs the splits on default_n_threads() threads (taken
+    before the one-thread BLAS limit, inside which it would be 1), with the
+    same bits for every thread count and every n_jobs."""
+    from threadpoolctl import threadpool_limits
+
+    from skrbf._core import _kernel
+
+    X, y, w, centers = small_problem(1, seed=4)
+    rhos = np.array([1e-2, 1.0])
+    basis, src, _, _ = engine(X, y, w, centers, 1, rhos)
+    splits = draw_bootstrap(X.shape[0], 6, np.random.RandomState(1))
+    ref = lr.lowrank_bootstrap(src, basis, splits, rhos, "squared", n_jobs=1)
+    seen = []
+    real = lr.run_chunks
+
+    def spy(work, starts, n_threads=None):
+        seen.append((len(starts), n_threads))
+        return real(work, starts, n_threads)
+
+    monkeypatch.setattr(lr, "run_chunks", spy)
+    for cores in (1, 2, 3, 4):
+        monkeypatch.setattr(_kernel, "available_cores", lambda c=cores: c)
+        seen.clear()
+        with threadpool_limits(limits=4, user_api="blas"):
+            if _kernel.blas_thread_limit() not in (None, 4):  # pragma: no cover
+                pytest.skip("the BLAS does not accept a limit of 4 threads")
+            got = lr.lowrank_bootstrap(src, basis, splits, rhos, "squared", n_jobs=None)
+        assert seen[0] == (len(splits), cores)
+        for (ta, a), (tb, b) in zip(ref, got, strict=True):
+            np.testing.assert_array_equal(ta, tb)
+            np.testing.assert_array_equal(a, b)
+
+
 def test_singular_gram_bootstrap_set():
     """Fewer distinct rows than basis functions: rho > 0 still has one solution."""
     X, y = points(40, seed=6)
