@@ -28,9 +28,8 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._core import _lowrank as lr
-from ._core._fit import Normalization
+from ._core._fit import Normalization, check_scale, check_span
 from ._core._kernel import single_blas_thread
-from ._core._tolerances import TINY
 from ._input import ZERO_WEIGHT_MESSAGE
 
 __all__ = [
@@ -213,26 +212,14 @@ def _normalization(blocks, stats, n_pos, d):
         return Normalization(np.zeros(d), 1.0)
     total = np.sum([s["sum"] * (s["big"] / big) for s in stats if s["big"] > 0], axis=0)
     shift = (total / n_pos) * big
-    overflow = ValueError(
-        "The coordinates of X span more than the largest double (their distances "
-        "from the centroid overflow); rescale X."
-    )
     parts = dask.compute(*[delayed(_chunk_spread)(x, w, shift) for x, _, w in blocks])
     span = max(p[0] for p in parts)
-    if not np.isfinite(span):
-        raise overflow
-    if span == 0.0:
+    if not check_span(span):
         return Normalization(shift, 1.0)
-    if span < TINY:
-        raise ValueError(
-            f"The coordinates of X are spread over only {span:.3g}, below the "
-            f"smallest normal double ({TINY:.3g}); rescale X."
-        )
     radius = max(r * (sp / span) ** 2 for sp, r in parts if sp > 0)
     with np.errstate(over="ignore"):
         scale = float(span * np.sqrt(radius))
-    if not np.isfinite(scale):
-        raise overflow
+    scale = check_scale(scale)
     return Normalization(shift, scale)
 
 

@@ -18,6 +18,7 @@ import warnings
 
 import numpy as np
 import pytest
+from sklearn.base import clone
 
 distributed = pytest.importorskip("distributed")
 joblib = pytest.importorskip("joblib")
@@ -307,6 +308,26 @@ def test_dask_given_centers_and_unit_weights(client):
     )
     np.testing.assert_array_equal(got.centers_, ref.centers_)
     assert _rel(got.predict(X[:100]), ref.predict(X[:100])) < 1e-10
+
+
+@pytest.mark.parametrize(
+    "spread",
+    [
+        pytest.param(lambda X: X * 1e-310, id="span-below-tiny"),
+        pytest.param(lambda X: X * 1.5e308, id="scale-overflows"),
+    ],
+)
+def test_dask_degenerate_span_same_message_as_in_memory(client, spread):
+    da = pytest.importorskip("dask.array")
+    X, y, _ = _lowrank_data(600, seed=4)
+    X = spread(2.0 * X - 1.0)
+    reg = ThinPlateSplineRegressor(1e-3, n_basis=30, random_state=0)
+    with pytest.raises(ValueError) as mem:
+        clone(reg).fit(X, y)
+    with pytest.raises(ValueError) as lazy:
+        clone(reg).fit(da.from_array(X, chunks=(200, 2)), da.from_array(y, chunks=200))
+    assert "rescale X" in str(mem.value)
+    assert str(lazy.value) == str(mem.value)
 
 
 def test_dask_bad_input(client):
