@@ -40,7 +40,9 @@ setting (skrbf's: its one default run), with the ratio to skrbf's time.
 of its points pushed 4-20 h off the surface; skrbf's ``outlier_mask_``
 (default threshold, no ground truth) against Open3D's
 ``remove_statistical_outlier`` and CGAL's ``remove_outliers``, each of those
-at its best F1 over a grid (ground truth).
+at its best F1 over a grid (ground truth), and skrbf's ``outlier_score_`` at
+its best threshold (ground truth) for comparison. ``--outliers-only`` runs
+only this.
 """
 
 import argparse
@@ -430,18 +432,34 @@ def _row(row):
     )
 
 
-def rows_from_log(lines):
-    """The table rows back from the lines :func:`run` printed (``_row``'s fixed columns)."""
-    rows = []
-    for line in lines:
-        parts = line[51:].split(None, 5) if len(line) > 51 else []
-        try:
-            surface, rms, vertex, dt, ratio = map(float, parts[:5])
-        except ValueError:
-            continue
-        setting = parts[5].strip() if len(parts) > 5 else ""
-        metrics = {"surface": surface, "rms_h": rms, "vertex": vertex}
-        rows.append((line[:24].strip(), line[25:51].strip(), setting, metrics, dt, ratio))
+def rows_from_log(logs):
+    """The table rows back from what :func:`run` printed (``_row``'s fixed columns).
+
+    ``logs`` is a list of runs, each a list of lines. A (cloud, method) pair
+    seen again is left out: the first row counts. A peer's row from a run
+    whose own skrbf row of that cloud was left out gets a dagger: its time
+    ratio is against that run's skrbf time, not the one in the table.
+    """
+    rows, seen = [], set()
+    for lines in logs:
+        second = set()  # clouds whose skrbf row of this run was a repeat
+        for line in lines:
+            parts = line[51:].split(None, 5) if len(line) > 51 else []
+            try:
+                surface, rms, vertex, dt, ratio = map(float, parts[:5])
+            except ValueError:
+                continue
+            setting = parts[5].strip() if len(parts) > 5 else ""
+            metrics = {"surface": surface, "rms_h": rms, "vertex": vertex}
+            key = (line[:24].strip(), line[25:51].strip())
+            if key[1].startswith("skrbf") and key in seen:
+                second.add(key[0])
+            if key in seen:
+                continue
+            seen.add(key)
+            if key[0] in second:
+                setting += " (†)"
+            rows.append((*key, setting, metrics, dt, ratio))
     return rows
 
 
@@ -547,7 +565,22 @@ def run_outliers(out=print):
     if mask is None:
         out("skrbf LocalTPSSmoother has no outlier_mask_ yet: its row is left out")
     else:
-        rows.append(("skrbf outlier_mask_", "default threshold", *_scores(mask, truth), dt_skrbf))
+        rows.append(
+            (
+                "skrbf outlier_mask_",
+                f"default outlier_threshold={smoother.outlier_threshold:g} (no ground truth)",
+                *_scores(mask, truth),
+                dt_skrbf,
+            )
+        )
+        out(_outlier_row(rows[-1]), flush=True)
+        # the same scores at the threshold with the best F1 (ground truth, as the peers)
+        score = smoother.outlier_score_
+        best = max(
+            ((t, _scores(score > t, truth)) for t in (2, 2.5, 3, 3.5, 4, 5, 6, 8, 10, 15)),
+            key=lambda ts: ts[1][2],
+        )
+        rows.append(("skrbf outlier_score_ > t", f"best t={best[0]:g}", *best[1], dt_skrbf))
         out(_outlier_row(rows[-1]), flush=True)
     for name, module, fn, grid in OUTLIER_PEERS:
         if available(module) is None:
@@ -577,6 +610,7 @@ def main(argv=None):
     parser.add_argument("--shape-points", type=int, default=20000)
     parser.add_argument("--only", default=None, help="comma-separated peer names to run")
     parser.add_argument("--outliers", action="store_true", help="also the outlier masks")
+    parser.add_argument("--outliers-only", action="store_true", help="only the outlier masks")
     parser.add_argument("--rst", default=None, help="also write the table as RST to this file")
     parser.add_argument(
         "--rst-from",
@@ -587,15 +621,18 @@ def main(argv=None):
     )
     args = parser.parse_args(argv)
     if args.rst_from:
-        lines = []
+        logs = []
         for path in args.rst_from:
             with open(path) as f:
-                lines += f.read().splitlines()
-        print(rst_table(rows_from_log(lines)))
+                logs.append(f.read().splitlines())
+        print(rst_table(rows_from_log(logs)))
         return
     levels = [float(v) for v in args.levels.split(",")]
     shape_levels = [float(v) for v in args.shape_levels.split(",")]
     names = None if args.only is None else set(args.only.split(","))
+    if args.outliers_only:
+        run_outliers()
+        return
     print(
         f"{'cloud':<24} {'method':<26} {'surface':>7} {'rms/h':>7} {'vertex':>7} "
         f"{'time s':>8} {'/skrbf':>7}  setting"
