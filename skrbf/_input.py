@@ -3,8 +3,10 @@
 Every estimator that takes ``(X, y, sample_weight)`` calls
 :func:`prepare_fit_input`; every estimator that takes a grid of smoothing
 parameters calls :func:`check_rhos`; numeric hyper-parameters use
-:class:`NumberInterval` (an ``Interval`` that rejects ``bool``). So bad
-input gets the same message from every entry point.
+:class:`NumberInterval` (an ``Interval`` that rejects ``bool``); weights
+alone (the large-N and Dask paths, the search) go through
+:func:`check_sample_weight`, and ``loss=`` is :data:`LOSS_CONSTRAINT`. So
+bad input gets the same message from every entry point.
 """
 
 import inspect
@@ -12,16 +14,19 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.sparse as sp
-from sklearn.utils._param_validation import Interval
-from sklearn.utils.validation import _check_sample_weight, validate_data
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.validation import _check_sample_weight, _num_samples, validate_data
 
+from ._core._bootstrap import BUILTIN_LOSSES
 from ._core._fit import group_sums, unique_rows
 
 __all__ = [
+    "LOSS_CONSTRAINT",
     "ZERO_WEIGHT_MESSAGE",
     "FitInput",
     "NumberInterval",
     "check_rhos",
+    "check_sample_weight",
     "prepare_fit_input",
 ]
 
@@ -34,6 +39,34 @@ ZERO_WEIGHT_MESSAGE = "sample_weight is zero for every sample; at least one must
 _SAMPLE_WEIGHT_OPTIONS = {"ensure_non_negative": True}
 if "allow_all_zero_weights" in inspect.signature(_check_sample_weight).parameters:
     _SAMPLE_WEIGHT_OPTIONS["allow_all_zero_weights"] = True
+
+#: ``loss=`` of every bootstrap estimate: a built-in name or ``loss(y_true, y_pred)``.
+LOSS_CONSTRAINT = [StrOptions(set(BUILTIN_LOSSES)), callable]
+
+
+def check_sample_weight(sample_weight, X):
+    """``sample_weight`` as every skrbf estimator checks it.
+
+    Non-negative, finite, one per row of ``X`` (scikit-learn's checks and
+    messages), and not zero everywhere (:data:`ZERO_WEIGHT_MESSAGE`).
+    ``None`` gives ones. Only the length of ``X`` is used.
+
+    Examples
+    --------
+    >>> from skrbf._input import check_sample_weight
+    >>> check_sample_weight(None, [[0.0], [1.0]]).tolist()
+    [1.0, 1.0]
+    >>> check_sample_weight([0.0, 0.0], [[0.0], [1.0]])
+    Traceback (most recent call last):
+    ...
+    ValueError: sample_weight is zero for every sample; at least one must be positive.
+    """
+    if sample_weight is None:  # what _check_sample_weight returns, without its cost
+        return np.ones(_num_samples(X))
+    w = _check_sample_weight(sample_weight, X, dtype=np.float64, **_SAMPLE_WEIGHT_OPTIONS)
+    if not np.any(w > 0):
+        raise ValueError(ZERO_WEIGHT_MESSAGE)
+    return w
 
 
 class NumberInterval(Interval):
@@ -176,15 +209,10 @@ def prepare_fit_input(estimator, X, y, sample_weight, *, keep_zero_weight=False)
         estimator, X, _check_y(y), multi_output=True, y_numeric=True, dtype=np.float64
     )
     y = _numeric_y(np.asarray(y))
-    if sample_weight is None:  # what _check_sample_weight returns, without its cost
-        w = np.ones(X.shape[0])
-    else:
-        w = _check_sample_weight(sample_weight, X, dtype=np.float64, **_SAMPLE_WEIGHT_OPTIONS)
+    w = check_sample_weight(sample_weight, X)
     y_1d = y.ndim == 1
     y2 = y.reshape(-1, 1) if y_1d else y
     positive = w > 0
-    if not positive.any():
-        raise ValueError(ZERO_WEIGHT_MESSAGE)
     if not keep_zero_weight and not positive.all():
         X, y2, w = X[positive], y2[positive], w[positive]
     centers, group_of = unique_rows(X)

@@ -12,7 +12,7 @@ from typing import NamedTuple
 import numpy as np
 from scipy.spatial import cKDTree
 from sklearn.utils import check_array, check_random_state
-from sklearn.utils.validation import _check_sample_weight, validate_data
+from sklearn.utils.validation import validate_data
 
 from ._core import _lowrank as lr
 from ._core._fit import (
@@ -27,7 +27,7 @@ from ._core._fit import unique_rows as _unique_rows
 from ._core._kernel import n_polynomial_terms, polynomial_powers
 from ._core._memory import memory_budget
 from ._core._tolerances import RCOND_WARN
-from ._input import _SAMPLE_WEIGHT_OPTIONS, ZERO_WEIGHT_MESSAGE, _check_y, _numeric_y
+from ._input import _check_y, _numeric_y, check_sample_weight
 from .exceptions import ConditioningWarning
 
 __all__ = [
@@ -95,9 +95,7 @@ def validate_lowrank_input(estimator, X, y, sample_weight, *, reset=True):
         dtype=np.float64,
     )  # fmt: skip
     y = _numeric_y(np.asarray(y))
-    w = _check_sample_weight(sample_weight, X, dtype=np.float64, **_SAMPLE_WEIGHT_OPTIONS)
-    if not np.any(w > 0):
-        raise ValueError(ZERO_WEIGHT_MESSAGE)
+    w = check_sample_weight(sample_weight, X)
     y_1d = y.ndim == 1
     return X, (y.reshape(-1, 1) if y_1d else y), w, y_1d
 

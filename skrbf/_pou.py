@@ -50,7 +50,7 @@ from ._core._patches import (
 from ._core._path import rho_grid_from_spectrum
 from ._core._rho_cv import CRITERIA, best_index, rank_errors
 from ._core._tolerances import RCOND_WARN
-from ._input import NumberInterval, check_rhos, prepare_fit_input
+from ._input import LOSS_CONSTRAINT, NumberInterval, check_rhos, prepare_fit_input
 from ._tps import MAX_QUERY_RADIUS
 from ._tps_cv import DEFAULT_N_RHOS
 from .exceptions import ConditioningWarning
@@ -663,7 +663,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         **_COMMON_CONSTRAINTS,
         "patch_size": [NumberInterval(Integral, 2, None, closed="left"), "array-like"],
         "criterion": [StrOptions({"loo", "gcv"})],
-        "loss": [StrOptions({"absolute", "squared"}), callable],
+        "loss": LOSS_CONSTRAINT,
         "rho_selection": [StrOptions({"global", "per_patch"})],
         "n_select": [None, NumberInterval(Integral, 1, None, closed="left")],
     }

@@ -19,7 +19,7 @@ from ._core._rho_cv import CRITERIA, RhoPath, best_index, criterion_names, rank_
 from ._core._spacing import mean_nn_distance
 from ._core._tolerances import RCOND_WARN
 from ._dask import any_dask
-from ._input import NumberInterval, check_rhos, prepare_fit_input
+from ._input import LOSS_CONSTRAINT, NumberInterval, check_rhos, prepare_fit_input
 from ._tps import ThinPlateSplineRegressor, conditioning_message
 from .exceptions import ConditioningWarning
 
@@ -287,7 +287,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         "criterion": [StrOptions(set(CV_CRITERIA))],
         "n_bootstraps": [NumberInterval(Integral, 1, None, closed="left")],
         "cv": [None, HasMethods(["split"]), HasMethods(["__iter__"])],
-        "loss": [StrOptions({"absolute", "squared"}), callable],
+        "loss": LOSS_CONSTRAINT,
         "scale_rho_by_size": ["boolean"],
         "refine": ["boolean"],
         "refit": ["boolean"],

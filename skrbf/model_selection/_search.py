@@ -10,7 +10,7 @@ from sklearn.model_selection import ParameterGrid
 from sklearn.utils._param_validation import HasMethods, StrOptions, make_constraint
 from sklearn.utils.metaestimators import available_if
 from sklearn.utils.parallel import Parallel, delayed
-from sklearn.utils.validation import _check_sample_weight, check_is_fitted
+from sklearn.utils.validation import check_is_fitted
 
 from .._core._bootstrap import (
     OOBAccumulator,
@@ -28,12 +28,12 @@ from .._core._rho_cv import (
     criterion_names,
     rank_errors,
 )
-from .._input import _SAMPLE_WEIGHT_OPTIONS, ZERO_WEIGHT_MESSAGE, NumberInterval, prepare_fit_input
+from .._input import LOSS_CONSTRAINT, NumberInterval, check_sample_weight, prepare_fit_input
 from .._tps import ThinPlateSplineRegressor
 from .._tps_cv import refit_available, warn_ill_conditioned
 from ..exceptions import ConditioningWarning
 from ._split import BootstrapLOOSplitter, check_bootstrap_splits
-from ._validation import LOSS_CONSTRAINT, _fit_full, _fit_kwargs, _fit_predict, check_xy
+from ._validation import _fit_full, _fit_kwargs, _fit_predict, check_xy
 
 __all__ = ["SEARCH_CRITERIA", "BootstrapLOOSearchCV"]
 
@@ -66,10 +66,7 @@ def check_search_weights(sample_weight, X):
     all are zero), without validating ``X``: a general estimator may take
     any ``X``. Only its length is used.
     """
-    w = _check_sample_weight(sample_weight, X, **_SAMPLE_WEIGHT_OPTIONS)
-    if not np.any(w > 0):
-        raise ValueError(ZERO_WEIGHT_MESSAGE)
-    return w
+    return check_sample_weight(sample_weight, X)
 
 
 def results_table(candidates, summary, split_errors):

@@ -7,24 +7,21 @@ import numpy as np
 import scipy.sparse as sp
 from sklearn.base import clone
 from sklearn.utils import _safe_indexing
-from sklearn.utils._param_validation import HasMethods, StrOptions, validate_params
+from sklearn.utils._param_validation import HasMethods, validate_params
 from sklearn.utils.parallel import Parallel, delayed
 from sklearn.utils.validation import check_consistent_length, indexable
 
 from .._core._bootstrap import (
-    BUILTIN_LOSSES,
     OOBAccumulator,
     no_information_error,
     pointwise_loss,
     summarize,
     warn_never_out_of_bag,
 )
+from .._input import LOSS_CONSTRAINT
 from ._split import check_bootstrap_splits
 
 __all__ = ["BootstrapLOOResult", "bootstrap_loo_error", "training_error"]
-
-#: ``loss=`` of every estimate: a built-in name or ``loss(y_true, y_pred)``.
-LOSS_CONSTRAINT = [StrOptions(set(BUILTIN_LOSSES)), callable]
 
 
 def _fit_kwargs(sample_weight, idx=None):
