@@ -298,8 +298,8 @@ def run_dataset_shared(desc, n_bootstraps):
 
     from skrbf._core._bootstrap import draw_bootstrap
     from skrbf._core._path import polynomial_accept
-    from skrbf._core._rho_cv import RhoPath, best_index, path_result
-    from skrbf._tps_cv import DEFAULT_N_RHOS, _refine
+    from skrbf._core._rho_cv import DEFAULT_N_RHOS, RhoPath, best_index, path_result
+    from skrbf._tps_cv import _refine
 
     fn, n, lvl, kind, sites, seed = desc
     X, y = make_classic(fn, n, noise=lvl, noise_kind=kind, sites=sites, random_state=seed)

@@ -107,8 +107,7 @@ def shared_choice(X, Y, seed):
     """
     from skrbf._core._bootstrap import OOBAccumulator, draw_bootstrap, resolve_loss
     from skrbf._core._path import bootstrap_path, polynomial_accept
-    from skrbf._core._rho_cv import RhoPath, best_index
-    from skrbf._tps_cv import DEFAULT_N_RHOS
+    from skrbf._core._rho_cv import DEFAULT_N_RHOS, RhoPath, best_index
 
     ref = ThinPlateSplineCV()
     assert (ref.criterion, ref.loss, ref.scale_rho_by_size, ref.refine, ref.rhos, ref.degree) == (

@@ -25,6 +25,7 @@ from ._core._blend import (
 )
 from ._core._bootstrap import losses_per_column
 from ._core._fit import (
+    MAX_QUERY_RADIUS,
     Normalization,
     check_unisolvent,
     normalize,
@@ -48,11 +49,9 @@ from ._core._patches import (
     query_weights,
 )
 from ._core._path import rho_grid_from_spectrum
-from ._core._rho_cv import CRITERIA, best_index, rank_errors
+from ._core._rho_cv import CRITERIA, DEFAULT_N_RHOS, best_index, rank_errors
 from ._core._tolerances import RCOND_WARN
 from ._input import LOSS_CONSTRAINT, NumberInterval, check_rhos, prepare_fit_input
-from ._tps import MAX_QUERY_RADIUS
-from ._tps_cv import DEFAULT_N_RHOS
 from .exceptions import ConditioningWarning
 
 __all__ = ["PartitionOfUnityTPSCV", "PartitionOfUnityTPSRegressor"]

@@ -14,6 +14,7 @@ from . import _dask
 from ._core._criteria import pure_error
 from ._core._derivatives import evaluate_gradient, evaluate_hessian, near_center_message
 from ._core._fit import (
+    MAX_QUERY_RADIUS,
     check_unisolvent,
     dense_fit_bytes,
     fit_tps,
@@ -47,11 +48,6 @@ from ._input import NumberInterval, prepare_fit_input
 from .exceptions import ConditioningWarning
 
 __all__ = ["ThinPlateSplineRegressor"]
-
-#: Query points farther than this many training spans (``scale_``) from the
-#: training centroid get a ValueError: there ``phi(r) = r^2 log r`` is within
-#: a factor ~1e5 of the largest double and the spline's sum overflows.
-MAX_QUERY_RADIUS = 1e150
 
 
 def conditioning_message(rcond, rho):

@@ -15,7 +15,14 @@ from sklearn.utils.validation import check_is_fitted
 from ._core._bootstrap import check_splits, draw_bootstrap, warn_never_out_of_bag
 from ._core._criteria import effective_dof, noise_variance, pure_error, weighted_rss
 from ._core._path import polynomial_accept
-from ._core._rho_cv import CRITERIA, RhoPath, best_index, criterion_names, rank_errors
+from ._core._rho_cv import (
+    CRITERIA,
+    DEFAULT_N_RHOS,
+    RhoPath,
+    best_index,
+    criterion_names,
+    rank_errors,
+)
 from ._core._spacing import mean_nn_distance
 from ._core._tolerances import RCOND_WARN
 from ._dask import any_dask
@@ -32,7 +39,6 @@ DASK_KEEPS = (
     "a fit on dask arrays computes only the k x k data factor on the workers "
     "(the rows never come to this process)"
 )
-DEFAULT_N_RHOS = 30
 
 
 def h_rho_grid(X, multipliers=(0.0, 0.05, 0.1, 0.5, 1.0, 5.0)):

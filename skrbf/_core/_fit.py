@@ -28,6 +28,7 @@ from ._linalg import (
 from ._tolerances import RCOND_WARN, TINY, UNISOLVENT_RTOL
 
 __all__ = [
+    "MAX_QUERY_RADIUS",
     "RCOND_WARN",
     "Normalization",
     "TPSFit",
@@ -44,6 +45,12 @@ __all__ = [
     "rho_to_user",
     "unique_rows",
 ]
+
+#: Query points farther than this many training spans from the training
+#: centroid get a ValueError from every estimator's ``predict``: there
+#: ``phi(r) = r^2 log r`` is within a factor ~1e5 of the largest double and the
+#: spline's sum overflows.
+MAX_QUERY_RADIUS = 1e150
 
 # RCOND_WARN is defined in ._tolerances (re-exported here for the estimators).
 

@@ -52,6 +52,7 @@ from ._tolerances import singular_tolerance
 
 __all__ = [
     "CRITERIA",
+    "DEFAULT_N_RHOS",
     "Criterion",
     "FullPathFit",
     "RhoPath",
@@ -62,6 +63,9 @@ __all__ = [
     "path_result",
     "rank_errors",
 ]
+
+#: Points in the default rho grid (``rhos=None``) of the rho-path searches.
+DEFAULT_N_RHOS = 30
 
 
 class FullPathFit(NamedTuple):
