@@ -142,13 +142,20 @@ def _one_se(values, per_point, rhos):
     return int(ok[np.argmax(rhos[ok])])
 
 
-def run_dataset(desc, n_bootstraps, spread_seeds=0):
+def _dataset(desc):
+    """The data set ``desc`` names: sites, noisy values, test points, truth, row keys."""
     fn, n, lvl, kind, sites, seed = desc
     X, y = make_classic(fn, n, noise=lvl, noise_kind=kind, sites=sites, random_state=seed)
     d = X.shape[1]
     Xt = _test_points(d)
     ft = classic_function(fn, Xt)
     out = {"function": fn, "n": n, "noise": lvl, "kind": kind, "sites": sites, "seed": seed}
+    return X, y, Xt, ft, out
+
+
+def run_dataset(desc, n_bootstraps, spread_seeds=0):
+    X, y, Xt, ft, out = _dataset(desc)
+    seed = out["seed"]
     choice, times = {}, {}
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -301,12 +308,8 @@ def run_dataset_shared(desc, n_bootstraps):
     from skrbf._core._rho_cv import DEFAULT_N_RHOS, RhoPath, best_index, path_result
     from skrbf._tps_cv import _refine
 
-    fn, n, lvl, kind, sites, seed = desc
-    X, y = make_classic(fn, n, noise=lvl, noise_kind=kind, sites=sites, random_state=seed)
-    d = X.shape[1]
-    Xt = _test_points(d)
-    ft = classic_function(fn, Xt)
-    out = {"function": fn, "n": n, "noise": lvl, "kind": kind, "sites": sites, "seed": seed}
+    X, y, Xt, ft, out = _dataset(desc)
+    n, seed = out["n"], out["seed"]
     choice, refined = {}, {}
     t_start = time.perf_counter()
     y2 = y[:, None]

@@ -230,7 +230,12 @@ def _select_pooled(local, radius, rhos, rng, settings):
         j = best_index(mean, settings.criterion)
         if mean[j] < best[0]:
             best = (float(mean[j]), deg, float(rhos[j]))
-    settings.log(f"pooled choice: degree {best[1]}, rho {best[2]:g}")
+    return _pooled_selection(best, n, curves, training, settings, "pooled choice")
+
+
+def _pooled_selection(best, n, curves, training, settings, label):
+    """One ``(degree, rho)`` for all ``n`` points from ``best = (score, degree, rho)``."""
+    settings.log(f"{label}: degree {best[1]}, rho {best[2]:g}")
     rho = np.full(n, best[2])
     degree = np.full(n, best[1], dtype=int)
     return _Selection(rho, degree, best[0], curves, training, None)
@@ -424,10 +429,7 @@ def _select_blended(frames, rhos, rng, settings):
         j = best_index(mean, "blended loo")
         if mean[j] < best[0]:
             best = (float(mean[j]), deg, float(rhos[j]))
-    settings.log(f"blended pooled choice: degree {best[1]}, rho {best[2]:g}")
-    rho = np.full(n, best[2])
-    degree = np.full(n, best[1], dtype=int)
-    return _Selection(rho, degree, best[0], curves, training, None)
+    return _pooled_selection(best, n, curves, training, settings, "blended pooled choice")
 
 
 def _noise_estimate(score, criterion):
