@@ -51,6 +51,7 @@ __all__ = [
     "path_polynomial",
     "path_predict",
     "path_trace_hat",
+    "rho_fraction",
     "rho_grid_from_spectrum",
 ]
 
@@ -224,11 +225,34 @@ class PathFit(NamedTuple):
     dof: np.ndarray
 
 
-def _rho_fraction(ev, rhos):
+def rho_fraction(ev, rhos):
     """``rho / (ev + rho)`` as ``1 / (ev / rho + 1)``: (..., k, R).
 
     Exactly 1 at ``rho = inf`` (the least-squares polynomial limit), 0 at
-    ``rho = 0`` and where ``ev + rho`` is numerically zero.
+    ``rho = 0`` and where ``ev + rho`` is numerically zero. With the
+    eigenvectors ``U`` of the same decomposition,
+    ``(U * U) @ rho_fraction(ev, rhos)`` is
+    ``rho * sum_k U_ik^2 / (ev_k + rho)``, the diagonal of ``I - H`` (module
+    docstring), for every rho at once.
+
+    Parameters
+    ----------
+    ev : ndarray of shape (..., k)
+        Eigenvalues of the projected kernel (``Spectral.ev``).
+    rhos : array-like of shape (R,) or (..., R)
+        Smoothing parameters, ``0 <= rho <= inf``.
+
+    Returns
+    -------
+    ndarray of shape (..., k, R)
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf._core._path import rho_fraction
+    >>> rho_fraction(np.array([3.0, 1.0]), [0.0, 1.0, np.inf])
+    array([[0.  , 0.25, 1.  ],
+           [0.  , 0.5 , 1.  ]])
     """
     den = _rho_denominator(ev, rhos)
     rhos = np.asarray(rhos, dtype=float)[..., None, :]
@@ -236,6 +260,10 @@ def _rho_fraction(ev, rhos):
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         frac = 1.0 / (ev[..., :, None] / np.where(ok, rhos, 1.0) + 1.0)
     return np.where(ok, frac, 0.0)
+
+
+# The former private name, kept while skrbf/_core/_patches.py still imports it.
+_rho_fraction = rho_fraction
 
 
 def path_fit_criteria(sp, y, rhos):
@@ -252,7 +280,7 @@ def path_fit_criteria(sp, y, rhos):
     rhos = np.asarray(rhos, dtype=float)
     inv = _inverse_denominator(sp.ev, rhos)
     positive = rhos[..., None, :] > 0
-    wts = np.where(positive, _rho_fraction(sp.ev, rhos), inv)  # (..., k, R)
+    wts = np.where(positive, rho_fraction(sp.ev, rhos), inv)  # (..., k, R)
     c = sp.beta[..., :, None, :] * inv[..., None]
     num = path_mu(sp, sp.beta[..., :, None, :] * wts[..., None])  # rho mu (mu at rho = 0)
     den = ((sp.U * sp.U) @ wts)[..., None]  # rho * hat diag (hat diag at rho = 0)
