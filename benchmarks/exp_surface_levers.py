@@ -1,0 +1,125 @@
+"""Accuracy levers of LocalTPSSmoother, each chosen without the ground truth.
+
+Runs variants of :class:`~skrbf.surface.LocalTPSSmoother` on the test
+clouds of ``benchmarks/_surface_peers.py`` (the bunny at noise 0.25 / 0.5 /
+1 / 2 h, the torus, the cap with a boundary and the sphere of uneven
+density) and prints the surface-distance ratio, RMS distance (h),
+vertex-distance ratio and wall time of each, with what the variant chose.
+
+Variants (``--variants``, comma-separated):
+
+- ``default``: ``LocalTPSSmoother(random_state=0)``;
+- ``blend``: ``blend=True`` (partition-of-unity blending of every local fit
+  over its members, rho and degree chosen by the blended output's exact
+  leave-one-out error);
+- ``kK`` / ``blend_kK`` (e.g. ``k100``, ``blend_k200``): the same with
+  ``n_neighbors=K``;
+- ``autok`` / ``blend_autok``: ``n_neighbors`` chosen from ``--ks`` by the
+  smoother's own criterion (the last pass's ``pass_scores_``, world units;
+  every fit evaluates the same points, so the scores are paired), no ground
+  truth; the ratios of every candidate ``k`` are printed as well, for
+  reference.
+
+Run (niced: the machine is shared):
+``nice -n 10 python benchmarks/exp_surface_levers.py --clouds bunny:0.5,torus:1
+--variants default,blend,blend_autok --ks 50,100,200``
+"""
+
+import argparse
+import time
+
+import numpy as np
+from _surface_peers import clouds
+
+from skrbf.surface import LocalTPSSmoother
+
+
+def _spec(variant):
+    """``(blend, k or "auto")`` of a variant name."""
+    blend = variant.startswith("blend")
+    rest = variant[len("blend") :].lstrip("_") if blend else variant
+    if rest in ("", "default"):
+        return blend, 50
+    if rest == "autok":
+        return blend, "auto"
+    if rest.startswith("k") and rest[1:].isdigit():
+        return blend, int(rest[1:])
+    raise ValueError(f"unknown variant {variant!r}")
+
+
+def _fit(cloud, blend, k, extra):
+    smoother = LocalTPSSmoother(n_neighbors=k, blend=blend, random_state=0, **extra)
+    t0 = time.perf_counter()
+    out = smoother.fit_transform(cloud.noisy)
+    return smoother, out, time.perf_counter() - t0
+
+
+def _describe(smoother):
+    deg = "/".join(map(str, np.unique(smoother.degree_)))
+    return (
+        f"k{smoother.n_neighbors} d{deg} p{smoother.n_passes_} "
+        f"r{np.median(smoother.rho_):.3g} score {smoother.pass_scores_[-1]:.4g}"
+    )
+
+
+def _line(cloud, name, m, dt, detail):
+    return (
+        f"{cloud:<24} {name:<16} {m['surface']:7.3f} {m['rms_h']:7.3f} {m['vertex']:7.3f} "
+        f"{dt:8.1f}  {detail}"
+    )
+
+
+def run_variant(cloud, variant, ks, extra, out=print):
+    blend, k = _spec(variant)
+    if k != "auto":
+        smoother, pts, dt = _fit(cloud, blend, k, extra)
+        out(_line(cloud.name, variant, cloud.metrics(pts), dt, _describe(smoother)), flush=True)
+        return
+    best, total = None, 0.0
+    for kk in ks:
+        smoother, pts, dt = _fit(cloud, blend, kk, extra)
+        total += dt
+        score = float(smoother.pass_scores_[-1])
+        out(
+            _line(cloud.name, f"  ({variant} k={kk})", cloud.metrics(pts), dt, _describe(smoother)),
+            flush=True,
+        )
+        if best is None or score < best[0]:
+            best = (score, smoother, pts)
+    out(_line(cloud.name, variant, cloud.metrics(best[2]), total, _describe(best[1])), flush=True)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--clouds", default="bunny:0.25,bunny:0.5,bunny:1,bunny:2,torus:1,cap:1")
+    parser.add_argument("--variants", default="default,blend")
+    parser.add_argument("--ks", default="30,50,100,200")
+    parser.add_argument("--shape-points", type=int, default=20000)
+    parser.add_argument("--degree", default=None, help="passed on (1, 2, auto)")
+    parser.add_argument("--n-passes", default=None, help="passed on (1, 2, auto)")
+    args = parser.parse_args(argv)
+    ks = [int(k) for k in args.ks.split(",")]
+    extra = {}
+    if args.degree is not None:
+        extra["degree"] = args.degree if args.degree == "auto" else int(args.degree)
+    if args.n_passes is not None:
+        extra["n_passes"] = args.n_passes if args.n_passes == "auto" else int(args.n_passes)
+    print(
+        f"{'cloud':<24} {'variant':<16} {'surface':>7} {'rms/h':>7} {'vertex':>7} "
+        f"{'time s':>8}  chosen"
+    )
+    for spec in args.clouds.split(","):
+        shape, level = spec.split(":")
+        level = float(level)
+        if shape == "bunny":
+            (cloud,) = clouds([level], ["bunny"], [], args.shape_points)
+        else:
+            (cloud,) = clouds([], [shape], [level], args.shape_points)
+        for variant in args.variants.split(","):
+            run_variant(cloud, variant, ks, extra)
+    print("(surface: mean distance to the clean surface, smoothed / noisy; rms/h in units of h;")
+    print(" vertex: mean distance to each point's clean position, smoothed / noisy)")
+
+
+if __name__ == "__main__":
+    main()
