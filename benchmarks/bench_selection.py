@@ -117,9 +117,21 @@ def _design(quick, sizes, seeds=20):
                 )
             ]
         else:
+            # The N = 500 design, the 2-D functions with every noise kind first
+            # (all seeds), then the 3-D Franke function.
             blocks = [
-                [(fn, ("gaussian", 0.1), "uniform") for fn in ("franke", "cliff", "saddle")],
-                [(fn, noises[3], "uniform") for fn in ("franke", "cliff", "saddle")],
+                list(
+                    itertools.product(
+                        ("franke", "cliff", "saddle"),
+                        (noises[1], noises[3], noises[4]),
+                        ("uniform",),
+                    )
+                ),
+                list(
+                    itertools.product(
+                        ("franke_3d",), (noises[1], noises[3], noises[4]), ("uniform",)
+                    )
+                ),
             ]
         for block in blocks:
             for seed, (fn, (kind, lvl), sites) in itertools.product(range(seeds), block):
