@@ -397,16 +397,73 @@ def _spread(X, y, rhos, n_bootstraps, n_seeds, seed):
     return {k: float(np.std(v)) for k, v in picks.items()}
 
 
+DEFAULT = "bootstrap_loo|absolute|scaled|min"
+SQUARED = "bootstrap_loo|squared|scaled|min"
+
+
+def _unique(rows):
+    """One row per data set (a data set run twice counts once: the last row)."""
+    unique = {}
+    for r in rows:
+        unique[(r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"])] = r
+    return list(unique.values())
+
+
+def _paired(rows, a, b):
+    """Mean of ``ratio[a] - ratio[b]`` over the data sets with both, 1.96 SE, n."""
+    d = np.array(
+        [r["ratio"][a] - r["ratio"][b] for r in rows if a in r["ratio"] and b in r["ratio"]]
+    )
+    half = 1.96 * d.std(ddof=1) / np.sqrt(d.size) if d.size > 1 else np.nan
+    return (float(d.mean()) if d.size else np.nan), float(half), int(d.size)
+
+
+def _stats(rows):
+    """Mean and 95th percentile per setting, over settings every row has."""
+    settings = sorted({k for r in rows for k in r["ratio"]})
+    out = {}
+    for s in settings:
+        v = [r["ratio"][s] for r in rows if s in r["ratio"]]
+        if len(v) == len(rows):
+            out[s] = (float(np.mean(v)), float(np.percentile(v, 95)))
+    return out
+
+
+def apply_rule(rows, bound=1.05):
+    """The issue's rule: the best mean among the settings with p95 <= ``bound``.
+
+    Returns ``(best, eligible, stats)``; when no setting is eligible,
+    ``best`` is the best mean over all settings and ``eligible`` is empty.
+    """
+    stats = _stats(rows)
+    eligible = sorted(s for s, (_, q) in stats.items() if q <= bound)
+    pool = eligible or list(stats)
+    best = min(pool, key=lambda s: stats[s][0])
+    return best, eligible, stats
+
+
+def _subsets(rows):
+    """The subsets the rule and the paired differences are reported on."""
+    out = [("all", rows)]
+    for n in sorted({r["n"] for r in rows}):
+        sub = [r for r in rows if r["n"] == n]
+        out.append((f"N={n}", sub))
+        for key in ("sites", "kind"):
+            values = sorted({r[key] for r in sub})
+            if len(values) > 1:
+                out += [(f"N={n}, {v}", [r for r in sub if r[key] == v]) for v in values]
+    for k in sorted({r["kind"] for r in rows}):
+        out.append((f"all N, {k}", [r for r in rows if r["kind"] == k]))
+    return out
+
+
 def report(rows, file=None):
     """Print the tables: mean and 95th percentile of the ratio, and time."""
 
     def p(*a):
         print(*a, file=file)
 
-    unique = {}
-    for r in rows:
-        unique[(r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"])] = r
-    rows = list(unique.values())
+    rows = _unique(rows)
     sizes = sorted({r["n"] for r in rows})
     settings = sorted({k for r in rows for k in r["ratio"]})
     p(
@@ -477,69 +534,83 @@ def report(rows, file=None):
         half = 1.96 * diff.std(ddof=1) / np.sqrt(diff.size) if diff.size > 1 else np.nan
         p(f"{s:<36}{diff.mean():>+9.4f} +- {half:.4f}   (n = {diff.size})")
     p()
-    p("The default rule per N: best mean among the settings with p95 <= 1.05")
-    for n in sizes:
-        sub = [r for r in rows if r["n"] == n]
-        stats = {
-            s: (np.mean(v), np.percentile(v, 95))
-            for s in settings
-            if len(v := [r["ratio"][s] for r in sub if s in r["ratio"]]) == len(sub)
-        }
-        ok = {s: m for s, m in stats.items() if m[1] <= 1.05}
-        lowest = min(stats, key=lambda s: stats[s][1])
+    p("The rule of issue 13: the best mean among the settings with p95 <= 1.05;")
+    p("when none has it, the best mean over all settings. Paired differences to the")
+    p("chosen setting: mean of the per-data-set difference of the ratio, +- 1.96 SE")
+    for name, sub in [("all", rows)] + [
+        (f"N={n}", [r for r in rows if r["n"] == n]) for n in sizes
+    ]:
+        best, ok, stats = apply_rule(sub)
+        head = f"  {name} ({len(sub)} data sets): "
         if ok:
-            b = min(ok, key=lambda s: ok[s][0])
-            p(
-                f"  N={n} ({len(sub)} data sets): {len(ok)} eligible; best {b} "
-                f"(mean {ok[b][0]:.3f}, p95 {ok[b][1]:.3f}); eligible: {', '.join(sorted(ok))}"
-            )
+            m, q = stats[best]
+            p(head + f"{len(ok)} eligible; best {best} (mean {m:.3f}, p95 {q:.3f})")
+            p(f"    eligible: {', '.join(ok)}")
         else:
-            p(
-                f"  N={n} ({len(sub)} data sets): none; lowest p95 {lowest} "
-                f"(mean {stats[lowest][0]:.3f}, p95 {stats[lowest][1]:.3f})"
-            )
-        d = "bootstrap_loo|absolute|scaled|min"
-        if d in stats:
-            p(f"  N={n}: the default {d}: mean {stats[d][0]:.3f}, p95 {stats[d][1]:.3f}")
+            low = min(stats, key=lambda s: stats[s][1])
+            p(head + f"none eligible (lowest p95 {stats[low][1]:.3f}, {low});")
+            p(f"    best mean {best} (mean {stats[best][0]:.3f}, p95 {stats[best][1]:.3f})")
+        shown = sorted(stats, key=lambda s: stats[s][0])[:8]
+        for s in shown + [DEFAULT] * (DEFAULT not in shown):
+            if s == best:
+                continue
+            m, h, k = _paired(sub, s, best)
+            tag = "  (the default)" if s == DEFAULT else ""
+            p(f"    {s:<36} mean {stats[s][0]:.3f} p95 {stats[s][1]:.3f}  {m:+.4f} +- {h:.4f}{tag}")
     p()
-    eligible = {s: summary[s] for s in common if summary[s][1] <= 1.05}
-    if eligible:
-        best = min(eligible, key=lambda s: eligible[s][0])
+    p(f"The default ({DEFAULT}) against the squared loss ({SQUARED}):")
+    p("mean / p95 of each, and the paired mean of default - squared, +- 1.96 SE")
+    for name, sub in _subsets(rows):
+        st = _stats(sub)
+        if DEFAULT not in st or SQUARED not in st:
+            continue
+        m, h, k = _paired(sub, DEFAULT, SQUARED)
         p(
-            f"best mean ratio among settings with p95 <= 1.05: {best} "
-            f"(mean {eligible[best][0]:.3f}, p95 {eligible[best][1]:.3f})"
-        )
-    else:
-        best = min(common, key=lambda s: summary[s][1])
-        p(
-            f"no setting has p95 <= 1.05; lowest p95: {best} "
-            f"(mean {summary[best][0]:.3f}, p95 {summary[best][1]:.3f})"
+            f"  {name:<24} ({k:>4}) {st[DEFAULT][0]:.3f} / {st[DEFAULT][1]:.3f}   "
+            f"{st[SQUARED][0]:.3f} / {st[SQUARED][1]:.3f}   {m:+.4f} +- {h:.4f}"
         )
     return summary
 
 
 def report_rst(rows, file=None):
-    """The ratio table as an RST csv-table (what the user guide shows)."""
-    unique = {}
-    for r in rows:
-        unique[(r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"])] = r
-    rows = list(unique.values())
+    """The tables of the user guide as RST csv-tables.
+
+    The ratio per N (mean, p95), then the ratio per noise kind over all N
+    and at the largest N (mean, p95); settings sorted by their mean over all
+    data sets.
+    """
+    rows = _unique(rows)
     sizes = sorted({r["n"] for r in rows})
     settings = sorted({k for r in rows for k in r["ratio"]})
     common = [s for s in settings if all(s in r["ratio"] for r in rows)]
-    head = ["criterion", "loss", "scaling", "rule"]
-    for n in sizes:
-        head += [f"N={n} mean", f"N={n} p95"]
-    print(".. csv-table::", file=file)
-    print("   :header: " + ", ".join(f'"{h}"' for h in head), file=file)
-    print("", file=file)
     order = sorted(common, key=lambda s: np.mean([r["ratio"][s] for r in rows]))
-    for s in order:
-        cells = [f'"{c}"' for c in s.split("|")]
-        for n in sizes:
-            v = np.array([r["ratio"][s] for r in rows if r["n"] == n])
-            cells += [f"{v.mean():.3f}", f"{np.percentile(v, 95):.3f}"]
-        print("   " + ", ".join(cells), file=file)
+
+    def table(groups):
+        head = ["criterion", "loss", "scaling", "rule"]
+        for name, _ in groups:
+            head += [f"{name} mean", f"{name} p95"]
+        print(".. csv-table::", file=file)
+        print("   :header: " + ", ".join(f'"{h}"' for h in head), file=file)
+        print("", file=file)
+        for s in order:
+            cells = [f'"{c}"' for c in s.split("|")]
+            for _, sub in groups:
+                v = np.array([r["ratio"][s] for r in sub])
+                cells += [f"{v.mean():.3f}", f"{np.percentile(v, 95):.3f}"]
+            print("   " + ", ".join(cells), file=file)
+        print("", file=file)
+
+    table([(f"N={n}", [r for r in rows if r["n"] == n]) for n in sizes])
+    kinds = sorted({r["kind"] for r in rows})
+    for label, sub in (
+        ("all N", rows),
+        (f"N={sizes[-1]}", [r for r in rows if r["n"] == sizes[-1]]),
+    ):
+        groups = [(k, [r for r in sub if r["kind"] == k]) for k in kinds]
+        groups = [(k, g) for k, g in groups if g]
+        print(f".. {label}: " + ", ".join(f"{k} {len(g)}" for k, g in groups), file=file)
+        print("", file=file)
+        table(groups)
 
 
 def plot(rows, path):
@@ -549,10 +620,7 @@ def plot(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    unique = {}
-    for r in rows:
-        unique[(r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"])] = r
-    rows = list(unique.values())
+    rows = _unique(rows)
     main_settings = [
         "bootstrap_loo|absolute|scaled|min",
         "bootstrap_loo|absolute|unscaled|min",
