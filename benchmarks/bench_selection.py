@@ -39,6 +39,7 @@ run can be reported.
 """
 
 import argparse
+import copy
 import itertools
 import json
 import time
@@ -49,6 +50,7 @@ import numpy as np
 from skrbf import ThinPlateSplineCV
 from skrbf._core import _criteria
 from skrbf._core._kernel import polynomial_matrix, polynomial_powers, tps_kernel
+from skrbf._core._linalg import project_vector
 from skrbf._core._path import (
     decompose,
     path_coefficients,
@@ -216,14 +218,22 @@ def run_dataset(desc, n_bootstraps, spread_seeds=0):
     return out
 
 
-def _finish(out, X, y, rhos, choice, refined, boot_pe, Xt, ft, res):
-    """LOO choices and 1-SE, REML check, the oracle and the ratios (shared by both modes)."""
+def _finish(out, X, y, rhos, choice, refined, boot_pe, Xt, ft, res, shared=None):
+    """LOO choices and 1-SE, REML check, the oracle and the ratios (shared by both modes).
+
+    ``shared`` is the ``(Spectral, Kq)`` of a group of data sets with the same
+    sites (:func:`_oracle_base`); ``None`` decomposes this data set's own.
+    """
     n, d = X.shape
     has_reml = res is not None
     # One decomposition of the full data: oracle path, LOO per point, REML.
     P = polynomial_matrix(X, polynomial_powers(d, 1))
     y2 = y[:, None]
-    sp = decompose(tps_kernel(X), P, y2)
+    if shared is None:
+        sp = decompose(tps_kernel(X), P, y2)
+        Kq = tps_kernel(Xt, X)
+    else:
+        sp, Kq = _with_target(shared[0], y2), shared[1]
     pf = path_fit_criteria(sp, y2, rhos)
     for loss in ("absolute", "squared"):
         e = (y2[:, None, :] - pf.loo)[:, :, 0]
@@ -253,7 +263,6 @@ def _finish(out, X, y, rhos, choice, refined, boot_pe, Xt, ft, res):
     )
     c = path_coefficients(sp, fine)
     a = path_polynomial(sp, c)
-    Kq = tps_kernel(Xt, X)
     F = path_predict(sp, c, a, Kq, polynomial_matrix(Xt, polynomial_powers(d, 1)))[..., 0]
     rmse = np.sqrt(np.mean((F - ft[:, None]) ** 2, axis=0))
     oracle = float(rmse.min())
@@ -294,24 +303,66 @@ def _shared_bootstrap(path, rhos, splits):
 
         ((test_b, _),) = bootstrap_path(path.data, [(train, test)], both, record)
         assert len(records) == 2 * R, "one loss call per rho column"
-        F = np.stack(records, axis=1)[:, :, None]  # (q, 2R, 1)
+        F = np.stack(records, axis=1)  # (q, 2R) for one target, else (q, 2R, t)
+        F = F[:, :, None] if F.ndim == 2 else F
         yq = path.data.y[test_b]
         for loss in ("absolute", "squared"):
-            L = resolve_loss(loss)(yq[:, None, :], F).mean(axis=2)  # as losses_per_column
+            # per target (losses_per_column's mean over a single target is itself)
+            L = resolve_loss(loss)(yq[:, None, :], F)
             pieces[(loss, False)].append((test_b, L[:, :R]))
             pieces[(loss, True)].append((test_b, L[:, R:]))
     return pieces
 
 
-def run_dataset_shared(desc, n_bootstraps):
-    """:func:`run_dataset` with the fits' work shared (same choices, verified).
+def _with_target(sp, yt):
+    """``sp`` (unit weights) with the rotated data of target ``yt`` ``(n, 1)``.
 
-    ``ThinPlateSplineCV`` builds one all-data decomposition per fit and 50
-    bootstrap fits per loss and scaling; here one ``RhoPath`` (the
-    estimator's own core) serves every criterion, ``refine`` and loss, and
-    each bootstrap split is reduced once for both scalings and both losses.
-    The columns are assembled by the library's ``path_result`` and chosen
-    with its ``best_index``/``_refine``, as ``ThinPlateSplineCV.fit`` does.
+    The same operations as ``_path._decompose`` on the target alone, so the
+    result is bit-identical to decomposing it by itself.
+    """
+    h1, b2 = project_vector(sp.ns, yt)
+    return sp._replace(beta=np.swapaxes(sp.V, -1, -2) @ b2, h1=h1)
+
+
+def _path_for_target(path, y2):
+    """A view of ``RhoPath`` ``path`` (distinct sites, unit weights) for target ``y2``.
+
+    Shares the all-data decomposition; the target's parts are computed as
+    ``RhoPath.__init__`` computes them, so every criterion is bit-identical
+    to ``RhoPath(X, y2, w, degree)``.
+    """
+    from skrbf._core._fit import group_sums
+
+    assert path.data.trivial, "the grouped mode needs distinct sites and unit weights"
+    view = copy.copy(path)
+    view.data = path.data._replace(y=y2)
+    G = path._wg.size
+    view._yg = group_sums(path.data.group_of, path.data.w, y2, G)[1][path._idx]
+    view.spectral = _with_target(path.spectral, view._yg)
+    return view
+
+
+def run_dataset_shared(desc, n_bootstraps):
+    """:func:`run_group_shared` for one data set."""
+    return run_group_shared([desc], n_bootstraps)[0]
+
+
+def _group_key(desc):
+    """Data sets with equal keys have the same sites (make_classic draws them first)."""
+    fn, n, _, _, sites, seed = desc
+    return (DIM[fn], n, sites, seed)
+
+
+def run_group_shared(descs, n_bootstraps):
+    """:func:`run_dataset_shared` for data sets with the same sites, sharing the work.
+
+    ``make_classic`` draws the sites first, so the data sets of one seed, N,
+    dimension and site kind have the same ``X`` (checked), and the
+    bootstrap splits (drawn from ``X`` and the seed) are the same too: one
+    all-data decomposition, one reduction per bootstrap split (all targets
+    at once) and one oracle decomposition serve the group. Each data set's
+    criteria come from its own target (``_path_for_target``); its
+    bootstrap losses from its column of the multi-target fits.
     """
     from functools import partial
 
@@ -320,26 +371,20 @@ def run_dataset_shared(desc, n_bootstraps):
     from skrbf._core._rho_cv import DEFAULT_N_RHOS, RhoPath, best_index, path_result
     from skrbf._tps_cv import _refine
 
-    X, y, Xt, ft, out = _dataset(desc)
-    n, seed = out["n"], out["seed"]
-    choice, refined = {}, {}
+    data = [_dataset(desc) for desc in descs]
+    X, Xt = data[0][0], data[0][2]
+    for other in data[1:]:
+        if not (np.array_equal(other[0], X) and np.array_equal(other[2], Xt)):
+            raise ValueError(f"not the same sites: {descs[0]} and {other[4]}")
+    n, seed = data[0][4]["n"], data[0][4]["seed"]
     t_start = time.perf_counter()
-    y2 = y[:, None]
+    Y = np.column_stack([dset[1] for dset in data])
     w = np.ones(n)
+    rows = []
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        path = RhoPath(X, y2, w, 1)
-        rhos = path.default_grid(DEFAULT_N_RHOS)
-        closed = {loss: path.evaluate(rhos, loss=loss) for loss in ("absolute", "squared")}
-        res = closed["squared"].errors
-        choice["gcv|squared|-|min"] = int(np.nanargmin(res["gcv"]))
-        choice["reml|-|-|min"] = int(np.nanargmin(res["reml"]))
-        for crit, column in (("gcv", "gcv"), ("loo", "loo_error"), ("reml", "reml")):
-            values = res[column]
-            j = best_index(values, crit)
-            evaluate = partial(path.evaluate, loss="squared", splits=None, size_scaling=True)
-            rho, _ = _refine(evaluate, rhos, j, column, float(rhos[j]), float(values[j]))
-            refined[f"{crit}|{'-' if crit == 'reml' else 'squared'}|-|refine"] = rho
+        group_path = RhoPath(X, Y, w, 1)
+        rhos = group_path.default_grid(DEFAULT_N_RHOS)
         splits = draw_bootstrap(
             n,
             n_bootstraps,
@@ -347,24 +392,51 @@ def run_dataset_shared(desc, n_bootstraps):
             accept=polynomial_accept(X, 1, w),
             degree=1,
         )
-        pieces = _shared_bootstrap(path, rhos, splits)
-        boot_pe = {}
-        for (loss, scaled), pc in pieces.items():
-            base = closed[loss]
-            errors = {k: v for k, v in base.errors.items()}
-            r = path_result(
-                rhos, errors, effective_dof=base.effective_dof, fitted_values=base.fitted_values,
-                rcond=base.rcond, n_samples=n, splits=splits, pieces=pc, size_scaling=scaled,
-            )  # fmt: skip
-            tag = "scaled" if scaled else "unscaled"
-            for crit in BOOT:
-                choice[f"{crit}|{loss}|{tag}|min"] = int(np.nanargmin(r.errors[COLUMN[crit]]))
-            v = r.errors["bootstrap_loo_error"]
-            choice[f"bootstrap_loo|{loss}|{tag}|1se"] = _one_se(v, r.point_errors, rhos)
-            boot_pe[(loss, scaled)] = r.errors["loo_error"]
-    _finish(out, X, y, rhos, choice, refined, boot_pe, Xt, ft, res)
-    out["time_shared"] = time.perf_counter() - t_start
-    return out
+        group_pieces = _shared_bootstrap(group_path, rhos, splits)
+        base = _oracle_base(X, Xt)
+        for t, (_, y, _, ft, out) in enumerate(data):
+            choice, refined = {}, {}
+            path = _path_for_target(group_path, y[:, None])
+            closed = {loss: path.evaluate(rhos, loss=loss) for loss in ("absolute", "squared")}
+            res = closed["squared"].errors
+            choice["gcv|squared|-|min"] = int(np.nanargmin(res["gcv"]))
+            choice["reml|-|-|min"] = int(np.nanargmin(res["reml"]))
+            for crit, column in (("gcv", "gcv"), ("loo", "loo_error"), ("reml", "reml")):
+                values = res[column]
+                j = best_index(values, crit)
+                evaluate = partial(path.evaluate, loss="squared", splits=None, size_scaling=True)
+                rho, _ = _refine(evaluate, rhos, j, column, float(rhos[j]), float(values[j]))
+                refined[f"{crit}|{'-' if crit == 'reml' else 'squared'}|-|refine"] = rho
+            boot_pe = {}
+            for (loss, scaled), pc in group_pieces.items():
+                cl = closed[loss]
+                errors = {k: v for k, v in cl.errors.items()}
+                pc_t = [(test, L[:, :, t]) for test, L in pc]
+                r = path_result(
+                    rhos, errors, effective_dof=cl.effective_dof, fitted_values=cl.fitted_values,
+                    rcond=cl.rcond, n_samples=n, splits=splits, pieces=pc_t, size_scaling=scaled,
+                )  # fmt: skip
+                tag = "scaled" if scaled else "unscaled"
+                for crit in BOOT:
+                    choice[f"{crit}|{loss}|{tag}|min"] = int(np.nanargmin(r.errors[COLUMN[crit]]))
+                v = r.errors["bootstrap_loo_error"]
+                choice[f"bootstrap_loo|{loss}|{tag}|1se"] = _one_se(v, r.point_errors, rhos)
+                boot_pe[(loss, scaled)] = r.errors["loo_error"]
+            _finish(out, X, y, rhos, choice, refined, boot_pe, Xt, ft, res, shared=base)
+            rows.append(out)
+    elapsed = time.perf_counter() - t_start
+    for out in rows:
+        out["time_shared"] = elapsed / len(rows)
+        if len(rows) > 1:
+            out["group_size"] = len(rows)
+    return rows
+
+
+def _oracle_base(X, Xt):
+    """The oracle's decomposition of ``X`` (no target yet) and the query kernel."""
+    P = polynomial_matrix(X, polynomial_powers(X.shape[1], 1))
+    sp = decompose(tps_kernel(X), P, np.zeros((X.shape[0], 1)))
+    return sp, tps_kernel(Xt, X)
 
 
 def _spread(X, y, rhos, n_bootstraps, n_seeds, seed):
@@ -721,25 +793,39 @@ def main(argv=None):
         design = [r for r in design if r not in have]
     if args.spread_datasets is None:
         args.spread_datasets = 2 if args.quick else 5
+    design = design[args.skip :]
     rows, spread_done = [], {}
     t0 = time.perf_counter()
+    if args.shared:
+        # Data sets with the same sites (same seed, N, dimension and site kind)
+        # share their decompositions and bootstrap reductions.
+        groups = {}
+        for desc in design:
+            groups.setdefault(_group_key(desc), []).append(desc)
+        done = 0
+        for descs in groups.values():
+            group_rows = run_group_shared(descs, args.n_bootstraps)
+            for desc, row in zip(descs, group_rows, strict=True):
+                if done < args.verify:
+                    plain = run_dataset(desc, args.n_bootstraps)
+                    bad = [k for k in plain["ratio"] if plain["ratio"][k] != row["ratio"].get(k)]
+                    row["verified"] = {"settings": len(plain["ratio"]), "mismatch": bad}
+                    row["time"] = plain["time"]
+                    print(f"# verify {desc}: {len(bad)} mismatches {bad}", flush=True)
+                done += 1
+            rows += group_rows
+            if args.out:
+                with open(args.out, "a") as fh:
+                    fh.write("".join(json.dumps(row) + "\n" for row in group_rows))
+            print(f"[{done}/{len(design)} data sets, {time.perf_counter() - t0:.0f} s]", flush=True)
+        report(rows)
+        return
     for i, desc in enumerate(design):
-        if i < args.skip:
-            continue
         n = desc[1]
         do_spread = spread_done.get(n, 0) < args.spread_datasets and n <= 500
         if do_spread:
             spread_done[n] = spread_done.get(n, 0) + 1
-        if args.shared:
-            row = run_dataset_shared(desc, args.n_bootstraps)
-            if i - args.skip < args.verify:
-                plain = run_dataset(desc, args.n_bootstraps)
-                bad = [k for k in plain["ratio"] if plain["ratio"][k] != row["ratio"].get(k)]
-                row["verified"] = {"settings": len(plain["ratio"]), "mismatch": bad}
-                row["time"] = plain["time"]
-                print(f"# verify {desc}: {len(bad)} mismatches {bad}", flush=True)
-        else:
-            row = run_dataset(desc, args.n_bootstraps, args.spread_seeds if do_spread else 0)
+        row = run_dataset(desc, args.n_bootstraps, args.spread_seeds if do_spread else 0)
         rows.append(row)
         if args.out:
             with open(args.out, "a") as fh:
