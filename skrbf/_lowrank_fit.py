@@ -336,12 +336,11 @@ def k_check(prob, pf, j, random_state=None, n_permutations=200):
         kidx, p = np.nan, np.nan
     else:
         kidx = float(0.5 * np.mean((resid - resid[nn]) ** 2) / var)
-        perm = np.array(
-            [
-                0.5 * np.mean((r - r[nn]) ** 2) / var
-                for r in (rng.permutation(resid) for _ in range(n_permutations))
-            ]
-        )
+        perm = np.empty(n_permutations)
+        for start in range(0, n_permutations, 50):  # 50 permutations (2 MB) at a time
+            P = np.array([rng.permutation(resid) for _ in range(min(50, n_permutations - start))])
+            P -= P[:, nn]
+            perm[start : start + P.shape[0]] = 0.5 * np.mean(P * P, axis=1) / var
         p = float((1 + np.sum(perm <= kidx)) / (1 + n_permutations))
     edf = float(pf.dof[j])
     k = prob.n_basis

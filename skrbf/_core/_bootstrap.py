@@ -236,11 +236,12 @@ def no_information_error(loss, y, y_pred):
             Fs = np.sort(F[:, c, :], axis=0)  # (n, k)
             csum = np.vstack([np.zeros((1, k)), np.cumsum(Fs, axis=0)])
             total = csum[-1]
+            ys = np.sort(y[:, c])  # the sum is over all i: sorted keys search 3x faster
             for j in range(k):
-                pos = np.searchsorted(Fs[:, j], y[:, c])
+                pos = np.searchsorted(Fs[:, j], ys)
                 below = csum[pos, j]
                 # sum_j |y_i - f_j| = y_i*pos - below + (total - below) - y_i*(n - pos)
-                s = y[:, c] * (2 * pos - n) + total[j] - 2 * below
+                s = ys * (2 * pos - n) + total[j] - 2 * below
                 out[j] += s.sum() / n**2
         out /= t
     else:
