@@ -397,7 +397,8 @@ _SHARED_PARAMETERS = """
         joblib workers over blocks of patches; ``None`` means 1 unless in a
         ``joblib.parallel_config`` context. The blocks are fixed and their
         results added in order, so results are identical for every
-        ``n_jobs``.
+        ``n_jobs``, and under joblib's Dask backend (the blocks then run as
+        tasks on the cluster's workers).
 """
 
 
