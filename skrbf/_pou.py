@@ -7,6 +7,7 @@ on each, and the fits are blended with smooth, compactly supported weights
 """
 
 import warnings
+from math import ceil
 from numbers import Integral, Real
 from typing import NamedTuple
 
@@ -33,7 +34,6 @@ from ._core._fit import (
     rho_to_user,
 )
 from ._core._kernel import n_polynomial_terms, single_blas_thread
-from ._core._multi import stacked_fits
 from ._core._patches import (
     LocalFrames,
     PatchFits,
@@ -45,6 +45,7 @@ from ._core._patches import (
     local_frames,
     patch_fits,
     patch_path,
+    patch_solve,
     patch_spectra,
     query_weights,
 )
@@ -169,6 +170,38 @@ class _Evaluation(NamedTuple):
     rcond: object
 
 
+#: ``patch_size="auto"``: the first size (at least 3 times the number of
+#: polynomial terms), the effective degrees of freedom a patch should carry,
+#: the largest size tried and the most sizes evaluated (see :func:`_grown_size`).
+AUTO_START = 100
+AUTO_PATCH_DOF = 25.0
+AUTO_MAX = 1000
+AUTO_STEPS = 3
+
+
+def _grown_size(size, dof_fraction, n_locations, n_evaluated):
+    """The next size ``patch_size="auto"`` evaluates (``[]``: stop).
+
+    A patch of ``size`` points whose blended fit spends ``dof_fraction``
+    effective degrees of freedom per point carries ``size * dof_fraction``
+    of them: few (heavy smoothing: a smooth surface or much noise) mean the
+    patch is only a few of the smoother's bandwidths wide, so its spline is
+    biased towards a local plane. The next size carries about
+    :data:`AUTO_PATCH_DOF`, at most :data:`AUTO_MAX` points, and all of them
+    (one patch: the exact spline) when that is every location; it is tried
+    only if at least 25% larger, and at most :data:`AUTO_STEPS` sizes are
+    evaluated. The caller keeps the size with the best criterion and stops
+    as soon as a larger one does not improve it.
+    """
+    if n_evaluated >= AUTO_STEPS or size >= n_locations or not dof_fraction > 0:
+        return []
+    target = ceil(AUTO_PATCH_DOF / dof_fraction)
+    new = min(target, AUTO_MAX)
+    if new >= n_locations:
+        new = n_locations
+    return [int(new)] if new >= 1.25 * size else []
+
+
 def _chunks(patches, per_task):
     """Blocks of the patch indices ``patches``, one per task."""
     return [patches[s : s + per_task] for s in range(0, patches.size, per_task)]
@@ -200,11 +233,11 @@ def _task_path(Xl, yl, dl, rhos_n, degree, with_coef):
 def _task_fit(Xl, yl, dl, rho_n, degree):
     with single_blas_thread():
         if np.all(rho_n > 0) and Xl.shape[1] > n_polynomial_terms(Xl.shape[2], degree):
-            # The batched Cholesky solves of the small-system engine (no
-            # condition estimate: G + rho I with rho > 0). Not for patches of
-            # as many points as polynomial terms (no kernel part to solve).
-            fitted, lam, a = stacked_fits(Xl, yl, rho_n, degree, d=dl)
-            return PatchFits(lam, a, fitted, None)
+            # Batched Cholesky solves of the projected systems (no condition
+            # estimate: G + rho I with rho > 0). Not for patches of as many
+            # points as polynomial terms (no kernel part to solve).
+            coef, poly = patch_solve(Xl, yl, dl, rho_n, degree)
+            return PatchFits(coef, poly, None, None)
         # Interpolation: the eigendecomposition, with condition numbers.
         return patch_fits(Xl, yl, dl, rho_n, degree)
 
@@ -371,7 +404,7 @@ _PATCH_SIZE = """
 """
 
 _PATCH_SIZES = """
-    patch_size : int or list of int, default=100
+    patch_size : "auto", int or list of int, default="auto"
         Number of (distinct) training points each patch's exact spline is
         fitted to (see :class:`PartitionOfUnityTPSRegressor`). A list gives
         candidates: each is evaluated along its whole rho path on the same
@@ -379,6 +412,14 @@ _PATCH_SIZES = """
         criterion is chosen. Larger patches approach the global spline on
         smooth data (a size above the number of distinct points is the exact
         spline); smaller ones follow finer detail at less cost.
+        ``"auto"``: start with 100 points (at least 3 times the polynomial's
+        terms); while the last size improved the criterion, try the size at
+        which a patch carries about 25 effective degrees of freedom (the
+        blended fit's per-point dof at its chosen rho, times the size), if
+        that is at least 25% larger, at most 1000 points (or every point:
+        the exact spline), three sizes at most; keep the best. Heavy
+        smoothing (smooth data, much noise) so gets larger patches, fine
+        detail stays at 100.
 """
 
 _SHARED_PARAMETERS = """
@@ -661,7 +702,11 @@ class PartitionOfUnityTPSCV(_PoUBase):
     _parameter_constraints: dict = {
         "rhos": [None, NumberInterval(Integral, 2, None, closed="left"), "array-like"],
         **_COMMON_CONSTRAINTS,
-        "patch_size": [NumberInterval(Integral, 2, None, closed="left"), "array-like"],
+        "patch_size": [
+            StrOptions({"auto"}),
+            NumberInterval(Integral, 2, None, closed="left"),
+            "array-like",
+        ],
         "criterion": [StrOptions({"loo", "gcv"})],
         "loss": LOSS_CONSTRAINT,
         "rho_selection": [StrOptions({"global", "per_patch"})],
@@ -672,7 +717,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         self,
         rhos=None,
         *,
-        patch_size=100,
+        patch_size="auto",
         overlap=3.0,
         degree=1,
         weight="quartic",
@@ -737,22 +782,30 @@ class PartitionOfUnityTPSCV(_PoUBase):
             the grid ``[0]``).
         """
         sizes = self._patch_sizes()
-        data = _validate(self, X, y, sample_weight, sizes)
+        data = _validate(self, X, y, sample_weight, [] if sizes == "auto" else sizes)
         inp = data.inp
+        G = inp.centers.shape[0]
         per_patch = self.rho_selection == "per_patch"
         locs = everything = None  # evaluation locations: one set for every patch size
         rows, best, offset = [], None, 0
-        for size in sizes:
+        if sizes == "auto":
+            m = n_polynomial_terms(inp.X.shape[1], self.degree)
+            sizes = [max(AUTO_START, 3 * m)]
+        while sizes:
+            size = sizes.pop(0)
             prep = _prepare(self, data, size)
             if locs is None:
                 sub = None if per_patch else evaluation_subset(prep.cover, prep.W, self.n_select)
-                locs = np.arange(inp.centers.shape[0]) if sub is None else sub.locations
+                locs = np.arange(G) if sub is None else sub.locations
                 everything = sub is None
             ev = self._evaluate(prep, self._grid(prep), locs, everything)
             rows.append((size, ev))
-            if best is None or ev.error < best[1].error:
+            improved = best is None or ev.error < best[1].error
+            if improved:
                 best = (prep, ev, offset + ev.best, size)
             offset += ev.rhos.size
+            if self.patch_size == "auto" and improved:
+                sizes = _grown_size(size, ev.dof[ev.best] / locs.size, G, len(rows))
         prep, ev, best_index_, best_size = best
         if ev.coef is not None:
             _warn_conditioning(ev.rcond, stacklevel=4)
@@ -788,6 +841,8 @@ class PartitionOfUnityTPSCV(_PoUBase):
 
     def _patch_sizes(self):
         sizes = self.patch_size
+        if isinstance(sizes, str) and sizes == "auto":
+            return "auto"
         if isinstance(sizes, Integral):
             return [int(sizes)]
         sizes = list(sizes)
@@ -795,7 +850,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
             isinstance(p, Integral) and not isinstance(p, bool) and p >= 2 for p in sizes
         ):
             raise ValueError(
-                "patch_size must be an int >= 2 or a non-empty list of them; "
+                'patch_size must be "auto", an int >= 2 or a non-empty list of them; '
                 f"got {self.patch_size!r}."
             )
         return sorted(set(int(p) for p in sizes))

@@ -385,7 +385,63 @@ def test_patch_size_candidates():
     assert both.best_index_ == int(np.argmin(res["loo_error"]))
     assert both.patch_size_ == res["params"][both.best_index_]["patch_size"]
     assert both.best_error_ == res["loo_error"][both.best_index_]
-    with pytest.raises(ValueError, match="patch_size must be an int >= 2 or a non-empty list"):
+    with pytest.raises(ValueError, match='patch_size must be "auto", an int >= 2 or a non-empty'):
         PartitionOfUnityTPSCV(patch_size=[]).fit(X, y)
     with pytest.raises(ValueError, match="patch_size=2 is too small"):
         PartitionOfUnityTPSCV(patch_size=[2, 50]).fit(X, y)
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+@pytest.mark.parametrize("weighted", [False, True])
+def test_patch_solve_equals_the_eigen_path(degree, weighted):
+    from skrbf._core._patches import patch_fits, patch_solve
+
+    rng = np.random.default_rng(30)
+    P, n = 37, 25  # more than one block of SOLVE_BLOCK patches
+    Xl = rng.uniform(-1, 1, size=(P, n, 2))
+    y = rng.standard_normal((P, n, 2))
+    d = np.sqrt(rng.uniform(0.5, 3.0, size=(P, n))) if weighted else None
+    rho = 10.0 ** rng.uniform(-4, 0, P)
+    coef, poly = patch_solve(Xl, y, d, rho, degree)
+    ref = patch_fits(Xl, y, d, rho, degree)
+    assert_allclose(coef, ref.coef, rtol=1e-8, atol=1e-8 * np.abs(ref.coef).max())
+    assert_allclose(poly, ref.poly_coef, rtol=1e-8, atol=1e-8 * np.abs(ref.poly_coef).max())
+
+
+def test_auto_patch_size_follows_the_dof_rule(monkeypatch):
+    from skrbf import _pou
+
+    # Smaller sizes than the defaults (100 to 1000), for speed; same rule.
+    monkeypatch.setattr(_pou, "AUTO_START", 30)
+    monkeypatch.setattr(_pou, "AUTO_MAX", 120)
+    AUTO_START, AUTO_PATCH_DOF, _grown_size = 30, _pou.AUTO_PATCH_DOF, _pou._grown_size
+    rng = np.random.default_rng(31)
+    X = rng.uniform(size=(3000, 2))
+    smooth = X[:, 0] + np.sin(2 * X[:, 1])
+    # Smooth and noisy: few dof per patch of 30, so a larger size is tried.
+    y = smooth + 0.1 * rng.standard_normal(3000)
+    cv = PartitionOfUnityTPSCV(n_select=1500).fit(X, y)
+    res = cv.cv_results_
+    sizes = list(dict.fromkeys(int(s) for s in res["param_patch_size"]))
+    assert sizes[0] == AUTO_START and len(sizes) >= 2
+    first = res["param_patch_size"] == AUTO_START
+    i = int(np.argmin(res["loo_error"][first]))
+    dof = res["effective_dof"][first][i]
+    assert AUTO_START * dof / cv.n_select_ < AUTO_PATCH_DOF
+    assert [sizes[1]] == _grown_size(AUTO_START, dof / cv.n_select_, 3000, 1)
+    assert cv.best_index_ == int(np.argmin(res["loo_error"]))
+    assert cv.patch_size_ == res["params"][cv.best_index_]["patch_size"]
+    # The same as the list of those sizes given explicitly.
+    listed = PartitionOfUnityTPSCV(patch_size=sizes, n_select=1500).fit(X, y)
+    assert listed.best_index_ == cv.best_index_
+    assert_array_equal(listed.cv_results_["loo_error"], res["loo_error"])
+    assert_array_equal(listed.predict(X[:50]), cv.predict(X[:50]))
+    # Fine detail, little noise: many dof per patch, so the first size stays.
+    detail = np.sin(40 * X[:, 0]) * np.cos(40 * X[:, 1]) + 0.01 * rng.standard_normal(3000)
+    cv = PartitionOfUnityTPSCV(n_select=1500).fit(X, detail)
+    assert set(int(s) for s in cv.cv_results_["param_patch_size"]) == {AUTO_START}
+    # Fewer distinct points than the first size: one patch, the exact spline.
+    Xs, ys = _surface(25, seed=32)
+    one = PartitionOfUnityTPSCV(rhos=[0.0, 1e-3, 1e-1]).fit(Xs, ys)
+    tps = ThinPlateSplineCV(rhos=[0.0, 1e-3, 1e-1], criterion="loo", loss="absolute").fit(Xs, ys)
+    assert one.n_patches_ == 1 and one.rho_ == tps.rho_

@@ -30,10 +30,12 @@ from math import ceil
 from typing import NamedTuple
 
 import numpy as np
+from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 
 from ._blend import member_weights, patch_weight
 from ._kernel import blas_context, polynomial_matrix, polynomial_powers, tps_from_sqdist
+from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
 from ._path import _rho_fraction, decompose, path_fit_criteria, path_polynomial
 from ._tolerances import UNISOLVENT_RTOL, singular_tolerance
 
@@ -53,6 +55,7 @@ __all__ = [
     "local_frames",
     "patch_fits",
     "patch_path",
+    "patch_solve",
     "patch_spectra",
     "query_weights",
     "stacked_kernel",
@@ -323,7 +326,8 @@ class PatchFits(NamedTuple):
 
     ``coef (P, n, t)`` kernel weights on the members, ``poly_coef (P, m, t)``,
     ``fitted (P, n, t)`` the fit at the members, ``rcond (P,)`` reciprocal
-    condition number of each system (0: numerically singular).
+    condition number of each system (0: numerically singular); the last two
+    are ``None`` for fits by :func:`patch_solve`.
     """
 
     coef: np.ndarray
@@ -339,6 +343,65 @@ def patch_fits(Xl, y, d, rho_n, degree):
     return PatchFits(
         path.coef[:, :, 0, :], path.poly_coef[:, :, 0, :], path.fitted[:, :, 0, :], path.rcond[:, 0]
     )
+
+
+#: Patches per block of :func:`patch_solve`: the block's kernel matrices stay
+#: in cache (1.3 MB for 100 points). Each patch is solved on its own, so the
+#: results do not depend on the block size.
+SOLVE_BLOCK = 16
+
+
+def patch_solve(Xl, y, d, rho_n, degree):
+    """Patch splines ``(coef (P, n, t), poly_coef (P, m, t))`` at ``rho_n`` ``(P,)`` > 0.
+
+    The projected system ``(Q2^T K~ Q2 + rho I) c = Q2^T y~`` of each patch
+    (:mod:`._linalg`) by LAPACK Cholesky, in cache-sized blocks; only the
+    coefficients are formed (no fitted values, no condition estimate). A
+    patch whose system is not numerically positive definite falls back to
+    the eigendecomposition (:func:`patch_fits`, minimum-norm solution).
+    """
+    P, n, dim = Xl.shape
+    t = y.shape[-1]
+    powers = polynomial_powers(dim, degree)
+    m = powers.shape[0]
+    rho_n = np.asarray(rho_n, dtype=float)
+    coef = np.empty((P, n, t))
+    poly = np.empty((P, m, t))
+    failed = []
+    for start in range(0, P, SOLVE_BLOCK):
+        sl = slice(start, min(start + SOLVE_BLOCK, P))
+        X = Xl[sl]
+        K = stacked_kernel(X, X)
+        Pm = polynomial_matrix(X, powers)
+        yt = y[sl]
+        if d is not None:
+            dd = d[sl]
+            K *= dd[:, :, None] * dd[:, None, :]
+            Pm *= dd[:, :, None]
+            yt = yt * dd[:, :, None]
+        ns = nullspace(Pm)
+        G = project_blocks(ns, K)[0]
+        k = G.shape[-1]
+        r = rho_n[sl]
+        G[:, np.arange(k), np.arange(k)] += r[:, None]
+        _, b = project_vector(ns, yt)
+        c = np.empty_like(b)
+        for j in range(G.shape[0]):
+            # G[j].T is the Fortran-ordered view of the symmetric G[j]: no copy
+            factor, info = lapack.dpotrf(G[j].T, lower=1, clean=0, overwrite_a=1)
+            if info != 0:
+                failed.append(start + j)
+                c[j] = 0.0
+                continue
+            c[j], _ = lapack.dpotrs(factor, b[j], lower=1)
+        mu = lift(ns, c)
+        poly[sl] = polynomial_part(ns, yt - K @ mu - r[:, None, None] * mu)
+        coef[sl] = mu if d is None else mu * dd[:, :, None]
+    if failed:
+        f = np.asarray(failed)
+        res = patch_fits(Xl[f], y[f], None if d is None else d[f], rho_n[f], degree)
+        coef[f], poly[f] = res.coef, res.poly_coef
+    return coef, poly
 
 
 def query_weights(centers, radii, Xq, kind="quartic", *, chunk=4096):
