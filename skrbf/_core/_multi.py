@@ -9,7 +9,7 @@ batched rho-path engine.
 import numpy as np
 from scipy.linalg import lapack
 
-from ._bootstrap import OOBAccumulator
+from ._bootstrap import OOBAccumulator, resolve_loss
 from ._derivatives import polynomial_derivative_matrix
 from ._fit import group_sums, normalize, unique_rows
 from ._kernel import (
@@ -22,7 +22,7 @@ from ._kernel import (
 )
 from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
 from ._path import Grouped, bootstrap_paths, decompose, path_fit_criteria, path_polynomial
-from ._rho_cv import CRITERIA, FullPathFit
+from ._rho_cv import CRITERIA, FullPathFit, _loo_error, _training_error
 from ._tolerances import TINY_SQDIST
 
 __all__ = ["batched_kernel", "make_problem", "make_problems", "many_path_errors", "stacked_fits"]
@@ -125,6 +125,12 @@ def _path_criteria(columns=None):
     ]
 
 
+#: Criteria that are the mean loss of one of the path fit's predictions, by
+#: their compute function: :func:`_full_errors` evaluates them for a whole
+#: stack of problems at once.
+_STACKED_PREDICTIONS = {_training_error: "fitted", _loo_error: "loo"}
+
+
 def _full_errors(problems, rhos, loss, inner=None, columns=None):
     """The closed-form criteria of :data:`CRITERIA` per problem: ``(P, R)`` each."""
     P, R = len(problems), rhos.shape[1]
@@ -146,6 +152,23 @@ def _full_errors(problems, rhos, loss, inner=None, columns=None):
             dg = None if dg is None else dg[None]
         sp = decompose(np.stack([d.K for d in stack]), np.stack([d.P for d in stack]), yg, dg)
         pf = path_fit_criteria(sp, yg, rhos[idx])
+        rest = criteria
+        if stack[0].trivial and isinstance(loss, str):
+            # the mean-loss criteria of the whole stack at once: the same
+            # operations as FullPathFit's compute functions, problem by problem
+            fn = resolve_loss(loss)
+            rest = []
+            for c in criteria:
+                pred = _STACKED_PREDICTIONS.get(c.compute)
+                if pred is None:
+                    rest.append(c)
+                    continue
+                values = fn(yg[:, :, None, :], getattr(pf, pred)).mean(axis=3)  # (S, n, R)
+                if points is not None:
+                    values = values[:, points]
+                out[c.column][idx] = values.mean(axis=1)
+            if not rest:
+                continue
         for j, p in enumerate(idx):
             data = problems[p]
             g = data.group_of
@@ -161,7 +184,7 @@ def _full_errors(problems, rhos, loss, inner=None, columns=None):
                 d=_take(sp, j).d,
                 points=points,
             )
-            for c in criteria:
+            for c in rest:
                 out[c.column][p] = c.compute(fit, loss)
     return out
 
@@ -239,6 +262,17 @@ def many_path_errors(
 FIT_BLOCK = 256
 
 
+def _upper_pairs(n):
+    """Row and column indices of the pairs ``i < j`` of ``n`` points (cached)."""
+    pairs = _UPPER.get(n)
+    if pairs is None:
+        pairs = _UPPER[n] = np.triu_indices(n, 1)
+    return pairs
+
+
+_UPPER = {}
+
+
 def batched_kernel(Xn, *, gradient_factor=False):
     """Kernel matrices ``phi(|x_i - x_j|)`` of stacked point sets ``(P, n, d)``.
 
@@ -249,10 +283,10 @@ def batched_kernel(Xn, *, gradient_factor=False):
     diagonal), with half the logarithms and no ``(P, n, n, d)`` temporary.
     With ``gradient_factor`` also ``F = log t + 1`` (``t`` the squared
     distance; ``grad_x phi(|x - c|) = F (x - c)``), from the same
-    logarithms (``log t = 2 phi / t``; 1 on the diagonal, where ``x - c = 0``).
+    logarithms (1 on the diagonal, where ``x - c = 0``).
     """
     P, n, d = Xn.shape
-    iu, ju = np.triu_indices(n, 1)
+    iu, ju = _upper_pairs(n)
     d2 = None
     for j in range(d):
         x = Xn[..., j]
@@ -263,18 +297,23 @@ def batched_kernel(Xn, *, gradient_factor=False):
         else:
             d2 += diff
     K = np.empty((P, n, n))
-    F = np.ones((P, n, n)) if gradient_factor else None
+    F = np.empty((P, n, n)) if gradient_factor else None
     if d2 is not None:
-        t = np.maximum(d2, TINY_SQDIST) if gradient_factor else None
-        phi = tps_from_sqdist(d2, out=d2)
-        K[:, iu, ju] = phi
-        K[:, ju, iu] = phi
+        # tps_from_sqdist's operations (the same bits), keeping log t for F
+        t = np.maximum(d2, TINY_SQDIST, out=d2)
+        phi = np.log(t)
         if gradient_factor:
-            f = 2.0 * phi / t + 1.0
+            f = phi + 1.0
             F[:, iu, ju] = f
             F[:, ju, iu] = f
+        phi *= t
+        phi *= 0.5
+        K[:, iu, ju] = phi
+        K[:, ju, iu] = phi
     diag = np.arange(n)
     K[:, diag, diag] = tps_from_sqdist(np.zeros(1))[0]
+    if gradient_factor:
+        F[:, diag, diag] = 1.0
     return (K, F) if gradient_factor else K
 
 
@@ -297,7 +336,7 @@ def _cholesky_solves(G, b):
     return c, np.asarray(failed, dtype=int)
 
 
-def _fit_block(Xn, yy, rho, powers, d=None):
+def _fit_block(Xn, yy, rho, powers, d=None, want_loo=True, want_grad=True):
     """:func:`stacked_fits` of one block (``yy`` ``(P, n, t)``, ``d`` ``(P, n)`` or None).
 
     Returns ``(fitted, lam, a, loo, grad)``: the first three ``(P, ., t)``;
@@ -306,10 +345,15 @@ def _fit_block(Xn, yy, rho, powers, d=None):
     s_(-0)(x_0)``; Rippa's rule at ``rho = 0``); ``grad`` ``(P, n, d, t)``
     the fit's gradient at each of its points, ``x_m (F lam)_m - (F (lam
     x))_m`` plus the polynomial's (``F`` from :func:`batched_kernel`).
+    ``loo`` and ``grad`` are ``None`` unless wanted (their work is skipped;
+    the other results are the same).
     In the transformed form of :mod:`._linalg` (``D = diag(d)``): ``K~ = D K
     D``, ``P~ = D P``, ``y~ = D y``, ``lam = D mu``.
     """
-    K, F = batched_kernel(Xn, gradient_factor=True)
+    if want_grad:
+        K, F = batched_kernel(Xn, gradient_factor=True)
+    else:
+        K, F = batched_kernel(Xn), None
     Pm = polynomial_matrix(Xn, powers)
     P, n, t = yy.shape
     if d is None:
@@ -324,9 +368,13 @@ def _fit_block(Xn, yy, rho, powers, d=None):
     G = project_blocks(ns, Kt)[0]
     k = G.shape[-1]
     G[..., np.arange(k), np.arange(k)] += rho[:, None]
-    first = np.zeros((P, n, 1))
-    first[:, 0, 0] = 1.0
-    _, b = project_vector(ns, np.concatenate([yt, first], axis=-1))
+    if want_loo:
+        first = np.zeros((P, n, 1))
+        first[:, 0, 0] = 1.0
+        rhs = np.concatenate([yt, first], axis=-1)
+    else:
+        rhs = yt
+    _, b = project_vector(ns, rhs)
     cz, failed = _cholesky_solves(G, b)
     cz[failed] = 0.0
     c = cz[..., :t]
@@ -335,11 +383,13 @@ def _fit_block(Xn, yy, rho, powers, d=None):
     a = polynomial_part(ns, yt - Kt @ mu - r * mu)
     resid = r * mu if dd is None else r * mu / dd
     fitted = yy - resid
-    q = np.einsum("pk,pk->p", b[..., t], cz[..., t])
-    if dd is not None:
-        q = q * d[:, 0]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        loo = mu[:, 0, :] / q[:, None]
+    loo = None
+    if want_loo:
+        q = np.einsum("pk,pk->p", b[..., t], cz[..., t])
+        if dd is not None:
+            q = q * d[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            loo = mu[:, 0, :] / q[:, None]
     lam = mu if dd is None else mu * dd
     if failed.size:
         # numerically singular (duplicates at rho = 0): the minimum-norm
@@ -351,11 +401,14 @@ def _fit_block(Xn, yy, rho, powers, d=None):
         mu_f = pf.mu[:, :, 0]
         lam[failed] = mu_f if df is None else mu_f * df[..., None]
         a[failed] = path_polynomial(sp, pf.coef)[:, :, 0]
-        loo[failed] = yy[failed, 0, :] - pf.loo[:, 0, 0, :]
-    lam_x = (Xn[..., :, None] * lam[..., None, :]).reshape(P, n, -1)  # (P, n, dim * t)
-    grad = Xn[..., None] * (F @ lam)[:, :, None, :] - (F @ lam_x).reshape(P, n, -1, t)
-    for j in range(Xn.shape[-1]):
-        grad[:, :, j, :] += polynomial_derivative_matrix(Xn, powers, (j,)) @ a
+        if want_loo:
+            loo[failed] = yy[failed, 0, :] - pf.loo[:, 0, 0, :]
+    grad = None
+    if want_grad:
+        lam_x = (Xn[..., :, None] * lam[..., None, :]).reshape(P, n, -1)  # (P, n, dim * t)
+        grad = Xn[..., None] * (F @ lam)[:, :, None, :] - (F @ lam_x).reshape(P, n, -1, t)
+        for j in range(Xn.shape[-1]):
+            grad[:, :, j, :] += polynomial_derivative_matrix(Xn, powers, (j,)) @ a
     return fitted, lam, a, loo, grad
 
 
@@ -422,13 +475,25 @@ def stacked_fits(
     fitted = np.empty((P, n, t))
     coef = np.empty((P, n, t))
     poly = np.empty((P, powers.shape[0], t))
-    loo = np.empty((P, t))
-    grad = np.empty((P, n, dim, t))
+    loo = np.empty((P, t)) if return_loo else None
+    grad = np.empty((P, n, dim, t)) if return_gradient else None
 
     def work(start):
         sl = slice(start, start + FIT_BLOCK)
-        f, lam, a, e, g = _fit_block(Xn[sl], yy[sl], rho[sl], powers, None if d is None else d[sl])
-        fitted[sl], coef[sl], poly[sl], loo[sl], grad[sl] = f, lam, a, e, g
+        f, lam, a, e, g = _fit_block(
+            Xn[sl],
+            yy[sl],
+            rho[sl],
+            powers,
+            None if d is None else d[sl],
+            want_loo=return_loo,
+            want_grad=return_gradient,
+        )
+        fitted[sl], coef[sl], poly[sl] = f, lam, a
+        if return_loo:
+            loo[sl] = e
+        if return_gradient:
+            grad[sl] = g
 
     with single_blas_thread():
         run_chunks(work, list(range(0, P, FIT_BLOCK)), n_threads)

@@ -23,6 +23,14 @@ __all__ = [
 #: ``(chunk, k, 3)`` arrays).
 FRAME_CHUNK = 8192
 
+#: Nearest neighbors per point in the graph that orients the normals: a
+#: sparse graph follows the surface, where the full ``n_neighbors`` graph
+#: also links points across thin parts (the bunny's ears) and the base's
+#: holes, whose normals then get opposite orientations. On the noisy bunny
+#: (0.25-2 h) the 10-neighbor graph turned 0-1.2% of the PCA normals against
+#: the mesh's, the 49-neighbor one 2.6-3.4%, in a fifth of the time.
+ORIENT_NEIGHBORS = 10
+
 
 def neighborhoods(points, k, *, workers=-1):
     """Indices of the ``k`` nearest neighbors of every point (itself first).
@@ -194,7 +202,7 @@ def build_frames(frame_points, data_points, k):
     for start in range(0, n, FRAME_CHUNK):
         sl = slice(start, start + FRAME_CHUNK)
         origin[sl], basis[sl], radius[sl] = local_frames(frame_points, idx[sl])
-    flip = orient_normals(frame_points, basis[:, 2], idx)
+    flip = orient_normals(frame_points, basis[:, 2], idx[:, : ORIENT_NEIGHBORS + 1])
     basis[flip, 1:] *= -1  # flip normal and e2: the frame stays right-handed
     local = np.empty((n, k, 3))
     for start in range(0, n, FRAME_CHUNK):

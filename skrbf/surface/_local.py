@@ -69,16 +69,25 @@ def _distinct_points(X):
 
     Returns ``(Xd, row_of, first)``: ``Xd = X[first]`` and ``X == Xd[row_of]``
     row by row. Without duplicates ``Xd`` is ``X`` and both maps are the
-    identity.
+    identity. (A stable lexicographic sort of the rows: equal rows end up
+    adjacent, the first occurrence first.)
     """
     n = X.shape[0]
-    _, first, inverse = np.unique(X, axis=0, return_index=True, return_inverse=True)
-    if first.size == n:
+    order = np.lexsort(X.T[::-1])
+    Xs = X[order]
+    new = np.ones(n, dtype=bool)
+    new[1:] = np.any(Xs[1:] != Xs[:-1], axis=1)
+    if new.all():
         return X, np.arange(n), np.arange(n)
-    order = np.argsort(first)
-    rank = np.empty_like(order)
-    rank[order] = np.arange(order.size)
-    return X[first[order]], rank[inverse.reshape(-1)], first[order]
+    group = np.cumsum(new) - 1  # sorted row -> its group
+    first_of_group = order[new]  # stable sort: the group's first occurrence
+    rank = np.empty(first_of_group.size, dtype=np.intp)
+    by_first = np.argsort(first_of_group)
+    rank[by_first] = np.arange(first_of_group.size)
+    row_of = np.empty(n, dtype=np.intp)
+    row_of[order] = rank[group]
+    first = first_of_group[by_first]
+    return X[first], row_of, first
 
 
 class _Settings(NamedTuple):
@@ -262,35 +271,40 @@ def _select_local(local, radius, rhos, rng, settings):
     return _Selection(rhos[rho_idx], degree, score, curves, training, point_curves)
 
 
-def _fit_heights(frames, selection, chunk_size, data_points=None):
+def _fit_heights(frames, selection, chunk_size, data_points=None, *, full=True):
     """Every point's height field at its ``(degree, rho)``; the smoothed points.
 
     Each point is projected onto its own height field, or, with
     ``data_points``, the estimates of every fit at its members are blended
-    (:func:`_blend`).
+    (:func:`_blend`). ``full=False`` computes only what the next pass needs,
+    the smoothed points (and ``fitted``): ``coef``, ``poly``, ``normals``
+    and ``loo`` are then ``None``.
     """
     local = frames.local
     n, k = local.shape[:2]
-    coef = np.zeros((n, k))
-    poly = np.zeros((n, 6))
+    coef = np.zeros((n, k)) if full else None
+    poly = np.zeros((n, 6)) if full else None
     w_fit = np.empty((n, k))
-    loo = np.empty(n)
-    normal_sum = np.zeros((n, 3))
+    loo = np.empty(n) if full else None
+    normal_sum = np.zeros((n, 3)) if full else None
     rows = frames.idx
     for deg in np.unique(selection.degree):
         sel = np.flatnonzero(selection.degree == deg)
         for start in range(0, sel.size, chunk_size):
             part = sel[start : start + chunk_size]
             L = local[part]
-            fitted, lam, a, e, grad = stacked_fits(
+            out = stacked_fits(
                 L[:, :, :2],
                 L[:, :, 2],
                 selection.rho[part],
                 int(deg),
-                return_loo=True,
-                return_gradient=True,
+                return_loo=full,
+                return_gradient=full,
             )
-            w_fit[part] = fitted
+            w_fit[part] = out[0]
+            if not full:
+                continue
+            _, lam, a, e, grad = out
             coef[part] = lam
             poly[part, : a.shape[1]] = a
             loo[part] = e
@@ -299,8 +313,10 @@ def _fit_heights(frames, selection, chunk_size, data_points=None):
                 normal_sum[:, c] += np.bincount(
                     rows[part].reshape(-1), weights=member_normals[..., c].reshape(-1), minlength=n
                 )
-    normals = normal_sum / np.linalg.norm(normal_sum, axis=1, keepdims=True)
-    loo *= frames.radius
+    normals = None
+    if full:
+        normals = normal_sum / np.linalg.norm(normal_sum, axis=1, keepdims=True)
+        loo *= frames.radius
     if data_points is not None:
         smoothed = _blend(frames, w_fit, data_points, chunk_size)
         return _Heights(coef, poly, w_fit, smoothed, normals, loo)
@@ -807,18 +823,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             print(f"[LocalTPSSmoother] {msg}", flush=True)
 
     # ------------------------------------------------------------------ fit
-    def _run_pass(self, X, frame_points, rhos, rng, settings):
-        """One pass: neighborhoods and frames from ``frame_points``, fits of ``X``."""
-        frames = build_frames(frame_points, X, self.n_neighbors)
+    def _select(self, frames, rhos, rng, settings):
+        """The ``(degree, rho)`` choice of one pass (:class:`_Selection`)."""
         if self.blend:
-            selection = _select_blended(frames, rhos, rng, settings)
-            return _Pass(
-                frame_points, frames, selection, _fit_heights(frames, selection, self.chunk_size, X)
-            )
+            return _select_blended(frames, rhos, rng, settings)
         select = _select_pooled if self.selection == "pooled" else _select_local
-        selection = select(frames.local, frames.radius, rhos, rng, settings)
-        heights = _fit_heights(frames, selection, self.chunk_size)
-        return _Pass(frame_points, frames, selection, heights)
+        return select(frames.local, frames.radius, rhos, rng, settings)
 
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, points, y=None):
@@ -866,19 +876,30 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         frame_points = Xs
         scores = []
         for it in range(max_passes):
-            kept = self._run_pass(Xs, frame_points, rhos, rng, settings)
-            sel = kept.selection
+            frames = build_frames(frame_points, Xs, self.n_neighbors)
+            sel = self._select(frames, rhos, rng, settings)
             scores.append(sel.score)
+            if it == 0:
+                noise = _noise_estimate(sel.score, self.criterion)
+            # PCA frames are reliable at low noise: then one pass
+            final = it == max_passes - 1 or (
+                auto and noise <= _AUTO_NOISE_TO_SPACING * mean_nn_distance(Xs)
+            )
+            # a pass that only feeds the next pass's frames needs only the
+            # smoothed points (no gradients, LOO residuals or normals)
+            heights = _fit_heights(
+                frames, sel, self.chunk_size, Xs if self.blend else None, full=final
+            )
             self._log(
                 f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
                 f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "
                 f"({time.perf_counter() - t0:.1f} s)"
             )
-            if it == 0:
-                noise = _noise_estimate(sel.score, self.criterion)
-                if auto and noise <= _AUTO_NOISE_TO_SPACING * mean_nn_distance(Xs):
-                    break  # PCA frames are reliable at this noise: one pass
-            frame_points = kept.heights.smoothed
+            if final:
+                kept = _Pass(frame_points, frames, sel, heights)
+                break
+            frame_points = heights.smoothed
+            frames = sel = heights = None  # free this pass's arrays before the next
 
         sel, frames = kept.selection, kept.frames
         keep_curves = self.store_curves and sel.point_curves is not None

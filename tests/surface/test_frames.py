@@ -181,3 +181,40 @@ def test_self_first_noop_without_duplicates(cloud):
     idx, _ = neighborhoods(cloud, 9)
     out = self_first(idx.copy())
     np.testing.assert_array_equal(out, idx)
+
+
+def _pill(n, radius, half_thickness, rng):
+    """Points and outward normals on a thin disc with a half-torus rim (an "ear")."""
+    g = half_thickness
+    flat, rim = 2 * np.pi * radius**2, 2 * np.pi * radius * np.pi * g
+    on_flat = rng.uniform(size=n) < flat / (flat + rim)
+    pts, nrm = np.empty((n, 3)), np.empty((n, 3))
+    m = int(on_flat.sum())
+    r, t = radius * np.sqrt(rng.uniform(size=m)), rng.uniform(0, 2 * np.pi, m)
+    side = np.where(rng.uniform(size=m) < 0.5, 1.0, -1.0)
+    pts[on_flat] = np.column_stack([r * np.cos(t), r * np.sin(t), side * g])
+    nrm[on_flat] = np.column_stack([0 * r, 0 * r, side])
+    phi, t = rng.uniform(-np.pi / 2, np.pi / 2, n - m), rng.uniform(0, 2 * np.pi, n - m)
+    rr = radius + g * np.cos(phi)
+    pts[~on_flat] = np.column_stack([rr * np.cos(t), rr * np.sin(t), g * np.sin(phi)])
+    nrm[~on_flat] = np.column_stack([np.cos(phi) * np.cos(t), np.cos(phi) * np.sin(t), np.sin(phi)])
+    return pts, nrm
+
+
+def test_orientation_does_not_jump_across_a_thin_part():
+    # the two faces of a thin disc are 9 point spacings apart: inside the
+    # 50-neighbor neighborhoods, but not linked by the orientation graph
+    # (ORIENT_NEIGHBORS), so each face keeps its outward normal
+    from skrbf.surface._frames import ORIENT_NEIGHBORS, build_frames
+
+    pts, outward = _pill(6000, 1.0, 0.08, np.random.default_rng(0))
+    frames = build_frames(pts, pts, 50)
+    wrong = np.einsum("ij,ij->i", frames.basis[:, 2], outward) < 0
+    assert wrong.mean() < 0.005
+    # the full neighborhood graph would link the faces and orient one inwards
+    idx = frames.idx
+    assert ORIENT_NEIGHBORS < idx.shape[1] - 1
+    normals = frames.basis[:, 2]
+    flip = orient_normals(pts, normals, idx)
+    oriented = np.where(flip[:, None], -normals, normals)
+    assert (np.einsum("ij,ij->i", oriented, outward) < 0).mean() > 0.3

@@ -204,3 +204,37 @@ def test_stacked_fits_weighted_multi_output_equal_eigen_path(degree):
         np.testing.assert_allclose(lam, pf.mu[:, :, 0] * d[..., None], atol=1e-6)
         np.testing.assert_allclose(a, ref_a, atol=1e-6)
         np.testing.assert_allclose(loo, y[:, 0] - pf.loo[:, 0, 0], atol=1e-8)
+
+
+@pytest.mark.parametrize("inner", [None, 7])
+@pytest.mark.parametrize("loss", ["absolute", "squared"])
+def test_many_path_errors_stacked_criteria_equal_problem_by_problem(loss, inner):
+    # a stack of equal-size problems takes the batched mean-loss path; a
+    # callable loss (the same function) goes problem by problem
+    from skrbf._core._bootstrap import resolve_loss
+    from skrbf._core._multi import make_problems
+
+    rng = np.random.default_rng(5)
+    X = rng.uniform(-1, 1, size=(6, 25, 2))
+    y = np.sin(2 * X[..., 0]) + rng.normal(scale=0.1, size=X.shape[:2])
+    problems = [p for p, _ in make_problems(X, y, 2)]
+    fn = resolve_loss(loss)
+    fast = many_path_errors(problems, RHOS, loss, inner=inner)
+    slow = many_path_errors(problems, RHOS, lambda a, b: fn(a, b), inner=inner)
+    for column in ("training_error", "loo_error"):
+        np.testing.assert_allclose(fast[column], slow[column], rtol=1e-13, atol=0)
+    np.testing.assert_array_equal(fast["gcv"], slow["gcv"])
+
+
+def test_stacked_fits_extras_do_not_change_the_fit():
+    # the LOO residual and gradients are extra work only: the fit, its
+    # coefficients and polynomial part are the same without them
+    rng = np.random.default_rng(6)
+    X = rng.uniform(-1, 1, size=(9, 30, 2))
+    y = X[..., 0] ** 2 + rng.normal(scale=0.05, size=X.shape[:2])
+    rho = rng.uniform(0, 0.1, size=9)
+    full = stacked_fits(X, y, rho, 2, return_loo=True, return_gradient=True)
+    bare = stacked_fits(X, y, rho, 2)
+    assert len(bare) == 3
+    for a, b in zip(full[:3], bare, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13)
