@@ -36,13 +36,15 @@ vertex-distance ratio (mean distance of each smoothed point to its own clean
 point over the noisy input's) and the wall time of one run of the reported
 setting (skrbf's: its one default run), with the ratio to skrbf's time.
 
-``--outliers`` adds the outlier-mask comparison: the bunny at 0.5 h with 1%
-of its points pushed 4-20 h off the surface; skrbf's ``outlier_mask_``
+``--outliers`` adds the outlier-mask comparison: the bunny at 0.5 h (or at
+each of ``--outlier-levels``) with 1% of its points pushed 4-20 h off the
+surface; skrbf's ``outlier_mask_``
 (default threshold, no ground truth) against Open3D's
 ``remove_statistical_outlier`` and CGAL's ``remove_outliers``, each of those
 at its best F1 over a grid (ground truth), and skrbf's ``outlier_score_`` at
-its best threshold (ground truth) for comparison. ``--outliers-only`` runs
-only this.
+its best threshold (ground truth) for comparison, and the F1 of that score
+at every threshold of :data:`OUTLIER_THRESHOLDS`. ``--outliers-only`` runs
+only this; ``--outlier-peers no`` leaves the peers out.
 """
 
 import argparse
@@ -498,6 +500,11 @@ def rst_table(rows):
 
 # ------------------------------------------------------------------ outliers
 def _with_outliers(seed=0, level=0.5, fraction=0.01):
+    """The bunny at noise ``level`` with ``fraction`` of its points pushed 4-20 h away.
+
+    Returns ``(noisy, truth)``: the points and the mask of the displaced points
+    that end up more than three noise standard deviations from the surface.
+    """
     bunny = load_bunny()
     V = bunny.vertices
     h = mean_nn_distance(V)
@@ -555,9 +562,19 @@ OUTLIER_PEERS = [
 ]
 
 
-def run_outliers(out=print):
-    noisy, truth = _with_outliers()
-    out(f"outliers: bunny at 0.5 h, {truth.sum()} points pushed 4-20 h off the surface")
+#: Thresholds of ``outlier_score_`` whose F1 ``run_outliers`` prints beside the default's.
+OUTLIER_THRESHOLDS = (2, 2.5, 3, 3.5, 4, 5, 6, 8, 10, 15)
+
+
+def run_outliers(level=0.5, peers=True, out=print):
+    """The outlier-mask comparison on the bunny at noise ``level`` (h).
+
+    Returns the rows ``(method, setting, precision, recall, f1, seconds)``;
+    skrbf's ``outlier_score_`` is also reported at every threshold of
+    :data:`OUTLIER_THRESHOLDS` (one line, F1 only).
+    """
+    noisy, truth = _with_outliers(level=level)
+    out(f"outliers: bunny at {level:g} h, {truth.sum()} points pushed 4-20 h off the surface")
     rows = []
     smoother = LocalTPSSmoother(random_state=0)
     _, dt_skrbf = _timed(smoother.fit, noisy)
@@ -576,13 +593,16 @@ def run_outliers(out=print):
         out(_outlier_row(rows[-1]), flush=True)
         # the same scores at the threshold with the best F1 (ground truth, as the peers)
         score = smoother.outlier_score_
-        best = max(
-            ((t, _scores(score > t, truth)) for t in (2, 2.5, 3, 3.5, 4, 5, 6, 8, 10, 15)),
-            key=lambda ts: ts[1][2],
-        )
+        by_t = [(t, _scores(score > t, truth)) for t in OUTLIER_THRESHOLDS]
+        best = max(by_t, key=lambda ts: ts[1][2])
         rows.append(("skrbf outlier_score_ > t", f"best t={best[0]:g}", *best[1], dt_skrbf))
         out(_outlier_row(rows[-1]), flush=True)
-    for name, module, fn, grid in OUTLIER_PEERS:
+        out(
+            "skrbf F1 by threshold: "
+            + ", ".join(f"t={t:g} {s[2]:.3f} ({(score > t).sum()} flagged)" for t, s in by_t),
+            flush=True,
+        )
+    for name, module, fn, grid in OUTLIER_PEERS if peers else ():
         if available(module) is None:
             out(f"(not installed: {module})")
             continue
@@ -611,6 +631,15 @@ def main(argv=None):
     parser.add_argument("--only", default=None, help="comma-separated peer names to run")
     parser.add_argument("--outliers", action="store_true", help="also the outlier masks")
     parser.add_argument("--outliers-only", action="store_true", help="only the outlier masks")
+    parser.add_argument(
+        "--outlier-levels", default="0.5", help="noise levels (h) of the outlier comparison"
+    )
+    parser.add_argument(
+        "--outlier-peers",
+        default="yes",
+        choices=["yes", "no"],
+        help="also run the outlier peers (no: only skrbf's scores)",
+    )
     parser.add_argument("--rst", default=None, help="also write the table as RST to this file")
     parser.add_argument(
         "--rst-from",
@@ -630,8 +659,10 @@ def main(argv=None):
     levels = [float(v) for v in args.levels.split(",")]
     shape_levels = [float(v) for v in args.shape_levels.split(",")]
     names = None if args.only is None else set(args.only.split(","))
+    outlier_levels = [float(v) for v in args.outlier_levels.split(",")]
     if args.outliers_only:
-        run_outliers()
+        for level in outlier_levels:
+            run_outliers(level, peers=args.outlier_peers == "yes")
         return
     print(
         f"{'cloud':<24} {'method':<26} {'surface':>7} {'rms/h':>7} {'vertex':>7} "
@@ -642,7 +673,8 @@ def main(argv=None):
     print(" in units of h; vertex: mean distance to each point's clean position, smoothed /")
     print(" noisy; peers at their best grid setting by the surface ratio, * = at the grid edge)")
     if args.outliers:
-        run_outliers()
+        for level in outlier_levels:
+            run_outliers(level, peers=args.outlier_peers == "yes")
     if args.rst:
         with open(args.rst, "w") as f:
             f.write(rst_table(rows) + "\n")

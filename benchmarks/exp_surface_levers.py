@@ -18,7 +18,13 @@ Variants (``--variants``, comma-separated):
   smoother's own criterion (the last pass's ``pass_scores_``, world units;
   every fit evaluates the same points, so the scores are paired), no ground
   truth; the ratios of every candidate ``k`` are printed as well, for
-  reference.
+  reference;
+- a suffix ``_w`` on a ``blend`` variant (``blend_w``, ``blend_k100_w``,
+  ``blend_autok_w``): distance weights in every local fit,
+  ``exp(-(q / --width)**2)`` with ``q`` a member's tangent-plane distance
+  from the neighborhood's own point over the largest (a prototype: the
+  smoother's fits are patched for the run, the blended criterion then
+  chooses rho for the weighted fits).
 
 Run (niced: the machine is shared):
 ``nice -n 10 python benchmarks/exp_surface_levers.py --clouds bunny:0.5,torus:1
@@ -26,16 +32,79 @@ Run (niced: the machine is shared):
 """
 
 import argparse
+import contextlib
 import time
 
 import numpy as np
 from _surface_peers import clouds
 
-from skrbf.surface import LocalTPSSmoother
+from skrbf._core._fit import group_sums
+from skrbf._core._multi import make_problems
+from skrbf._core._path import decompose, path_fit_criteria
+from skrbf.surface import LocalTPSSmoother, _local
+
+#: Width of the distance weights of the ``_w`` variants (``--width``).
+WIDTH = [0.6]
+
+
+def _distance_weights(uv):
+    """``exp(-(q / WIDTH)**2)`` ``(P, k)`` of the tangent-plane positions ``uv`` ``(P, k, 2)``."""
+    r = np.linalg.norm(uv - uv[:, :1], axis=-1)
+    q = r / r.max(axis=1, keepdims=True)
+    return np.exp(-((q / WIDTH[0]) ** 2))
+
+
+def _weighted_path_fits(local, degree, rhos):
+    """:func:`skrbf.surface._local._path_fits` with the distance weights in every fit."""
+    P, k = local.shape[:2]
+    fitted = np.empty((P, k, rhos.size))
+    loo = np.empty((P, k, rhos.size))
+    wts = _distance_weights(local[:, :, :2])
+    problems = make_problems(local[:, :, :2], local[:, :, 2], degree)
+    trivial = [p for p in range(P) if problems[p][0].trivial]
+    if trivial:
+        K = np.stack([problems[p][0].K for p in trivial])
+        Pm = np.stack([problems[p][0].P for p in trivial])
+        y = np.stack([problems[p][0].y for p in trivial])
+        rho_n = rhos[None, :] / np.square([problems[p][1] for p in trivial])[:, None]
+        pf = path_fit_criteria(decompose(K, Pm, y, np.sqrt(wts[trivial])), y, rho_n)
+        fitted[trivial] = pf.fitted[..., 0]
+        loo[trivial] = pf.loo[..., 0]
+    for p in (p for p in range(P) if not problems[p][0].trivial):
+        data, scale = problems[p]
+        wg, yg = group_sums(data.group_of, data.w * wts[p], data.y, data.K.shape[0])
+        pf = path_fit_criteria(decompose(data.K, data.P, yg, np.sqrt(wg)), yg, rhos / scale**2)
+        fitted[p] = pf.fitted[data.group_of, :, 0]
+        loo[p] = pf.loo[data.group_of, :, 0]
+    return fitted, loo
+
+
+@contextlib.contextmanager
+def _weighted_fits():
+    """The smoother's blended selection and final fits with distance weights, for a run."""
+    original = _local._path_fits, _local.stacked_fits
+
+    def stacked(Xn, y, rho, degree, **kwargs):
+        return original[1](Xn, y, rho, degree, d=np.sqrt(_distance_weights(Xn)), **kwargs)
+
+    _local._path_fits, _local.stacked_fits = _weighted_path_fits, stacked
+    try:
+        yield
+    finally:
+        _local._path_fits, _local.stacked_fits = original
 
 
 def _spec(variant):
-    """``(blend, k or "auto")`` of a variant name."""
+    """``(blend, k or "auto", weighted)`` of a variant name."""
+    weighted = variant.endswith("_w")
+    if weighted:
+        if not variant.startswith("blend"):
+            raise ValueError(f"distance weights (_w) are prototyped for blend only: {variant!r}")
+        variant = variant[:-2]
+    return (*_spec_unweighted(variant), weighted)
+
+
+def _spec_unweighted(variant):
     blend = variant.startswith("blend")
     rest = variant[len("blend") :].lstrip("_") if blend else variant
     if rest in ("", "default"):
@@ -47,10 +116,11 @@ def _spec(variant):
     raise ValueError(f"unknown variant {variant!r}")
 
 
-def _fit(cloud, blend, k, extra):
+def _fit(cloud, blend, k, extra, weighted=False):
     smoother = LocalTPSSmoother(n_neighbors=k, blend=blend, random_state=0, **extra)
     t0 = time.perf_counter()
-    out = smoother.fit_transform(cloud.noisy)
+    with _weighted_fits() if weighted else contextlib.nullcontext():
+        out = smoother.fit_transform(cloud.noisy)
     return smoother, out, time.perf_counter() - t0
 
 
@@ -70,14 +140,14 @@ def _line(cloud, name, m, dt, detail):
 
 
 def run_variant(cloud, variant, ks, extra, out=print):
-    blend, k = _spec(variant)
+    blend, k, weighted = _spec(variant)
     if k != "auto":
-        smoother, pts, dt = _fit(cloud, blend, k, extra)
+        smoother, pts, dt = _fit(cloud, blend, k, extra, weighted)
         out(_line(cloud.name, variant, cloud.metrics(pts), dt, _describe(smoother)), flush=True)
         return
     best, total = None, 0.0
     for kk in ks:
-        smoother, pts, dt = _fit(cloud, blend, kk, extra)
+        smoother, pts, dt = _fit(cloud, blend, kk, extra, weighted)
         total += dt
         score = float(smoother.pass_scores_[-1])
         out(
@@ -95,10 +165,12 @@ def main(argv=None):
     parser.add_argument("--variants", default="default,blend")
     parser.add_argument("--ks", default="30,50,100,200")
     parser.add_argument("--shape-points", type=int, default=20000)
+    parser.add_argument("--width", type=float, default=0.6, help="of the _w distance weights")
     parser.add_argument("--degree", default=None, help="passed on (1, 2, auto)")
     parser.add_argument("--n-passes", default=None, help="passed on (1, 2, auto)")
     args = parser.parse_args(argv)
     ks = [int(k) for k in args.ks.split(",")]
+    WIDTH[0] = args.width
     extra = {}
     if args.degree is not None:
         extra["degree"] = args.degree if args.degree == "auto" else int(args.degree)

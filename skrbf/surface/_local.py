@@ -35,6 +35,7 @@ from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
 from ._frames import Frames, build_frames, to_local, to_world
+from ._neighbor_sizes import check_neighbor_sizes, fit_neighbor_sizes
 
 __all__ = ["LocalTPSSmoother"]
 
@@ -608,6 +609,13 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         the *blended* output (pooled over about ``n_select`` points in
         clusters). Needs ``selection="pooled"`` and ``criterion="loo"``.
         :meth:`transform` still projects onto single fits.
+    neighbor_sizes : array-like of int or None, default=None
+        Candidate neighborhood sizes: one smoother is fitted per size and
+        the one with the smallest criterion (its kept pass's score, the
+        criterion that also chooses rho and the degree; with ``blend``,
+        the blended output's leave-one-out error at the same evaluation
+        points for every size) is kept; ``n_neighbors`` is then ignored.
+        Costs one fit per size. ``None``: ``n_neighbors``.
     outlier_threshold : float, default=3.0
         ``outlier_mask_`` flags the points whose ``outlier_score_`` exceeds
         this (in units of the estimated local noise standard deviation: 3
@@ -685,6 +693,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     estimators_ : list of LocalTPSSmoother
         The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
         empty otherwise.
+    n_neighbors_ : int
+        Only with ``neighbor_sizes``: the chosen neighborhood size.
+    neighbor_scores_ : dict of int to float
+        Only with ``neighbor_sizes``: the criterion of each size (world
+        units; the smallest was chosen).
     n_features_in_ : int
         Always 3.
 
@@ -719,6 +732,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "blend": ["boolean"],
+        "neighbor_sizes": [None, "array-like"],
         "outlier_threshold": [Interval(Real, 0, None, closed="left")],
         "chunk_size": [Interval(Integral, 1, None, closed="left")],
         "n_jobs": [Integral, None],
@@ -740,6 +754,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         scale_rho_by_size=True,
         store_curves=False,
         blend=False,
+        neighbor_sizes=None,
         outlier_threshold=3.0,
         chunk_size=2000,
         n_jobs=None,
@@ -757,6 +772,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.scale_rho_by_size = scale_rho_by_size
         self.store_curves = store_curves
         self.blend = blend
+        self.neighbor_sizes = neighbor_sizes
         self.outlier_threshold = outlier_threshold
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
@@ -855,6 +871,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             than 10 neighbors; for negative rhos, and for
             ``criterion="gcv"`` without a positive rho.
         """
+        if self.neighbor_sizes is not None:
+            return self._fit_neighbor_sizes(self._check_points(points, fitting=False))
         X = self._check_points(points, fitting=True)
         if self.degree == "average":
             return self._fit_average(X)
@@ -930,6 +948,16 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self._unit = unit
         self._data_points = Xd
         self._row_of = row_of
+        return self
+
+    def _fit_neighbor_sizes(self, X):
+        """``neighbor_sizes``: the fitted smoother of the size with the smallest criterion."""
+        sizes = check_neighbor_sizes(self.neighbor_sizes, X.shape[0])
+        best, scores = fit_neighbor_sizes(self, X, sizes)
+        params = best.get_params(deep=False)
+        self.__dict__.update({k: v for k, v in vars(best).items() if k not in params})
+        self.n_neighbors_ = best.n_neighbors
+        self.neighbor_scores_ = dict(zip(sizes, scores.tolist(), strict=True))
         return self
 
     def _fit_average(self, X):

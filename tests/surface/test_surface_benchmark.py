@@ -109,12 +109,14 @@ def test_run_without_peers_then_the_saved_output_gives_the_table():
 
 
 def test_lever_experiment_variants():
-    assert levers._spec("default") == (False, 50)
-    assert levers._spec("blend") == (True, 50)
-    assert levers._spec("blend_k100") == (True, 100)
-    assert levers._spec("autok") == (False, "auto")
+    assert levers._spec("default") == (False, 50, False)
+    assert levers._spec("blend") == (True, 50, False)
+    assert levers._spec("blend_k100_w") == (True, 100, True)
+    assert levers._spec("autok") == (False, "auto", False)
     with pytest.raises(ValueError, match="unknown variant"):
         levers._spec("nonsense")
+    with pytest.raises(ValueError, match="blend only"):
+        levers._spec("k100_w")
     lines = []
     levers.run_variant(_torus(), "autok", [20, 40], {"n_passes": 1}, out=_collect(lines))
     assert len(lines) == 3  # each candidate, then the choice
