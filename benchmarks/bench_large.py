@@ -13,7 +13,10 @@ Peers, side by side in the same run:
   choice that skrbf does not get); the time is one fit + grid prediction at
   that ``s``.
 - verde ``Spline(damping=d, force_coords=...)`` (when installed) with ``k``
-  forces at random data points and ``d`` also chosen with the truth.
+  forces at random data points (``--verde-forces``, 200 and 400) and ``d``
+  also chosen with the truth (``VERDE_DAMPINGS``); and verde's
+  ``SplineCV`` on the same grid, ``d`` chosen by its 5-fold cross-validation
+  from the data (up to ``--verde-cv-max``).
 - mgcv via ``Rscript`` (when installed): ``bam(y ~ s(x1, x2, bs="tp",
   k=100), method="fREML", discrete=TRUE)`` and ``gam(..., method="REML")``
   (``gam`` only up to ``--gam-max``); time of the model fit inside R.
@@ -26,7 +29,8 @@ Run: ``python benchmarks/bench_large.py`` (``--sizes 10000 100000 1000000``,
 ``--quick`` for N = 1e4 and 1e5 only); ``--centres 100000`` prints the
 centre-choice measurement of the user guide instead, ``--candidates N``
 the candidates-per-basis-function measurement (``--ks``, ``--mults``,
-``--seeds``).
+``--seeds``). ``--extra-ks`` adds skrbf rows with other ``n_basis`` (first
+criterion), ``--no-mgcv`` leaves out the R rows.
 """
 
 import argparse
@@ -42,6 +46,8 @@ import numpy as np
 
 NOISE = 0.05
 SEED = 0
+#: verde's damping grid (its best is chosen with the truth, or by SplineCV)
+VERDE_DAMPINGS = [1e-4, 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0]
 
 
 def recommended_k(n):
@@ -138,6 +144,23 @@ def run_one(spec):
         out["cpu"] = time.process_time() - c0
         out["rmse"] = rmse(pred, truth)
         out["info"] = f"smoothing {best[0]:g} chosen with the truth"
+    elif kind == "verde_cv":
+        import warnings
+
+        import verde as vd
+
+        rng = np.random.RandomState(SEED)
+        forces = X[rng.choice(X.shape[0], spec["k"], replace=False)]
+        fc = (forces[:, 0], forces[:, 1])
+        t0, c0 = time.perf_counter(), time.process_time()
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", FutureWarning)
+            sp = vd.SplineCV(dampings=spec["dampings"], force_coords=fc).fit((X[:, 0], X[:, 1]), y)
+        pred = sp.predict((G[:, 0], G[:, 1]))
+        out["time"] = time.perf_counter() - t0
+        out["cpu"] = time.process_time() - c0
+        out["rmse"] = rmse(pred, truth)
+        out["info"] = f"{spec['k']} forces, damping {sp.damping_:g} chosen by 5-fold CV"
     elif kind == "verde":
         import verde as vd
 
@@ -323,6 +346,16 @@ def main(argv=None):
     parser.add_argument("--gam-max", type=int, default=10_000)
     parser.add_argument("--verde-max", type=int, default=100_000)
     parser.add_argument("--no-peers", action="store_true")
+    parser.add_argument("--no-mgcv", action="store_true", help="leave out the mgcv rows")
+    parser.add_argument(
+        "--verde-forces", type=int, nargs="+", default=[200, 400], help="verde force counts"
+    )
+    parser.add_argument(
+        "--verde-cv-max", type=int, default=10_000, help="largest N for verde's SplineCV rows"
+    )
+    parser.add_argument(
+        "--extra-ks", type=int, nargs="*", default=[], help="more skrbf rows with these n_basis"
+    )
     parser.add_argument(
         "--centres", type=int, metavar="N", help="only the centre-choice table at N"
     )
@@ -401,14 +434,22 @@ def main(argv=None):
             res = measure({"kind": "skrbf", "n": n, "k": k, "criterion": crit})
             base = base or ((res["time"], res["cpu"]) if "time" in res else None)
             report(n, f"skrbf n_basis={k} {crit.upper()}", res, base)
+        for kx in args.extra_ks:
+            res = measure({"kind": "skrbf", "n": n, "k": kx, "criterion": criteria[0]})
+            report(n, f"skrbf n_basis={kx} {criteria[0].upper()}", res, base)
         if args.no_peers:
             continue
         res = measure({"kind": "scipy", "n": n, "smoothings": [1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0]})
         report(n, "scipy RBF neighbors=50 (oracle s)", res, base)
         if have_verde and n <= args.verde_max:
-            res = measure({"kind": "verde", "n": n, "k": 400, "dampings": [1e-8, 1e-6, 1e-4, 1e-2]})
-            report(n, "verde Spline 400 forces (oracle)", res, base)
-        if have_r:
+            for nf in args.verde_forces:
+                res = measure({"kind": "verde", "n": n, "k": nf, "dampings": VERDE_DAMPINGS})
+                report(n, f"verde Spline {nf} forces (oracle)", res, base)
+            if n <= args.verde_cv_max:
+                for nf in args.verde_forces:
+                    res = measure({"kind": "verde_cv", "n": n, "k": nf, "dampings": VERDE_DAMPINGS})
+                    report(n, f"verde SplineCV {nf} forces", res, base)
+        if have_r and not args.no_mgcv:
             res = measure({"kind": "bam", "n": n, "k": 100})
             report(n, "mgcv bam k=100 fREML discrete", res, base)
             if n <= args.gam_max:

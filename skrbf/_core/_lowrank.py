@@ -27,11 +27,13 @@ The fit minimises ``sum_i w_i (y_i - z(x_i)^T theta)^2 + rho theta^T S theta``.
 The data factor
 ---------------
 The rows ``[w_i^(1/2) z(x_i), w_i^(1/2) y_i]`` are generated in chunks of
-bounded memory and folded into one ``(k + t) x (k + t)`` triangular factor
-by QR updates (LAPACK ``tpqrt``; TSQR): ``[[R, f], [0, T]]`` with
-``R^T R = Z^T W Z``, ``f = Q^T W^(1/2) y`` and the squared column norms of
-``T`` the residual sums of squares outside the span. The Gram matrix is
-never formed, so its condition number is not squared.
+bounded memory and reduced to one ``(k + t) x (k + t)`` triangular factor
+``[[R, f], [0, T]]`` with ``R^T R = Z^T W Z``, ``f = Q^T W^(1/2) y`` and the
+squared column norms of ``T`` the residual sums of squares outside the span.
+It is the Cholesky factor of the Gram matrix of those rows (``syrk``) when
+squaring the condition number costs at most ``GRAM_TOL`` relative accuracy
+(checked on the factor itself: smooth fits of noisy data), and otherwise
+folded by QR updates (LAPACK ``tpqrt``; TSQR), which never squares it.
 
 One decomposition for every rho
 -------------------------------
@@ -56,7 +58,7 @@ from typing import NamedTuple
 
 import numpy as np
 from scipy import linalg
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 from scipy.spatial.distance import cdist
 
 from ..exceptions import ConditioningWarning
@@ -73,6 +75,7 @@ from ._kernel import (
 from ._tolerances import TINY, TINY_SQDIST, singular_tolerance
 
 __all__ = [
+    "GRAM_TOL",
     "Basis",
     "Factor",
     "LowRankPath",
@@ -350,23 +353,68 @@ class RowSource:
         return [idx[s : s + self.rows] for s in range(0, idx.size, self.rows)]
 
 
-def accumulate(source, idx=None, *, n_threads=None):
-    """TSQR of the weighted rows ``idx`` (default all) of ``source``.
+def accumulate(source, idx=None, *, n_threads=None, method="auto"):
+    """The data factor of the weighted rows ``idx`` (default all) of ``source``.
 
     The chunks are split into a fixed number of contiguous groups; each
-    group folds its chunks into its own triangle (threads over groups), and
-    the group triangles are folded in order. Zero-weight rows are skipped.
+    group folds its chunks into its own accumulator (threads over groups),
+    and the group accumulators are combined in order, so the result does not
+    depend on the number of threads. Zero-weight rows are skipped.
+
+    ``method="qr"`` folds every chunk into a triangle by QR updates (TSQR).
+    ``method="auto"`` (default) first accumulates the Gram matrix of
+    ``[W^(1/2) Z, W^(1/2) y]`` (``syrk``, a quarter of the QR updates' time)
+    and takes its Cholesky factor, which is the same triangle, when the
+    squared condition number costs at most ``GRAM_TOL`` relative accuracy
+    (:func:`_gram_is_accurate`); otherwise it makes the pass again by QR.
 
     Returns
     -------
     Factor
     """
+    if method not in ("auto", "qr"):  # pragma: no cover - internal argument
+        raise ValueError(f"method must be 'auto' or 'qr'; got {method!r}.")
+    if n_threads is None:
+        n_threads = default_n_threads()  # before the one-thread BLAS limit
+    if method == "auto":
+        fac = _accumulate(source, idx, n_threads, gram=True)
+        if fac is not None:
+            return fac
+    return _accumulate(source, idx, n_threads, gram=False)
+
+
+#: The Gram accumulation is accepted when ``eps * cond(R_eq)^2`` (the relative
+#: error the squared condition number costs, ``R_eq`` the factor with unit
+#: columns) and ``eps * |W^(1/2) y|^2 / r0`` (the cancellation in the residual
+#: sum of squares outside the span) are both at most this; otherwise the
+#: factor is recomputed by QR updates. Smooth fits of noisy data (the large-N
+#: use) have ``cond(R_eq)`` of a few hundred, far inside; near-interpolating
+#: systems (centres at all data points) are far outside and take the QR path.
+GRAM_TOL = 1e-10
+
+
+def _gram_is_accurate(A, G_diag, k):
+    """Whether the Cholesky triangle ``A`` of the Gram is as good as TSQR's."""
+    eps = np.finfo(float).eps
+    norms = np.sqrt(G_diag[:k])
+    if k and not (norms > 0).all():
+        return False
+    if k:
+        sv = linalg.svdvals(A[:k, :k] / norms, check_finite=False)
+        if not sv[-1] > 0 or eps * (sv[0] / sv[-1]) ** 2 > GRAM_TOL:
+            return False
+    yy = G_diag[k:]
+    r0 = (np.triu(A[k:, k:]) ** 2).sum(axis=0)
+    return bool(np.all(eps * yy <= GRAM_TOL * r0))
+
+
+def _accumulate(source, idx, n_threads, *, gram):
     k = source.basis.n_basis
     t = source.y.shape[1]
     chunks = source.index_chunks(idx)
     n_groups = max(1, min(_N_GROUPS, len(chunks)))
     bounds = np.linspace(0, len(chunks), n_groups + 1).round().astype(int)
-    tri = [None] * n_groups
+    acc = [None] * n_groups
     counts = [0] * n_groups
 
     def work(g):
@@ -386,17 +434,26 @@ def accumulate(source, idx=None, *, n_threads=None):
             B[:, :k] = source.block(c)
             B[:, k:] = source.y[c]
             B *= d[:, None]
-            A = _fold(A, B)
-        tri[g] = A
+            if gram:  # upper triangle of A += B^T B
+                A = blas.dsyrk(1.0, B, beta=1.0, c=A, trans=1, lower=0, overwrite_c=1)
+            else:
+                A = _fold(A, B)
+        acc[g] = A
         counts[g] = n_pos
 
-    if n_threads is None:
-        n_threads = default_n_threads()  # before the one-thread BLAS limit
     with single_blas_thread():
         run_chunks(work, list(range(n_groups)), n_threads)
-        A = tri[0]
-        for g in range(1, n_groups):
-            A = _fold(A, np.asfortranarray(np.triu(tri[g])))
+        A = acc[0]
+        if gram:
+            for g in range(1, n_groups):
+                A += acc[g]
+            G_diag = np.diag(A).copy()
+            A, info = lapack.dpotrf(A, lower=0, clean=1, overwrite_a=1)
+            if info != 0 or not _gram_is_accurate(A, G_diag, k):
+                return None
+        else:
+            for g in range(1, n_groups):
+                A = _fold(A, np.asfortranarray(np.triu(acc[g])))
     # tpqrt leaves a triangle with possibly negative diagonal: fine for R.
     return _factor_from_triangle(A, k, sum(counts))
 

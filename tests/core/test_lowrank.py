@@ -268,6 +268,48 @@ def test_chunked_equals_unchunked():
             assert_rel(got, ref, 1e-10)
 
 
+def _gram_and_qr(X, y, w, centers, n_basis):
+    basis = lr.make_basis(centers, polynomial_powers(X.shape[1], 1), n_basis)
+    src = lr.RowSource(basis, X, y, w, chunk_bytes=50_000)
+    return basis, src, lr._accumulate(src, None, 2, gram=True), lr.accumulate(src, method="qr")
+
+
+def test_gram_factor_used_for_smooth_fits_and_equal_to_tsqr():
+    # A smooth basis on noisy data (the large-N use): the Gram passes the
+    # accuracy test and gives the QR updates' fit to rounding.
+    X, y = points(4000, seed=11)
+    w = np.random.default_rng(3).uniform(0.5, 2.0, 4000)
+    idx = lr.select_centers(X, 120, np.random.RandomState(0))
+    basis, src, gram, qr = _gram_and_qr(X, y, w, X[idx], 60)
+    assert gram is not None and len(src.index_chunks()) > 4
+    auto = lr.accumulate(src)  # method="auto" takes the Gram
+    np.testing.assert_array_equal(auto.R, gram.R)
+    rhos = np.array([1e-6, 1e-3, 1e-1, 10.0])
+    Xq = X[:300]
+    for fac in (gram, auto):
+        pa, pb = lr.path(lr.pencil(fac, basis), rhos), lr.path(lr.pencil(qr, basis), rhos)
+        for j in range(rhos.size):
+            got, ref = predict(basis, pa.theta[:, j], Xq), predict(basis, pb.theta[:, j], Xq)
+            assert_rel(got, ref, 1e-10)
+        assert_rel(pa.dof, pb.dof, 1e-10)
+        assert_rel(pa.rss, pb.rss, 1e-10)
+    assert_rel(gram.R.T @ gram.R, qr.R.T @ qr.R, 1e-12)
+
+
+def test_gram_refused_when_it_would_lose_accuracy():
+    # Centres at all points (near-interpolating, cond(R_eq) huge) and data in
+    # the span (r0 ~ 0): the Gram is refused and "auto" is the QR factor.
+    X, y = points(300, seed=12)
+    w = np.ones(300)
+    _, src, gram, qr = _gram_and_qr(X, y, w, X, None)
+    assert gram is None
+    np.testing.assert_array_equal(lr.accumulate(src).R, qr.R)
+    P = np.column_stack([np.ones(300), X])  # y in the span: r0 = 0
+    _, src, gram, qr = _gram_and_qr(X, P @ [[1.0], [2.0], [-1.0]], w, X[::5], 30)
+    assert gram is None
+    np.testing.assert_array_equal(lr.accumulate(src).f, qr.f)
+
+
 def test_centers_do_not_depend_on_order_of_chunks():
     X, _ = points(5000, seed=9)
     a = lr.select_centers(X, 50, np.random.RandomState(3))
