@@ -12,29 +12,29 @@ Rows (one process, methods side by side, the same data for each):
   normal has z-component > 0.5), heights ``z(x, y)``: 80% of them for
   training, with noise sd 0.5 h (h = 0.001, the mean vertex spacing) added,
   20% held out (error against their scanned heights).
-- ``franke``: smooth data, Franke's function, N = 2000, noise sd 0.05; error
-  on a 100 x 100 grid.
+- ``franke``: smooth data, Franke's function, N = 2000, noise sd 0.05 (or
+  ``--franke N:noise:seed ...``); error on a 100 x 100 grid.
 
 Methods; ``time`` is ``fit`` + ``predict`` of the 10,000 held-out points,
 ``map`` adds a prediction on a 316 x 316 grid (1e5 points, as for a map):
 scipy's local mode costs per query, the patch fits per training point:
 
-- ``pou``: ``PartitionOfUnityTPSCV()`` with its defaults, rho chosen from the
-  data (blended exact leave-one-out);
+- ``pou``: ``PartitionOfUnityTPSCV()`` with its defaults, patch size and rho
+  chosen from the data (blended exact leave-one-out); ``pou size=s``: the
+  same with ``patch_size=s`` fixed (``--fixed 100``);
 - ``scipy``: ``RBFInterpolator(kernel="thin_plate_spline", neighbors=50,
   smoothing=s)`` at its best ``s`` of a grid **chosen with the truth** (an
   oracle choice skrbf does not get); the time is one fit + predict at that s;
 - ``lowrank``: the global rank-reduced ``ThinPlateSplineCV(n_basis=k,
   criterion="gcv")``;
-- ``franke`` only: the exact ``ThinPlateSplineCV(criterion="loo")`` and
-  ``PartitionOfUnityTPSCV(patch_size=[100, 300, 1000])``.
+- ``franke`` only: the exact ``ThinPlateSplineCV(criterion="loo")``.
 
 The machine is shared: read the ratios, not the absolute times.
 
 Run: ``python benchmarks/bench_pou.py`` (``--sizes 10000 30000 100000``,
-``--rows bumps fbm bunny franke``, ``--basis 400``; ``--repeats 3`` times
-pou and scipy as the minimum of alternating runs, against the load of a
-shared machine).
+``--rows bumps fbm bunny franke``, ``--basis 400``, ``--fixed 50 100``;
+``--repeats 3`` times pou and scipy as the minimum of alternating runs,
+against the load of a shared machine, and prints their CPU seconds).
 """
 
 import argparse
@@ -110,10 +110,10 @@ def bunny_heights(seed=SEED):
     return V[tr, :2], y, V[te, :2], V[te, 2]
 
 
-def franke_data(n=2000, seed=SEED):
+def franke_data(n=2000, noise=NOISE, seed=SEED):
     from skrbf.datasets import franke, make_franke
 
-    X, y = make_franke(n, noise=NOISE, random_state=seed)
+    X, y = make_franke(n, noise=noise, random_state=seed)
     g = np.linspace(0, 1, 100)
     G = np.column_stack([a.ravel() for a in np.meshgrid(g, g)])
     return X, y, G, franke(G)
@@ -237,6 +237,12 @@ def main(argv=None):
         "--repeats", type=int, default=1, help="time pou and scipy as the min of alternating runs"
     )
     parser.add_argument("--lowrank-max", type=int, default=30_000, help="largest N for lowrank")
+    parser.add_argument(
+        "--fixed", type=int, nargs="*", default=[100], help="rows with patch_size fixed"
+    )
+    parser.add_argument(
+        "--franke", nargs="+", default=["2000:0.05:0"], help="franke rows as N:noise:seed"
+    )
     args = parser.parse_args(argv)
     rows = []
 
@@ -244,6 +250,9 @@ def main(argv=None):
         n = X.shape[0]
         ref = run_pou(X, y, Xt, ft) + (MAP["last"],)
         out = [(data, n, "pou (defaults, LOO)", ref[0], ref[3], ref[1], ref, ref[2])]
+        for size in args.fixed:
+            t, e, extra = run_pou(X, y, Xt, ft, patch_size=size)
+            out.append((data, n, f"pou size={size}", t, MAP["last"], e, ref, extra))
         t, e, extra = run_scipy(X, y, Xt, ft, span2)
         out.append((data, n, "scipy neighbors=50", t, MAP["last"], e, ref, extra))
         if args.repeats > 1:
@@ -251,10 +260,14 @@ def main(argv=None):
             tp, ts = duel(X, y, Xt, s_best, args.repeats)
             ref = (tp,) + ref[1:]
             out = [
-                (r[0], r[1], r[2], tp if i == 0 else ts, *r[4:6], ref, r[7])
+                (*r[:3], {0: tp, len(out) - 1: ts}.get(i, r[3]), *r[4:6], ref, r[7])
                 for i, r in enumerate(out)
             ]
-            out = [r[:7] + (r[7] + f", time: min of {args.repeats} alternating runs",) for r in out]
+            note = f", time: min of {args.repeats} alternating runs"
+            out = [
+                r[:7] + (r[7] + (note if i in (0, len(out) - 1) else ""),)
+                for i, r in enumerate(out)
+            ]
         if lowrank and n <= args.lowrank_max:
             t, e, extra = run_lowrank(X, y, Xt, ft, args.basis)
             out.append((data, n, f"lowrank GCV k={args.basis}", t, MAP["last"], e, ref, extra))
@@ -271,17 +284,22 @@ def main(argv=None):
         span2 = float(np.ptp(X, axis=0).max()) ** 2
         block("bunny", X, y, Xt, ft, span2)
     if "franke" in args.rows:
-        X, y, G, fg = franke_data()
-        ref = run_pou(X, y, G, fg) + (MAP["last"],)
-        out = [("franke", 2000, "pou (defaults, LOO)", ref[0], ref[3], ref[1], ref, ref[2])]
-        t, e, extra = run_pou(X, y, G, fg, patch_size=[100, 300, 1000])
-        out.append(("franke", 2000, "pou patch=[100,300,1000]", t, MAP["last"], e, ref, extra))
-        t, e, extra = run_exact(X, y, G, fg)
-        out.append(("franke", 2000, "exact ThinPlateSplineCV", t, MAP["last"], e, ref, extra))
-        t, e, extra = run_scipy(X, y, G, fg, 1.0)
-        out.append(("franke", 2000, "scipy neighbors=50", t, MAP["last"], e, ref, extra))
-        table(out)
-        rows.extend(out)
+        for spec in args.franke:
+            n, noise, seed = spec.split(":")
+            n, noise, seed = int(n), float(noise), int(seed)
+            X, y, G, fg = franke_data(n, noise, seed)
+            label = f"franke{noise:g}"
+            ref = run_pou(X, y, G, fg) + (MAP["last"],)
+            out = [(label, n, "pou (defaults, LOO)", ref[0], ref[3], ref[1], ref, ref[2])]
+            for size in args.fixed:
+                t, e, extra = run_pou(X, y, G, fg, patch_size=size)
+                out.append((label, n, f"pou size={size}", t, MAP["last"], e, ref, extra))
+            t, e, extra = run_exact(X, y, G, fg)
+            out.append((label, n, "exact ThinPlateSplineCV", t, MAP["last"], e, ref, extra))
+            t, e, extra = run_scipy(X, y, G, fg, 1.0)
+            out.append((label, n, "scipy neighbors=50", t, MAP["last"], e, ref, extra))
+            table(out)
+            rows.extend(out)
     print()
     print("Full table:")
     table(rows)

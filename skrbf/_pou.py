@@ -174,7 +174,7 @@ class _Evaluation(NamedTuple):
 #: polynomial terms), the effective degrees of freedom a patch should carry,
 #: the largest size tried and the most sizes evaluated (see :func:`_grown_size`).
 AUTO_START = 100
-AUTO_PATCH_DOF = 25.0
+AUTO_PATCH_DOF = 30.0
 AUTO_MAX = 1000
 AUTO_STEPS = 3
 
@@ -414,7 +414,7 @@ _PATCH_SIZES = """
         spline); smaller ones follow finer detail at less cost.
         ``"auto"``: start with 100 points (at least 3 times the polynomial's
         terms); while the last size improved the criterion, try the size at
-        which a patch carries about 25 effective degrees of freedom (the
+        which a patch carries about 30 effective degrees of freedom (the
         blended fit's per-point dof at its chosen rho, times the size), if
         that is at least 25% larger, at most 1000 points (or every point:
         the exact spline), three sizes at most; keep the best. Heavy
@@ -639,7 +639,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         weights of its members; ``"gcv"``: its own GCV); ``cv_results_``
         then still holds the global curves and ``best_error_`` is the
         blended criterion of the per-patch fit.
-    n_select : int or None, default=10000
+    n_select : int or None, default=5000
         Evaluate the criteria on about this many training points (all when
         fewer, or ``None``): runs of neighbouring k-d tree cells spread evenly
         over the data, with every patch that weighs them, so the blended
@@ -724,7 +724,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         criterion="loo",
         loss="absolute",
         rho_selection="global",
-        n_select=10000,
+        n_select=5000,
         n_jobs=None,
     ):
         self.rhos = rhos

@@ -34,9 +34,9 @@ from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 
 from ._blend import member_weights, patch_weight
-from ._kernel import blas_context, polynomial_matrix, polynomial_powers, tps_from_sqdist
+from ._kernel import polynomial_matrix, polynomial_powers, single_blas_thread, tps_from_sqdist
 from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
-from ._path import _rho_fraction, decompose, path_fit_criteria, path_polynomial
+from ._path import decompose, path_fit_criteria, path_polynomial, rho_fraction
 from ._tolerances import UNISOLVENT_RTOL, singular_tolerance
 
 __all__ = [
@@ -256,7 +256,9 @@ def _decompose(Xl, y, d, degree, with_U=True):
 def patch_spectra(Xl, degree):
     """Eigenvalues ``(P, n - m)`` of the patches' projected kernel matrices (unit weights)."""
     y = np.zeros(Xl.shape[:-1] + (1,))
-    with blas_context(Xl.shape[1]):
+    # One BLAS thread: a stack of patch-sized problems gains nothing from
+    # threads inside each (measured: 60 times slower on a loaded machine).
+    with single_blas_thread():
         return _decompose(Xl, y, None, degree, with_U=False).ev
 
 
@@ -313,7 +315,7 @@ def patch_path(Xl, y, d, rhos_n, degree, *, with_coef=False):
     """
     sp = _decompose(Xl, y, d, degree)
     pf = path_fit_criteria(sp, y, rhos_n)
-    hat = 1.0 - (sp.U * sp.U) @ _rho_fraction(sp.ev, rhos_n)
+    hat = 1.0 - (sp.U * sp.U) @ rho_fraction(sp.ev, rhos_n)
     coef = poly = None
     if with_coef:
         coef = pf.mu * sp.d[:, :, None, None]
