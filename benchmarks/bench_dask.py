@@ -21,11 +21,13 @@ Run: ``python benchmarks/bench_dask.py [--n-points 35947] [--repeats 3]``
 
 ``--large N [N ...]`` times the rank-reduced fit on dask arrays instead
 (issue 9): Franke data as in ``benchmarks/bench_large.py``,
-``ThinPlateSplineCV(criterion="gcv", n_basis=k)`` with the recommended
-``k``, in memory and on a ``LocalCluster`` of 2 single-threaded worker
-processes (the data persisted on the workers first, in ``--chunk-rows``
-row chunks; only the k x k factors come back), and the largest relative
-difference of their predictions on the 100 x 100 grid. Numbers quoted in
+``ThinPlateSplineCV(criterion=c, n_basis=k)`` with the recommended
+``k`` for each ``c`` of ``--criteria`` (default ``gcv``; ``loo`` adds the
+second pass over the chunks), in memory and on a ``LocalCluster`` of 2
+single-threaded worker processes (the data persisted on the workers first,
+in ``--chunk-rows`` row chunks; only the k x k factors and per-chunk sums
+come back), and the largest relative differences of their predictions on
+the 100 x 100 grid and of the criterion column. Numbers quoted in
 ``docs/user_guide/large_n.rst``.
 """
 
@@ -54,9 +56,10 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--large", type=int, nargs="+", metavar="N")
     parser.add_argument("--chunk-rows", type=int, default=100_000)
+    parser.add_argument("--criteria", nargs="+", default=["gcv"], help="with --large")
     args = parser.parse_args(argv)
     if args.large:
-        return large(args.large, args.chunk_rows, args.repeats)
+        return large(args.large, args.chunk_rows, args.repeats, args.criteria)
 
     vertices = load_bunny().vertices
     rng = np.random.default_rng(0)
@@ -110,8 +113,8 @@ def main(argv=None):
     shipped(params, noisy)
 
 
-def large(sizes, chunk_rows, repeats):
-    """In-memory vs Dask rank-reduced ``ThinPlateSplineCV`` at each N."""
+def large(sizes, chunk_rows, repeats, criteria=("gcv",)):
+    """In-memory vs Dask rank-reduced ``ThinPlateSplineCV`` at each N and criterion."""
     import os
     import sys
 
@@ -135,17 +138,14 @@ def large(sizes, chunk_rows, repeats):
             dashboard_address=None,
             silence_logs=logging.ERROR,
         )
-    print(f"{'N':>8} {'k':>4} {'in-memory s':>12} {'dask s':>8} {'ratio':>6} {'max rel diff':>13}")
+    print(
+        f"{'N':>8} {'k':>4} {'criterion':>9} {'in-memory s':>12} {'dask s':>8} {'ratio':>6} "
+        f"{'max rel diff':>13} {'criterion diff':>14}"
+    )
     with cluster, Client(cluster) as client:
         for n in sizes:
             X, y = franke_data(n)
             k = recommended_k(n)
-            params = dict(criterion="gcv", n_basis=k, random_state=0)
-            t_mem, t_dask = [], []
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                ref = ThinPlateSplineCV(**params).fit(X, y)
-                t_mem.append(time.perf_counter() - t0)
             Xd = da.from_array(X, chunks=(chunk_rows, 2))
             yd = da.from_array(y, chunks=chunk_rows)
             with warnings.catch_warnings():
@@ -153,14 +153,29 @@ def large(sizes, chunk_rows, repeats):
                 warnings.filterwarnings("ignore", message="Sending large graph")
                 Xd, yd = client.persist([Xd, yd])
                 wait([Xd, yd])
-            for _ in range(repeats):
-                t0 = time.perf_counter()
-                got = ThinPlateSplineCV(**params).fit(Xd, yd)
-                t_dask.append(time.perf_counter() - t0)
-            a, b = got.predict(G), ref.predict(G)
-            diff = float(np.abs(a - b).max() / np.abs(b).max())
-            tm, td = statistics.median(t_mem), statistics.median(t_dask)
-            print(f"{n:>8} {k:>4} {tm:12.2f} {td:8.2f} {td / tm:6.2f} {diff:13.1e}", flush=True)
+            for crit in criteria:
+                params = dict(criterion=crit, n_basis=k, random_state=0)
+                t_mem, t_dask = [], []
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    ref = ThinPlateSplineCV(**params).fit(X, y)
+                    t_mem.append(time.perf_counter() - t0)
+                for _ in range(repeats):
+                    t0 = time.perf_counter()
+                    got = ThinPlateSplineCV(**params).fit(Xd, yd)
+                    t_dask.append(time.perf_counter() - t0)
+                a, b = got.predict(G), ref.predict(G)
+                diff = float(np.abs(a - b).max() / np.abs(b).max())
+                col = {"loo": "loo_error"}.get(crit, crit)
+                ca, cb = got.cv_results_[col], ref.cv_results_[col]
+                ok = np.isfinite(cb)
+                cdiff = float(np.abs(ca[ok] - cb[ok]).max() / np.abs(cb[ok]).max())
+                tm, td = statistics.median(t_mem), statistics.median(t_dask)
+                print(
+                    f"{n:>8} {k:>4} {crit:>9} {tm:12.2f} {td:8.2f} {td / tm:6.2f} {diff:13.1e} "
+                    f"{cdiff:14.1e}",
+                    flush=True,
+                )
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     print(f"# median of {repeats} runs each; chunks of {chunk_rows} rows; 2 worker processes")
 

@@ -15,7 +15,15 @@ with ``n_basis`` (or ``centers``) accept ``dask.array`` inputs in ``fit``:
    triangles are merged pairwise (TSQR) in a fixed tree: only triangles
    travel, never the ``N x k`` design;
 4. the pencil, the rho path and the fitted spline are computed on the
-   client from the merged factor, as in memory.
+   client from the merged factor, as in memory;
+5. for exact leave-one-out and the training error (``ThinPlateSplineCV``
+   with ``criterion="loo"``, or up to ``ROW_PASS_MAX`` samples) a second
+   pass runs one task per chunk: the fit and the hat diagonal at its rows for
+   every rho, returning two ``(R,)`` loss sums (:class:`RowPass`). A location
+   is left out with all its copies: the first pass also merges the chunks'
+   row hashes in a tree on the workers, and only the rows whose location
+   occurs in more than one chunk come to the client (their summed weights
+   and mean targets go back out with the pass).
 
 ``predict`` of a dask array is ``map_blocks`` of the in-memory predict (a
 dask array of the same row chunks). dask is imported only when a dask array
@@ -186,6 +194,78 @@ def _merge(a, b):
         return lr.merge_factors(a, b)
 
 
+def _row_hash(x):
+    """A 64-bit hash of each row's exact coordinates (``-0.0`` as ``0.0``)."""
+    xb = np.ascontiguousarray(np.asarray(x, dtype=np.float64) + 0.0).view(np.uint64)
+    h = np.full(xb.shape[0], 0xCBF29CE484222325, dtype=np.uint64)
+    for j in range(xb.shape[1]):
+        h ^= xb[:, j]
+        h *= np.uint64(0x100000001B3)
+    return h ^ (h >> np.uint64(29))
+
+
+def _chunk_hashes(x):
+    """This chunk's distinct row hashes, and none repeated in other chunks yet."""
+    return np.unique(_row_hash(x)), np.empty(0, dtype=np.uint64)
+
+
+def _merge_hashes(a, b):
+    """Union of two hash sets, and the hashes seen in more than one chunk."""
+    (ua, ra), (ub, rb) = a, b
+    repeated = np.union1d(np.union1d(ra, rb), np.intersect1d(ua, ub, assume_unique=True))
+    return np.union1d(ua, ub), repeated
+
+
+def _repeated_only(merged):
+    return merged[1]
+
+
+def _chunk_repeated(x, y, w, repeated):
+    """Rows whose hash occurs in another chunk too: ``x``, ``w``, 2-D ``y``."""
+    x = np.asarray(x)
+    y = np.asarray(y, dtype=float)
+    y = y.reshape(-1, 1) if y.ndim == 1 else y
+    w = np.ones(x.shape[0]) if w is None else np.asarray(w, dtype=float)
+    m = np.isin(_row_hash(x), repeated)
+    return x[m], w[m], y[m]
+
+
+def _chunk_row_losses(x, y, w, basis, shift, scale, pc, pf, loss, table):
+    """Summed training and exact leave-one-out losses of this chunk's rows, per rho.
+
+    The fit and the hat factors at the rows (:func:`~._core._lowrank.row_path`);
+    a location is left out with all its copies: the location sums of copies
+    in this chunk, replaced by ``table`` (exact rows, summed weights, weighted
+    mean targets over all chunks) for locations that occur in other chunks too.
+    """
+    from ._core._bootstrap import losses_per_column
+    from ._core._fit import unique_rows
+
+    x = np.asarray(x)
+    y = np.asarray(y, dtype=float)
+    y = y.reshape(-1, 1) if y.ndim == 1 else y
+    w = np.ones(x.shape[0]) if w is None else np.asarray(w, dtype=float)
+    source = lr.RowSource(basis, (x - shift) / scale, y, w)
+    with single_blas_thread():
+        fitted, q = lr.row_path(source, pc, pf, n_threads=1)
+    group_of = unique_rows(x)[1]
+    wg, yg = lr.location_sums(y, w, group_of)
+    ws, ys = wg[group_of], yg[group_of]
+    Xt, wt, yt = table
+    if Xt.shape[0] and x.shape[0]:
+        g = unique_rows(np.vstack([Xt, x]))[1]
+        of_table = np.full(int(g.max()) + 1, -1)
+        of_table[g[: Xt.shape[0]]] = np.arange(Xt.shape[0])
+        t_idx = of_table[g[Xt.shape[0] :]]
+        m = t_idx >= 0
+        ws[m], ys[m] = wt[t_idx[m]], yt[t_idx[m]]
+    loo = lr.loo_from_locations(ws, ys, fitted, q)
+    return (
+        losses_per_column(loss, y, fitted).sum(axis=0),
+        losses_per_column(loss, y, loo).sum(axis=0),
+    )
+
+
 # --------------------------------------------------------------------------
 # The client side
 # --------------------------------------------------------------------------
@@ -250,25 +330,83 @@ def _gather(blocks, counts, positions, *, compute=True):
     return assemble(dask.compute(*tasks))
 
 
-def _merge_tree(factors):
+def _merge_tree(factors, merge=_merge):
     """Pairwise merges in a fixed balanced tree (the same for every scheduler)."""
     from dask import delayed
 
     while len(factors) > 1:
-        nxt = [delayed(_merge)(a, b) for a, b in zip(factors[0::2], factors[1::2], strict=False)]
+        nxt = [delayed(merge)(a, b) for a, b in zip(factors[0::2], factors[1::2], strict=False)]
         if len(factors) % 2:
             nxt.append(factors[-1])
         factors = nxt
     return factors[0]
 
 
-def lowrank_problem(estimator, X, y, sample_weight, *, degree, n_basis, centers, random_state):
+class RowPass:
+    """The second pass over the chunks: training and exact LOO errors per rho.
+
+    Made by :func:`lowrank_problem` with ``rows=True``; calling it with the
+    pencil, a :class:`~._core._lowrank.LowRankPath` and the loss runs one
+    task per chunk on the workers (the fit and the hat diagonal at its rows
+    for every rho) and returns ``(training_error (R,), loo_error (R,))``,
+    the means over all samples. Only the pencil, the path (``O(k R t)``)
+    and the table of locations repeated across chunks go out; two
+    ``(R,)`` sums per chunk come back.
+    """
+
+    def __init__(self, blocks, basis, norm, table, n):
+        self.blocks = blocks
+        self.basis = basis
+        self.norm = norm
+        self.table = table
+        self.n = n
+
+    def __call__(self, pc, pf, loss):
+        import dask
+        from dask import delayed
+
+        basis, pc, pf, table = (delayed(v, pure=True) for v in (self.basis, pc, pf, self.table))
+        shift, scale = self.norm.shift, self.norm.scale
+        parts = dask.compute(
+            *[
+                delayed(_chunk_row_losses)(x, y, w, basis, shift, scale, pc, pf, loss, table)
+                for x, y, w in self.blocks
+            ]
+        )
+        train = np.sum([p[0] for p in parts], axis=0) / self.n
+        loo = np.sum([p[1] for p in parts], axis=0) / self.n
+        return train, loo
+
+
+def _repeated_table(parts):
+    """Exact rows repeated across chunks with their summed weights and mean targets."""
+    from ._core._fit import unique_rows
+
+    Xr = np.concatenate([p[0] for p in parts]) if parts else np.empty((0, 0))
+    if not Xr.shape[0]:
+        return np.empty((0, Xr.shape[1] if Xr.ndim == 2 else 0)), np.empty(0), np.empty((0, 1))
+    wr = np.concatenate([p[1] for p in parts])
+    yr = np.concatenate([p[2] for p in parts])
+    Xu, group_of = unique_rows(Xr)
+    wg, yg = lr.location_sums(yr, wr, group_of)
+    return Xu, wg, yg
+
+
+def lowrank_problem(
+    estimator, X, y, sample_weight, *, degree, n_basis, centers, random_state, rows=False
+):
     """The :class:`~skrbf._lowrank_fit.LowRankProblem` of dask inputs.
 
     Validates the inputs (the same checks as in memory, evaluated chunk by
     chunk), records ``n_features_in_`` on ``estimator`` and returns
-    ``(problem, y_1d)``. The problem's ``source`` holds the k-check rows
-    only (the data stay on the workers).
+    ``(problem, y_1d)``, or ``(problem, y_1d, row_pass)`` with ``rows=True``
+    (a :class:`RowPass` for exact leave-one-out and the training error).
+    The problem's ``source`` holds the k-check rows only (the data stay on
+    the workers). With ``rows=True`` the first round trip also finds the
+    locations that occur in more than one chunk (row hashes merged in a
+    tree on the workers; only the repeated hashes, then those rows, come to
+    the client), so leave-one-out leaves a location out with all its copies
+    wherever they are, as in memory.
 
     Raises
     ------
@@ -312,7 +450,12 @@ def lowrank_problem(estimator, X, y, sample_weight, *, degree, n_basis, centers,
     ]
     sub, rng = k_check_rows(n_pos, random_state)
     take, assemble = _gather(blocks, counts, sub, compute=False)
-    factor, parts = dask.compute(_merge_tree(factors), take)  # one round trip
+    repeated = []
+    if rows:
+        hashes = _merge_tree([delayed(_chunk_hashes)(x) for x, _, _ in blocks], _merge_hashes)
+        rep = delayed(_repeated_only)(hashes)
+        repeated = [delayed(_chunk_repeated)(x, yy, ww, rep) for x, yy, ww in blocks]
+    factor, parts, rep_parts = dask.compute(_merge_tree(factors), take, repeated)  # one trip
     with single_blas_thread():
         pc = lr.pencil(factor, basis)
     Xc, yc, wc = assemble(parts)
@@ -321,7 +464,10 @@ def lowrank_problem(estimator, X, y, sample_weight, *, degree, n_basis, centers,
     prob = LowRankProblem(
         basis, check, pc, norm, powers, C_orig, basis.n_basis, factor, (check, rng.get_state())
     )
-    return prob, y_1d
+    if not rows:
+        return prob, y_1d
+    table = _repeated_table([p for p in rep_parts if p[0].shape[0]])
+    return prob, y_1d, RowPass(blocks, basis, norm, table, int(X.shape[0]))
 
 
 def predict(estimator, X, **kwargs):

@@ -364,9 +364,15 @@ class LowRankRhoPath:
     ``fitted_values`` is ``None``.
     """
 
-    def __init__(self, X, y, w, degree, *, n_basis, centers, random_state, criterion, prob=None):
+    def __init__(
+        self, X, y, w, degree, *, n_basis, centers, random_state, criterion, prob=None,
+        row_pass=None,
+    ):  # fmt: skip
         self.X = X
         self.degree = degree
+        # a pass over rows held elsewhere (dask chunks on the workers):
+        # row_pass(pencil, path, loss) -> (training_error, loo_error)
+        self.row_pass = row_pass
         # The row pass (training error, exact LOO, no-information error) is
         # O(N k R): made when the criterion needs it, or for small N; never
         # for streamed data (X is None: the rows are gone).
@@ -387,16 +393,21 @@ class LowRankRhoPath:
         self._group_of = None
 
     @classmethod
-    def streamed(cls, prob, degree, *, n_basis, centers, random_state, criterion):
-        """The path of a factor accumulated by ``partial_fit`` (no rows kept).
+    def streamed(cls, prob, degree, *, n_basis, centers, random_state, criterion, row_pass=None):
+        """The path of a factor accumulated by ``partial_fit`` or on dask chunks.
 
-        Only the one-pass criteria (:data:`ONE_PASS_CRITERIA`, and the
-        effective dof) are computed; the row-based columns are NaN.
+        Without ``row_pass`` (``partial_fit``: no rows kept) only the
+        one-pass criteria (:data:`ONE_PASS_CRITERIA`, and the effective dof)
+        are computed and the row-based columns are NaN; with it (dask: the
+        rows stay on the workers) the training error and exact leave-one-out
+        come from ``row_pass(pencil, path, loss)`` (the no-information
+        error, which needs every fitted value at once, stays NaN).
         """
-        check_one_pass(criterion)
+        if row_pass is None:
+            check_one_pass(criterion)
         return cls(
             None, None, None, degree, n_basis=n_basis, centers=centers,
-            random_state=random_state, criterion=criterion, prob=prob,
+            random_state=random_state, criterion=criterion, prob=prob, row_pass=row_pass,
         )  # fmt: skip
 
     def default_grid(self, n_rhos):
@@ -420,6 +431,8 @@ class LowRankRhoPath:
             prob.source, prob.pencil, pf, rhos_n, loss,
             self._groups() if self.rows else None, rows=self.rows,
         )  # fmt: skip
+        if self.row_pass is not None:
+            res["training_error"], res["loo_error"] = self.row_pass(prob.pencil, pf, loss)
         errors = {}
         nan = np.full(rhos.size, np.nan)
         fitted = res["fitted_values"]
@@ -437,6 +450,8 @@ class LowRankRhoPath:
                 errors[c.column] = res["reml"]
             elif fitted is not None and c.column in ("training_error", "loo_error"):
                 errors[c.column] = np.asarray(c.compute(fit, loss), dtype=float)
+            elif self.row_pass is not None and c.column in ("training_error", "loo_error"):
+                errors[c.column] = res[c.column]  # the same means, summed chunk by chunk
             else:
                 errors[c.column] = nan.copy()
         errors["reml"] = res["reml"]

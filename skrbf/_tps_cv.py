@@ -35,9 +35,11 @@ __all__ = ["ThinPlateSplineCV", "h_rho_grid"]
 #: ``criterion=`` values: every criterion of the core table that may choose rho.
 CV_CRITERIA = criterion_names()
 #: What a fit on dask arrays keeps (for the message of the criteria it cannot compute).
-DASK_KEEPS = (
-    "a fit on dask arrays computes only the k x k data factor on the workers "
-    "(the rows never come to this process)"
+DASK_BOOTSTRAP = (
+    "criterion={criterion!r} refits every bootstrap set, which a fit on dask arrays "
+    "does not do (the rows stay on the workers; only the k x k data factor and "
+    "per-chunk sums come to this process). Use criterion='loo', 'gcv' or 'reml', "
+    "or fit in-memory arrays."
 )
 
 
@@ -223,8 +225,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         bootstrap criteria fit each set's own factor).
         ``best_estimator_`` is built from the same factor, without a refit.
         Then ``fit`` also accepts ``dask.array`` inputs (the factor is
-        computed chunk by chunk on the workers; criteria ``"gcv"`` and
-        ``"reml"``), and ``partial_fit`` streams batches.
+        computed chunk by chunk on the workers; criteria ``"gcv"``,
+        ``"reml"`` and ``"loo"``, exact leave-one-out by a second pass over
+        the chunks), and ``partial_fit`` streams batches.
     centers : array-like of shape (n_centers, n_features), default=None
         Fixed centres of the rank-reduced basis (``n_basis`` then defaults
         to their number).
@@ -488,16 +491,21 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     def _fit_dask(self, X, y, sample_weight):
         """``fit`` on dask arrays: the rank-reduced factor computed on the workers."""
         from ._dask import lowrank_problem
-        from ._lowrank_fit import LowRankRhoPath, check_one_pass
+        from ._lowrank_fit import ONE_PASS_CRITERIA, ROW_PASS_MAX, LowRankRhoPath
 
-        check_one_pass(self.criterion, where=DASK_KEEPS)
-        prob, y_1d = lowrank_problem(
+        if CRITERIA[self.criterion].source == "bootstrap":
+            raise ValueError(DASK_BOOTSTRAP.format(criterion=self.criterion))
+        # the second pass over the chunks when the criterion needs it, or for
+        # as few samples as in memory (the same cv_results_ columns)
+        rows = self.criterion not in ONE_PASS_CRITERIA or np.shape(X)[0] <= ROW_PASS_MAX
+        prob, y_1d, *row_pass = lowrank_problem(
             self, X, y, sample_weight, degree=self.degree, n_basis=self.n_basis,
-            centers=self.centers, random_state=self.random_state,
+            centers=self.centers, random_state=self.random_state, rows=rows,
         )  # fmt: skip
         path = LowRankRhoPath.streamed(
             prob, self.degree, n_basis=self.n_basis, centers=self.centers,
             random_state=self.random_state, criterion=self.criterion,
+            row_pass=row_pass[0] if row_pass else None,
         )  # fmt: skip
         return self._search(path, self._given_rhos(), None, y_1d, True, None, stacklevel=5)
 

@@ -298,6 +298,88 @@ def test_dask_cv_equals_in_memory(client, criterion):
     assert _rel(lazy.compute(), ref.predict(X[:200])) < 1e-10
 
 
+def _with_duplicates(X, y, w):
+    """Copies of some locations within a chunk and across chunks (other targets)."""
+    rng = np.random.default_rng(7)
+    src = rng.choice(X.shape[0], 150, replace=False)
+    X2 = np.vstack([X, X[src], X[src[:40]]])
+    y2 = np.concatenate([y, y[src] + 0.05 * rng.normal(size=(150,) + y.shape[1:])])
+    y2 = np.concatenate([y2, y[src[:40]] - 0.02])
+    w2 = np.concatenate([w, rng.uniform(0.5, 2.0, 190)])
+    X2[src[:5]] = -0.0 * X2[src[:5]] + X2[src[:5]]  # -0.0 + x is x: still equal rows
+    return X2, y2, w2
+
+
+@pytest.mark.parametrize("t, loss", [(1, "absolute"), (2, "squared")])
+def test_dask_cv_loo_equals_in_memory(client, t, loss):
+    # Exact leave-one-out by a second pass over the chunks: every location is
+    # left out with all its copies, also when they sit in different chunks.
+    da = pytest.importorskip("dask.array")
+    X, y, w = _with_duplicates(*_lowrank_data(3500, seed=5, t=t))
+    params = dict(criterion="loo", n_basis=50, random_state=0, loss=loss)
+    ref = ThinPlateSplineCV(**params).fit(X, y, sample_weight=w)
+    Xd, yd, wd = (da.from_array(a, chunks=800) for a in (X, y, w))
+    got = _on_workers(client, lambda: ThinPlateSplineCV(**params).fit(Xd, yd, sample_weight=wd))
+    assert got.best_index_ == ref.best_index_
+    assert got.rho_ == pytest.approx(ref.rho_, rel=1e-10)
+    for col in ("loo_error", "training_error", "gcv", "reml", "effective_dof"):
+        ok = np.isfinite(ref.cv_results_[col])
+        assert ok.sum() >= ok.size - 1, col
+        np.testing.assert_array_equal(np.isfinite(got.cv_results_[col]), ok, err_msg=col)
+        assert _rel(got.cv_results_[col][ok], ref.cv_results_[col][ok]) < 1e-10, col
+    assert got.best_error_ == pytest.approx(ref.best_error_, rel=1e-10)
+    assert np.isnan(got.cv_results_["no_information_error"]).all()  # needs all fits at once
+    assert _rel(got.predict(X[:200]), ref.predict(X[:200])) < 1e-10
+
+
+def test_dask_loo_needs_the_copies_in_other_chunks(client, monkeypatch):
+    # Without the table of locations repeated across chunks the curve differs:
+    # the test above checks something.
+    da = pytest.importorskip("dask.array")
+    import skrbf._dask as sd
+
+    X, y, w = _with_duplicates(*_lowrank_data(3500, seed=5))
+    params = dict(criterion="loo", n_basis=50, random_state=0)
+    ref = ThinPlateSplineCV(**params).fit(X, y, sample_weight=w)
+    empty = (np.empty((0, 2)), np.empty(0), np.empty((0, 1)))
+    monkeypatch.setattr(sd, "_repeated_table", lambda parts: empty)
+    Xd, yd, wd = (da.from_array(a, chunks=800) for a in (X, y, w))
+    got = ThinPlateSplineCV(**params).fit(Xd, yd, sample_weight=wd)
+    ok = np.isfinite(ref.cv_results_["loo_error"])
+    assert _rel(got.cv_results_["loo_error"][ok], ref.cv_results_["loo_error"][ok]) > 1e-6
+
+
+def test_dask_cv_gcv_small_n_has_the_row_columns_of_in_memory(client):
+    da = pytest.importorskip("dask.array")
+    X, y, w = _lowrank_data(2500, seed=6)
+    params = dict(criterion="gcv", n_basis=40, random_state=0)
+    ref = ThinPlateSplineCV(**params).fit(X, y, sample_weight=w)
+    got = ThinPlateSplineCV(**params).fit(
+        da.from_array(X, chunks=600), da.from_array(y, chunks=600), sample_weight=w
+    )
+    for col in ("loo_error", "training_error"):
+        assert np.isfinite(ref.cv_results_[col]).all()
+        assert _rel(got.cv_results_[col], ref.cv_results_[col]) < 1e-10
+
+
+def test_dask_repeated_locations_found_across_chunks():
+    from skrbf._dask import _chunk_hashes, _merge_hashes, _repeated_table, _row_hash
+
+    X = np.array([[0.0, 1.0], [2.0, 3.0], [-0.0, 1.0], [4.0, 5.0], [2.0, 3.0], [6.0, 7.0]])
+    assert _row_hash(X)[0] == _row_hash(X)[2]  # -0.0 and 0.0: one location
+    a, b, c = _chunk_hashes(X[:2]), _chunk_hashes(X[2:4]), _chunk_hashes(X[4:])
+    _, repeated = _merge_hashes(_merge_hashes(a, b), c)
+    np.testing.assert_array_equal(np.sort(repeated), np.sort(_row_hash(X[:2])))
+    parts = [(X[[0, 1]], np.array([1.0, 2.0]), np.array([[1.0], [3.0]])),
+             (X[[2]], np.array([3.0]), np.array([[5.0]])),
+             (X[[4]], np.array([2.0]), np.array([[7.0]]))]  # fmt: skip
+    Xu, wg, yg = _repeated_table(parts)
+    assert Xu.shape == (2, 2)
+    i0 = int(np.flatnonzero((Xu == [0.0, 1.0]).all(axis=1))[0])
+    assert wg[i0] == 4.0 and yg[i0, 0] == pytest.approx((1.0 + 15.0) / 4.0)
+    assert wg[1 - i0] == 4.0 and yg[1 - i0, 0] == pytest.approx((6.0 + 14.0) / 4.0)
+
+
 def test_dask_given_centers_and_unit_weights(client):
     da = pytest.importorskip("dask.array")
     X, y, _ = _lowrank_data(3000, seed=2)
@@ -356,8 +438,8 @@ def test_dask_bad_input(client):
         reg.fit(Xd, yd, sample_weight=da.zeros(600, chunks=200))
     with pytest.raises(ValueError, match="numeric"):
         reg.fit(da.from_array(X.astype(str), chunks=200), yd)
-    for criterion in ("loo", "bootstrap_loo"):
-        with pytest.raises(ValueError, match="needs the whole data again"):
+    for criterion in ("bootstrap_loo", "632plus"):
+        with pytest.raises(ValueError, match="refits every bootstrap set"):
             ThinPlateSplineCV(criterion=criterion, n_basis=30).fit(Xd, yd)
     fitted = reg.fit(Xd, yd)
     with pytest.raises(ValueError, match="features"):

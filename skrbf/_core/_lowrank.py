@@ -85,6 +85,8 @@ __all__ = [
     "chunk_rows",
     "design_rows",
     "gcv_from_path",
+    "location_sums",
+    "loo_from_locations",
     "loo_predictions",
     "lowrank_bootstrap",
     "make_basis",
@@ -634,6 +636,37 @@ def _chunk_len(c):
     return c.stop - c.start if isinstance(c, slice) else int(c.size)
 
 
+def location_sums(y, w, group_of):
+    """Summed weight ``w_g`` and weighted mean target ``ybar_g`` of each location.
+
+    ``group_of (N,)`` maps samples to locations ``0..G-1``; locations of zero
+    total weight get ``ybar_g = 0``. Returns ``(w_g (G,), ybar_g (G, t))``.
+    """
+    n_groups = int(group_of.max()) + 1 if group_of.size else 0
+    wg = np.bincount(group_of, weights=w, minlength=n_groups)
+    yg = np.zeros((n_groups, y.shape[1]))
+    np.add.at(yg, group_of, w[:, None] * y)
+    pos = wg > 0
+    yg[pos] /= wg[pos, None]
+    return wg, yg
+
+
+def loo_from_locations(ws, ys, fitted, q):
+    """Leave-location-out predictions from each sample's location sums.
+
+    ``ws (N,)`` and ``ys (N, t)`` are the summed weight and weighted mean
+    target of the sample's location (:func:`location_sums`), ``fitted (N, R,
+    t)`` and ``q (N, R)`` from :func:`row_path`: the prediction is
+    ``ybar_g - (ybar_g - s_g) / (1 - w_g q_g)``; zero-weight locations are
+    predicted by the fit.
+    """
+    ys = ys[:, None, :]
+    one_minus_h = 1.0 - ws[:, None] * q
+    with np.errstate(divide="ignore", invalid="ignore"):
+        loo = ys - (ys - fitted) / one_minus_h[:, :, None]
+    return np.where((ws > 0)[:, None, None], loo, fitted)
+
+
 def loo_predictions(y, w, group_of, fitted, q):
     """Exact leave-one-out predictions, a location left out with all its copies.
 
@@ -644,18 +677,8 @@ def loo_predictions(y, w, group_of, fitted, q):
     ``ybar_g - (ybar_g - s_g) / (1 - w_g q_g)``; zero-weight locations are
     predicted by the fit.
     """
-    n_groups = int(group_of.max()) + 1 if group_of.size else 0
-    wg = np.bincount(group_of, weights=w, minlength=n_groups)
-    yg = np.zeros((n_groups, y.shape[1]))
-    np.add.at(yg, group_of, w[:, None] * y)
-    pos = wg > 0
-    yg[pos] /= wg[pos, None]
-    ws = wg[group_of]
-    ys = yg[group_of][:, None, :]
-    one_minus_h = 1.0 - ws[:, None] * q
-    with np.errstate(divide="ignore", invalid="ignore"):
-        loo = ys - (ys - fitted) / one_minus_h[:, :, None]
-    return np.where((ws > 0)[:, None, None], loo, fitted)
+    wg, yg = location_sums(y, w, group_of)
+    return loo_from_locations(wg[group_of], yg[group_of], fitted, q)
 
 
 # --------------------------------------------------------------------------
