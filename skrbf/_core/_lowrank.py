@@ -341,11 +341,14 @@ class RowSource:
     def n(self):
         return self.Xn.shape[0]
 
-    def block(self, idx):
-        """Design rows for ``idx`` (a slice or an index array)."""
+    def block(self, idx, out=None):
+        """Design rows for ``idx`` (a slice or an index array), into ``out`` if given."""
         if self.Z is not None:
-            return self.Z[idx]
-        return design_rows(self.basis, self.Xn[idx], out=None)
+            if out is None:
+                return self.Z[idx]
+            out[...] = self.Z[idx]
+            return out
+        return design_rows(self.basis, self.Xn[idx], out=out)
 
     def index_chunks(self, idx=None):
         """The rows ``idx`` (default all) as a list of chunks (slices or arrays)."""
@@ -431,11 +434,11 @@ def _accumulate(source, idx, n_threads, *, gram):
             n_pos += int(w.size)
             if w.size == 0:
                 continue
-            d = np.sqrt(w)
             B = np.empty((w.size, k + t), order="F")
-            B[:, :k] = source.block(c)
+            source.block(c, out=B[:, :k])  # no intermediate copy of the design
             B[:, k:] = source.y[c]
-            B *= d[:, None]
+            if not (w == 1.0).all():
+                B *= np.sqrt(w)[:, None]
             if gram:  # upper triangle of A += B^T B
                 A = blas.dsyrk(1.0, B, beta=1.0, c=A, trans=1, lower=0, overwrite_c=1)
             else:
