@@ -30,7 +30,8 @@ Run: ``python benchmarks/bench_large.py`` (``--sizes 10000 100000 1000000``,
 centre-choice measurement of the user guide instead, ``--candidates N``
 the candidates-per-basis-function measurement (``--ks``, ``--mults``,
 ``--seeds``). ``--extra-ks`` adds skrbf rows with other ``n_basis`` (first
-criterion), ``--no-mgcv`` leaves out the R rows.
+criterion), ``--no-mgcv`` leaves out the R rows; ``--row-cost`` prints
+the CPU time per row of each step of the design and the data factor.
 """
 
 import argparse
@@ -337,6 +338,55 @@ def candidates_table(n, ks, mults, n_seeds):
         print(f"# {k:4d} {c:4g} {v[:, 0].mean():10.5f} {v[:, 0].max():8.5f} {v[:, 1].mean():10.2f}")
 
 
+def row_cost(k=150, n_c=300):
+    """CPU seconds per 1e6 rows of each step of the design and the data factor (one core).
+
+    The steps of :func:`skrbf._core._lowrank.design_rows` on one cache block
+    (squared distances, clamp, logarithms, product, projection onto the
+    ``k - m`` eigen-directions) and, per chunk of :func:`chunk_rows` rows,
+    the QR update (``tpqrt``) against the Gram update (``syrk``).
+    """
+    from scipy.linalg import blas, lapack
+    from scipy.spatial.distance import cdist
+    from threadpoolctl import threadpool_limits
+
+    from skrbf._core import _lowrank as lr
+
+    rng = np.random.RandomState(0)
+    b = lr._BLOCK_BYTES // (8 * n_c)
+    X, C = rng.uniform(-1, 1, (b, 2)), rng.uniform(-1, 1, (n_c, 2))
+    M, out = rng.normal(size=(n_c, k - 3)), np.empty((b, k - 3))
+    d2, lg = np.empty((b, n_c)), np.empty((b, n_c))
+    rows = int(lr.DEFAULT_CHUNK_BYTES // (8 * (n_c + 2 * (k + 1))))
+    B0 = np.asfortranarray(rng.normal(size=(rows, k + 1)))
+    A0 = np.asfortranarray(np.triu(rng.normal(size=(k + 1, k + 1))))
+
+    def qr():
+        lapack.dtpqrt(0, 32, A0.copy(order="F"), B0.copy(order="F"), overwrite_a=1, overwrite_b=1)
+
+    def gram():
+        blas.dsyrk(1.0, B0, beta=1.0, c=A0.copy(order="F"), trans=1, overwrite_c=1)
+
+    steps = [
+        ("squared distances", b, lambda: cdist(X, C, "sqeuclidean", out=d2)),
+        ("clamp", b, lambda: np.maximum(d2, 1e-300, out=d2)),
+        ("logarithms", b, lambda: np.log(d2, out=lg)),
+        ("product", b, lambda: np.multiply(lg, d2, out=lg)),
+        ("projection (GEMM)", b, lambda: np.matmul(lg, M, out=out)),
+        ("QR update (tpqrt)", rows, qr),
+        ("Gram update (syrk)", rows, gram),
+    ]
+    print(f"# CPU seconds per 1e6 rows, one core, k={k}, n_c={n_c}")
+    with threadpool_limits(1):
+        for label, n, fn in steps:
+            rep = max(3, int(2e5 // n))
+            c0 = time.process_time()
+            for _ in range(rep):
+                fn()
+            per_row = (time.process_time() - c0) / (rep * n)
+            print(f"# {label:<20} {per_row * 1e6:6.2f}", flush=True)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -365,10 +415,18 @@ def main(argv=None):
     parser.add_argument("--ks", type=int, nargs="+", default=[100, 120, 150])
     parser.add_argument("--mults", type=float, nargs="+", default=[2, 3, 4])
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument(
+        "--row-cost", action="store_true", help="only the per-row cost of each step (one core)"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         child_main(args.child)
+        return
+    if args.row_cost:
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        print(f"# load average: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+        row_cost()
         return
     if args.centres:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
