@@ -125,10 +125,17 @@ def _fit(cloud, blend, k, extra, weighted=False):
 
 
 def _describe(smoother):
+    """What the smoother chose, and its mean own-fit leave-one-out residual.
+
+    ``own LOO``: the mean exact leave-one-out residual of every point in its
+    own fit (world units), the single projection's counterpart of the
+    blended criterion.
+    """
     deg = "/".join(map(str, np.unique(smoother.degree_)))
+    own = np.mean(np.abs(smoother._pass.heights.loo)) * smoother._unit
     return (
         f"k{smoother.n_neighbors} d{deg} p{smoother.n_passes_} "
-        f"r{np.median(smoother.rho_):.3g} score {smoother.pass_scores_[-1]:.4g}"
+        f"r{np.median(smoother.rho_):.3g} score {smoother.pass_scores_[-1]:.4g} own LOO {own:.4g}"
     )
 
 

@@ -616,11 +616,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         the blended output's leave-one-out error at the same evaluation
         points for every size) is kept; ``n_neighbors`` is then ignored.
         Costs one fit per size. ``None``: ``n_neighbors``.
-    outlier_threshold : float, default=3.0
+    outlier_threshold : float, default=4.0
         ``outlier_mask_`` flags the points whose ``outlier_score_`` exceeds
-        this (in units of the estimated local noise standard deviation: 3
-        flags about 0.3% of the points of a Gaussian-noise cloud without
-        outliers). Only the mask depends on it; the smoothing does not.
+        this (in units of the estimated local noise standard deviation: 4
+        flags about 0.01% of the points of a Gaussian-noise cloud without
+        outliers, 3 about 0.3%). Only the mask depends on it; the smoothing
+        does not.
     chunk_size : int, default=2000
         Neighborhoods per batch.
     n_jobs : int, default=None
@@ -755,7 +756,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         store_curves=False,
         blend=False,
         neighbor_sizes=None,
-        outlier_threshold=3.0,
+        outlier_threshold=4.0,
         chunk_size=2000,
         n_jobs=None,
         random_state=None,

@@ -105,7 +105,7 @@ def test_outliers_detected_with_few_false_positives():
     out = sm.fit_transform(noisy)
     assert out.shape == noisy.shape  # every row is returned
     assert sm.outlier_mask_.dtype == bool and sm.outlier_mask_.shape == (noisy.shape[0],)
-    np.testing.assert_array_equal(sm.outlier_mask_, sm.outlier_score_ > 3.0)
+    np.testing.assert_array_equal(sm.outlier_mask_, sm.outlier_score_ > sm.outlier_threshold)
     detection = sm.outlier_mask_[truth].mean()
     false_positive = sm.outlier_mask_[~truth].mean()
     assert detection >= 0.9, detection
