@@ -31,7 +31,8 @@ centre-choice measurement of the user guide instead, ``--candidates N``
 the candidates-per-basis-function measurement (``--ks``, ``--mults``,
 ``--seeds``). ``--extra-ks`` adds skrbf rows with other ``n_basis`` (first
 criterion), ``--no-mgcv`` leaves out the R rows; ``--row-cost`` prints
-the CPU time per row of each step of the design and the data factor.
+the CPU time per row of each step of the design and the data factor,
+``--factor N`` the data factor's CPU time by QR updates and by the Gram.
 """
 
 import argparse
@@ -387,6 +388,41 @@ def row_cost(k=150, n_c=300):
             print(f"# {label:<20} {per_row * 1e6:6.2f}", flush=True)
 
 
+def factor_table(n, k):
+    """CPU seconds of the data factor at N: QR updates against the Gram path.
+
+    The same rows (Franke data, ``k`` basis functions from 5000 rows, the
+    design streamed, not held), :func:`skrbf._core._lowrank.accumulate` with
+    ``method="qr"`` and ``"auto"`` (the Gram when accurate), twice each, and
+    the largest relative difference of the two factors' fits on the grid.
+    """
+    from skrbf import _lowrank_fit as lf
+    from skrbf._core import _lowrank as lr
+    from skrbf._core._kernel import evaluate_tps
+
+    X, y = franke_data(n)
+    G, _ = grid()
+    prob = lf.prepare_lowrank(
+        X[:5000], y[:5000, None], np.ones(5000), degree=1, n_basis=k, centers=None,
+        random_state=0, hold=False,
+    )  # fmt: skip
+    src = lr.RowSource(prob.basis, prob.norm.apply(X), y[:, None], np.ones(n))
+    print(f"# data factor at N={n}, k={k}: CPU s (all threads)")
+    fits = {}
+    for _ in range(2):
+        for method in ("qr", "auto"):
+            c0 = time.process_time()
+            fac = lr.accumulate(src, method=method)
+            print(f"# {method:>5} {time.process_time() - c0:7.2f}", flush=True)
+            pc = lr.pencil(fac, prob.basis)
+            pf = lr.path(pc, lr.rho_grid(pc, 30)[1:])
+            j = int(np.argmin(lr.gcv_from_path(pf, n)))
+            lam, a = lr.spline_coefficients(prob.basis, pf.theta[:, j])
+            fits[method] = evaluate_tps(prob.norm.apply(G), prob.basis.centers, lam, a, prob.powers)
+    diff = np.abs(fits["auto"] - fits["qr"]).max() / np.abs(fits["qr"]).max()
+    print(f"# max rel difference of the GCV fits on the grid: {diff:.1e}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -418,10 +454,18 @@ def main(argv=None):
     parser.add_argument(
         "--row-cost", action="store_true", help="only the per-row cost of each step (one core)"
     )
+    parser.add_argument(
+        "--factor", type=int, metavar="N", help="only the data factor's CPU time, QR vs Gram"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         child_main(args.child)
+        return
+    if args.factor:
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        print(f"# load average: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+        factor_table(args.factor, recommended_k(args.factor))
         return
     if args.row_cost:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
