@@ -32,7 +32,8 @@ the candidates-per-basis-function measurement (``--ks``, ``--mults``,
 ``--seeds``). ``--extra-ks`` adds skrbf rows with other ``n_basis`` (first
 criterion), ``--no-mgcv`` leaves out the R rows; ``--row-cost`` prints
 the CPU time per row of each step of the design and the data factor,
-``--factor N`` the data factor's CPU time by QR updates and by the Gram.
+``--factor N`` the data factor's CPU time by QR updates and by the Gram,
+``--parts N`` the CPU time of each step of one GCV fit.
 """
 
 import argparse
@@ -423,6 +424,59 @@ def factor_table(n, k):
     print(f"# max rel difference of the GCV fits on the grid: {diff:.1e}")
 
 
+def parts_table(n, k):
+    """CPU seconds of each step of one rank-reduced GCV fit at N, BLAS and chunks on one thread.
+
+    Centres and basis, the held design, the data factor (Gram), pencil and
+    path, the row pass (fit and hat diagonal at every row for the 30 rhos,
+    exact LOO, the no-information error; made up to ``ROW_PASS_MAX`` samples
+    for ``cv_results_``), the k-check; then the whole
+    ``ThinPlateSplineCV(n_basis=k, criterion="gcv").fit`` (threads allowed).
+    """
+    from threadpoolctl import threadpool_limits
+
+    from skrbf import ThinPlateSplineCV
+    from skrbf import _lowrank_fit as lf
+    from skrbf._core import _lowrank as lr
+    from skrbf._core._bootstrap import no_information_error
+    from skrbf._core._fit import normalize, unique_rows
+
+    X, y = franke_data(n)
+    y2, w = y[:, None], np.ones(n)
+
+    def timed(label, fn, rep=3):
+        c0 = time.process_time()
+        for _ in range(rep):
+            out = fn()
+        print(f"# {label:<34} {(time.process_time() - c0) / rep:7.3f}", flush=True)
+        return out
+
+    print(f"# steps of a GCV fit at N={n}, k={k}: CPU s, one thread")
+    with threadpool_limits(1):
+        norm = normalize(X)
+        basis, powers, C = timed("centres and basis", lambda: lf.lowrank_basis(
+            lambda idx: X if idx is None else X[idx], n, 2, norm, degree=1, n_basis=k,
+            centers=None, random_state=0))  # fmt: skip
+        Xn = norm.apply(X)
+        # one thread: default_n_threads() follows the BLAS limit
+        src = timed("design (held)", lambda: lr.RowSource(basis, Xn, y2, w, hold=True))
+        fac = timed("data factor (Gram) from it", lambda: lr.accumulate(src, n_threads=1))
+        pc = timed("pencil", lambda: lr.pencil(fac, basis))
+        rhos = lr.rho_grid(pc, 30)
+        pf = timed("path (30 rhos)", lambda: lr.path(pc, rhos))
+        g = unique_rows(X)[1]
+        fitted, _ = lr.row_path(src, pc, pf, n_threads=1)
+        timed("row pass, all of it", lambda: lr.path_criteria(src, pc, pf, rhos, "absolute", g,
+                                                            n_threads=1))  # fmt: skip
+        timed("  of which no-information error", lambda: no_information_error(
+            "absolute", y2, np.transpose(fitted, (0, 2, 1))))  # fmt: skip
+        prob = lf.LowRankProblem(basis, src, pc, norm, powers, C, k, fac)
+        timed("k-check", lambda: lf.k_check(prob, pf, 6, 0))
+    ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=0).fit(X[:2000], y[:2000])
+    timed("whole fit (threads allowed)", lambda: ThinPlateSplineCV(
+        n_basis=k, criterion="gcv", random_state=0).fit(X, y))  # fmt: skip
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -457,10 +511,18 @@ def main(argv=None):
     parser.add_argument(
         "--factor", type=int, metavar="N", help="only the data factor's CPU time, QR vs Gram"
     )
+    parser.add_argument(
+        "--parts", type=int, metavar="N", help="only the CPU time of each step of a GCV fit"
+    )
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         child_main(args.child)
+        return
+    if args.parts:
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        print(f"# load average: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+        parts_table(args.parts, recommended_k(args.parts))
         return
     if args.factor:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
