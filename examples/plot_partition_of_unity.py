@@ -5,9 +5,12 @@ Fine detail at large N: the partition-of-unity spline
 A surface with many narrow bumps, sampled at 6,000 scattered points with
 noise. :class:`~skrbf.PartitionOfUnityTPSCV` covers the data with
 overlapping patches, fits an exact thin plate spline on each, blends them
-with smooth weights and chooses rho by the exact leave-one-out error of the
-*blended* surface. The figure shows the truth, the fit, the patches'
-centres and supports, and the criterion along the rho path.
+with smooth weights and chooses the patch size and rho by the exact
+leave-one-out error of the *blended* surface (``patch_size="auto"``: 100
+points, then larger patches while a patch carries few effective degrees of
+freedom and the criterion improves). The figure shows the truth, the fit,
+the patches' centres and supports, and the criterion along the rho path of
+every patch size tried.
 """
 
 import time
@@ -32,7 +35,7 @@ X = rng.uniform(size=(6_000, 2))
 y = surface(X) + 0.05 * rng.standard_normal(X.shape[0])
 
 t0 = time.perf_counter()
-cv = PartitionOfUnityTPSCV(patch_size=100).fit(X, y)
+cv = PartitionOfUnityTPSCV().fit(X, y)
 seconds = time.perf_counter() - t0
 
 g = np.linspace(0, 1, 120)
@@ -67,9 +70,13 @@ for ax in axes:
 # of the blended surface, exact for it (no refits).
 res = cv.cv_results_
 rhos = np.array(res["param_rho"], dtype=float)
+sizes = np.array(res["param_patch_size"], dtype=int)
 fig, ax = plt.subplots(figsize=(5, 3.5), layout="constrained")
-ax.semilogx(rhos[1:], res["loo_error"][1:], "o-", ms=3, label="blended LOO")
-ax.semilogx(rhos[1:], res["training_error"][1:], "s-", ms=3, label="training")
+for size in np.unique(sizes):
+    on = (sizes == size) & (rhos > 0)
+    ax.semilogx(rhos[on], res["loo_error"][on], "o-", ms=3, label=f"blended LOO, {size} points")
+on = (sizes == cv.patch_size_) & (rhos > 0)
+ax.semilogx(rhos[on], res["training_error"][on], "s-", ms=3, label="training (chosen size)")
 ax.axvline(cv.rho_, color="k", lw=0.8, ls="--")
 ax.set(xlabel="rho", ylabel="mean absolute error")
 ax.legend()
