@@ -3,14 +3,16 @@
 from typing import NamedTuple
 
 import numpy as np
-from scipy.sparse import coo_matrix
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
 __all__ = [
     "Frames",
+    "Neighborhoods",
     "build_frames",
     "local_frames",
+    "local_rows",
     "neighborhoods",
     "orient_normals",
     "self_first",
@@ -59,7 +61,7 @@ def local_frames(points, idx):
     nb = points[idx]  # (n, k, 3)
     origin = nb.mean(axis=1)
     centered = nb - origin[:, None, :]
-    cov = np.einsum("nki,nkj->nij", centered, centered)
+    cov = np.swapaxes(centered, 1, 2) @ centered
     _, vecs = np.linalg.eigh(cov)  # ascending eigenvalues
     basis = np.swapaxes(vecs[:, :, ::-1], 1, 2)  # rows: e1, e2, normal
     # right-handed frames: normal = e1 x e2
@@ -80,13 +82,18 @@ def orient_normals(points, normals, idx):
     to flip.
     """
     n, k = idx.shape
-    rows = np.repeat(np.arange(n), k - 1)
+    # row i of the graph: the edges to its neighbors (Kruskal's algorithm
+    # takes every stored entry as an undirected edge, so the graph need not
+    # be symmetrized: an edge stored in both directions has one weight)
     cols = idx[:, 1:].reshape(-1)
-    dots = np.abs(np.einsum("ij,ij->i", normals[rows], normals[cols]))
-    weights = 1.0 - dots + 1e-9
-    graph = coo_matrix((weights, (rows, cols)), shape=(n, n)).tocsr()
-    graph = graph.maximum(graph.T)
-    tree = minimum_spanning_tree(graph)
+    weights = np.empty(cols.size)
+    for start in range(0, n, FRAME_CHUNK):  # bounded (chunk, k, 3) temporaries
+        rows = slice(start, start + FRAME_CHUNK)
+        dots = np.abs(np.einsum("ij,ikj->ik", normals[rows], normals[idx[rows, 1:]]))
+        weights[start * (k - 1) : (start + dots.shape[0]) * (k - 1)] = (1.0 - dots + 1e-9).ravel()
+    indptr = np.arange(0, cols.size + 1, k - 1, dtype=cols.dtype)
+    graph = csr_matrix((weights, cols, indptr), shape=(n, n))
+    tree = minimum_spanning_tree(graph, overwrite=True)
     tree = tree + tree.T
     _, labels = connected_components(tree, directed=False)
     # each component's seed: its highest point (the last of its group when
@@ -125,46 +132,102 @@ def orient_normals(points, normals, idx):
 def to_local(points, idx, origin, basis, radius):
     """Neighborhood points in local frame coordinates ``(u, v, w) / radius``."""
     nb = points[idx] - origin[:, None, :]
-    return np.einsum("nkj,nij->nki", nb, basis) / radius[:, None, None]
+    out = nb @ np.swapaxes(basis, 1, 2)  # batched matmul: 5x einsum's speed
+    out /= radius[:, None, None]
+    return out
 
 
 def to_world(local, origin, basis, radius):
     """Inverse of :func:`to_local` for points of shape ``(n, ..., 3)``."""
     shape = local.shape
     flat = local.reshape(shape[0], -1, 3) * radius[:, None, None]
-    world = np.einsum("nki,nij->nkj", flat, basis) + origin[:, None, :]
+    world = flat @ basis
+    world += origin[:, None, :]
     return world.reshape(shape)
 
 
-def self_first(idx):
+def self_first(idx, rows=None):
     """Make every point the first member of its own neighborhood (in place).
 
-    With duplicate points the tree may list a twin first; swap it so that
-    column 0 is the point itself.
+    ``idx[r]`` is the neighborhood of point ``rows[r]`` (``rows=None``: of
+    point ``r``). With duplicate points the tree may list a twin first; swap
+    it so that column 0 is the point itself.
     """
-    n = idx.shape[0]
-    rows = np.flatnonzero(idx[:, 0] != np.arange(n))
-    for i in rows:
-        pos = np.flatnonzero(idx[i] == i)
+    rows = np.arange(idx.shape[0]) if rows is None else np.asarray(rows)
+    for r in np.flatnonzero(idx[:, 0] != rows):
+        i = rows[r]
+        pos = np.flatnonzero(idx[r] == i)
         j = pos[0] if pos.size else idx.shape[1] - 1
-        idx[i, j] = idx[i, 0]
-        idx[i, 0] = i
+        idx[r, j] = idx[r, 0]
+        idx[r, 0] = i
     return idx
+
+
+#: The neighbor indices of all points are held in memory while they take at
+#: most this many bytes (``n * k * 8``: 670,000 points at ``k = 50``); beyond,
+#: :class:`Neighborhoods` queries the k-d tree again for every chunk of rows,
+#: so that nothing of size ``n * k`` is held. Both give the same indices.
+HOLD_NEIGHBORS_BYTES = 2**28
+
+
+class Neighborhoods:
+    """The ``k`` nearest neighbors of every point (itself first), by rows.
+
+    Held in memory for clouds whose index array is at most
+    :data:`HOLD_NEIGHBORS_BYTES`, queried from the k-d tree chunk by chunk
+    otherwise (``hold`` forces either); :meth:`rows` gives the same indices
+    either way (a k-d tree query of a point does not depend on the other
+    query points).
+    """
+
+    def __init__(self, points, k, *, hold=None):
+        self.points = points
+        self.k = int(k)
+        self.tree = cKDTree(points)
+        n = points.shape[0]
+        if hold is None:
+            hold = n * self.k * np.dtype(np.intp).itemsize <= HOLD_NEIGHBORS_BYTES
+        self.held = self._query(np.arange(n)) if hold else None
+
+    def __len__(self):
+        return self.points.shape[0]
+
+    def _query(self, rows):
+        _, idx = self.tree.query(self.points[rows], k=self.k, workers=-1)
+        return self_first(idx.astype(np.intp, copy=False), rows)
+
+    def rows(self, rows):
+        """Neighborhoods ``(len(rows), k)`` of the points ``rows`` (a copy)."""
+        rows = np.asarray(rows)
+        return self.held[rows] if self.held is not None else self._query(rows)
+
+
+def flat_neighborhoods(local):
+    """Which neighborhoods ``(P, k, 3)`` (local coordinates) span no surface: ``(P,)``.
+
+    Their tangent-plane coordinates are collinear (singular values 1e-10
+    apart).
+    """
+    uv = local[:, :, :2]
+    uv = uv - uv.mean(axis=1, keepdims=True)
+    ev = np.linalg.eigvalsh(np.swapaxes(uv, 1, 2) @ uv)  # ascending
+    return ev[:, 0] <= 1e-20 * ev[:, 1]
 
 
 def check_surface(local, idx):
     """Raise ``ValueError`` if some neighborhood spans no surface (collinear)."""
     flat = np.zeros(local.shape[0], dtype=bool)
     for start in range(0, local.shape[0], FRAME_CHUNK):
-        uv = local[start : start + FRAME_CHUNK, :, :2]
-        uv = uv - uv.mean(axis=1, keepdims=True)
-        ev = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", uv, uv))  # ascending
-        flat[start : start + FRAME_CHUNK] = ev[:, 0] <= 1e-20 * ev[:, 1]  # sv 1e-10 apart
+        flat[start : start + FRAME_CHUNK] = flat_neighborhoods(local[start : start + FRAME_CHUNK])
+    _raise_if_flat(flat, idx[:, 0])
+
+
+def _raise_if_flat(flat, center):
     if np.any(flat):
         i = int(np.flatnonzero(flat)[0])
         raise ValueError(
             f"{int(flat.sum())} of {flat.size} neighborhoods (the first around distinct "
-            f"point {int(idx[i, 0])}) are collinear: their points lie on a line, so no "
+            f"point {int(center[i])}) are collinear: their points lie on a line, so no "
             "surface passes through them; use a larger n_neighbors or a cloud that "
             "samples a surface."
         )
@@ -173,40 +236,69 @@ def check_surface(local, idx):
 class Frames(NamedTuple):
     """The neighborhoods and oriented local frames of one pass.
 
-    ``idx`` ``(n, k)``: neighborhoods (each point first); ``origin`` ``(n,
-    3)``, ``basis`` ``(n, 3, 3)`` (rows ``e1, e2, normal``, right-handed,
-    normals consistently oriented) and ``radius`` ``(n,)``: the frames;
-    ``local`` ``(n, k, 3)``: the data points of each neighborhood in its
-    frame, radius-scaled (:func:`to_local`).
+    ``neighborhoods``: :class:`Neighborhoods` of the frame points;
+    ``origin`` ``(n, 3)``, ``basis`` ``(n, 3, 3)`` (rows ``e1, e2, normal``,
+    right-handed, normals consistently oriented) and ``radius`` ``(n,)``:
+    the frames; ``nearest`` ``(n,)``: each point's nearest other point (its
+    neighborhood's second member); ``blend_total`` ``(n,)``: the sum of the
+    partition-of-unity weights of each point over the neighborhoods it
+    belongs to (``None`` unless asked for). Nothing of size ``n * k`` is kept
+    unless :class:`Neighborhoods` holds its indices: the data in a frame come
+    from :func:`local_rows`, chunk by chunk.
     """
 
-    idx: np.ndarray
+    neighborhoods: Neighborhoods
     origin: np.ndarray
     basis: np.ndarray
     radius: np.ndarray
-    local: np.ndarray
+    nearest: np.ndarray
+    blend_total: np.ndarray | None
 
 
-def build_frames(frame_points, data_points, k):
+def local_rows(frames, data_points, rows):
+    """Neighborhoods ``(p, k)`` of the points ``rows``, their data in the frames ``(p, k, 3)``."""
+    rows = np.asarray(rows)
+    idx = frames.neighborhoods.rows(rows)
+    local = to_local(data_points, idx, frames.origin[rows], frames.basis[rows], frames.radius[rows])
+    return idx, local
+
+
+def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None):
     """Neighborhoods and frames from ``frame_points``; ``data_points`` in them.
 
     The frames are computed in chunks of :data:`FRAME_CHUNK` neighborhoods
-    (row by row the same values). Raises ``ValueError`` if a neighborhood
-    is collinear (no surface).
+    (row by row the same values; so are the sums of ``member_weights(local)``
+    ``(p, k)``, the raw blend weights of each neighborhood's members, into
+    ``blend_total`` when given). Raises ``ValueError`` if a neighborhood is
+    collinear (no surface).
     """
-    idx = self_first(neighborhoods(frame_points, k)[0])
-    n = idx.shape[0]
+    nb = Neighborhoods(frame_points, k, hold=hold)
+    n = len(nb)
     origin = np.empty((n, frame_points.shape[1]))
     basis = np.empty((n, 3, 3))
     radius = np.empty(n)
+    nearest = np.empty(n, dtype=np.intp)
+    index = np.int32 if n < 2**31 else np.intp
+    graph = np.empty((n, min(ORIENT_NEIGHBORS + 1, k)), dtype=index)
+    flat = np.zeros(n, dtype=bool)
+    total = None if member_weights is None else np.zeros(n)
     for start in range(0, n, FRAME_CHUNK):
-        sl = slice(start, start + FRAME_CHUNK)
-        origin[sl], basis[sl], radius[sl] = local_frames(frame_points, idx[sl])
-    flip = orient_normals(frame_points, basis[:, 2], idx[:, : ORIENT_NEIGHBORS + 1])
+        rows = np.arange(start, min(start + FRAME_CHUNK, n))
+        idx = nb.rows(rows)
+        o, b, r = local_frames(frame_points, idx)
+        origin[rows], basis[rows], radius[rows] = o, b, r
+        graph[rows] = idx[:, : graph.shape[1]]
+        nearest[rows] = idx[:, 1]
+        # the data in the (not yet oriented) frames: the checks and weights
+        # below do not depend on the normal's sign
+        local = to_local(data_points, idx, o, b, r)
+        flat[rows] = flat_neighborhoods(local)
+        if total is not None:
+            total += np.bincount(
+                idx.reshape(-1), weights=member_weights(local).reshape(-1), minlength=n
+            )
+    _raise_if_flat(flat, np.arange(n))
+    flip = orient_normals(frame_points, basis[:, 2], graph)
+    del graph
     basis[flip, 1:] *= -1  # flip normal and e2: the frame stays right-handed
-    local = np.empty((n, k, 3))
-    for start in range(0, n, FRAME_CHUNK):
-        sl = slice(start, start + FRAME_CHUNK)
-        local[sl] = to_local(data_points, idx[sl], origin[sl], basis[sl], radius[sl])
-    check_surface(local, idx)
-    return Frames(idx, origin, basis, radius, local)
+    return Frames(nb, origin, basis, radius, nearest, total)

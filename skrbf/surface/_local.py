@@ -26,7 +26,7 @@ from sklearn.utils import check_array, check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.validation import check_is_fitted
 
-from .._core._blend import BlendAccumulator, member_weights, normalize_weights
+from .._core._blend import BlendAccumulator, member_weights
 from .._core._fit import group_sums
 from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
 from .._core._multi import make_problems, many_path_errors, stacked_fits
@@ -34,7 +34,7 @@ from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteri
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
-from ._frames import Frames, build_frames, to_local, to_world
+from ._frames import FRAME_CHUNK, Frames, build_frames, local_rows, to_local, to_world
 from ._neighbor_sizes import check_neighbor_sizes, fit_neighbor_sizes
 
 __all__ = ["LocalTPSSmoother"]
@@ -124,24 +124,24 @@ class _Selection(NamedTuple):
 
 
 class _Heights(NamedTuple):
-    """The height fields at the chosen ``(degree, rho)`` and the smoothed points.
+    """The height fields' results at the chosen ``(degree, rho)``.
 
-    ``coef`` ``(n, k)``: RBF weights; ``poly`` ``(n, 6)``: polynomial
-    coefficients (the first 3 for degree 1); ``fitted`` ``(n, k)``: each
-    fit's heights at its members; ``smoothed`` ``(n, 3)``; ``normals``
-    ``(n, 3)``: the normalized mean of the unit normals at the point of
-    every fit it belongs to (from their gradients, each on the side of its
-    frame normal); ``loo`` ``(n,)``: the exact
-    leave-one-out residual of each point's height in its own fit (world
-    units, along the frame normal).
+    ``smoothed`` ``(n, 3)``: the smoothed points; ``normals`` ``(n, 3)``:
+    the normalized mean of the unit normals at the point of every fit it
+    belongs to (from their gradients, each on the side of its frame
+    normal); ``loo`` ``(n,)``: the exact leave-one-out residual of each
+    point's height in its own fit (world units, along the frame normal);
+    ``neighbor`` ``(n,)``: its height over the fit of its nearest neighbor
+    (:func:`_neighbor_residuals`). The fits themselves are not kept (they
+    are ``O(n_neighbors)`` per point): :func:`_refit` computes those of
+    any rows again, the same. ``normals``, ``loo`` and ``neighbor`` are
+    ``None`` for a pass that only feeds the next pass's frames.
     """
 
-    coef: np.ndarray
-    poly: np.ndarray
-    fitted: np.ndarray
     smoothed: np.ndarray
-    normals: np.ndarray
-    loo: np.ndarray
+    normals: np.ndarray | None
+    loo: np.ndarray | None
+    neighbor: np.ndarray | None
 
 
 class _Pass(NamedTuple):
@@ -153,12 +153,16 @@ class _Pass(NamedTuple):
     heights: _Heights
 
 
-def _criterion_curves(local, degree, rhos, rng, settings):
-    """Criterion and training-error curves ``(P, R)`` of the neighborhoods in ``local``."""
+def _criterion_curves(source, rows, degree, rhos, rng, settings):
+    """Criterion and training-error curves ``(P, R)`` of the neighborhoods ``rows``.
+
+    ``source(rows)`` gives their data in their frames, ``(p, k, 3)``
+    (:func:`_local_source`); they are taken ``chunk_size`` at a time.
+    """
     column = CRITERIA[settings.criterion].column
     crit, train = [], []
-    for start in range(0, local.shape[0], settings.chunk_size):
-        chunk = local[start : start + settings.chunk_size]
+    for start in range(0, rows.size, settings.chunk_size):
+        chunk = source(rows[start : start + settings.chunk_size])
         problems, scales = zip(*make_problems(chunk[:, :, :2], chunk[:, :, 2], degree), strict=True)
         rho_n = rhos[None, :] / np.square(scales)[:, None]
         splits = None
@@ -176,8 +180,13 @@ def _criterion_curves(local, degree, rhos, rng, settings):
         )
         crit.append(res[column])
         train.append(res["training_error"])
-        settings.log(f"criterion curves: {start + len(chunk)}/{local.shape[0]} neighborhoods")
+        settings.log(f"criterion curves: {start + len(chunk)}/{rows.size} neighborhoods")
     return np.vstack(crit), np.vstack(train)
+
+
+def _local_source(frames, data_points):
+    """``rows -> (p, k, 3)``: the data of neighborhoods ``rows`` in their frames."""
+    return lambda rows: local_rows(frames, data_points, rows)[1]
 
 
 def _world_power(criterion):
@@ -218,7 +227,7 @@ def _mean_defined(values):
         return np.where(defined, values, 0.0).sum(axis=0) / defined.sum(axis=0)
 
 
-def _select_pooled(local, radius, rhos, rng, settings):
+def _select_pooled(frames, data_points, rhos, rng, settings):
     """One ``(degree, rho)`` for the cloud: the smallest mean criterion.
 
     The curves of ``n_select`` randomly chosen neighborhoods are averaged.
@@ -227,14 +236,16 @@ def _select_pooled(local, radius, rhos, rng, settings):
     (squared for GCV), so that neighborhoods count by their physical error
     and passes with different frames are comparable.
     """
-    n = local.shape[0]
+    radius = frames.radius
+    n = radius.size
     size = n if settings.n_select is None else min(settings.n_select, n)
     sample = np.sort(rng.choice(n, size=size, replace=False))
     scale = radius[sample, None] ** _world_power(settings.criterion)
+    source = _local_source(frames, data_points)
     curves, training = {}, {}
     best = (np.inf, None, None)
     for deg in settings.degrees:
-        crit, train = _criterion_curves(local[sample], deg, rhos, rng, settings)
+        crit, train = _criterion_curves(source, sample, deg, rhos, rng, settings)
         curves[deg] = mean = _mean_defined(crit * scale)
         training[deg] = (train * radius[sample, None]).mean(axis=0)
         j = best_index(mean, settings.criterion)
@@ -251,12 +262,14 @@ def _pooled_selection(best, n, curves, training, settings, label):
     return _Selection(rho, degree, best[0], curves, training, None)
 
 
-def _select_local(local, radius, rhos, rng, settings):
+def _select_local(frames, data_points, rhos, rng, settings):
     """Each neighborhood its own ``(degree, rho)``: its smallest criterion."""
-    n = local.shape[0]
+    radius = frames.radius
+    n = radius.size
     power = _world_power(settings.criterion)
+    source, rows = _local_source(frames, data_points), np.arange(n)
     crit, train = zip(
-        *(_criterion_curves(local, deg, rhos, rng, settings) for deg in settings.degrees),
+        *(_criterion_curves(source, rows, deg, rhos, rng, settings) for deg in settings.degrees),
         strict=True,
     )
     point_curves = np.stack(crit, 1) * radius[:, None, None] ** power
@@ -272,59 +285,89 @@ def _select_local(local, radius, rhos, rng, settings):
     return _Selection(rhos[rho_idx], degree, score, curves, training, point_curves)
 
 
-def _fit_heights(frames, selection, chunk_size, data_points=None, *, full=True):
-    """Every point's height field at its ``(degree, rho)``; the smoothed points.
-
-    Each point is projected onto its own height field, or, with
-    ``data_points``, the estimates of every fit at its members are blended
-    (:func:`_blend`). ``full=False`` computes only what the next pass needs,
-    the smoothed points (and ``fitted``): ``coef``, ``poly``, ``normals``
-    and ``loo`` are then ``None``.
-    """
-    local = frames.local
-    n, k = local.shape[:2]
-    coef = np.zeros((n, k)) if full else None
-    poly = np.zeros((n, 6)) if full else None
-    w_fit = np.empty((n, k))
-    loo = np.empty(n) if full else None
-    normal_sum = np.zeros((n, 3)) if full else None
-    rows = frames.idx
+def _fit_chunks(selection, chunk_size):
+    """The chunks of rows fitted together: ``chunk_size`` rows of one degree each."""
     for deg in np.unique(selection.degree):
         sel = np.flatnonzero(selection.degree == deg)
         for start in range(0, sel.size, chunk_size):
-            part = sel[start : start + chunk_size]
-            L = local[part]
-            out = stacked_fits(
-                L[:, :, :2],
-                L[:, :, 2],
-                selection.rho[part],
-                int(deg),
-                return_loo=full,
-                return_gradient=full,
+            yield int(deg), sel[start : start + chunk_size]
+
+
+def _fit_heights(frames, selection, data_points, chunk_size, *, blend=False, full=True):
+    """Every point's height field at its ``(degree, rho)``; the smoothed points.
+
+    Each point is projected onto its own height field, or, with ``blend``,
+    the estimates of every fit at its members are blended (the moves along
+    the fit's frame normal, with partition-of-unity weights
+    :func:`_blend_weights` normalized by ``frames.blend_total``). The fits
+    go ``chunk_size`` neighborhoods at a time and only their per-point
+    results are kept. ``full=False`` computes only what the next pass
+    needs, the smoothed points.
+    """
+    n = frames.radius.size
+    smoothed = data_points.copy() if blend else np.empty((n, 3))
+    loo = np.empty(n) if full else None
+    normal_sum = np.zeros((n, 3)) if full else None
+    neighbor = np.empty(n) if full else None
+    by_nearest = _rows_by_nearest(frames.nearest) if full else None
+    acc = BlendAccumulator(n, (3,)) if blend else None
+    for deg, part in _fit_chunks(selection, chunk_size):
+        idx, L = local_rows(frames, data_points, part)
+        out = stacked_fits(
+            L[:, :, :2],
+            L[:, :, 2],
+            selection.rho[part],
+            deg,
+            return_loo=full,
+            return_gradient=full,
+        )
+        fitted = out[0]
+        if blend:
+            W = _blend_weights(L) / frames.blend_total[idx]
+            move = (fitted - L[:, :, 2]) * frames.radius[part, None]  # (c, k)
+            acc.add(idx, W, move[:, :, None] * frames.basis[part, None, 2, :])
+        else:
+            center = L[:, 0, :].copy()
+            center[:, 2] = fitted[:, 0]
+            smoothed[part] = to_world(
+                center[:, None, :], frames.origin[part], frames.basis[part], frames.radius[part]
+            )[:, 0, :]
+        if not full:
+            continue
+        _, lam, a, e, grad = out
+        loo[part] = e * frames.radius[part]
+        member_normals = _gradient_normals(frames.basis[part], grad)  # (p, k, 3)
+        for c in range(3):
+            normal_sum[:, c] += np.bincount(
+                idx.reshape(-1), weights=member_normals[..., c].reshape(-1), minlength=n
             )
-            w_fit[part] = out[0]
-            if not full:
-                continue
-            _, lam, a, e, grad = out
-            coef[part] = lam
-            poly[part, : a.shape[1]] = a
-            loo[part] = e
-            member_normals = _gradient_normals(frames.basis[part], grad)  # (p, k, 3)
-            for c in range(3):
-                normal_sum[:, c] += np.bincount(
-                    rows[part].reshape(-1), weights=member_normals[..., c].reshape(-1), minlength=n
-                )
+        _neighbor_residuals(frames, data_points, part, L, lam, a, deg, by_nearest, neighbor)
+    if blend:
+        smoothed += acc.out
     normals = None
     if full:
         normals = normal_sum / np.linalg.norm(normal_sum, axis=1, keepdims=True)
-        loo *= frames.radius
-    if data_points is not None:
-        smoothed = _blend(frames, w_fit, data_points, chunk_size)
-        return _Heights(coef, poly, w_fit, smoothed, normals, loo)
-    center = local[:, 0, :].copy()
-    center[:, 2] = w_fit[:, 0]
-    smoothed = to_world(center[:, None, :], frames.origin, frames.basis, frames.radius)[:, 0, :]
-    return _Heights(coef, poly, w_fit, smoothed, normals, loo)
+    return _Heights(smoothed, normals, loo, neighbor)
+
+
+def _refit(frames, selection, data_points, rows):
+    """The fits of the neighborhoods ``rows`` again: ``(local, coef, poly)``.
+
+    ``local`` ``(q, k, 3)``, ``coef`` ``(q, k)`` and ``poly`` ``(q, 6)``
+    (the first 3 for degree 1): the same problems as in
+    :func:`_fit_heights`, each solved on its own, so the same fits.
+    """
+    rows = np.asarray(rows)
+    _, local = local_rows(frames, data_points, rows)
+    coef = np.empty(local.shape[:2])
+    poly = np.zeros((rows.size, 6))
+    for deg in np.unique(selection.degree[rows]):
+        sel = np.flatnonzero(selection.degree[rows] == deg)
+        L = local[sel]
+        _, lam, a = stacked_fits(L[:, :, :2], L[:, :, 2], selection.rho[rows[sel]], int(deg))
+        coef[sel] = lam
+        poly[sel, : a.shape[1]] = a
+    return local, coef, poly
 
 
 def _gradient_normals(basis, grad):
@@ -353,27 +396,6 @@ def _blend_weights(local):
     return member_weights(local[:, :, :2], local[:, 0, :2])
 
 
-def _blend(frames, heights, data_points, chunk_size):
-    """Blend every fit's estimates of its members: ``(n, 3)``.
-
-    Member ``m`` of neighborhood ``i`` is moved along the normal of frame
-    ``i`` onto fit ``i`` (height ``heights[i, m]``); each point is moved by
-    the partition-of-unity blend of the moves of the fits it belongs to
-    (weights :func:`_blend_weights`, normalized by
-    :func:`~skrbf._core._blend.normalize_weights`, accumulated
-    ``chunk_size`` neighborhoods at a time by
-    :class:`~skrbf._core._blend.BlendAccumulator`).
-    """
-    n = data_points.shape[0]
-    W, _ = normalize_weights(frames.idx, _blend_weights(frames.local), n)
-    acc = BlendAccumulator(n, (3,))
-    for start in range(0, n, chunk_size):
-        sl = slice(start, start + chunk_size)
-        move = (heights[sl] - frames.local[sl, :, 2]) * frames.radius[sl, None]  # (c, k)
-        acc.add(frames.idx[sl], W[sl], move[:, :, None] * frames.basis[sl, None, 2, :])
-    return data_points + acc.out
-
-
 def _path_fits(local, degree, rhos):
     """Fitted and exact LOO heights, each ``(P, k, R)``, of the neighborhoods in ``local``."""
     P, k = local.shape[:2]
@@ -398,29 +420,37 @@ def _path_fits(local, degree, rhos):
     return fitted, loo
 
 
-def _select_blended(frames, rhos, rng, settings):
+def _select_blended(frames, data_points, rhos, rng, settings):
     """Pooled ``(degree, rho)`` by the exact LOO error of the *blended* output.
 
     Evaluation points: clusters of ``min(10, k)`` nearest members around
     randomly chosen seeds, about ``n_select`` in all. For each, every fit
     it belongs to predicts it with the point left out (exact LOO along the
     whole grid); the blended leave-one-out estimate is the weighted mean of
-    these moves (as in :func:`_blend`), and the criterion is the mean length
-    of its difference from the point (world units). The training curves
-    are the same for the blended fit itself.
+    these moves (as in :func:`_fit_heights`), and the criterion is the mean
+    length of its difference from the point (world units). The training
+    curves are the same for the blended fit itself.
     """
-    local, idx = frames.local, frames.idx
-    n, k = idx.shape
+    nb = frames.neighborhoods
+    n, k = frames.radius.size, nb.k
     m = min(10, k)
     n_eval = n if settings.n_select is None else min(settings.n_select, n)
     seeds = np.sort(rng.choice(n, size=max(1, n_eval // m), replace=False))
     evaluated = np.zeros(n, dtype=bool)
-    evaluated[idx[seeds, :m]] = True
-    hits = evaluated[idx]  # (n, k): member is an evaluation point
-    fits = np.flatnonzero(hits.any(axis=1))
-    hits = hits[fits]
-    w = _blend_weights(local[fits])
-    eval_ids, slot = np.unique(idx[fits][hits], return_inverse=True)
+    evaluated[nb.rows(seeds)[:, :m]] = True
+    # the fits that hold an evaluation point, and which of their members are
+    fits, fit_idx = [], []
+    for start in range(0, n, FRAME_CHUNK):
+        rows = np.arange(start, min(start + FRAME_CHUNK, n))
+        idx = nb.rows(rows)
+        keep = evaluated[idx].any(axis=1)
+        fits.append(rows[keep])
+        fit_idx.append(idx[keep])
+    fits, fit_idx = np.concatenate(fits), np.concatenate(fit_idx)
+    hits = evaluated[fit_idx]  # (fits, k): member is an evaluation point
+    local = local_rows(frames, data_points, fits)[1]
+    w = _blend_weights(local)
+    eval_ids, slot = np.unique(fit_idx[hits], return_inverse=True)
     total = np.bincount(slot, weights=w[hits], minlength=eval_ids.size)
     offsets = np.concatenate([[0], np.cumsum(hits.sum(axis=1))])
     curves, training = {}, {}
@@ -431,11 +461,12 @@ def _select_blended(frames, rhos, rng, settings):
             stop = min(start + settings.chunk_size, fits.size)
             f = fits[start:stop]
             h = hits[start:stop]
+            L = local[start:stop]
             slots = slot[offsets[start] : offsets[stop]]
             normals = np.broadcast_to(frames.basis[f, None, 2, :], (f.size, k, 3))[h]
             scale = (frames.radius[f, None] * w[start:stop])[h]
-            for key, heights in zip(("fit", "loo"), _path_fits(local[f], deg, rhos), strict=True):
-                move = (heights - local[f][:, :, 2:3])[h]  # (hits, R)
+            for key, heights in zip(("fit", "loo"), _path_fits(L, deg, rhos), strict=True):
+                move = (heights - L[:, :, 2:3])[h]  # (hits, R)
                 moves[key].add(slots, scale, move[:, None, :] * normals[:, :, None])
             settings.log(f"blended LOO: {stop}/{fits.size} neighborhoods")
         err = {
@@ -469,49 +500,69 @@ _MAD_TO_STD = 1.4826
 def _mad_scores(residual, idx):
     """``|residual|`` over its neighborhood's MAD scale ``1.4826 * median |residual_j|``.
 
-    Robust while fewer than half of the neighbors are outliers. Where the
-    scale is 0 (an exactly fitted surface) a zero residual scores 0 and any
-    other ``inf``.
+    ``residual`` ``(n,)`` of all points; ``idx`` ``(p, k)`` the neighborhoods
+    of the points scored (the first member of each). Robust while fewer
+    than half of the neighbors are outliers. Where the scale is 0 (an
+    exactly fitted surface) a zero residual scores 0 and any other ``inf``.
     """
     e = np.abs(residual)
     sigma = _MAD_TO_STD * np.median(e[idx], axis=1)
+    own = e[idx[:, 0]]
     with np.errstate(divide="ignore", invalid="ignore"):
-        score = e / sigma
-    score[(sigma == 0) & (e == 0)] = 0.0
+        score = own / sigma
+    score[(sigma == 0) & (own == 0)] = 0.0
     return score
 
 
-def _neighbor_residuals(frames, heights, degree, data_points, chunk_size):
-    """Each point's height over the fit of its nearest neighbor, in that fit's frame.
+def _rows_by_nearest(nearest):
+    """``(order, start)``: the points whose nearest neighbor is ``j`` are
+    ``order[start[j]:start[j + 1]]``."""
+    order = np.argsort(nearest, kind="stable")
+    start = np.searchsorted(nearest[order], np.arange(nearest.size + 1))
+    return order, start
+
+
+def _neighbor_residuals(frames, data_points, part, local, coef, poly, degree, by_nearest, out):
+    """Heights of the points over the fit of their nearest neighbor, in its frame.
 
     A gross outlier dominates the PCA of its own neighborhood (its frame's
     "tangent plane" then contains it, and its own fit's residual is small),
-    but not the frames of the points of the surface next to it: ``(n,)``
-    world units, ``w_i - s_j(u_i, v_i)`` with ``j`` the nearest other point.
+    but not the frames of the points of the surface next to it. For the
+    fits of the rows ``part`` (``local``, ``coef``, ``poly`` of degree
+    ``degree``): every point ``i`` whose nearest other point ``j`` is one of
+    them gets ``out[i] = w_i - s_j(u_i, v_i)`` (world units).
     """
-    n = data_points.shape[0]
-    out = np.empty(n)
-    for start in range(0, n, chunk_size):
-        rows = np.arange(start, min(start + chunk_size, n))
-        j = frames.idx[rows, 1]
-        origin, basis, radius = frames.origin[j], frames.basis[j], frames.radius[j]
-        loc = to_local(data_points, rows[:, None], origin, basis, radius)  # (c, 1, 3)
-        s = _heights_at(
-            frames.local[j], heights.coef[j], heights.poly[j], degree[j], loc[:, :, :2]
-        )[:, 0]
-        out[rows] = (loc[:, 0, 2] - s) * radius
-    return out
+    order, start = by_nearest
+    counts = start[part + 1] - start[part]
+    if not counts.sum():
+        return
+    which = np.repeat(np.arange(part.size), counts)  # position of j in part
+    first = np.repeat(start[part] - np.cumsum(counts) + counts, counts)
+    i = order[first + np.arange(which.size)]
+    j = part[which]
+    origin, basis, radius = frames.origin[j], frames.basis[j], frames.radius[j]
+    loc = to_local(data_points, i[:, None], origin, basis, radius)  # (q, 1, 3)
+    s = _heights_at(
+        local[which], coef[which], poly[which], np.full(which.size, degree), loc[:, :, :2]
+    )[:, 0]
+    out[i] = (loc[:, 0, 2] - s) * radius
 
 
-def _outlier_scores(loo, neighbor, idx):
-    """The larger of the two residuals' scores (:func:`_mad_scores`).
+def _outlier_scores(frames, loo, neighbor, chunk_size):
+    """The larger of the two residuals' scores (:func:`_mad_scores`), chunk by chunk.
 
     ``loo``: the exact leave-one-out residual of every point in its own fit
     (catches outliers near the surface, which do not tilt their frame);
     ``neighbor``: its residual over its nearest neighbor's fit
     (:func:`_neighbor_residuals`; catches the far ones).
     """
-    return np.maximum(_mad_scores(loo, idx), _mad_scores(neighbor, idx))
+    n = loo.size
+    out = np.empty(n)
+    for start in range(0, n, chunk_size):
+        rows = np.arange(start, min(start + chunk_size, n))
+        idx = frames.neighborhoods.rows(rows)
+        out[rows] = np.maximum(_mad_scores(loo, idx), _mad_scores(neighbor, idx))
+    return out
 
 
 def _heights_at(local, coef, poly, degree, uv):
@@ -840,12 +891,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             print(f"[LocalTPSSmoother] {msg}", flush=True)
 
     # ------------------------------------------------------------------ fit
-    def _select(self, frames, rhos, rng, settings):
+    def _select(self, frames, X, rhos, rng, settings):
         """The ``(degree, rho)`` choice of one pass (:class:`_Selection`)."""
         if self.blend:
-            return _select_blended(frames, rhos, rng, settings)
+            return _select_blended(frames, X, rhos, rng, settings)
         select = _select_pooled if self.selection == "pooled" else _select_local
-        return select(frames.local, frames.radius, rhos, rng, settings)
+        return select(frames, X, rhos, rng, settings)
 
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, points, y=None):
@@ -887,7 +938,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             )
         Xd, row_of, first = self._check_distinct(X)
         unit = _power_of_two_scale(Xd)  # 1.0 but for extreme extents
-        Xs = Xd / unit
+        Xs = Xd if unit == 1.0 else Xd / unit
         rng = check_random_state(self.random_state)
         t0 = time.perf_counter()
         auto = self.n_passes == "auto"
@@ -895,8 +946,13 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         frame_points = Xs
         scores = []
         for it in range(max_passes):
-            frames = build_frames(frame_points, Xs, self.n_neighbors)
-            sel = self._select(frames, rhos, rng, settings)
+            frames = build_frames(
+                frame_points,
+                Xs,
+                self.n_neighbors,
+                member_weights=_blend_weights if self.blend else None,
+            )
+            sel = self._select(frames, Xs, rhos, rng, settings)
             scores.append(sel.score)
             if it == 0:
                 noise = _noise_estimate(sel.score, self.criterion)
@@ -906,9 +962,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             )
             # a pass that only feeds the next pass's frames needs only the
             # smoothed points (no gradients, LOO residuals or normals)
-            heights = _fit_heights(
-                frames, sel, self.chunk_size, Xs if self.blend else None, full=final
-            )
+            heights = _fit_heights(frames, sel, Xs, self.chunk_size, blend=self.blend, full=final)
             self._log(
                 f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
                 f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "
@@ -926,29 +980,41 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         def world(values):  # criteria back to world units
             return _to_world(values, unit, self.criterion)
 
-        neighbor = _neighbor_residuals(frames, kept.heights, sel.degree, Xs, self.chunk_size)
-        score = _outlier_scores(kept.heights.loo, neighbor, frames.idx)[row_of]
-        self.smoothed_points_ = kept.heights.smoothed[row_of] * unit
-        self.normals_ = kept.heights.normals[row_of]
+        heights = kept.heights
+        score = _outlier_scores(frames, heights.loo, heights.neighbor, self.chunk_size)
+        if np.array_equal(row_of, np.arange(row_of.size)):
+
+            def rows(values):  # no duplicates: the arrays themselves, no copies
+                return values
+
+        else:
+
+            def rows(values):
+                return values[row_of]
+
+        self.smoothed_points_ = rows(heights.smoothed * unit if unit != 1.0 else heights.smoothed)
+        self.normals_ = rows(heights.normals)
         self.frame_normals_ = frames.basis[row_of, 2]
-        self.outlier_score_ = score
-        self.outlier_mask_ = score > self.outlier_threshold
-        self.rho_ = sel.rho[row_of]
-        self.degree_ = sel.degree[row_of]
+        self.outlier_score_ = rows(score)
+        self.outlier_mask_ = self.outlier_score_ > self.outlier_threshold
+        self.rho_ = rows(sel.rho)
+        self.degree_ = rows(sel.degree)
         self.rhos_ = rhos
         self.selection_curves_ = {d: world(c) for d, c in sel.curves.items()}
         self.training_curves_ = {d: c * unit for d, c in sel.training_curves.items()}
         self.curves_ = world(sel.point_curves[row_of]) if keep_curves else None
-        self.neighbors_ = first[frames.idx][row_of]
         self.pass_scores_ = world(scores)
         self.n_passes_ = len(scores)
         self.noise_estimate_ = noise * unit
         self.estimators_ = []
         self.n_features_in_ = 3
-        self._pass = kept
+        # the per-point criterion curves (local selection) are only kept in curves_
+        self._pass = kept._replace(selection=sel._replace(point_curves=None))
         self._unit = unit
         self._data_points = Xd
+        self._data_scaled = Xs
         self._row_of = row_of
+        self._first = first
         return self
 
     def _fit_neighbor_sizes(self, X):
@@ -960,6 +1026,22 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.n_neighbors_ = best.n_neighbors
         self.neighbor_scores_ = dict(zip(sizes, scores.tolist(), strict=True))
         return self
+
+    @property
+    def neighbors_(self):
+        """ndarray of shape (n_points, n_neighbors): the kept pass's neighborhoods.
+
+        Each point first, as row indices of the fitted points; a repeated
+        point is represented by its first occurrence (``"average"``: those of
+        the degree-1 smoother). Computed on access from the k-d tree of the
+        kept pass (the same indices the fits used), so that the fitted
+        smoother holds nothing of size ``n_points * n_neighbors``.
+        """
+        check_is_fitted(self, "smoothed_points_")
+        if self.estimators_:
+            return self.estimators_[0].neighbors_
+        nb = self._pass.frames.neighborhoods
+        return self._first[nb.rows(np.arange(len(nb)))][self._row_of]
 
     def _fit_average(self, X):
         """``degree="average"``: the mean of the degree-1 and degree-2 smoothings."""
@@ -990,7 +1072,6 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.selection_curves_ = {s.degree: s.selection_curves_[s.degree] for s in subs}
         self.training_curves_ = {s.degree: s.training_curves_[s.degree] for s in subs}
         self.curves_ = None if curves[0] is None else np.concatenate(curves, axis=1)
-        self.neighbors_ = subs[0].neighbors_
         self.pass_scores_ = 0.5 * (in_use[0] + in_use[1])
         self.n_passes_ = n_passes
         self.noise_estimate_ = 0.5 * (subs[0].noise_estimate_ + subs[1].noise_estimate_)
@@ -1016,16 +1097,17 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         return self.fit(points).smoothed_points_
 
     # ------------------------------------------------------------ evaluate
+    def _fits(self, rows):
+        """``(local, coef, poly)`` of the kept pass's fits of neighborhoods ``rows``."""
+        kept = self._pass
+        return _refit(kept.frames, kept.selection, self._data_scaled, rows)
+
     def _height(self, i, uv):
         """Height fields of the kept pass's neighborhoods ``i`` (q,) at ``uv`` (q, g, 2)."""
-        kept = self._pass
-        return _heights_at(
-            kept.frames.local[i],
-            kept.heights.coef[i],
-            kept.heights.poly[i],
-            kept.selection.degree[i],
-            uv,
-        )
+        rows, at = np.unique(i, return_inverse=True)  # each neighborhood fitted once
+        local, coef, poly = self._fits(rows)
+        degree = self._pass.selection.degree[rows]
+        return _heights_at(local[at], coef[at], poly[at], degree[at], uv)
 
     def transform(self, points):
         """Project points onto the fitted local surfaces.
@@ -1055,7 +1137,9 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         out = np.empty_like(X)
         for start in range(0, X.shape[0], self.chunk_size):
             sl = slice(start, start + self.chunk_size)
-            loc = np.einsum("nj,nij->ni", X[sl] / unit - origin[sl], basis[sl]) / radius[sl, None]
+            q = X[sl] / unit
+            loc = to_local(q, np.arange(q.shape[0])[:, None], origin[sl], basis[sl], radius[sl])
+            loc = loc[:, 0, :]
             loc[:, 2] = self._height(nearest[sl], loc[:, None, :2])[:, 0]
             out[sl] = to_world(loc[:, None, :], origin[sl], basis[sl], radius[sl])[:, 0] * unit
         return out
@@ -1105,7 +1189,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             raise ValueError(f"grid_size must be an integer >= 2; got {grid_size}.")
         i = int(self._row_of[index])
         frames = self._pass.frames
-        L = frames.local[i]
+        L = self._fits(np.array([i]))[0][0]
         u = np.linspace(L[:, 0].min(), L[:, 0].max(), grid_size)
         v = np.linspace(L[:, 1].min(), L[:, 1].max(), grid_size)
         U, V = np.meshgrid(u, v)
@@ -1117,7 +1201,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         return {
             "grid": world.reshape(grid_size, grid_size, 3) * self._unit,
             "local_grid": local_grid,
-            "points": self._data_points[frames.idx[i]],
+            "points": self._data_points[frames.neighborhoods.rows(np.array([i]))[0]],
             "local_points": L,
         }
 

@@ -10,6 +10,14 @@ import pytest
 from skrbf import ThinPlateSplineRegressor
 from skrbf.exceptions import ConditioningWarning
 from skrbf.surface import LocalTPSSmoother
+from skrbf.surface._frames import local_rows
+
+
+def _frames_data(sm):
+    """The kept pass's neighborhoods' data in their frames ``(n, k, 3)`` and indices ``(n, k)``."""
+    n = sm._row_of.size
+    idx, local = local_rows(sm._pass.frames, sm._data_scaled, np.arange(n))
+    return local, idx
 
 
 def _height_field(n, *, noise, seed):
@@ -53,10 +61,11 @@ def test_blend_is_the_weighted_mean_of_independent_fits(cloud):
         n_neighbors=k, rhos=[rho], degree=1, blend=True, n_passes=1, random_state=0
     ).fit(noisy)
     frames = sm._pass.frames
+    local, idx = _frames_data(sm)
     sums = np.zeros((150, 3))
     weights = np.zeros(150)
     for i in range(150):
-        L = frames.local[i]
+        L = local[i]
         reg = ThinPlateSplineRegressor(rho=rho, degree=1)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", ConditioningWarning)
@@ -64,7 +73,7 @@ def test_blend_is_the_weighted_mean_of_independent_fits(cloud):
         d2 = ((L[:, :2] - L[0, :2]) ** 2).sum(axis=1)
         w = (1 - d2 / d2.max()) ** 2
         move = (reg.predict(L[:, :2]) - L[:, 2]) * frames.radius[i]
-        for m, j in enumerate(frames.idx[i]):
+        for m, j in enumerate(idx[i]):
             sums[j] += w[m] * move[m] * frames.basis[i, 2]
             weights[j] += w[m]
     np.testing.assert_allclose(sm.smoothed_points_, noisy + sums / weights[:, None], atol=1e-9)
@@ -98,16 +107,17 @@ def test_blended_loo_criterion_against_refits(cloud):
         n_neighbors=k, rhos=rhos, degree=1, blend=True, n_select=30, n_passes=1, random_state=0
     ).fit(noisy)
     frames = sm._pass.frames
+    local, idx = _frames_data(sm)
     seeds = np.sort(np.random.RandomState(0).choice(80, size=3, replace=False))
-    evaluated = np.unique(frames.idx[seeds, :10])
+    evaluated = np.unique(idx[seeds, :10])
     expected = []
     for rho in rhos:
         errors = []
         for j in evaluated:
             move, total = np.zeros(3), 0.0
-            for i in np.flatnonzero((frames.idx == j).any(axis=1)):
-                L = frames.local[i]
-                m = int(np.flatnonzero(frames.idx[i] == j)[0])
+            for i in np.flatnonzero((idx == j).any(axis=1)):
+                L = local[i]
+                m = int(np.flatnonzero(idx[i] == j)[0])
                 keep = np.arange(k) != m
                 reg = ThinPlateSplineRegressor(rho=rho, degree=1)
                 with warnings.catch_warnings():

@@ -212,7 +212,7 @@ def test_orientation_does_not_jump_across_a_thin_part():
     wrong = np.einsum("ij,ij->i", frames.basis[:, 2], outward) < 0
     assert wrong.mean() < 0.005
     # the full neighborhood graph would link the faces and orient one inwards
-    idx = frames.idx
+    idx = frames.neighborhoods.rows(np.arange(len(pts)))
     assert ORIENT_NEIGHBORS < idx.shape[1] - 1
     normals = frames.basis[:, 2]
     flip = orient_normals(pts, normals, idx)

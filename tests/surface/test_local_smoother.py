@@ -588,7 +588,9 @@ def test_every_attribute_in_every_mode(params):
     sm = LocalTPSSmoother(n_neighbors=16, n_select=60, random_state=0, **params).fit(noisy)
     n = noisy.shape[0]
     width = () if sm.estimators_ == [] else (2,)
-    assert set(_ATTRIBUTES) <= set(vars(sm))
+    # neighbors_ is computed on access (nothing of size n * k is held)
+    assert set(_ATTRIBUTES) - {"neighbors_"} <= set(vars(sm))
+    assert sm.neighbors_.dtype.kind == "i"
     assert sm.smoothed_points_.shape == sm.normals_.shape == (n, 3)
     assert sm.rho_.shape == sm.degree_.shape == (n, *width)
     assert sm.rho_.dtype == np.float64 and sm.degree_.dtype.kind == "i"

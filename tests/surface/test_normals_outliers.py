@@ -199,3 +199,59 @@ def test_chunked_equals_unchunked(params):
     for name in ("smoothed_points_", "normals_", "outlier_score_", "rho_"):
         np.testing.assert_allclose(getattr(small, name), getattr(big, name), rtol=0, atol=1e-12)
     np.testing.assert_array_equal(small.outlier_mask_, big.outlier_mask_)
+
+
+# ---------------------------------------------------- bounded memory (issue 12)
+def _arrays(obj, seen=None):
+    """Every numpy array reachable from ``obj`` (attributes, tuples, dicts, lists)."""
+    seen = set() if seen is None else seen
+    if id(obj) in seen:
+        return
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        yield obj
+    elif isinstance(obj, dict):
+        for v in obj.values():
+            yield from _arrays(v, seen)
+    elif isinstance(obj, (list, tuple)):
+        for v in obj:
+            yield from _arrays(v, seen)
+    elif hasattr(obj, "__dict__") and type(obj).__module__.startswith("skrbf"):
+        for v in vars(obj).values():
+            yield from _arrays(v, seen)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{}, {"blend": True}, {"selection": "local", "degree": 1, "n_passes": 2}, {"n_passes": 2}],
+)
+def test_streamed_neighborhoods_equal_held(monkeypatch, params):
+    # above HOLD_NEIGHBORS_BYTES the neighborhoods are queried again chunk by
+    # chunk instead of held: the same results, and the fitted smoother then
+    # holds no array of size n * k (only O(1) numbers per point)
+    from skrbf.surface import _frames
+
+    _, noisy = _sphere(600, 0.02, 9)
+    kw = dict(n_select=100, chunk_size=90, random_state=0, **params)
+    held = LocalTPSSmoother(20, **kw).fit(noisy)
+    assert held._pass.frames.neighborhoods.held is not None
+    monkeypatch.setattr(_frames, "HOLD_NEIGHBORS_BYTES", 0)
+    streamed = LocalTPSSmoother(20, **kw).fit(noisy)
+    assert streamed._pass.frames.neighborhoods.held is None
+    for name in ("smoothed_points_", "normals_", "frame_normals_", "outlier_score_", "rho_"):
+        np.testing.assert_array_equal(getattr(streamed, name), getattr(held, name))
+    np.testing.assert_array_equal(streamed.neighbors_, held.neighbors_)
+    np.testing.assert_array_equal(streamed.transform(noisy[:50]), held.transform(noisy[:50]))
+    a, b = streamed.local_surface(7), held.local_surface(7)
+    np.testing.assert_array_equal(a["grid"], b["grid"])
+    np.testing.assert_array_equal(a["points"], b["points"])
+    largest = max(v.size for v in _arrays(streamed))
+    assert largest <= 9 * noisy.shape[0] < 20 * noisy.shape[0]  # the frames' bases
+
+
+def test_transform_refits_the_fits_of_fit():
+    # the fits are not kept: transform refits the neighborhoods it needs and
+    # gets the fitted cloud's own projections back
+    _, noisy = _sphere(400, 0.02, 3)
+    sm = LocalTPSSmoother(20, n_select=100, random_state=0).fit(noisy)
+    np.testing.assert_allclose(sm.transform(noisy), sm.smoothed_points_, rtol=0, atol=1e-12)
