@@ -262,10 +262,6 @@ def rho_fraction(ev, rhos):
     return np.where(ok, frac, 0.0)
 
 
-# The former private name, kept while skrbf/_core/_patches.py still imports it.
-_rho_fraction = rho_fraction
-
-
 def path_fit_criteria(sp, y, rhos):
     """Fitted values, exact LOO predictions and trace(H) for every rho.
 
