@@ -34,7 +34,7 @@ __all__ = ["ThinPlateSplineCV", "h_rho_grid"]
 
 #: ``criterion=`` values: every criterion of the core table that may choose rho.
 CV_CRITERIA = criterion_names()
-#: What a fit on dask arrays keeps (for the message of the criteria it cannot compute).
+#: Why a fit on dask arrays refuses the bootstrap criteria.
 DASK_BOOTSTRAP = (
     "criterion={criterion!r} refits every bootstrap set, which a fit on dask arrays "
     "does not do (the rows stay on the workers; only the k x k data factor and "
