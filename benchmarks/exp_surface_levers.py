@@ -136,6 +136,7 @@ def _describe(smoother):
     return (
         f"k{smoother.n_neighbors} d{deg} p{smoother.n_passes_} "
         f"r{np.median(smoother.rho_):.3g} score {smoother.pass_scores_[-1]:.4g} own LOO {own:.4g}"
+        f" pass scores {' '.join(f'{v:.4g}' for v in smoother.pass_scores_)}"
     )
 
 

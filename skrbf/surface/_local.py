@@ -666,7 +666,10 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         criterion that also chooses rho and the degree; with ``blend``,
         the blended output's leave-one-out error at the same evaluation
         points for every size) is kept; ``n_neighbors`` is then ignored.
-        Costs one fit per size. ``None``: ``n_neighbors``.
+        Costs one fit per size. ``None``: ``n_neighbors``. The criterion
+        leaves each point out of the fits but not out of the PCA frames,
+        so when the noise is comparable to the point spacing it can favor
+        sizes too small (measured in :ref:`surface_benchmark`).
     outlier_threshold : float, default=4.0
         ``outlier_mask_`` flags the points whose ``outlier_score_`` exceeds
         this (in units of the estimated local noise standard deviation: 4
