@@ -332,16 +332,18 @@ def _cholesky_solves(G, b):
     ``G`` ``(P, k, k)`` symmetric (overwritten), ``b`` ``(P, k, t)``.
     Returns ``c`` and the indices of the problems whose ``G`` is not
     numerically positive definite (their rows of ``c`` are undefined).
+    One ``posv`` call per problem (``potrf`` then ``potrs``: the same bits
+    as the two calls, with half the calls' overhead).
     """
     c = np.empty_like(b)
     failed = []
     for p in range(G.shape[0]):
         # G[p].T is the Fortran-ordered view of the symmetric G[p]: no copy
-        factor, info = lapack.dpotrf(G[p].T, lower=1, clean=0, overwrite_a=1)
+        _, x, info = lapack.dposv(G[p].T, b[p], lower=1, overwrite_a=1)
         if info != 0:
             failed.append(p)
             continue
-        c[p], info = lapack.dpotrs(factor, b[p], lower=1)
+        c[p] = x
     return c, np.asarray(failed, dtype=int)
 
 
