@@ -529,13 +529,96 @@ def _subsets(rows):
     return out
 
 
+def _grid_ratio(sp, rhos, Kq, Xt, ft):
+    """True RMSE on the grid ``rhos`` over the oracle's (the fine grid plus ``rhos``)."""
+    positive = rhos[rhos > 0]
+    fine = np.concatenate([[0.0], np.geomspace(positive.min() / 10, positive.max(), 200), rhos])
+    c = path_coefficients(sp, fine)
+    a = path_polynomial(sp, c)
+    Pq = polynomial_matrix(Xt, polynomial_powers(Xt.shape[1], 1))
+    F = path_predict(sp, c, a, Kq, Pq)[..., 0]
+    rmse = np.sqrt(np.mean((F - ft[:, None]) ** 2, axis=0))
+    return rmse[-rhos.size :] / rmse.min()
+
+
+def spread_group(descs, n_bootstraps, n_seeds):
+    """The spread of the bootstrap choices over random states, for a group of data sets.
+
+    As :func:`_spread` (bootstrap random states ``1000 * (seed + 1) + s``,
+    ``s < n_seeds``, with ``n_bootstraps`` and ``4 * n_bootstraps`` sets), for
+    Eq. 7 with both losses and scalings and both rules, with the work shared
+    as in :func:`run_group_shared`. Per setting: ``spread`` the std of
+    ``log10(rho)`` of the choice, ``spread_ratio`` the mean of the chosen
+    fit's true RMSE over the oracle's and ``spread_ratio_range`` the mean over
+    random states of ``max - min`` of that ratio (the oracle here: the fine
+    grid plus the default grid, without ``refine``'s points).
+    """
+    from skrbf._core._bootstrap import OOBAccumulator, draw_bootstrap
+    from skrbf._core._path import polynomial_accept
+    from skrbf._core._rho_cv import DEFAULT_N_RHOS, RhoPath
+
+    data = [_dataset(desc) for desc in descs]
+    X, Xt = data[0][0], data[0][2]
+    for other in data[1:]:
+        if not (np.array_equal(other[0], X) and np.array_equal(other[2], Xt)):
+            raise ValueError(f"not the same sites: {descs[0]} and {other[4]}")
+    n, seed = data[0][4]["n"], data[0][4]["seed"]
+    Y = np.column_stack([dset[1] for dset in data])
+    w = np.ones(n)
+    T = len(data)
+    picks = [{} for _ in range(T)]
+    ratios = [{} for _ in range(T)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        group_path = RhoPath(X, Y, w, 1)
+        rhos = group_path.default_grid(DEFAULT_N_RHOS)
+        R = rhos.size
+        sp, Kq = _oracle_base(X, Xt)
+        grid = [
+            _grid_ratio(_with_target(sp, y[:, None]), rhos, Kq, Xt, ft) for _, y, _, ft, _ in data
+        ]
+        for b in (n_bootstraps, 4 * n_bootstraps):
+            for s in range(n_seeds):
+                splits = draw_bootstrap(
+                    n,
+                    b,
+                    np.random.RandomState(1000 * (seed + 1) + s),
+                    accept=polynomial_accept(X, 1, w),
+                    degree=1,
+                )
+                pieces = _shared_bootstrap(group_path, rhos, splits)
+                for (loss, scaled), pc in pieces.items():
+                    tag = "scaled" if scaled else "unscaled"
+                    for t in range(T):
+                        acc = OOBAccumulator(n, R)
+                        for test, L in pc:
+                            acc.add(test, L[:, :, t])
+                        v = acc.bootstrap_loo_error()
+                        for rule, j in (
+                            ("min", int(np.nanargmin(v))),
+                            ("1se", _one_se(v, acc.point_errors(), rhos)),
+                        ):
+                            key = f"bootstrap_loo|{loss}|{tag}|{rule}|B={b}"
+                            picks[t].setdefault(key, []).append(np.log10(max(rhos[j], 1e-300)))
+                            ratios[t].setdefault(key, []).append(float(grid[t][j]))
+    rows = []
+    for t, (_, _, _, _, out) in enumerate(data):
+        out["spread"] = {k: float(np.std(v)) for k, v in picks[t].items()}
+        out["spread_ratio"] = {k: float(np.mean(v)) for k, v in ratios[t].items()}
+        out["spread_ratio_range"] = {k: float(np.ptp(v)) for k, v in ratios[t].items()}
+        out["spread_seeds"] = n_seeds
+        rows.append(out)
+    return rows
+
+
 def report(rows, file=None):
     """Print the tables: mean and 95th percentile of the ratio, and time."""
 
     def p(*a):
         print(*a, file=file)
 
-    rows = _unique(rows)
+    spread = [r for r in rows if "spread" in r]
+    rows = _unique([r for r in rows if "ratio" in r])
     sizes = sorted({r["n"] for r in rows})
     settings = sorted({k for r in rows for k in r["ratio"]})
     p(
@@ -583,17 +666,8 @@ def report(rows, file=None):
             v = [r["time"][k] for r in rows if r["n"] == n and k in r.get("time", {})]
             line += f"{np.mean(v):>10.3f}" if v else " " * 10
         p(line)
-    spread = [r for r in rows if "spread" in r]
     if spread:
-        p()
-        p("Spread of the chosen rho over bootstrap random states: mean std of log10(rho)")
-        p(f"({len(spread)} data sets)")
-        for k in sorted({k for r in spread for k in r["spread"]}):
-            line = f"{k:<44}"
-            for n in sizes:
-                v = [r["spread"][k] for r in spread if r["n"] == n and k in r["spread"]]
-                line += f"{'N=' + str(n)}: {np.mean(v):.3f}  " if v else ""
-            p(line)
+        spread_report(spread, file=file)
     p()
     counts = {s: sum(s in r["ratio"] for r in rows) for s in settings}
     common = [s for s in settings if counts[s] == len(rows)]
@@ -644,6 +718,36 @@ def report(rows, file=None):
     return summary
 
 
+def spread_report(spread, file=None):
+    """The spread of the chosen rho over bootstrap random states (rows with ``spread``)."""
+
+    def p(*a):
+        print(*a, file=file)
+
+    # a data set measured twice counts once (the last, e.g. --spread-only rows)
+    spread = list({(r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"]): r
+                   for r in spread}.values())  # fmt: skip
+    sizes = sorted({r["n"] for r in spread})
+    p()
+    p("Spread of the chosen rho over bootstrap random states, per N: mean over the data")
+    p("sets of the std of log10(rho) [share of data sets where the choice moved];")
+    p("mean ratio over the random states; mean range (max - min) of the ratio")
+    p("(" + ", ".join(f"N={n}: {sum(r['n'] == n for r in spread)} data sets" for n in sizes) + ")")
+    for k in sorted({k for r in spread for k in r["spread"]}):
+        line = f"{k:<44}"
+        for n in sizes:
+            sub = [r for r in spread if r["n"] == n and k in r["spread"]]
+            if not sub:
+                continue
+            v = np.array([r["spread"][k] for r in sub])
+            line += f"  N={n}: {v.mean():.3f} [{np.mean(v > 0):.2f}]"
+            if all("spread_ratio" in r for r in sub):
+                m = np.mean([r["spread_ratio"][k] for r in sub])
+                g = np.mean([r["spread_ratio_range"][k] for r in sub])
+                line += f" {m:.3f} {g:.3f}"
+        p(line)
+
+
 def report_rst(rows, file=None):
     """The tables of the user guide as RST csv-tables.
 
@@ -651,7 +755,7 @@ def report_rst(rows, file=None):
     and at the largest N (mean, p95); settings sorted by their mean over all
     data sets.
     """
-    rows = _unique(rows)
+    rows = _unique([r for r in rows if "ratio" in r])
     sizes = sorted({r["n"] for r in rows})
     settings = sorted({k for r in rows for k in r["ratio"]})
     common = [s for s in settings if all(s in r["ratio"] for r in rows)]
@@ -692,7 +796,7 @@ def plot(rows, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = _unique(rows)
+    rows = _unique([r for r in rows if "ratio" in r])
     main_settings = [
         "bootstrap_loo|absolute|scaled|min",
         "bootstrap_loo|absolute|unscaled|min",
@@ -756,6 +860,12 @@ def main(argv=None):
         default=1,
         help="with --shared: also run the plain fits on this many data sets and compare",
     )
+    parser.add_argument(
+        "--spread-only",
+        action="store_true",
+        help="only the spread over --spread-seeds bootstrap random states, every data set "
+        "of the design (shared work; rows without ratios)",
+    )
     parser.add_argument("--seed-start", type=int, default=0, help="first data-set seed")
     parser.add_argument("--only-n", type=int, nargs="+", default=None, help="keep these N")
     parser.add_argument(
@@ -796,6 +906,21 @@ def main(argv=None):
     design = design[args.skip :]
     rows, spread_done = [], {}
     t0 = time.perf_counter()
+    if args.spread_only:
+        groups = {}
+        for desc in design:
+            groups.setdefault(_group_key(desc), []).append(desc)
+        done = 0
+        for descs in groups.values():
+            group_rows = spread_group(descs, args.n_bootstraps, args.spread_seeds)
+            done += len(group_rows)
+            rows += group_rows
+            if args.out:
+                with open(args.out, "a") as fh:
+                    fh.write("".join(json.dumps(row) + "\n" for row in group_rows))
+            print(f"[{done}/{len(design)} data sets, {time.perf_counter() - t0:.0f} s]", flush=True)
+        spread_report(rows)
+        return
     if args.shared:
         # Data sets with the same sites (same seed, N, dimension and site kind)
         # share their decompositions and bootstrap reductions.
