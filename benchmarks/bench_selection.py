@@ -551,7 +551,10 @@ def spread_group(descs, n_bootstraps, n_seeds):
     ``log10(rho)`` of the choice, ``spread_ratio`` the mean of the chosen
     fit's true RMSE over the oracle's and ``spread_ratio_range`` the mean over
     random states of ``max - min`` of that ratio (the oracle here: the fine
-    grid plus the default grid, without ``refine``'s points).
+    grid plus the default grid, without ``refine``'s points); ``spread_steps``
+    the std of the chosen grid index (in grid steps; unlike ``log10(rho)``
+    finite when some random states choose ``rho = 0``), and the chosen
+    indices themselves (``spread_index``).
     """
     from skrbf._core._bootstrap import OOBAccumulator, draw_bootstrap
     from skrbf._core._path import polynomial_accept
@@ -599,11 +602,16 @@ def spread_group(descs, n_bootstraps, n_seeds):
                             ("1se", _one_se(v, acc.point_errors(), rhos)),
                         ):
                             key = f"bootstrap_loo|{loss}|{tag}|{rule}|B={b}"
-                            picks[t].setdefault(key, []).append(np.log10(max(rhos[j], 1e-300)))
+                            picks[t].setdefault(key, []).append(j)
                             ratios[t].setdefault(key, []).append(float(grid[t][j]))
     rows = []
     for t, (_, _, _, _, out) in enumerate(data):
-        out["spread"] = {k: float(np.std(v)) for k, v in picks[t].items()}
+        # std of log10(rho) as _spread (rho = 0 counted as 1e-300), and of the grid index
+        out["spread"] = {
+            k: float(np.std(np.log10(np.maximum(rhos[v], 1e-300)))) for k, v in picks[t].items()
+        }
+        out["spread_index"] = {k: [int(j) for j in v] for k, v in picks[t].items()}
+        out["spread_steps"] = {k: float(np.std(v)) for k, v in picks[t].items()}
         out["spread_ratio"] = {k: float(np.mean(v)) for k, v in ratios[t].items()}
         out["spread_ratio_range"] = {k: float(np.ptp(v)) for k, v in ratios[t].items()}
         out["spread_seeds"] = n_seeds
@@ -727,19 +735,23 @@ def spread_report(spread, file=None):
     # a data set measured twice counts once (the last, e.g. --spread-only rows)
     spread = list({(r["function"], r["n"], r["noise"], r["kind"], r["sites"], r["seed"]): r
                    for r in spread}.values())  # fmt: skip
+    spread = [r for r in spread if "spread_steps" in r]
+    if not spread:
+        return
     sizes = sorted({r["n"] for r in spread})
     p()
     p("Spread of the chosen rho over bootstrap random states, per N: mean over the data")
-    p("sets of the std of log10(rho) [share of data sets where the choice moved];")
-    p("mean ratio over the random states; mean range (max - min) of the ratio")
+    p("sets of the std of the chosen grid index (in grid steps) [share of data sets")
+    p("where the choice moved]; mean ratio over the random states; mean range")
+    p("(max - min) of the ratio over the random states")
     p("(" + ", ".join(f"N={n}: {sum(r['n'] == n for r in spread)} data sets" for n in sizes) + ")")
-    for k in sorted({k for r in spread for k in r["spread"]}):
+    for k in sorted({k for r in spread for k in r["spread_steps"]}):
         line = f"{k:<44}"
         for n in sizes:
-            sub = [r for r in spread if r["n"] == n and k in r["spread"]]
+            sub = [r for r in spread if r["n"] == n and k in r["spread_steps"]]
             if not sub:
                 continue
-            v = np.array([r["spread"][k] for r in sub])
+            v = np.array([r["spread_steps"][k] for r in sub])
             line += f"  N={n}: {v.mean():.3f} [{np.mean(v > 0):.2f}]"
             if all("spread_ratio" in r for r in sub):
                 m = np.mean([r["spread_ratio"][k] for r in sub])
@@ -877,6 +889,9 @@ def main(argv=None):
         for path in args.report:
             with open(path) as fh:
                 rows += [json.loads(line) for line in fh if line.strip()]
+        if not any("ratio" in r for r in rows):
+            spread_report(rows)
+            return
         if args.plot:
             plot(rows, args.plot)
         if args.rst:
