@@ -72,11 +72,13 @@ def franke_search(n_rhos_list, B, quick):
     for n_rhos in n_rhos_list:
         rhos = np.concatenate([[0.0], np.geomspace(1e-7, 1e-1, n_rhos - 1)])
         t_ours, cv = timed(
-            lambda rhos=rhos: ThinPlateSplineCV(rhos, cv=splits, scale_rho_by_size=False).fit(X, y)
+            lambda rhos=rhos: ThinPlateSplineCV(
+                rhos, cv=splits, loss="absolute", scale_rho_by_size=False
+            ).fit(X, y)
         )
         t_all, _ = timed(
             lambda rhos=rhos: ThinPlateSplineCV(
-                rhos, cv=splits, n_jobs=-1, scale_rho_by_size=False
+                rhos, cv=splits, n_jobs=-1, loss="absolute", scale_rho_by_size=False
             ).fit(X, y)
         )
         peers = []
@@ -148,7 +150,7 @@ def paper_configuration(B, quick):
         t_ours, _ = timed(ours)
         t_cvloop, _ = timed(
             lambda: [
-                ThinPlateSplineCV(rhos, cv=s, scale_rho_by_size=False).fit(X, y)
+                ThinPlateSplineCV(rhos, cv=s, loss="absolute", scale_rho_by_size=False).fit(X, y)
                 for (X, y), s in zip(hoods, all_splits, strict=True)
             ]
         )

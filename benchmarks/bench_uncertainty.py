@@ -2,8 +2,10 @@
 
 For truth-known surfaces on [0, 1]^2 (Franke's function and two more of the
 classic test functions of Franke (1979)), noise levels given as fractions of
-the function's range, rho chosen by ``ThinPlateSplineCV()`` with its default
-criterion, and many seeds, this measures
+the function's range, rho chosen by ``ThinPlateSplineCV(loss="absolute")``
+(Eq. 7 with the absolute loss and size scaling: the default criterion when
+the user guide's tables were measured; the default loss is now squared, see
+the selection user guide), and many seeds, this measures
 
 * the across-the-function coverage (Nychka 1988) of the pointwise 95% bands
   ``fit +- 1.96 std`` from ``predict(X, return_std=True)``: the fraction of
@@ -52,6 +54,11 @@ from skrbf.datasets import classic_function, make_classic
 SURFACES = ("franke", "cliff", "saddle")  # Renka & Brown F1, F2, F3
 Z95 = 1.959963984540054
 
+#: The chooser of rho of every table this script printed for the user guide:
+#: Eq. 7 with the absolute loss (ThinPlateSplineCV's default loss until issue
+#: 13's benchmark moved it to the squared loss), size scaling and the grid.
+CHOOSER = {"loss": "absolute"}
+
 
 def grid(n_side):
     t = np.linspace(0.0, 1.0, n_side)
@@ -64,7 +71,7 @@ def one_run(name, n, noise, seed, Xg, n_boot, do_boot):
     truth_g = classic_function(name, Xg)
     sd = noise * float(np.ptp(classic_function(name, grid(201))))
     t0 = time.perf_counter()
-    cv = ThinPlateSplineCV(random_state=seed).fit(X, y)
+    cv = ThinPlateSplineCV(random_state=seed, **CHOOSER).fit(X, y)
     t_fit = time.perf_counter() - t0
     t0 = time.perf_counter()
     best = cv.best_estimator_  # the refit at rho_
@@ -98,7 +105,7 @@ def one_run(name, n, noise, seed, Xg, n_boot, do_boot):
 
 
 def shared_choice(X, Y, seed):
-    """``ThinPlateSplineCV(random_state=seed).fit(X, Y[:, k]).rho_`` for every k.
+    """``ThinPlateSplineCV(random_state=seed, **CHOOSER).fit(X, Y[:, k]).rho_`` for every k.
 
     One multi-target pass of the default criterion's work (the all-data
     decomposition and the bootstrap fits are the same for every column);
@@ -109,7 +116,7 @@ def shared_choice(X, Y, seed):
     from skrbf._core._path import bootstrap_path, polynomial_accept
     from skrbf._core._rho_cv import DEFAULT_N_RHOS, RhoPath, best_index
 
-    ref = ThinPlateSplineCV()
+    ref = ThinPlateSplineCV(**CHOOSER)
     assert (ref.criterion, ref.loss, ref.scale_rho_by_size, ref.refine, ref.rhos, ref.degree) == (
         "bootstrap_loo",
         "absolute",
@@ -204,7 +211,7 @@ def shared_runs(n, seed, cases, Xg, n_boot, boot_cases, verify):
     if verify:
         for c, (name, noise) in enumerate(cases):
             t0 = time.perf_counter()
-            cv = ThinPlateSplineCV(random_state=seed).fit(X, Y[:, c])
+            cv = ThinPlateSplineCV(random_state=seed, **CHOOSER).fit(X, Y[:, c])
             rows[c]["t_plain_fit"] = time.perf_counter() - t0
             if cv.rho_ != rows[c]["rho"]:
                 raise AssertionError(
@@ -357,9 +364,10 @@ def main(argv=None):
     if args.shared:
         run_shared(args, Xg)
         return
-    criterion = ThinPlateSplineCV().criterion
+    criterion = ThinPlateSplineCV(**CHOOSER).criterion
     print(
-        f"# rho by ThinPlateSplineCV() (criterion={criterion!r}); {args.seeds} seeds; "
+        f"# rho by ThinPlateSplineCV(loss={CHOOSER['loss']!r}) (criterion={criterion!r}); "
+        f"{args.seeds} seeds; "
         f"95% bands; grid {args.grid}x{args.grid}; bootstrap B={args.n_bootstraps} "
         f"for N <= {args.bootstrap_max_n}; noise = fraction of the function's range"
     )

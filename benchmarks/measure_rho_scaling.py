@@ -48,6 +48,7 @@ def main(argv=None):
                         rhos,
                         n_bootstraps=50,
                         random_state=seed,
+                        loss="absolute",  # the loss of the user guide's table
                         scale_rho_by_size=scaling,
                         refit=False,
                     ).fit(X, y)

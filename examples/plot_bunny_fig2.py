@@ -19,8 +19,8 @@ nearest-neighbour distance ``h`` of the 200 points
 over its least-squares plane (a PCA frame, as in
 :class:`~skrbf.surface.LocalTPSSmoother`), where the paper takes
 ``z = f(x, y)`` in the scan's coordinates, and rho is given in units of
-``h**2`` (it has the units of a squared length). ``scale_rho_by_size=False``
-keeps the paper's Eq. 7 exactly. See :ref:`surface`.
+``h**2`` (it has the units of a squared length). ``loss="absolute"`` and
+``scale_rho_by_size=False`` keep the paper's Eq. 7 exactly. See :ref:`surface`.
 """
 
 import warnings
@@ -60,6 +60,7 @@ def study(level):
         cv = ThinPlateSplineCV(
             rhos,
             cv=BootstrapLOOSplitter(20, random_state=i),
+            loss="absolute",
             scale_rho_by_size=False,
             refit=False,
         )

@@ -181,9 +181,13 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         splits used; a split whose training set cannot determine the
         polynomial, or whose test set overlaps its training set, is a
         ``ValueError`` naming it.
-    loss : {"absolute", "squared"} or callable, default="absolute"
+    loss : {"absolute", "squared"} or callable, default="squared"
         Per-sample loss of every criterion but GCV (which is squared by
-        definition).
+        definition). The default is the setting that chose best on average
+        in the truth-known benchmark of the :ref:`selection` user guide;
+        ``"absolute"`` is the paper's (and
+        :class:`~skrbf.model_selection.BootstrapLOOSearchCV`'s) and chose
+        better on data with gross outliers there.
     scale_rho_by_size : bool, default=True
         Fit bootstrap set ``b`` with ``rho * n_b / N`` (``n_b`` the number
         of distinct samples drawn for it). Eq. 5's data term is a sum, not a
@@ -197,7 +201,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         :class:`~skrbf.model_selection.BootstrapLOOSearchCV`, which fits
         every clone with the rho it is given, can choose a different rho
         from the same grid and splits; it equals
-        ``scale_rho_by_size=False``. ``cv_results_["rho_scaled_by_size"]``
+        ``scale_rho_by_size=False, loss="absolute"``. ``cv_results_["rho_scaled_by_size"]``
         records the setting.
     refine : bool, default=False
         After the grid, minimize the criterion over ``log(rho)`` between the
@@ -314,7 +318,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         criterion="bootstrap_loo",
         n_bootstraps=50,
         cv=None,
-        loss="absolute",
+        loss="squared",
         scale_rho_by_size=True,
         refine=False,
         refit=True,

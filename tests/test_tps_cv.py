@@ -296,7 +296,7 @@ def test_multi_output_large_sample_bootstrap_equals_refits():
     B = 3
     splits = splits_of(X.shape[0], B, 30)
     rhos = RHOS[[0, 2, 4]]
-    cv = ThinPlateSplineCV(rhos, cv=splits).fit(X, y)
+    cv = ThinPlateSplineCV(rhos, cv=splits, loss="absolute").fit(X, y)
     for r, rho in enumerate(rhos):
         err1, split_mean = naive_bootstrap(X, y, rho, 1, "absolute", splits, None, True)
         assert_column(cv.cv_results_["bootstrap_loo_error"][r], err1, name="err1")
@@ -374,8 +374,8 @@ def test_scale_rho_by_size_equals_refits_with_scaled_rho():
     splits = splits_of(X.shape[0], B, 9)
     rhos = RHOS[1:]
     assert ThinPlateSplineCV().get_params()["scale_rho_by_size"] is True  # the default
-    plain = ThinPlateSplineCV(rhos, cv=splits, scale_rho_by_size=False).fit(X, y)
-    scaled = ThinPlateSplineCV(rhos, cv=splits, scale_rho_by_size=True).fit(X, y)
+    plain = ThinPlateSplineCV(rhos, cv=splits, loss="absolute", scale_rho_by_size=False).fit(X, y)
+    scaled = ThinPlateSplineCV(rhos, cv=splits, loss="absolute", scale_rho_by_size=True).fit(X, y)
     for r, rho in enumerate(rhos):
         for cv, flag in ((scaled, True), (plain, False)):
             err1, split_mean = naive_bootstrap(X, y, rho, 1, "absolute", splits, scale_by_size=flag)
@@ -615,7 +615,7 @@ def test_user_grid_is_in_original_units():
 def test_refine_is_no_worse_and_between_neighbours(criterion):
     X, y = franke_data(45, seed=27)
     rhos = np.geomspace(1e-5, 1.0, 6)
-    kw = {"criterion": criterion, "n_bootstraps": 6, "random_state": 4}
+    kw = {"criterion": criterion, "loss": "absolute", "n_bootstraps": 6, "random_state": 4}
     grid = ThinPlateSplineCV(rhos, **kw).fit(X, y)
     refined = ThinPlateSplineCV(rhos, refine=True, **kw).fit(X, y)
     column = CRITERION_COLUMN[criterion]

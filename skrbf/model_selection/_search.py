@@ -113,8 +113,10 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
     paper's convention), while ``ThinPlateSplineCV`` by default fits
     bootstrap set ``b`` with ``rho * n_b / N`` (``scale_rho_by_size=True``,
     recorded in its ``cv_results_["rho_scaled_by_size"]``).
-    ``ThinPlateSplineCV(scale_rho_by_size=False)`` reproduces this search
-    exactly. See :ref:`rho_size_scaling`.
+    ``ThinPlateSplineCV(scale_rho_by_size=False, loss="absolute")``
+    reproduces this search exactly (the search keeps the paper's Eq. 7:
+    absolute loss, unscaled rho; ``ThinPlateSplineCV``'s default loss is
+    the squared one, measured in the :ref:`selection` user guide). See :ref:`rho_size_scaling`.
 
     Read more in the :ref:`User Guide <bootstrap>`.
 

@@ -99,7 +99,9 @@ def test_errors_equal_independent_fits(small):
         train, err1 = [], []
         for xy, z in zip(XY, Z, strict=True):
             splits = draw_bootstrap(z.size, cfg.n_bootstraps, rng)
-            cv = ThinPlateSplineCV(rhos=PAPER_RHOS, cv=splits, scale_rho_by_size=False, refit=False)
+            cv = ThinPlateSplineCV(
+                rhos=PAPER_RHOS, cv=splits, loss="absolute", scale_rho_by_size=False, refit=False
+            )
             with warnings.catch_warnings():
                 # B = 10 leaves a few points in every set: both sides drop them from Eq. 7
                 warnings.filterwarnings("ignore", ".*points were in every bootstrap set")

@@ -37,7 +37,8 @@ def test_search_sample_weight_equals_cv_and_general_path(monkeypatch):
     kw = {"n_bootstraps": 6, "random_state": 3}
     fast = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, **kw)
     fast.fit(X, y, sample_weight=w)
-    cv = ThinPlateSplineCV(RHOS, scale_rho_by_size=False, **kw).fit(X, y, sample_weight=w)
+    cv = ThinPlateSplineCV(RHOS, scale_rho_by_size=False, loss="absolute", **kw)
+    cv.fit(X, y, sample_weight=w)
     monkeypatch.setattr(search_module, "_try_fast_path", lambda *a, **k: None)
     general = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, **kw)
     general.fit(X, y, sample_weight=w)
@@ -95,7 +96,8 @@ def test_rho_scaling_difference_is_documented_and_recorded():
     X, y = data(30)
     splits = list(BootstrapLOOSplitter(5, random_state=0, polynomial_degree=1).split(X))
     cv = ThinPlateSplineCV(RHOS, cv=splits).fit(X, y)
-    plain = ThinPlateSplineCV(RHOS, cv=splits, scale_rho_by_size=False).fit(X, y)
+    # the search is the paper's Eq. 7: absolute loss, unscaled rho
+    plain = ThinPlateSplineCV(RHOS, cv=splits, scale_rho_by_size=False, loss="absolute").fit(X, y)
     search = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, cv=splits).fit(X, y)
     assert cv.cv_results_["rho_scaled_by_size"].all()
     assert not plain.cv_results_["rho_scaled_by_size"].any()
@@ -241,7 +243,7 @@ def test_bootstrap_sets_that_cannot_fit_the_polynomial_are_redrawn():
     )
     np.testing.assert_allclose(
         search.cv_results_["bootstrap_loo_error"],
-        ThinPlateSplineCV(RHOS, degree=2, cv=splits, scale_rho_by_size=False)
+        ThinPlateSplineCV(RHOS, degree=2, cv=splits, scale_rho_by_size=False, loss="absolute")
         .fit(X, y)
         .cv_results_["bootstrap_loo_error"],
         rtol=1e-10,
