@@ -832,10 +832,10 @@ def plot(rows, path):
         ax.set_yticks(range(1, len(main_settings) + 1), main_settings, fontsize=7)
         ax.axvline(1.05, color="grey", lw=0.8, ls="--")
         ax.set_xscale("log")
-        ax.set_xticks([1.0, 1.05, 1.2, 1.5, 2.0, 3.0], ["1", "1.05", "1.2", "1.5", "2", "3"])
+        ax.set_xticks([1.0, 1.2, 1.5, 2.0, 3.0, 5.0], ["1", "1.2", "1.5", "2", "3", "5"])
         ax.minorticks_off()
         ax.set_title(f"N = {n} ({sum(r['n'] == n for r in rows)} data sets)")
-        ax.set_xlabel("true RMSE / oracle (whiskers: 5-95%)")
+        ax.set_xlabel("true RMSE / oracle (whiskers: 5-95%; dashed: 1.05)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 
