@@ -377,7 +377,7 @@ def test_patch_size_candidates():
     rhos = np.geomspace(1e-5, 1e-1, 6)
     both = PartitionOfUnityTPSCV(rhos, patch_size=[1000, 25], n_select=None).fit(X, y)
     small = PartitionOfUnityTPSCV(rhos, patch_size=25).fit(X, y)
-    exact = ThinPlateSplineCV(rhos, criterion="loo").fit(X, y)
+    exact = ThinPlateSplineCV(rhos, criterion="loo", loss="absolute").fit(X, y)  # PoU's loss
     res = both.cv_results_
     assert list(res["param_patch_size"]) == [25] * 6 + [1000] * 6
     assert_allclose(res["loo_error"][:6], small.cv_results_["loo_error"], rtol=1e-12)

@@ -416,7 +416,9 @@ def _independent_pooled_loo(points, k, rhos):
         r = np.linalg.norm(nb - c, axis=1).max()
         L = (nb - c) @ vt.T / r
         for deg in (1, 2):
-            cv = ThinPlateSplineCV(rhos=rhos, degree=deg, criterion="loo", refit=False)
+            cv = ThinPlateSplineCV(
+                rhos=rhos, degree=deg, criterion="loo", loss="absolute", refit=False
+            )
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", ConditioningWarning)
                 cv.fit(L[:, :2], L[:, 2])

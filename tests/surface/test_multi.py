@@ -42,6 +42,7 @@ def _reference(X, y, degree, splits, scale_rho_by_size):
         rhos=RHOS,
         degree=degree,
         cv=splits,
+        loss="absolute",  # many_path_errors' default loss
         scale_rho_by_size=scale_rho_by_size,
         refit=False,
     )
@@ -84,7 +85,8 @@ def test_many_path_errors_without_splits_and_shared_grid():
     assert set(res) == {"training_error", "loo_error", "gcv", "reml"}
     for p, (X, y) in enumerate(data):
         scale = make_problem(X, y, 1)[1]
-        cv = ThinPlateSplineCV(rhos=RHOS * scale**2, criterion="loo", refit=False).fit(X, y)
+        cv = ThinPlateSplineCV(rhos=RHOS * scale**2, criterion="loo", loss="absolute", refit=False)
+        cv.fit(X, y)
         np.testing.assert_allclose(res["loo_error"][p], cv.cv_results_["loo_error"], rtol=1e-7)
 
 
