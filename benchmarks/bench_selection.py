@@ -469,8 +469,9 @@ def _spread(X, y, rhos, n_bootstraps, n_seeds, seed):
     return {k: float(np.std(v)) for k, v in picks.items()}
 
 
-DEFAULT = "bootstrap_loo|absolute|scaled|min"
-SQUARED = "bootstrap_loo|squared|scaled|min"
+#: ThinPlateSplineCV's default (since this benchmark's evidence) and the previous one
+DEFAULT = "bootstrap_loo|squared|scaled|min"
+ABSOLUTE = "bootstrap_loo|absolute|scaled|min"
 
 
 def _unique(rows):
@@ -705,23 +706,25 @@ def report(rows, file=None):
             p(head + f"none eligible (lowest p95 {stats[low][1]:.3f}, {low});")
             p(f"    best mean {best} (mean {stats[best][0]:.3f}, p95 {stats[best][1]:.3f})")
         shown = sorted(stats, key=lambda s: stats[s][0])[:8]
-        for s in shown + [DEFAULT] * (DEFAULT not in shown):
+        shown += [s for s in (DEFAULT, ABSOLUTE) if s not in shown]
+        for s in shown:
             if s == best:
                 continue
             m, h, k = _paired(sub, s, best)
-            tag = "  (the default)" if s == DEFAULT else ""
+            tag = {DEFAULT: "  (the default)", ABSOLUTE: "  (the previous default)"}.get(s, "")
             p(f"    {s:<36} mean {stats[s][0]:.3f} p95 {stats[s][1]:.3f}  {m:+.4f} +- {h:.4f}{tag}")
     p()
-    p(f"The default ({DEFAULT}) against the squared loss ({SQUARED}):")
-    p("mean / p95 of each, and the paired mean of default - squared, +- 1.96 SE")
+    p(f"Eq. 7 with the absolute loss ({ABSOLUTE}, the previous default) against")
+    p(f"the squared loss ({DEFAULT}, the default): mean / p95 of each, and the")
+    p("paired mean of absolute - squared, +- 1.96 SE")
     for name, sub in _subsets(rows):
         st = _stats(sub)
-        if DEFAULT not in st or SQUARED not in st:
+        if ABSOLUTE not in st or DEFAULT not in st:
             continue
-        m, h, k = _paired(sub, DEFAULT, SQUARED)
+        m, h, k = _paired(sub, ABSOLUTE, DEFAULT)
         p(
-            f"  {name:<24} ({k:>4}) {st[DEFAULT][0]:.3f} / {st[DEFAULT][1]:.3f}   "
-            f"{st[SQUARED][0]:.3f} / {st[SQUARED][1]:.3f}   {m:+.4f} +- {h:.4f}"
+            f"  {name:<24} ({k:>4}) {st[ABSOLUTE][0]:.3f} / {st[ABSOLUTE][1]:.3f}   "
+            f"{st[DEFAULT][0]:.3f} / {st[DEFAULT][1]:.3f}   {m:+.4f} +- {h:.4f}"
         )
     return summary
 
