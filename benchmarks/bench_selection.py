@@ -58,6 +58,7 @@ from skrbf._core._path import (
     path_polynomial,
     path_predict,
 )
+from skrbf._core._rho_cv import one_se_index
 from skrbf.datasets import classic_function, make_classic
 
 BOOT = ("bootstrap_loo", "632", "632plus", "split_mean")
@@ -147,13 +148,8 @@ def _test_points(d):
 
 
 def _one_se(values, per_point, rhos):
-    """Largest rho within one standard error of the minimum."""
-    j = int(np.nanargmin(values))
-    pp = per_point[:, j]
-    pp = pp[np.isfinite(pp)]
-    se = np.std(pp, ddof=1) / np.sqrt(pp.size)
-    ok = np.flatnonzero(values <= values[j] + se)
-    return int(ok[np.argmax(rhos[ok])])
+    """Largest rho within one standard error of the minimum (ThinPlateSplineCV's rule)."""
+    return one_se_index(values, per_point, rhos, "1se")
 
 
 def _dataset(desc):

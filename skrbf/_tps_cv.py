@@ -21,6 +21,7 @@ from ._core._rho_cv import (
     RhoPath,
     best_index,
     criterion_names,
+    one_se_index,
     rank_errors,
 )
 from ._core._spacing import mean_nn_distance
@@ -205,7 +206,19 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         records the setting.
     refine : bool, default=False
         After the grid, minimize the criterion over ``log(rho)`` between the
-        best grid point's neighbors (bounded Brent search).
+        best grid point's neighbors (bounded Brent search). Only with
+        ``selection="min"``.
+    selection : {"min", "1se"}, default="min"
+        How rho is read off the criterion curve. ``"min"``: the grid point
+        with the smallest criterion. ``"1se"``: the "one standard error
+        rule", the largest rho whose criterion is within one standard error
+        of the minimum, the standard error that of the mean of the
+        per-point terms at the minimum (:attr:`point_errors_` for
+        ``"bootstrap_loo"``, the exact leave-one-out losses for ``"loo"``);
+        only for those two criteria, and on the rank-reduced path only for
+        ``"bootstrap_loo"``. It chooses smoother fits; in the truth-known
+        benchmark of the :ref:`selection` user guide it chose *worse* fits
+        than ``"min"`` on average, so it is an option, not the default.
     refit : bool, default=True
         Refit a :class:`ThinPlateSplineRegressor` with the chosen rho on all
         data as ``best_estimator_``. With ``False`` there is no ``predict``
@@ -247,12 +260,14 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         ``training_error``, ``bootstrap_loo_error``, ``split_mean_error``,
         ``error_632``, ``error_632plus``, ``relative_overfitting_rate``,
         ``no_information_error``, ``loo_error``, ``gcv`` (NaN at
-        ``rho = 0``, where it is undefined), ``effective_dof``
+        ``rho = 0``, where it is undefined), ``reml`` (the negative
+        restricted log-likelihood), ``effective_dof``
         (``trace(H)``), ``rho_scaled_by_size`` (whether the bootstrap fits
         used ``rho * n_b / N``) and ``rank_<column>`` for the criteria (NaN
         ranks last).
     best_index_ : int
-        Index of the grid rho chosen (before refinement).
+        Index of the grid rho chosen (before refinement; with
+        ``selection="1se"`` the 1-SE choice, not the minimum).
     best_error_ : float
         The criterion at ``rho_``.
     best_score_ : float
@@ -268,6 +283,12 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     point_errors_ : ndarray of shape (n_samples, n_rhos)
         Mean out-of-bag loss of each point for each rho (when bootstrap
         fits were made).
+    effective_dof_ : float
+        ``trace(H)`` of the all-data fit at ``rho_`` (as fields reports it).
+    noise_std_ : float or ndarray of shape (n_targets,)
+        Noise standard deviation estimate at ``rho_``,
+        ``sqrt(RSS / (n - effective_dof_))`` (weighted RSS; with merged
+        duplicates their pure error included), see :ref:`uncertainty`.
     n_basis_ : int
         Number of basis functions of the rank-reduced path (only then).
     n_features_in_ : int
@@ -303,6 +324,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         "loss": LOSS_CONSTRAINT,
         "scale_rho_by_size": ["boolean"],
         "refine": ["boolean"],
+        "selection": [StrOptions({"min", "1se"})],
         "refit": ["boolean"],
         "n_jobs": [Integral, None],
         "random_state": ["random_state"],
@@ -321,6 +343,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         loss="squared",
         scale_rho_by_size=True,
         refine=False,
+        selection="min",
         refit=True,
         n_jobs=None,
         random_state=None,
@@ -335,6 +358,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self.loss = loss
         self.scale_rho_by_size = scale_rho_by_size
         self.refine = refine
+        self.selection = selection
         self.refit = refit
         self.n_jobs = n_jobs
         self.random_state = random_state
@@ -368,6 +392,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             rho in ``rhos``, or a ``cv`` with an empty test set.
         """
         self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
+        self._check_selection()
         if any_dask(X, y, sample_weight):
             return self._fit_dask(X, y, sample_weight)
         lowrank = self.n_basis is not None or self.centers is not None
@@ -513,6 +538,28 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         )  # fmt: skip
         return self._search(path, self._given_rhos(), None, y_1d, True, None, stacklevel=5)
 
+    def _check_selection(self):
+        """``ValueError`` for a ``selection`` the criterion cannot serve (before any work)."""
+        if self.selection == "min":
+            return
+        if self.criterion not in ("bootstrap_loo", "loo"):
+            raise ValueError(
+                f"selection='1se' needs a criterion with per-point terms "
+                f"('bootstrap_loo' or 'loo'), got criterion={self.criterion!r}."
+            )
+        if self.refine:
+            raise ValueError("refine=True needs selection='min' (it refines the minimum).")
+        if self.criterion == "loo" and (self.n_basis is not None or self.centers is not None):
+            raise ValueError(
+                "selection='1se' with criterion='loo' needs the per-point leave-one-out "
+                "losses, which the rank-reduced path does not hold (it streams their "
+                "sums); use selection='min' or criterion='bootstrap_loo'."
+            )
+
+    def _point_terms(self, res):
+        """The per-point terms of the criterion (for the 1-SE rule)."""
+        return res.point_errors if self.criterion == "bootstrap_loo" else res.loo_point_errors
+
     def _given_rhos(self):
         """``rhos`` validated, or ``None`` for the default grid."""
         rhos = self.rhos
@@ -539,7 +586,10 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         if res.oob is not None:
             warn_never_out_of_bag(res.oob.counts, stacklevel=stacklevel)
         values = res.errors[criterion.column]
-        best_index_ = best_index(values, self.criterion)
+        if self.selection == "1se":
+            best_index_ = one_se_index(values, self._point_terms(res), rhos, self.criterion)
+        else:
+            best_index_ = best_index(values, self.criterion)
         rho, best = float(rhos[best_index_]), float(values[best_index_])
         if self.refine:
             rho, best = _refine(evaluate, rhos, best_index_, criterion.column, rho, best)

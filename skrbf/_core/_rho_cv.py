@@ -117,6 +117,16 @@ def _training_error(fit, loss):
     return _mean_over_points(losses_per_column(loss, fit.y, fit.fitted), fit.points)
 
 
+def _loo_point_errors(fit, loss):
+    """Per-sample exact leave-one-out losses ``(N, R)`` (NaN where not averaged)."""
+    losses = losses_per_column(loss, fit.y, fit.loo)
+    if fit.points is None:
+        return losses
+    out = np.full(losses.shape, np.nan)
+    out[fit.points] = losses[fit.points]
+    return out
+
+
 def _loo_error(fit, loss):
     """Exact leave-one-out error in closed form (Rippa's rule)."""
     return _mean_over_points(losses_per_column(loss, fit.y, fit.loo), fit.points)
@@ -245,6 +255,32 @@ def best_index(values, name):
     return int(np.nanargmin(values))
 
 
+def one_se_index(values, point_errors, rhos, name):
+    """The "1-SE rule": index of the largest rho within one standard error of the minimum.
+
+    ``values`` ``(R,)`` is the criterion along ``rhos`` and ``point_errors``
+    ``(N, R)`` its per-point terms (NaN where a point has none, e.g. never
+    out of bag). The standard error is that of the mean of the per-point
+    terms at the minimum, ``std(ddof=1) / sqrt(n)`` over its finite terms.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf._core._rho_cv import one_se_index
+    >>> pe = np.array([[1.0, 1.1, 3.0], [3.0, 3.1, 5.0]])
+    >>> one_se_index(pe.mean(axis=0), pe, np.array([0.1, 1.0, 10.0]), "loo")
+    1
+    """
+    j = best_index(values, name)
+    terms = point_errors[:, j]
+    terms = terms[np.isfinite(terms)]
+    se = np.std(terms, ddof=1) / np.sqrt(terms.size) if terms.size > 1 else 0.0
+    values = np.asarray(values, dtype=float)
+    with np.errstate(invalid="ignore"):
+        ok = np.flatnonzero(values <= values[j] + se)
+    return int(ok[np.argmax(np.asarray(rhos)[ok])])
+
+
 class RhoPathResult(NamedTuple):
     """Every criterion of one smoothing problem along a rho grid.
 
@@ -274,6 +310,10 @@ class RhoPathResult(NamedTuple):
         ``B`` (0 without splits).
     size_scaled : bool
         Whether bootstrap set ``b`` was fitted with ``rho * n_b / N``.
+    loo_point_errors : ndarray (N, R) or None
+        The exact leave-one-out loss of each sample (mean over targets),
+        ``None`` where the path does not hold per-sample terms (the
+        rank-reduced path streams their sums).
     """
 
     rhos: np.ndarray
@@ -284,6 +324,7 @@ class RhoPathResult(NamedTuple):
     oob: OOBAccumulator | None
     n_splits: int
     size_scaled: bool
+    loo_point_errors: np.ndarray | None = None
 
     @property
     def point_errors(self):
@@ -292,7 +333,17 @@ class RhoPathResult(NamedTuple):
 
 
 def path_result(
-    rhos, errors, *, effective_dof, fitted_values, rcond, n_samples, splits, pieces, size_scaling
+    rhos,
+    errors,
+    *,
+    effective_dof,
+    fitted_values,
+    rcond,
+    n_samples,
+    splits,
+    pieces,
+    size_scaling,
+    loo_point_errors=None,
 ):
     """The :class:`RhoPathResult` of one evaluation, bootstrap columns included.
 
@@ -323,6 +374,7 @@ def path_result(
         oob=acc,
         n_splits=0 if splits is None else len(splits),
         size_scaled=bool(size_scaling) and splits is not None,
+        loo_point_errors=loo_point_errors,
     )
 
 
@@ -467,4 +519,5 @@ class RhoPath:
             splits=splits,
             pieces=pieces,
             size_scaling=size_scaling,
+            loo_point_errors=_loo_point_errors(fit, loss),
         )
