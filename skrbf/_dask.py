@@ -179,11 +179,17 @@ def _chunk_take(x, y, w, local):
     return x[rows], y[rows], (np.ones(rows.size) if w is None else np.asarray(w)[rows])
 
 
-def _chunk_factor(x, y, w, basis, shift, scale):
+def _chunk_arrays(x, y, w):
+    """One chunk's rows as arrays: 2-D float targets, unit weights when none."""
     x = np.asarray(x)
     y = np.asarray(y, dtype=float)
     y = y.reshape(-1, 1) if y.ndim == 1 else y
     w = np.ones(x.shape[0]) if w is None else np.asarray(w, dtype=float)
+    return x, y, w
+
+
+def _chunk_factor(x, y, w, basis, shift, scale):
+    x, y, w = _chunk_arrays(x, y, w)
     source = lr.RowSource(basis, (x - shift) / scale, y, w)
     with single_blas_thread():
         return lr.accumulate(source, n_threads=1)
@@ -222,10 +228,7 @@ def _repeated_only(merged):
 
 def _chunk_repeated(x, y, w, repeated):
     """Rows whose hash occurs in another chunk too: ``x``, ``w``, 2-D ``y``."""
-    x = np.asarray(x)
-    y = np.asarray(y, dtype=float)
-    y = y.reshape(-1, 1) if y.ndim == 1 else y
-    w = np.ones(x.shape[0]) if w is None else np.asarray(w, dtype=float)
+    x, y, w = _chunk_arrays(x, y, w)
     m = np.isin(_row_hash(x), repeated)
     return x[m], w[m], y[m]
 
@@ -241,10 +244,7 @@ def _chunk_row_losses(x, y, w, basis, shift, scale, pc, pf, loss, table):
     from ._core._bootstrap import losses_per_column
     from ._core._fit import unique_rows
 
-    x = np.asarray(x)
-    y = np.asarray(y, dtype=float)
-    y = y.reshape(-1, 1) if y.ndim == 1 else y
-    w = np.ones(x.shape[0]) if w is None else np.asarray(w, dtype=float)
+    x, y, w = _chunk_arrays(x, y, w)
     source = lr.RowSource(basis, (x - shift) / scale, y, w)
     with single_blas_thread():
         fitted, q = lr.row_path(source, pc, pf, n_threads=1)

@@ -13,7 +13,6 @@ Needs the optional ``dask`` extra (``pip install "skrbf[dask]"``); skipped
 otherwise.
 """
 
-import logging
 import warnings
 
 import numpy as np
@@ -34,26 +33,6 @@ from skrbf.model_selection import (  # noqa: E402
 # Small B on purpose (fast); a point that lands in every bootstrap set is
 # reported by a warning and left out of Eq. 7 the same way on both sides.
 pytestmark = pytest.mark.filterwarnings("ignore:.*were in every bootstrap set:UserWarning")
-
-
-@pytest.fixture(scope="module")
-def client():
-    """A two-worker local cluster, closed after the module's tests."""
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # e.g. "Port 8787 is already in use"
-        cluster = distributed.LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
-    client = distributed.Client(cluster)
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
 
 
 def on_dask(client, fn):

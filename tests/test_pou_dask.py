@@ -10,9 +10,6 @@ accumulated in task order, so every number must be *identical*.
 Needs the optional ``dask`` extra; skipped otherwise.
 """
 
-import logging
-import warnings
-
 import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
@@ -21,25 +18,6 @@ distributed = pytest.importorskip("distributed")
 joblib = pytest.importorskip("joblib")
 
 from skrbf import PartitionOfUnityTPSCV, PartitionOfUnityTPSRegressor, _pou  # noqa: E402
-
-
-@pytest.fixture(scope="module")
-def client():
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # e.g. "Port 8787 is already in use"
-        cluster = distributed.LocalCluster(
-            n_workers=2,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-            silence_logs=logging.ERROR,
-        )
-    client = distributed.Client(cluster)
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
 
 
 @pytest.fixture(autouse=True)
