@@ -134,7 +134,7 @@ def _prepare(est, data, patch_size):
     """The cover of ``patch_size`` and each patch's local problem."""
     inp, norm, Xg = data
     cover = build_cover(Xg, patch_size, float(est.overlap), est.weight)
-    Xm = Xg[cover.members]
+    Xm = np.take(Xg, cover.members, axis=0)
     frames = local_frames(Xm)
     Xl = (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
     bad = check_patches_unisolvent(Xl, est.degree)
@@ -148,7 +148,7 @@ def _prepare(est, data, patch_size):
         )
     G = inp.centers.shape[0]
     W, _ = normalize_weights(cover.members, cover.weights, G)
-    yl = inp.y_centers[cover.members]
+    yl = np.take(inp.y_centers, cover.members, axis=0)
     unit = bool(np.all(inp.w_centers == 1.0))
     dl = None if unit else np.sqrt(inp.w_centers[cover.members])
     n = cover.members.shape[1]
@@ -325,7 +325,7 @@ def _predict(model, Xg):
             model.degree,
             model.frames,
             patch,
-            xq[query],
+            np.take(xq, query, axis=0),
         )
         out[start : start + xq.shape[0]] = blend(query, w, vals, xq.shape[0])
     return out

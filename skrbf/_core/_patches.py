@@ -32,10 +32,19 @@ from typing import NamedTuple
 import numpy as np
 from scipy.linalg import lapack
 from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist, squareform
 
 from ._blend import member_weights, patch_weight
 from ._kernel import polynomial_matrix, polynomial_powers, single_blas_thread, tps_from_sqdist
-from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
+from ._linalg import (
+    NullSpace,
+    lift,
+    nullspace,
+    polynomial_part,
+    project_blocks,
+    project_vector,
+    projected_system,
+)
 from ._path import decompose, path_fit_criteria, path_polynomial, rho_fraction
 from ._tolerances import UNISOLVENT_RTOL, singular_tolerance
 
@@ -54,6 +63,7 @@ __all__ = [
     "kd_cells",
     "local_frames",
     "patch_fits",
+    "patch_kernels",
     "patch_path",
     "patch_solve",
     "patch_spectra",
@@ -91,29 +101,35 @@ def kd_cells(X, cap):
     """Leaves of a k-d tree of ``X``: ``ceil(N / cap)`` cells of nearly equal size.
 
     A cell of ``s`` points that is to become ``L > 1`` leaves is split along
-    its axis of largest extent (ties: the lowest axis; points ordered
-    stably) into ``L // 2`` leaves' worth of points,
-    ``round(s * (L // 2) / L)``, on its lower side and the rest on its upper
-    side, so every leaf holds ``N / L`` points to within one and at most
-    ``cap``. All cells of one level are split at once (one stable sort per
-    level): ``O(N log(N / cap))`` in a few numpy calls. The leaves come out
-    in depth-first order, lower side first (a fixed, spatially coherent
-    order), as index arrays.
+    its axis of largest extent (ties: the lowest axis) into ``L // 2``
+    leaves' worth of points, ``round(s * (L // 2) / L)``, on its lower side
+    and the rest on its upper side (points of equal coordinate in the order
+    of the data), so every leaf holds ``N / L`` points to within one and at
+    most ``cap``. All cells of one level are split at once: the points are
+    sorted along each axis once, and each level orders every cell along its
+    own axis by one stable sort of the cell labels of those presorted lists
+    (a radix sort while there are at most 65,536 cells): ``O(N log(N /
+    cap))`` in a few numpy calls. The leaves come out in depth-first order,
+    lower side first (a fixed, spatially coherent order), as index arrays.
     """
     X = np.asarray(X, dtype=float)
-    N = X.shape[0]
+    N, dim = X.shape
+    presorted = [np.argsort(X[:, a], kind="stable") for a in range(dim)]
     order = np.arange(N)
     starts = np.array([0], dtype=np.intp)
     sizes = np.array([N], dtype=np.intp)
     leaves = np.array([max(1, ceil(N / cap))], dtype=np.intp)
     while np.any(leaves > 1):
         split = leaves > 1
-        Xo = X[order]
+        Xo = np.take(X, order, axis=0)
         width = np.maximum.reduceat(Xo, starts, axis=0) - np.minimum.reduceat(Xo, starts, axis=0)
         axis = np.argmax(width, axis=1)
-        seg = np.repeat(np.arange(starts.size), sizes)
-        key = np.where(split[seg], Xo[np.arange(N), axis[seg]], 0.0)
-        order = order[np.lexsort((key, seg))]
+        label = np.empty(N, dtype=np.uint16 if starts.size <= 2**16 else np.intp)
+        label[order] = np.repeat(np.arange(starts.size), sizes)
+        # each cell's points in the order of its axis, cells in order
+        parts = [L[axis[label[L]] == a] for a, L in enumerate(presorted)]
+        cat = np.concatenate(parts) if dim > 1 else parts[0]
+        order = cat[np.argsort(label[cat], kind="stable")]
         low_leaves = leaves // 2
         low = np.where(split, np.rint(sizes * low_leaves / leaves).astype(np.intp), sizes)
         starts = np.stack([starts, starts + low], axis=1).reshape(-1)
@@ -166,11 +182,13 @@ def build_cover(X, patch_size, overlap, kind="quartic"):
     cells = kd_cells(X, cap)
     sizes = np.array([c.size for c in cells])
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    centers = np.add.reduceat(X[np.concatenate(cells)], starts, axis=0) / sizes[:, None]
+    centers = np.add.reduceat(np.take(X, np.concatenate(cells), axis=0), starts, axis=0)
+    centers /= sizes[:, None]
     tree = cKDTree(X)
     radii, members = _knn(tree, centers, patch_size)
-    weights = member_weights(X[members], centers, radii, kind)
-    q2 = _q2(X[members], centers, radii)
+    Xm = np.take(X, members, axis=0)
+    weights = member_weights(Xm, centers, radii, kind)
+    q2 = _q2(Xm, centers, radii)
     best = np.full(G, np.inf)
     np.minimum.at(best, members.reshape(-1), q2.reshape(-1))
     extra_c, extra_r, extra_m = [], [], []
@@ -246,20 +264,44 @@ def stacked_kernel(A, B):
     return tps_from_sqdist(d2, out=d2)
 
 
+def patch_kernels(Xl):
+    """Kernel matrices ``(P, n, n)`` of each patch's members ``(P, n, d)``.
+
+    Per patch, the squared distances of the pairs ``i < j`` from exact
+    coordinate differences (scipy's ``pdist``), the kernel of each pair
+    computed once (:func:`~._kernel.tps_from_sqdist`: half the logarithms of
+    :func:`stacked_kernel`) and written to both triangles, 0 on the diagonal
+    (``phi(0)``). The same values as :func:`stacked_kernel` to rounding, in
+    a fraction of its time and without its ``(P, n, n)`` temporaries.
+    """
+    P, n = Xl.shape[:2]
+    K = np.empty((P, n, n))
+    for p in range(P):
+        d2 = pdist(Xl[p], "sqeuclidean")
+        K[p] = squareform(tps_from_sqdist(d2, out=d2), checks=False)
+    return K
+
+
 def _decompose(Xl, y, d, degree, with_U=True):
     powers = polynomial_powers(Xl.shape[-1], degree)
-    K = stacked_kernel(Xl, Xl)
+    K = patch_kernels(Xl)
     Pm = polynomial_matrix(Xl, powers)
     return decompose(K, Pm, y, d, with_U=with_U)
 
 
 def patch_spectra(Xl, degree):
-    """Eigenvalues ``(P, n - m)`` of the patches' projected kernel matrices (unit weights)."""
-    y = np.zeros(Xl.shape[:-1] + (1,))
+    """Eigenvalues ``(P, n - m)`` of the patches' projected kernel matrices (unit weights).
+
+    Eigenvalues only (LAPACK's ``syevd`` without vectors: a fraction of the
+    full decomposition's time).
+    """
+    powers = polynomial_powers(Xl.shape[-1], degree)
     # One BLAS thread: a stack of patch-sized problems gains nothing from
     # threads inside each (measured: 60 times slower on a loaded machine).
     with single_blas_thread():
-        return _decompose(Xl, y, None, degree, with_U=False).ev
+        ns = nullspace(polynomial_matrix(Xl, powers))
+        G22 = project_blocks(ns, patch_kernels(Xl))[0]
+        return np.linalg.eigvalsh(G22)
 
 
 class PatchPath(NamedTuple):
@@ -373,7 +415,7 @@ def patch_solve(Xl, y, d, rho_n, degree):
     for start in range(0, P, SOLVE_BLOCK):
         sl = slice(start, min(start + SOLVE_BLOCK, P))
         X = Xl[sl]
-        K = stacked_kernel(X, X)
+        K = patch_kernels(X)
         Pm = polynomial_matrix(X, powers)
         yt = y[sl]
         if d is not None:
@@ -382,20 +424,20 @@ def patch_solve(Xl, y, d, rho_n, degree):
             Pm *= dd[:, :, None]
             yt = yt * dd[:, :, None]
         ns = nullspace(Pm)
-        G = project_blocks(ns, K)[0]
-        k = G.shape[-1]
         r = rho_n[sl]
-        G[:, np.arange(k), np.arange(k)] += r[:, None]
         _, b = project_vector(ns, yt)
         c = np.empty_like(b)
-        for j in range(G.shape[0]):
-            # G[j].T is the Fortran-ordered view of the symmetric G[j]: no copy
-            factor, info = lapack.dpotrf(G[j].T, lower=1, clean=0, overwrite_a=1)
+        for j in range(K.shape[0]):
+            # Only the upper triangle of Q2^T K Q2 (Fortran order, BLAS syr2k):
+            # one copy of the kernel's trailing block, updated in place.
+            G = projected_system(NullSpace(ns.Y[j], ns.T[j], ns.R[j]), K[j])
+            G.flat[:: G.shape[0] + 1] += r[j]
+            factor, info = lapack.dpotrf(G, lower=0, clean=0, overwrite_a=1)
             if info != 0:
                 failed.append(start + j)
                 c[j] = 0.0
                 continue
-            c[j], _ = lapack.dpotrs(factor, b[j], lower=1)
+            c[j], _ = lapack.dpotrs(factor, b[j], lower=0)
         mu = lift(ns, c)
         poly[sl] = polynomial_part(ns, yt - K @ mu - r[:, None, None] * mu)
         coef[sl] = mu if d is None else mu * dd[:, :, None]
@@ -467,7 +509,7 @@ def query_weights(centers, radii, Xq, kind="quartic", *, chunk=4096):
 
 
 def _pair_q2(centers, radii, Xq, patch, query):
-    diff = Xq[query] - centers[patch]
+    diff = np.take(Xq, query, axis=0) - np.take(centers, patch, axis=0)
     return np.einsum("ek,ek->e", diff, diff) / np.square(radii[patch])
 
 
@@ -489,10 +531,12 @@ def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, ch
     for start in range(0, E, rows):
         sl = slice(start, min(start + rows, E))
         p = patch[sl]
-        xl = (Xq[sl] - frames.shift[p]) / frames.scale[p, None]
-        phi = stacked_kernel(xl[:, None, :], Xm_local[p])[:, 0, :]  # (e, n)
-        out[sl] = np.einsum("en,ent->et", phi, coef[p])
-        out[sl] += np.einsum("em,emt->et", polynomial_matrix(xl, powers), poly_coef[p])
+        xl = (Xq[sl] - np.take(frames.shift, p, axis=0)) / frames.scale[p, None]
+        phi = stacked_kernel(xl[:, None, :], np.take(Xm_local, p, axis=0))[:, 0, :]  # (e, n)
+        out[sl] = np.einsum("en,ent->et", phi, np.take(coef, p, axis=0))
+        out[sl] += np.einsum(
+            "em,emt->et", polynomial_matrix(xl, powers), np.take(poly_coef, p, axis=0)
+        )
     return out
 
 

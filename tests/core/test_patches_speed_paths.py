@@ -1,0 +1,79 @@
+"""The fast paths of the patch core equal their plain definitions."""
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose, assert_array_equal
+
+from skrbf._core._kernel import polynomial_matrix, polynomial_powers
+from skrbf._core._linalg import nullspace, project_blocks
+from skrbf._core._patches import kd_cells, patch_kernels, patch_spectra, stacked_kernel
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_patch_kernels_equal_the_stacked_kernel(d):
+    Xl = np.random.default_rng(0).uniform(-1, 1, size=(5, 17, d))
+    K = patch_kernels(Xl)
+    ref = stacked_kernel(Xl, Xl)
+    assert_allclose(K, ref, rtol=1e-14, atol=1e-296)
+    assert_array_equal(K, np.swapaxes(K, 1, 2))
+    assert_array_equal(K[:, np.arange(17), np.arange(17)], 0.0)
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+def test_patch_spectra_are_the_projected_eigenvalues(degree):
+    Xl = np.random.default_rng(1).uniform(-1, 1, size=(4, 30, 2))
+    ns = nullspace(polynomial_matrix(Xl, polynomial_powers(2, degree)))
+    G = project_blocks(ns, stacked_kernel(Xl, Xl))[0]
+    ref = np.linalg.eigh(G)[0]
+    ev = patch_spectra(Xl, degree)
+    assert_allclose(ev, ref, rtol=1e-10, atol=1e-12 * np.abs(ref).max())
+
+
+def _kd_cells_lexsort(X, cap):
+    """The definition (one stable lexsort per level), for comparison."""
+    from math import ceil
+
+    N = X.shape[0]
+    order = np.arange(N)
+    starts, sizes = np.array([0]), np.array([N])
+    leaves = np.array([max(1, ceil(N / cap))])
+    while np.any(leaves > 1):
+        split = leaves > 1
+        Xo = X[order]
+        width = np.maximum.reduceat(Xo, starts, axis=0) - np.minimum.reduceat(Xo, starts, axis=0)
+        axis = np.argmax(width, axis=1)
+        seg = np.repeat(np.arange(starts.size), sizes)
+        key = np.where(split[seg], Xo[np.arange(N), axis[seg]], 0.0)
+        order = order[np.lexsort((key, seg))]
+        low_leaves = leaves // 2
+        low = np.where(split, np.rint(sizes * low_leaves / leaves).astype(int), sizes)
+        starts = np.stack([starts, starts + low], axis=1).reshape(-1)
+        sizes = np.stack([low, sizes - low], axis=1).reshape(-1)
+        leaves = np.stack(
+            [np.where(split, low_leaves, leaves), np.where(split, leaves - low_leaves, 0)], axis=1
+        ).reshape(-1)
+        keep = leaves > 0
+        starts, sizes, leaves = starts[keep], sizes[keep], leaves[keep]
+    return np.split(order, starts[1:])
+
+
+@pytest.mark.parametrize(
+    "make",
+    [
+        lambda rng: rng.uniform(size=(3000, 2)),
+        lambda rng: rng.normal(size=(1001, 3)),
+        lambda rng: rng.normal(size=(500, 1)),
+        # a grid: many equal coordinates
+        lambda rng: np.column_stack([np.repeat(np.arange(40.0), 25), np.tile(np.arange(25.0), 40)]),
+    ],
+)
+@pytest.mark.parametrize("cap", [7, 34, 82])
+def test_kd_cells_equal_their_definition(make, cap):
+    X = make(np.random.default_rng(2))
+    cells = kd_cells(X, cap)
+    ref = _kd_cells_lexsort(X, cap)
+    assert len(cells) == len(ref) == -(-X.shape[0] // cap)
+    for a, b in zip(cells, ref, strict=True):
+        assert_array_equal(np.sort(a), np.sort(b))
+    assert max(c.size for c in cells) <= cap
+    assert_array_equal(np.sort(np.concatenate(cells)), np.arange(X.shape[0]))
