@@ -13,6 +13,7 @@ from ._bootstrap import OOBAccumulator, resolve_loss
 from ._derivatives import polynomial_derivative_matrix
 from ._fit import group_sums, normalize, unique_rows
 from ._kernel import (
+    default_n_threads,
     polynomial_matrix,
     polynomial_powers,
     run_chunks,
@@ -20,7 +21,7 @@ from ._kernel import (
     tps_from_sqdist,
     tps_kernel,
 )
-from ._linalg import lift, nullspace, polynomial_part, project_blocks, project_vector
+from ._linalg import lift, linalg_solve_triangular, nullspace, project_vector
 from ._path import Grouped, bootstrap_paths, decompose, path_fit_criteria, path_polynomial
 from ._rho_cv import CRITERIA, FullPathFit, _loo_error, _training_error
 from ._tolerances import TINY_SQDIST
@@ -347,6 +348,27 @@ def _cholesky_solves(G, b):
     return c, np.asarray(failed, dtype=int)
 
 
+def _project(ns, K):
+    """``(Q2^T K Q2, Q1^T K Q2)`` of symmetric ``K`` ``(P, n, n)``, batched.
+
+    :func:`~._linalg.project_blocks`' rank-``2m`` update ``Q^T K Q = K - Z
+    Y^T - Y Z^T`` with both products in one batched matrix product of inner
+    size ``2m`` (``[Z, Y] [Y, Z]^T``).
+    """
+    m = ns.Y.shape[-1]
+    Y, T = ns.Y, ns.T
+    W = (K @ Y) @ T
+    S = np.swapaxes(T, -1, -2) @ (np.swapaxes(Y, -1, -2) @ W)
+    Z = W - 0.5 * (Y @ S)
+    left = np.concatenate([Z, Y], axis=-1)  # (P, n, 2m)
+    right = np.ascontiguousarray(
+        np.swapaxes(np.concatenate([Y[..., m:, :], Z[..., m:, :]], -1), -1, -2)
+    )
+    G22 = K[..., m:, m:] - left[..., m:, :] @ right
+    G12 = K[..., :m, m:] - left[..., :m, :] @ right
+    return G22, G12
+
+
 def _fit_block(Xn, yy, rho, powers, d=None, want_loo=True, want_grad=True):
     """:func:`stacked_fits` of one block (``yy`` ``(P, n, t)``, ``d`` ``(P, n)`` or None).
 
@@ -359,7 +381,9 @@ def _fit_block(Xn, yy, rho, powers, d=None, want_loo=True, want_grad=True):
     ``loo`` and ``grad`` are ``None`` unless wanted (their work is skipped;
     the other results are the same).
     In the transformed form of :mod:`._linalg` (``D = diag(d)``): ``K~ = D K
-    D``, ``P~ = D P``, ``y~ = D y``, ``lam = D mu``.
+    D``, ``P~ = D P``, ``y~ = D y``, ``lam = D mu``; the polynomial part
+    from ``R a = Q1^T y~ - (Q1^T K~ Q2) c`` (``Q1^T mu = 0``), with no
+    product of ``K~`` and ``mu``.
     """
     if want_grad:
         K, F = batched_kernel(Xn, gradient_factor=True)
@@ -376,7 +400,7 @@ def _fit_block(Xn, yy, rho, powers, d=None, want_loo=True, want_grad=True):
         Pt = Pm * dd
         yt = yy * dd
     ns = nullspace(Pt)
-    G = project_blocks(ns, Kt)[0]
+    G, G12 = _project(ns, Kt)
     k = G.shape[-1]
     G[..., np.arange(k), np.arange(k)] += rho[:, None]
     if want_loo:
@@ -385,13 +409,13 @@ def _fit_block(Xn, yy, rho, powers, d=None, want_loo=True, want_grad=True):
         rhs = np.concatenate([yt, first], axis=-1)
     else:
         rhs = yt
-    _, b = project_vector(ns, rhs)
+    h, b = project_vector(ns, rhs)
     cz, failed = _cholesky_solves(G, b)
     cz[failed] = 0.0
     c = cz[..., :t]
     mu = lift(ns, c)
     r = rho[:, None, None]
-    a = polynomial_part(ns, yt - Kt @ mu - r * mu)
+    a = linalg_solve_triangular(ns.R, h[..., :t] - G12 @ c)
     resid = r * mu if dd is None else r * mu / dd
     fitted = yy - resid
     loo = None
@@ -416,9 +440,12 @@ def _fit_block(Xn, yy, rho, powers, d=None, want_loo=True, want_grad=True):
             loo[failed] = yy[failed, 0, :] - pf.loo[:, 0, 0, :]
     grad = None
     if want_grad:
-        lam_x = (Xn[..., :, None] * lam[..., None, :]).reshape(P, n, -1)  # (P, n, dim * t)
-        grad = Xn[..., None] * (F @ lam)[:, :, None, :] - (F @ lam_x).reshape(P, n, -1, t)
-        for j in range(Xn.shape[-1]):
+        dim = Xn.shape[-1]
+        # F [lam, lam x_1, ..., lam x_dim] in one product
+        lam_x = np.concatenate([lam, (Xn[..., :, None] * lam[..., None, :]).reshape(P, n, -1)], -1)
+        Fl = F @ lam_x
+        grad = Xn[..., None] * Fl[:, :, None, :t] - Fl[..., t:].reshape(P, n, dim, t)
+        for j in range(dim):
             grad[:, :, j, :] += polynomial_derivative_matrix(Xn, powers, (j,)) @ a
     return fitted, lam, a, loo, grad
 
@@ -506,6 +533,8 @@ def stacked_fits(
         if return_gradient:
             grad[sl] = g
 
+    # the thread count before the single-thread BLAS limit, which it follows
+    n_threads = default_n_threads() if n_threads is None else n_threads
     with single_blas_thread():
         run_chunks(work, list(range(0, P, FIT_BLOCK)), n_threads)
     out = (
