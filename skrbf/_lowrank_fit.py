@@ -36,6 +36,7 @@ __all__ = [
     "MAX_CANDIDATES",
     "MIN_CANDIDATES",
     "ONE_PASS_CRITERIA",
+    "KCheck",
     "LowRankProblem",
     "check_one_pass",
     "fit_at_rho",
@@ -43,6 +44,7 @@ __all__ = [
     "k_check_rows",
     "lowrank_basis",
     "n_candidates",
+    "prepare_k_check",
     "prepare_lowrank",
     "stream_update",
     "validate_lowrank_input",
@@ -60,8 +62,9 @@ MIN_CANDIDATES = 200
 #: ... and at most this many (the eigendecomposition is cubic).
 MAX_CANDIDATES = 2000
 #: With criterion "gcv" or "reml", the row-based columns of ``cv_results_``
-#: are computed only up to this many samples (NaN beyond).
-ROW_PASS_MAX = 20_000
+#: are computed only up to this many samples (NaN beyond): the pass costs
+#: about what the data factor does and those criteria do not need it.
+ROW_PASS_MAX = 5000
 #: Rows used by the k-check (a random subsample beyond this).
 K_CHECK_ROWS = 5000
 #: Criteria computed from the data factor alone, in one pass over the data
@@ -313,39 +316,93 @@ def k_check(prob, pf, j, random_state=None, n_permutations=200):
         ``n_basis``, ``effective_dof``, ``k_index``, ``p_value``,
         ``adequate``.
     """
+    return prepare_k_check(prob, pf, j, random_state, n_permutations).result()
+
+
+def prepare_k_check(prob, pf, j, random_state=None, n_permutations=200):
+    """The :func:`k_check` of the fit ``pf[j]``, as a :class:`KCheck` computed on first use.
+
+    The rows are drawn (and, when the design is held, the fit at them taken)
+    now; the residuals' nearest neighbours and the permutations wait for
+    :meth:`KCheck.result`. The permutations come from the generator's
+    state after the draw of the rows, so the result is the same whenever it
+    is computed. With a ``RandomState`` instance (or ``None``: numpy's
+    global one) the whole check is computed now, so the caller's generator
+    advances at fit time as it always did.
+    """
     if prob.check is not None:  # the rows were drawn (and gathered) already
         src, state = prob.check
-        rng = np.random.RandomState()
-        rng.set_state(state)
         rows = np.arange(src.n)
+        eager = False
     else:
         src = prob.source
         pos = np.flatnonzero(src.w > 0)
         sub, rng = k_check_rows(pos.size, random_state)
         rows = pos if sub is None else pos[sub]
-    sub = lr.LowRankPath(
-        pf.u[:, j : j + 1], pf.theta[:, j : j + 1], pf.rss[j : j + 1], pf.dof[j : j + 1],
-        pf.inv[:, j : j + 1], pf.rcond[j : j + 1],
-    )  # fmt: skip
-    fitted, _ = lr.row_path(src, prob.pencil, sub, rows, want_hat=False)
-    resid = (src.y[rows] - fitted[:, 0, :]).mean(axis=1)
-    X = src.Xn[rows]
-    nn = cKDTree(X).query(X, k=2)[1][:, 1]
-    var = np.mean((resid - resid.mean()) ** 2)
-    if var <= 0 or resid.size < 3:
-        kidx, p = np.nan, np.nan
+        state = rng.get_state()
+        eager = not isinstance(random_state, Integral)
+    theta = pf.theta[:, j, :]
+    if src.Z is not None:  # the design is held: the fit at the rows costs O(k) each
+        fitted, check_src = lr.fitted_rows(src, theta, rows), None
     else:
-        kidx = float(0.5 * np.mean((resid - resid[nn]) ** 2) / var)
-        perm = np.empty(n_permutations)
-        for start in range(0, n_permutations, 50):  # 50 permutations (2 MB) at a time
-            P = np.array([rng.permutation(resid) for _ in range(min(50, n_permutations - start))])
-            P -= P[:, nn]
-            perm[start : start + P.shape[0]] = 0.5 * np.mean(P * P, axis=1) / var
-        p = float((1 + np.sum(perm <= kidx)) / (1 + n_permutations))
-    edf = float(pf.dof[j])
-    k = prob.n_basis
-    adequate = not (edf > 0.9 * k and np.isfinite(kidx) and kidx < 1.0 and p < 0.05)
-    return {"n_basis": k, "effective_dof": edf, "k_index": kidx, "p_value": p, "adequate": adequate}
+        fitted = None
+        check_src = lr.RowSource(src.basis, src.Xn[rows], src.y[rows], src.w[rows])
+    kc = KCheck(
+        src.Xn[rows], src.y[rows], fitted, check_src, theta, state, float(pf.dof[j]),
+        prob.n_basis, n_permutations,
+    )  # fmt: skip
+    if eager:
+        kc.result()
+    return kc
+
+
+class KCheck:
+    """The inputs of one :func:`k_check` and, once computed, its result."""
+
+    def __init__(self, X, y, fitted, source, theta, state, edf, n_basis, n_permutations):
+        self.X, self.y, self.fitted, self.source, self.theta = X, y, fitted, source, theta
+        self.state, self.edf, self.n_basis = state, edf, n_basis
+        self.n_permutations = n_permutations
+        self._result = None
+
+    def result(self):
+        """The k-check dict (computed once)."""
+        if self._result is None:
+            self._result = self._compute()
+            self.X = self.y = self.fitted = self.source = self.theta = None  # not needed now
+        return self._result
+
+    def _compute(self):
+        fitted = self.fitted
+        if fitted is None:
+            # the fit at one rho is the design times its coefficients
+            fitted = lr.fitted_rows(self.source, self.theta)
+        resid = (self.y - fitted).mean(axis=1)
+        X = self.X
+        nn = cKDTree(X).query(X, k=2)[1][:, 1]
+        var = np.mean((resid - resid.mean()) ** 2)
+        if var <= 0 or resid.size < 3:
+            kidx, p = np.nan, np.nan
+        else:
+            rng = np.random.RandomState()
+            rng.set_state(self.state)
+            kidx = _k_index(resid, nn, var)
+            # one permutation at a time: its few arrays stay in cache
+            n_perm = self.n_permutations
+            perm = np.array([_k_index(rng.permutation(resid), nn, var) for _ in range(n_perm)])
+            p = float((1 + np.sum(perm <= kidx)) / (1 + n_perm))
+        edf, k = self.edf, self.n_basis
+        adequate = not (edf > 0.9 * k and np.isfinite(kidx) and kidx < 1.0 and p < 0.05)
+        return {
+            "n_basis": k, "effective_dof": edf, "k_index": kidx, "p_value": p,
+            "adequate": adequate,
+        }  # fmt: skip
+
+
+def _k_index(resid, nn, var):
+    """Half the mean squared difference of nearest-neighbour residuals over their variance."""
+    d = resid - resid[nn]
+    return float(0.5 * np.dot(d, d) / d.size / var)
 
 
 class LowRankRhoPath:

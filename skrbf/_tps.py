@@ -187,7 +187,8 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
     k_check_ : dict
         mgcv-style check that ``n_basis`` was large enough (rank-reduced
         path only): ``n_basis``, ``effective_dof``, ``k_index``,
-        ``p_value``, ``adequate``; see :ref:`large_n`.
+        ``p_value``, ``adequate``; see :ref:`large_n`. Computed on first
+        access (its permutations are not part of the fit's time).
     n_features_in_ : int
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (n_features_in_,)
@@ -287,7 +288,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         self._uq = uq
         self.__dict__.pop("_posterior_cache", None)  # built on first use (issue 14)
         self.n_basis_ = fitted.centers.shape[0]
-        for name in ("effective_dof_", "k_check_"):
+        for name in ("effective_dof_", "_k_check"):
             self.__dict__.pop(name, None)
         return self
 
@@ -359,16 +360,17 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         Also used by ThinPlateSplineCV for its ``best_estimator_``, from the
         problem it has already factored (no second pass over the data).
         """
-        from ._lowrank_fit import fit_at_rho, k_check, warn_conditioning
+        from ._lowrank_fit import fit_at_rho, prepare_k_check, warn_conditioning
 
         res = fit_at_rho(prob, rho_n)
         warn_conditioning(res["rcond"], self.rho, stacklevel=stacklevel)
-        check = k_check(prob, res["path"], 0, self.random_state)
+        # the k-check's rows now, its permutations on first use of k_check_
+        check = prepare_k_check(prob, res["path"], 0, self.random_state)
         fitted = _Fitted(**{f: res[f] for f in _Fitted._fields})
         self._set_fitted(fitted, y_1d)
         self.n_basis_ = prob.n_basis
         self.effective_dof_ = res["effective_dof"]
-        self.k_check_ = check
+        self._k_check = check
         self._uq = lowrank_posterior(prob.basis, prob.pencil, rho_n)  # O(k^2)
         self.__dict__.pop("_posterior_cache", None)
         return self
@@ -426,6 +428,19 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         # The O(N^2) posterior factor is rebuilt on first use after unpickling.
         state.pop("_posterior_cache", None)
         return state
+
+    @property
+    def k_check_(self):
+        """mgcv-style check that ``n_basis`` was large enough (rank-reduced path only).
+
+        Computed on first access from what the fit kept (the check's rows
+        and the generator's state after drawing them), so it costs the fit
+        nothing unless read; the same dict on every access.
+        """
+        check = self.__dict__.get("_k_check")
+        if check is None:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute 'k_check_'")
+        return check.result()
 
     def _shape_out(self, out):
         return out[..., 0] if self._y_1d else out

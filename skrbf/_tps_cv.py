@@ -238,7 +238,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         streamed once into a ``k x k`` factor and one decomposition serves
         every rho and criterion (``"gcv"`` and ``"reml"`` in ``O(k)`` per
         rho; exact LOO and the training error from a second pass over the
-        rows, NaN with ``"gcv"`` or ``"reml"`` beyond 20,000 samples; the
+        rows, NaN with ``"gcv"`` or ``"reml"`` beyond 5,000 samples; the
         bootstrap criteria fit each set's own factor).
         ``best_estimator_`` is built from the same factor, without a refit.
         Then ``fit`` also accepts ``dask.array`` inputs (the factor is

@@ -883,3 +883,23 @@ def test_y_is_prepared_as_the_regressor_prepares_it():
             ThinPlateSplineRegressor().fit(X, bad)
         assert type(cv_info.value) is type(reg_info.value)
         assert str(cv_info.value) == str(reg_info.value)
+
+
+def test_rank_errors_equals_scipy_min_ranking():
+    # ranks by sorted search: scipy's rankdata(method="min") with NaN last
+    from scipy.stats import rankdata
+
+    from skrbf._core._rho_cv import rank_errors
+
+    rng = np.random.RandomState(0)
+    for trial in range(300):
+        if trial % 2:
+            v = rng.choice([0.0, -0.0, 1.0, 2.0, np.nan, np.inf, 3.5], size=rng.randint(0, 12))
+        else:
+            v = rng.normal(size=rng.randint(0, 40))
+        nan = np.isnan(v)
+        ref = rankdata(np.where(nan, np.inf, v), method="min").astype(np.int32)
+        ref[nan] = np.count_nonzero(~nan) + 1
+        got = rank_errors(v)
+        assert got.dtype == np.int32
+        np.testing.assert_array_equal(got, ref)

@@ -306,3 +306,43 @@ def test_cv_partial_fit_bad_input():
         cv.partial_fit(np.ones((5, 3)), np.ones(5))
     with pytest.raises(ValueError, match="target"):
         cv.partial_fit(X[:10], np.ones((10, 2)))
+
+
+def test_k_check_on_first_access_equals_the_eager_check():
+    # k_check_ is computed when first read, from the rows drawn at fit time
+    # and the generator's state after the draw: the same dict as the check
+    # computed at once (k_check), for a held and a streamed design
+    from skrbf._core._fit import rho_to_normalized
+    from skrbf._lowrank_fit import fit_at_rho, k_check, prepare_lowrank
+
+    for n, hold in ((3000, True), (7000, False)):  # all rows / a subsample of K_CHECK_ROWS
+        X, y = data(n, seed=4)
+        reg = ThinPlateSplineRegressor(1e-4, n_basis=40, random_state=3).fit(X, y)
+        assert reg._k_check._result is None  # not computed yet
+        got = reg.k_check_
+        assert reg.k_check_ is got  # computed once
+        prob = prepare_lowrank(
+            X, y[:, None], np.ones(n), degree=1, n_basis=40, centers=None, random_state=3,
+            hold=hold,
+        )  # fmt: skip
+        res = fit_at_rho(prob, float(rho_to_normalized(1e-4, prob.norm.scale)))
+        ref = k_check(prob, res["path"], 0, 3)
+        assert got["p_value"] == ref["p_value"] and got["adequate"] == ref["adequate"]
+        assert got["k_index"] == pytest.approx(ref["k_index"], rel=1e-10)
+        assert got["effective_dof"] == pytest.approx(ref["effective_dof"], rel=1e-12)
+    assert not hasattr(ThinPlateSplineRegressor(1e-4).fit(X[:50], y[:50]), "k_check_")
+
+
+def test_k_check_with_a_generator_instance_draws_at_fit_time():
+    # a RandomState instance advances during fit (as before), whether or not
+    # k_check_ is read, so later draws from it do not depend on reading it
+    X, y = data(1500, seed=5)
+    states = []
+    for read in (False, True):
+        rng = np.random.RandomState(7)
+        reg = ThinPlateSplineRegressor(1e-4, n_basis=30, random_state=rng).fit(X, y)
+        if read:
+            assert reg.k_check_["n_basis"] == 30
+        states.append(rng.randint(2**31))
+    assert states[0] == states[1]
+    assert reg._k_check._result is not None

@@ -84,6 +84,7 @@ __all__ = [
     "accumulate",
     "chunk_rows",
     "design_rows",
+    "fitted_rows",
     "gcv_from_path",
     "location_sums",
     "loo_from_locations",
@@ -150,11 +151,28 @@ def select_centers(Xn, n_centers, rng, *, oversample=8):
     chosen = np.empty(n_centers, dtype=np.intp)
     start = int(rng.randint(Xp.shape[0]))
     chosen[0] = start
-    d2 = ((Xp - Xp[start]) ** 2).sum(axis=1)
+    # Coordinates as contiguous columns and reused scratch: the squared
+    # distance to the new centre is summed coordinate by coordinate, in the
+    # order of ``((Xp - c) ** 2).sum(axis=1)`` (the same rounding), at a
+    # fraction of its per-call overhead.
+    cols = [np.ascontiguousarray(Xp[:, j]) for j in range(Xp.shape[1])]
+    d2 = np.empty(Xp.shape[0])
+    new = np.empty_like(d2)
+    diff = np.empty_like(d2)
+
+    def sqdist(i, out):
+        out[...] = 0.0
+        for c in cols:
+            np.subtract(c, c[i], out=diff)
+            np.multiply(diff, diff, out=diff)
+            np.add(out, diff, out=out)
+        return out
+
+    sqdist(start, d2)
     for j in range(1, n_centers):
-        nxt = int(np.argmax(d2))
+        nxt = int(d2.argmax())
         chosen[j] = nxt
-        np.minimum(d2, ((Xp - Xp[nxt]) ** 2).sum(axis=1), out=d2)
+        np.minimum(d2, sqdist(nxt, new), out=d2)
     idx = chosen if pool is None else pool[chosen]
     return np.sort(idx)
 
@@ -633,6 +651,27 @@ def row_path(source, pc, pf, idx=None, *, want_hat=True, n_threads=None):
     with single_blas_thread():
         run_chunks(work, list(range(len(chunks))), n_threads)
     return fitted, q
+
+
+def fitted_rows(source, theta, idx=None, *, n_threads=None):
+    """The fit ``z(x_i)^T theta`` at the rows ``idx`` (default all), chunk by chunk.
+
+    ``theta (k, t)`` basis coefficients (one rho); returns ``(n_rows, t)``.
+    Cheaper than :func:`row_path` for one rho: no rotation to the pencil's
+    frame, ``O(k t)`` per row after the design.
+    """
+    chunks = source.index_chunks(idx)
+    offsets = np.cumsum([0] + [_chunk_len(c) for c in chunks])
+    out = np.empty((int(offsets[-1]), theta.shape[1]))
+
+    def work(j):
+        out[offsets[j] : offsets[j + 1]] = source.block(chunks[j]) @ theta
+
+    if n_threads is None:
+        n_threads = default_n_threads()  # before the one-thread BLAS limit
+    with single_blas_thread():
+        run_chunks(work, list(range(len(chunks))), n_threads)
+    return out
 
 
 def _chunk_len(c):

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.stats import rankdata
 
 from ._bootstrap import (
     BOOTSTRAP_COLUMNS,
@@ -242,7 +241,10 @@ def rank_errors(values):
     """Ranks (1 = best, ties share the lowest rank), NaN ranked last."""
     values = np.asarray(values, dtype=float)
     nan = np.isnan(values)
-    ranks = rankdata(np.where(nan, np.inf, values), method="min").astype(np.int32)
+    v = np.where(nan, np.inf, values).reshape(-1)
+    # "min" ranking: 1 + the number of strictly smaller values (as
+    # scipy.stats.rankdata(method="min"), without its per-call overhead)
+    ranks = (np.searchsorted(np.sort(v), v, side="left") + 1).astype(np.int32)
     ranks[nan] = np.int32(np.count_nonzero(~nan) + 1)
     return ranks
 

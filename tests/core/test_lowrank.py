@@ -407,3 +407,44 @@ def test_fused_design_equals_kernel_times_projection(n_c, rows):
     assert np.isnan(out[:, 0]).all() and np.isnan(out[:, -2:]).all()
     # a row at a centre: phi(0) = 0 exactly, no NaN from log(0)
     assert np.isfinite(lr.design_rows(basis, basis.centers)).all()
+
+
+def _select_centers_by_rows(Xn, n_centers, rng, oversample=8):
+    # the straightforward farthest-point selection select_centers replaces
+    n = Xn.shape[0]
+    pool_size = min(n, max(oversample * n_centers, n_centers))
+    pool = np.sort(rng.choice(n, size=pool_size, replace=False)) if pool_size < n else None
+    Xp = Xn if pool is None else Xn[pool]
+    chosen = [int(rng.randint(Xp.shape[0]))]
+    d2 = ((Xp - Xp[chosen[0]]) ** 2).sum(axis=1)
+    for _ in range(1, n_centers):
+        chosen.append(int(np.argmax(d2)))
+        np.minimum(d2, ((Xp - Xp[chosen[-1]]) ** 2).sum(axis=1), out=d2)
+    idx = np.array(chosen) if pool is None else pool[chosen]
+    return np.sort(idx)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 5])
+@pytest.mark.parametrize("n_centers", [40, 700])
+def test_select_centers_equals_row_by_row_selection(d, n_centers):
+    # the column-wise squared distances round exactly as the row sums did:
+    # the same centres, bit for bit (with and without a pool)
+    X = np.random.RandomState(d).normal(size=(2000, d))
+    got = lr.select_centers(X, n_centers, np.random.RandomState(3))
+    ref = _select_centers_by_rows(X, n_centers, np.random.RandomState(3))
+    np.testing.assert_array_equal(got, ref)
+
+
+def test_fitted_rows_equals_row_path():
+    X, y = points(700, seed=23)
+    basis = lr.make_basis(
+        X[lr.select_centers(X, 80, np.random.RandomState(0))], polynomial_powers(2, 1), 40
+    )
+    for hold in (False, True):
+        src = lr.RowSource(basis, X, y, np.ones(700), chunk_bytes=2**16, hold=hold)
+        pc = lr.pencil(lr.accumulate(src), basis)
+        pf = lr.path(pc, np.array([1e-3]))
+        idx = np.sort(np.random.RandomState(1).choice(700, 300, replace=False))
+        ref, _ = lr.row_path(src, pc, pf, idx, want_hat=False)
+        assert_rel(lr.fitted_rows(src, pf.theta[:, 0, :], idx), ref[:, 0, :], 1e-12)
+        assert_rel(lr.fitted_rows(src, pf.theta[:, 0, :]), lr.row_path(src, pc, pf)[0][:, 0], 1e-12)
