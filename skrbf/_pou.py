@@ -12,6 +12,8 @@ from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
+from joblib._parallel_backends import LokyBackend
+from joblib.parallel import get_active_backend
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.parallel import Parallel, delayed
@@ -33,7 +35,7 @@ from ._core._fit import (
     rho_to_normalized,
     rho_to_user,
 )
-from ._core._kernel import n_polynomial_terms, single_blas_thread
+from ._core._kernel import default_n_threads, n_polynomial_terms, single_blas_thread
 from ._core._patches import (
     LocalFrames,
     PatchFits,
@@ -172,31 +174,55 @@ class _Evaluation(NamedTuple):
 
 #: ``patch_size="auto"``: the first size (at least 3 times the number of
 #: polynomial terms), the effective degrees of freedom a patch should carry,
-#: the largest size tried and the most sizes evaluated (see :func:`_grown_size`).
+#: the growth factor once a larger size has improved the criterion, the
+#: largest size tried, the most sizes evaluated and the budget of the fit
+#: (distinct locations times patch size squared, see :func:`auto_cap`).
 AUTO_START = 100
 AUTO_PATCH_DOF = 30.0
+AUTO_GROWTH = 1.6
 AUTO_MAX = 1000
-AUTO_STEPS = 3
+AUTO_STEPS = 5
+AUTO_BUDGET = 1e9
+
+
+def auto_cap(n_locations):
+    """The largest size ``patch_size="auto"`` tries for ``n_locations`` distinct points.
+
+    A fit costs about ``overlap * n_locations * patch_size**2`` (kernel
+    entries and Cholesky flops: ``overlap * n_locations / patch_size``
+    systems of order ``patch_size``), so the sizes are capped at
+    ``sqrt(AUTO_BUDGET / n_locations)`` (the cost of 100-point patches over
+    10^5 points), at most :data:`AUTO_MAX` and at least :data:`AUTO_START`:
+    small data sets may grow their patches towards the exact spline, large
+    ones keep the cost of the first size (linear in ``N``).
+    """
+    return int(max(AUTO_START, min(AUTO_MAX, (AUTO_BUDGET / max(n_locations, 1)) ** 0.5)))
 
 
 def _grown_size(size, dof_fraction, n_locations, n_evaluated):
     """The next size ``patch_size="auto"`` evaluates (``[]``: stop).
 
-    A patch of ``size`` points whose blended fit spends ``dof_fraction``
-    effective degrees of freedom per point carries ``size * dof_fraction``
-    of them: few (heavy smoothing: a smooth surface or much noise) mean the
-    patch is only a few of the smoother's bandwidths wide, so its spline is
-    biased towards a local plane. The next size carries about
-    :data:`AUTO_PATCH_DOF`, at most :data:`AUTO_MAX` points, and all of them
-    (one patch: the exact spline) when that is every location; it is tried
-    only if at least 25% larger, and at most :data:`AUTO_STEPS` sizes are
-    evaluated. The caller keeps the size with the best criterion and stops
-    as soon as a larger one does not improve it.
+    Called after ``size`` (the ``n_evaluated``-th size) improved the
+    criterion. A patch of ``size`` points whose blended fit spends
+    ``dof_fraction`` effective degrees of freedom per point carries
+    ``size * dof_fraction`` of them: few (heavy smoothing: a smooth surface
+    or much noise) mean the patch is only a few of the smoother's
+    bandwidths wide, so its spline is biased towards a local plane. The
+    next size carries about :data:`AUTO_PATCH_DOF`; once a larger size has
+    improved the criterion (``n_evaluated > 1``) it is also at least
+    :data:`AUTO_GROWTH` times larger (the criterion, not the rule of thumb,
+    decides when to stop). It is at most :func:`auto_cap` points, and all
+    of them (one patch: the exact spline) when that is every location; it
+    is tried only if at least 25% larger, and at most :data:`AUTO_STEPS`
+    sizes are evaluated. The caller keeps the size with the best criterion
+    and stops as soon as a larger one does not improve it.
     """
     if n_evaluated >= AUTO_STEPS or size >= n_locations or not dof_fraction > 0:
         return []
     target = ceil(AUTO_PATCH_DOF / dof_fraction)
-    new = min(target, AUTO_MAX)
+    if n_evaluated > 1:
+        target = max(target, ceil(AUTO_GROWTH * size))
+    new = min(target, auto_cap(n_locations))
     if new >= n_locations:
         new = n_locations
     return [int(new)] if new >= 1.25 * size else []
@@ -221,7 +247,21 @@ def _local_rhos(rhos, prep):
 
 
 def _parallel(n_jobs):
-    # Ordered generator: results are accumulated in task order, whatever n_jobs.
+    """An ordered generator of task results: accumulated in task order, whatever runs them.
+
+    ``n_jobs=None`` outside a ``joblib.parallel_config`` that sets a backend
+    or ``n_jobs``: the blocks run on threads of this process, as many as
+    :func:`~._core._kernel.default_n_threads` (the process's CPUs, at most
+    the BLAS thread limit in force), the way BLAS would use the cores: the
+    kernels (numpy, scipy's ``pdist``) and the batched LAPACK calls release
+    the GIL, and each block runs BLAS on one thread.
+    """
+    if n_jobs is None:
+        backend, config_jobs = get_active_backend()
+        if config_jobs is None and isinstance(backend, LokyBackend):
+            n = default_n_threads()
+            if n > 1:
+                return Parallel(n_jobs=n, prefer="threads", return_as="generator")
     return Parallel(n_jobs=n_jobs, return_as="generator")
 
 
@@ -415,11 +455,13 @@ _PATCH_SIZES = """
         ``"auto"``: start with 100 points (at least 3 times the polynomial's
         terms); while the last size improved the criterion, try the size at
         which a patch carries about 30 effective degrees of freedom (the
-        blended fit's per-point dof at its chosen rho, times the size), if
-        that is at least 25% larger, at most 1000 points (or every point:
-        the exact spline), three sizes at most; keep the best. Heavy
-        smoothing (smooth data, much noise) so gets larger patches, fine
-        detail stays at 100.
+        blended fit's per-point dof at its chosen rho, times the size), and
+        after a larger size improved it at least 1.6 times the last size;
+        only if at least 25% larger, at most ``sqrt(1e9 / G)`` points for
+        ``G`` distinct locations (a bounded cost: 100 at ``G >= 10**5``)
+        and 1000 (or every point: the exact spline), five sizes at most;
+        keep the best. Heavy smoothing (smooth data, much noise) so gets
+        larger patches where they are affordable, fine detail stays at 100.
 """
 
 _SHARED_PARAMETERS = """
@@ -435,8 +477,10 @@ _SHARED_PARAMETERS = """
         centre over its radius: ``(1 - q**2)**2`` (C^1 at the rim) or
         Wendland's C^2 ``(1 - q)**4 (4 q + 1)``.
     n_jobs : int, default=None
-        joblib workers over blocks of patches; ``None`` means 1 unless in a
-        ``joblib.parallel_config`` context. The blocks are fixed and their
+        joblib workers over blocks of patches. ``None``: the blocks run on
+        threads of this process (one per CPU, at most the BLAS thread limit
+        in force, e.g. ``threadpoolctl.threadpool_limits(1)`` for one),
+        unless in a ``joblib.parallel_config`` context. The blocks are fixed and their
         results added in order, so results are identical for every
         ``n_jobs``, and under joblib's Dask backend (the blocks then run as
         tasks on the cluster's workers).

@@ -445,3 +445,20 @@ def test_auto_patch_size_follows_the_dof_rule(monkeypatch):
     one = PartitionOfUnityTPSCV(rhos=[0.0, 1e-3, 1e-1]).fit(Xs, ys)
     tps = ThinPlateSplineCV(rhos=[0.0, 1e-3, 1e-1], criterion="loo", loss="absolute").fit(Xs, ys)
     assert one.n_patches_ == 1 and one.rho_ == tps.rho_
+
+
+def test_auto_growth_and_budget():
+    from skrbf._pou import AUTO_START, AUTO_STEPS, _grown_size, auto_cap
+
+    # the budget: 100-point patches at 10**5 locations and beyond, larger below
+    assert auto_cap(10**5) == auto_cap(10**7) == AUTO_START == 100
+    assert auto_cap(2000) == 707 and auto_cap(500) == 1000
+    # the first step is the dof rule alone (no growth if it asks for < 25% more)
+    assert _grown_size(100, 30 / 110, 2000, 1) == []
+    assert _grown_size(100, 0.1, 2000, 1) == [300]
+    # after a grown size improved the criterion: at least 1.6 times larger
+    assert _grown_size(242, 0.1058, 2000, 2) == [388]
+    assert _grown_size(300, 0.01, 2000, 2) == [707]  # capped by the budget
+    assert _grown_size(621, 0.08, 2000, 4) == []  # the cap is < 25% larger
+    assert _grown_size(300, 0.05, 500, 2) == [500]  # every location: the exact spline
+    assert _grown_size(300, 0.05, 5000, AUTO_STEPS) == []
