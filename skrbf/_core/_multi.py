@@ -13,6 +13,7 @@ from ._bootstrap import OOBAccumulator, resolve_loss
 from ._derivatives import polynomial_derivative_matrix
 from ._fit import group_sums, normalize, unique_rows
 from ._kernel import (
+    SMALL_SYSTEM,
     default_n_threads,
     polynomial_matrix,
     polynomial_powers,
@@ -132,8 +133,17 @@ def _path_criteria(columns=None):
 _STACKED_PREDICTIONS = {_training_error: "fitted", _loo_error: "loo"}
 
 
-def _full_errors(problems, rhos, loss, inner=None, columns=None):
-    """The closed-form criteria of :data:`CRITERIA` per problem: ``(P, R)`` each."""
+#: Problems per thread task of :func:`_full_errors` (each decomposed on its
+#: own: the results do not depend on it).
+SELECT_BLOCK = 128
+
+
+def _full_errors(problems, rhos, loss, inner=None, columns=None, n_threads=None):
+    """The closed-form criteria of :data:`CRITERIA` per problem: ``(P, R)`` each.
+
+    Problems of equal shape are decomposed as stacks of :data:`SELECT_BLOCK`,
+    on the threads of :func:`~._kernel.run_chunks`.
+    """
     P, R = len(problems), rhos.shape[1]
     criteria = _path_criteria(columns)
     out = {c.column: np.empty((P, R)) for c in criteria}
@@ -142,7 +152,12 @@ def _full_errors(problems, rhos, loss, inner=None, columns=None):
     for p, data in enumerate(problems):
         key = (data.K.shape[0], data.y.shape[0], data.trivial) if data.trivial else ("one", p)
         keys.setdefault(key, []).append(p)
+    blocks = []
     for idx in keys.values():
+        step = SELECT_BLOCK if problems[idx[0]].trivial else 1
+        blocks += [idx[i : i + step] for i in range(0, len(idx), step)]
+
+    def work(idx):
         stack = [problems[p] for p in idx]
         if stack[0].trivial:
             yg = np.stack([d.y for d in stack])
@@ -169,7 +184,7 @@ def _full_errors(problems, rhos, loss, inner=None, columns=None):
                     values = values[:, points]
                 out[c.column][idx] = values.mean(axis=1)
             if not rest:
-                continue
+                return
         for j, p in enumerate(idx):
             data = problems[p]
             g = data.group_of
@@ -187,6 +202,17 @@ def _full_errors(problems, rhos, loss, inner=None, columns=None):
             )
             for c in rest:
                 out[c.column][p] = c.compute(fit, loss)
+
+    if callable(loss) or max(d.K.shape[0] for d in problems) > SMALL_SYSTEM:
+        # a user's loss function runs on the calling thread only; a large
+        # problem keeps the BLAS threads of decompose
+        for idx in blocks:
+            work(idx)
+        return out
+    # the thread count before the single-thread BLAS limit, which it follows
+    n_threads = default_n_threads() if n_threads is None else n_threads
+    with single_blas_thread():
+        run_chunks(work, blocks, n_threads)
     return out
 
 
@@ -263,15 +289,27 @@ def many_path_errors(
 FIT_BLOCK = 256
 
 
-def _upper_pairs(n):
-    """Row and column indices of the pairs ``i < j`` of ``n`` points (cached)."""
-    pairs = _UPPER.get(n)
-    if pairs is None:
-        pairs = _UPPER[n] = np.triu_indices(n, 1)
-    return pairs
+def _pair_maps(n):
+    """The square's map onto the pairs ``i < j`` of ``n`` points (cached).
+
+    Returns ``(npair, square)``: the number of pairs and, for every entry
+    of the ``n x n`` matrix (row-major), the position of its pair in the
+    triangle's row order, or ``npair`` (one past the pairs) on the diagonal.
+    """
+    maps = _PAIR_MAPS.get(n)
+    if maps is None:
+        iu, ju = np.triu_indices(n, 1)
+        square = np.empty((n, n), dtype=np.intp)
+        square[iu, ju] = square[ju, iu] = np.arange(iu.size)
+        square[np.arange(n), np.arange(n)] = iu.size
+        maps = _PAIR_MAPS[n] = (iu.size, square.ravel())
+    return maps
 
 
-_UPPER = {}
+_PAIR_MAPS = {}
+
+#: ``phi(0)``, the kernel's value on the diagonal.
+_PHI_AT_ZERO = float(tps_from_sqdist(np.zeros(1))[0])
 
 
 def batched_kernel(Xn, *, gradient_factor=False):
@@ -279,7 +317,7 @@ def batched_kernel(Xn, *, gradient_factor=False):
 
     The squared distances of the pairs ``i < j`` are summed coordinate by
     coordinate from exact differences, and the kernel of each pair is
-    computed once and written to both triangles: the same values as
+    computed once and gathered into both triangles: the same values as
     :func:`~._kernel.tps_kernel`'s batched path (``phi(0)`` on the
     diagonal), with half the logarithms and no ``(P, n, n, d)`` temporary.
     With ``gradient_factor`` also ``F = log t + 1`` (``t`` the squared
@@ -287,14 +325,20 @@ def batched_kernel(Xn, *, gradient_factor=False):
     logarithms (1 on the diagonal, where ``x - c = 0``).
     """
     P, n, d = Xn.shape
-    iu, ju = _upper_pairs(n)
-    d2 = None
-    if n > 1 and d:
+    npair, square = _pair_maps(n)
+    # the pairs' values and, last, the diagonal's: the matrices are one
+    # gather (np.take, twice as fast as assigning both triangles)
+    buf = np.empty((P, npair + 1))
+    buf[:, npair] = _PHI_AT_ZERO
+    F = np.ones((P, n, n)) if gradient_factor else None  # n = 1: the diagonal only
+    if npair:
         # row by row (pairs (i, j > i) are contiguous in the triangle's row
         # order): slices instead of a fancy-index gather, 2x faster
-        d2 = np.empty((P, iu.size))
+        d2 = buf[:, :npair]
+        if not d:
+            d2[:] = 0.0
         start = 0
-        for i in range(n - 1):
+        for i in range(n - 1 if d else 0):
             stop = start + n - 1 - i
             row = None
             for j in range(d):
@@ -306,24 +350,17 @@ def batched_kernel(Xn, *, gradient_factor=False):
                     row += diff
             d2[:, start:stop] = row
             start = stop
-    K = np.empty((P, n, n))
-    F = np.empty((P, n, n)) if gradient_factor else None
-    if d2 is not None:
         # tps_from_sqdist's operations (the same bits), keeping log t for F
         t = np.maximum(d2, TINY_SQDIST, out=d2)
-        phi = np.log(t)
+        logs = np.log(t)
         if gradient_factor:
-            f = phi + 1.0
-            F[:, iu, ju] = f
-            F[:, ju, iu] = f
-        phi *= t
+            fbuf = np.empty((P, npair + 1))
+            np.add(logs, 1.0, out=fbuf[:, :npair])
+            fbuf[:, npair] = 1.0
+            F = np.take(fbuf, square, axis=1).reshape(P, n, n)
+        phi = np.multiply(logs, t, out=d2)
         phi *= 0.5
-        K[:, iu, ju] = phi
-        K[:, ju, iu] = phi
-    diag = np.arange(n)
-    K[:, diag, diag] = tps_from_sqdist(np.zeros(1))[0]
-    if gradient_factor:
-        F[:, diag, diag] = 1.0
+    K = np.take(buf, square, axis=1).reshape(P, n, n)
     return (K, F) if gradient_factor else K
 
 
