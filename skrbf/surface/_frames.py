@@ -7,6 +7,8 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
+from .._core._kernel import default_n_threads, run_chunks, single_blas_thread
+
 __all__ = [
     "Frames",
     "Neighborhoods",
@@ -263,13 +265,15 @@ def local_rows(frames, data_points, rows):
     return idx, local
 
 
-def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None):
+def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None, n_threads=None):
     """Neighborhoods and frames from ``frame_points``; ``data_points`` in them.
 
     The frames are computed in chunks of :data:`FRAME_CHUNK` neighborhoods
     (row by row the same values; so are the sums of ``member_weights(local)``
     ``(p, k)``, the raw blend weights of each neighborhood's members, into
-    ``blend_total`` when given). Raises ``ValueError`` if a neighborhood is
+    ``blend_total`` when given), on ``n_threads`` threads (``None``:
+    :func:`~skrbf._core._kernel.default_n_threads`; the results do not
+    depend on them). Raises ``ValueError`` if a neighborhood is
     collinear (no surface).
     """
     nb = Neighborhoods(frame_points, k, hold=hold)
@@ -282,7 +286,10 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
     graph = np.empty((n, min(ORIENT_NEIGHBORS + 1, k)), dtype=index)
     flat = np.zeros(n, dtype=bool)
     total = None if member_weights is None else np.zeros(n)
-    for start in range(0, n, FRAME_CHUNK):
+    starts = list(range(0, n, FRAME_CHUNK))
+    partial = {}
+
+    def work(start):
         rows = np.arange(start, min(start + FRAME_CHUNK, n))
         idx = nb.rows(rows)
         o, b, r = local_frames(frame_points, idx)
@@ -294,11 +301,19 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
         local = to_local(data_points, idx, o, b, r)
         flat[rows] = flat_neighborhoods(local)
         if total is not None:
-            total += np.bincount(
+            partial[start] = np.bincount(
                 idx.reshape(-1), weights=member_weights(local).reshape(-1), minlength=n
             )
+
+    # chunks on threads (numpy releases the GIL); the weight sums are added
+    # in chunk order, so the result does not depend on the threads
+    with single_blas_thread():
+        run_chunks(work, starts, default_n_threads() if n_threads is None else n_threads)
+    if total is not None:
+        for start in starts:
+            total += partial.pop(start)
     _raise_if_flat(flat, np.arange(n))
     flip = orient_normals(frame_points, basis[:, 2], graph)
-    del graph
+    graph = None  # free it
     basis[flip, 1:] *= -1  # flip normal and e2: the frame stays right-handed
     return Frames(nb, origin, basis, radius, nearest, total)

@@ -28,8 +28,15 @@ from sklearn.utils.validation import check_is_fitted
 
 from .._core._blend import BlendAccumulator, member_weights
 from .._core._fit import group_sums
-from .._core._kernel import polynomial_matrix, polynomial_powers, tps_from_sqdist
-from .._core._multi import make_problems, many_path_errors, stacked_fits
+from .._core._kernel import (
+    default_n_threads,
+    polynomial_matrix,
+    polynomial_powers,
+    run_chunks,
+    single_blas_thread,
+    tps_from_sqdist,
+)
+from .._core._multi import SELECT_BLOCK, make_problems, many_path_errors, stacked_fits
 from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteria
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
@@ -403,14 +410,22 @@ def _path_fits(local, degree, rhos):
     loo = np.empty((P, k, rhos.size))
     problems = make_problems(local[:, :, :2], local[:, :, 2], degree)
     trivial = [p for p in range(P) if problems[p][0].trivial]
-    if trivial:
-        K = np.stack([problems[p][0].K for p in trivial])
-        Pm = np.stack([problems[p][0].P for p in trivial])
-        y = np.stack([problems[p][0].y for p in trivial])
-        rho_n = rhos[None, :] / np.square([problems[p][1] for p in trivial])[:, None]
+
+    def work(start):
+        # a block of the stack (each problem decomposed on its own: the
+        # results do not depend on the blocks or threads)
+        rows = trivial[start : start + SELECT_BLOCK]
+        K = np.stack([problems[p][0].K for p in rows])
+        Pm = np.stack([problems[p][0].P for p in rows])
+        y = np.stack([problems[p][0].y for p in rows])
+        rho_n = rhos[None, :] / np.square([problems[p][1] for p in rows])[:, None]
         pf = path_fit_criteria(decompose(K, Pm, y), y, rho_n)
-        fitted[trivial] = pf.fitted[..., 0]
-        loo[trivial] = pf.loo[..., 0]
+        fitted[rows] = pf.fitted[..., 0]
+        loo[rows] = pf.loo[..., 0]
+
+    n_threads = default_n_threads()  # before the single-thread BLAS limit it follows
+    with single_blas_thread():
+        run_chunks(work, list(range(0, len(trivial), SELECT_BLOCK)), n_threads)
     for p in (p for p in range(P) if not problems[p][0].trivial):
         data, scale = problems[p]  # tangent-plane duplicates: grouped locations
         wg, yg = group_sums(data.group_of, data.w, data.y, data.K.shape[0])
@@ -558,10 +573,13 @@ def _outlier_scores(frames, loo, neighbor, chunk_size):
     """
     n = loo.size
     out = np.empty(n)
-    for start in range(0, n, chunk_size):
+
+    def work(start):  # rows apart: on threads (numpy's median releases the GIL)
         rows = np.arange(start, min(start + chunk_size, n))
         idx = frames.neighborhoods.rows(rows)
         out[rows] = np.maximum(_mad_scores(loo, idx), _mad_scores(neighbor, idx))
+
+    run_chunks(work, list(range(0, n, chunk_size)))
     return out
 
 
