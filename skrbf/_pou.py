@@ -167,9 +167,10 @@ class _Evaluation(NamedTuple):
     best: int  # grid index chosen (global choice)
     error: float  # the criterion of the chosen fit
     patch_rhos: np.ndarray  # (P,)
-    coef: object  # (P, n, t) at the chosen rhos when stored, else None
+    coef: object  # (Pe, n, t) at the chosen rhos when stored, else None
     poly_coef: object
     rcond: object
+    patches: np.ndarray  # (Pe,) the patches decomposed (those of coef)
 
 
 #: ``patch_size="auto"``: the first size (at least 3 times the number of
@@ -332,23 +333,33 @@ def _model(est, prep, coef, poly):
     )
 
 
-def _fit_model(est, prep, rho_per_patch):
-    """Fit every patch at its rho (user units, ``(P,)``); warn if ill-conditioned."""
+def _fit_model(est, prep, rho_per_patch, known=None):
+    """Fit every patch at its rho (user units, ``(P,)``); warn if ill-conditioned.
+
+    ``known``: ``(patches, coef, poly_coef)`` of patches already fitted at
+    their rho (by the criteria's decompositions); the others are solved.
+    """
+    P, n = prep.Xl.shape[:2]
     rho_n = _local_rhos(np.asarray(rho_per_patch, dtype=float)[:, None], prep)[:, 0]
-    chunks = _chunks(np.arange(prep.Xl.shape[0]), prep.per_task)
+    todo = np.arange(P) if known is None else np.setdiff1d(np.arange(P), known[0])
+    chunks = _chunks(todo, prep.per_task)
     tasks = (
         delayed(_task_fit)(prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), rho_n[idx], est.degree)
         for idx in chunks
     )
-    coef, poly, rcond = [], [], []
-    for res in _parallel(est.n_jobs)(tasks):
-        coef.append(res.coef)
-        poly.append(res.poly_coef)
+    m = n_polynomial_terms(prep.Xl.shape[2], est.degree)
+    coef = np.empty((P, n, prep.yl.shape[2]))
+    poly = np.empty((P, m, prep.yl.shape[2]))
+    if known is not None:
+        coef[known[0]], poly[known[0]] = known[1], known[2]
+    rcond = []
+    for idx, res in zip(chunks, _parallel(est.n_jobs)(tasks), strict=True):
+        coef[idx], poly[idx] = res.coef, res.poly_coef
         if res.rcond is not None:
             rcond.append(res.rcond)
     if rcond:
         _warn_conditioning(np.concatenate(rcond), stacklevel=5)
-    return _model(est, prep, np.concatenate(coef), np.concatenate(poly))
+    return _model(est, prep, coef, poly)
 
 
 def _predict(model, Xg):
@@ -851,11 +862,13 @@ class PartitionOfUnityTPSCV(_PoUBase):
             if self.patch_size == "auto" and improved:
                 sizes = _grown_size(size, ev.dof[ev.best] / locs.size, G, len(rows))
         prep, ev, best_index_, best_size = best
-        if ev.coef is not None:
+        if ev.coef is not None and ev.patches.size == prep.Xl.shape[0]:
             _warn_conditioning(ev.rcond, stacklevel=4)
             model = _model(self, prep, ev.coef, ev.poly_coef)
         else:
-            model = _fit_model(self, prep, ev.patch_rhos)
+            # The patches the criteria decomposed are fitted already.
+            known = None if ev.coef is None else (ev.patches, ev.coef, ev.poly_coef)
+            model = _fit_model(self, prep, ev.patch_rhos, known)
         results = {
             "param_patch_size": np.ma.MaskedArray(
                 np.concatenate([np.full(e.rhos.size, s) for s, e in rows]).astype(object),
@@ -908,9 +921,9 @@ class PartitionOfUnityTPSCV(_PoUBase):
         m = n_polynomial_terms(prep.Xl.shape[2], self.degree)
         per_patch = self.rho_selection == "per_patch"
         patches = np.arange(P) if everything else covering_patches(prep.cover, prep.W, locs)
-        # Without a subset, keep every patch's spline at every rho when that fits
-        # the budget (then no second pass is needed).
-        store = everything and 8 * P * (n + m) * R * t <= _STORE_BYTES
+        # Keep the decomposed patches' splines at every rho when that fits the
+        # budget (without a subset, no second pass is needed then).
+        store = 8 * patches.size * (n + m) * R * t <= _STORE_BYTES
         rhos_n = _local_rhos(np.broadcast_to(rhos, (P, R)), prep)
         acc = [BlendAccumulator(G, (R, t)), BlendAccumulator(G, (R, t)), BlendAccumulator(G, (R,))]
         # The per-patch fit: each patch's values at its own rho.
@@ -956,14 +969,24 @@ class PartitionOfUnityTPSCV(_PoUBase):
             error = float(errors[column][best])
         coef = poly = rcond = None
         if store:
+            jp = j[patches]
 
             def pick(blocks):
-                return np.take_along_axis(np.concatenate(blocks), _index(j, 4), axis=2)[:, :, 0]
+                return np.take_along_axis(np.concatenate(blocks), _index(jp, 4), axis=2)[:, :, 0]
 
             coef, poly = pick(coefs), pick(polys)
-            rcond = np.concatenate(rconds)[np.arange(P), j]
+            rcond = np.concatenate(rconds)[np.arange(patches.size), jp]
         return _Evaluation(
-            rhos, errors, acc[2].out[locs].sum(axis=0), best, error, rhos[j], coef, poly, rcond
+            rhos,
+            errors,
+            acc[2].out[locs].sum(axis=0),
+            best,
+            error,
+            rhos[j],
+            coef,
+            poly,
+            rcond,
+            patches,
         )
 
     def _patch_choice(self, prep, sl, res, rhos):

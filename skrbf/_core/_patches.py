@@ -34,6 +34,12 @@ from scipy.linalg import lapack
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist, squareform
 
+try:  # the C loops behind pdist and squareform, without their per-call overhead
+    from scipy.spatial._distance_pybind import pdist_sqeuclidean as _pdist_sq
+    from scipy.spatial._distance_wrap import to_squareform_from_vector_wrap as _to_square
+except ImportError:  # pragma: no cover - other scipy layouts: the public functions
+    _pdist_sq = _to_square = None
+
 from ._blend import member_weights, patch_weight
 from ._kernel import polynomial_matrix, polynomial_powers, single_blas_thread, tps_from_sqdist
 from ._linalg import (
@@ -276,9 +282,16 @@ def patch_kernels(Xl):
     """
     P, n = Xl.shape[:2]
     K = np.empty((P, n, n))
+    if _pdist_sq is None or n < 2:
+        for p in range(P):
+            d2 = pdist(Xl[p], "sqeuclidean")
+            K[p] = squareform(tps_from_sqdist(d2, out=d2), checks=False)
+        return K
+    Xl = np.ascontiguousarray(Xl, dtype=float)
     for p in range(P):
-        d2 = pdist(Xl[p], "sqeuclidean")
-        K[p] = squareform(tps_from_sqdist(d2, out=d2), checks=False)
+        d2 = _pdist_sq(Xl[p])
+        _to_square(K[p], tps_from_sqdist(d2, out=d2))  # both triangles, in place
+    K.reshape(P, n * n)[:, :: n + 1] = 0.0
     return K
 
 

@@ -77,3 +77,12 @@ def test_kd_cells_equal_their_definition(make, cap):
         assert_array_equal(np.sort(a), np.sort(b))
     assert max(c.size for c in cells) <= cap
     assert_array_equal(np.sort(np.concatenate(cells)), np.arange(X.shape[0]))
+
+
+def test_patch_kernels_public_fallback(monkeypatch):
+    from skrbf._core import _patches
+
+    Xl = np.random.default_rng(3).uniform(-1, 1, size=(3, 12, 2))
+    fast = patch_kernels(Xl)
+    monkeypatch.setattr(_patches, "_pdist_sq", None)
+    assert_array_equal(patch_kernels(Xl), fast)
