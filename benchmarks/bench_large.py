@@ -23,6 +23,11 @@ Peers, side by side in the same run:
 - At ``--exact-n`` the exact ``ThinPlateSplineCV(criterion="gcv")`` against
   the rank-reduced fit with the recommended ``k``.
 
+Every row is timed warm: skrbf and verde's ``SplineCV`` after one warm-up
+fit on 2,000 other points, scipy and verde's ``Spline`` after their oracle
+search (imports, BLAS and thread start-up are not in their time; the exact
+spline at ``--exact-n`` is timed cold, its start-up negligible against it).
+
 The machine is shared: read the ratios, not the absolute times.
 
 Run: ``python benchmarks/bench_large.py`` (``--sizes 10000 100000 1000000``,
@@ -115,6 +120,10 @@ def run_one(spec):
     kind = spec["kind"]
     out = {}
     if kind == "skrbf":
+        # one warm-up fit on other data (imports, BLAS and thread start-up), as
+        # the peers are timed after their oracle search: every row is timed warm
+        Xw, yw = franke_data(2000, seed=SEED + 1)
+        _skrbf_cv(Xw, yw, min(spec["k"], 100), spec["criterion"])
         t0, c0 = time.perf_counter(), time.process_time()
         cv = _skrbf_cv(X, y, spec["k"], spec["criterion"])
         out["time"] = time.perf_counter() - t0
@@ -155,6 +164,10 @@ def run_one(spec):
         rng = np.random.RandomState(SEED)
         forces = X[rng.choice(X.shape[0], spec["k"], replace=False)]
         fc = (forces[:, 0], forces[:, 1])
+        with warnings.catch_warnings():  # warm-up on other data, as the other rows
+            warnings.simplefilter("ignore", FutureWarning)
+            Xw, yw = franke_data(2000, seed=SEED + 1)
+            vd.Spline(damping=1e-2, force_coords=fc).fit((Xw[:, 0], Xw[:, 1]), yw)
         t0, c0 = time.perf_counter(), time.process_time()
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
@@ -289,12 +302,13 @@ def centres_table(n):
             row(f"eigen-truncated, {mult}k cand.", cand, k)
 
 
-def candidates_table(n, ks, mults, n_seeds):
+def candidates_table(n, ks, mults, n_seeds, min_candidates=None):
     """True RMSE and CPU time of the eigen-truncated basis by candidates per basis function.
 
     For each data seed, ``k`` and ``c``: the estimator's own basis
     (:func:`skrbf._lowrank_fit.prepare_lowrank`, ``random_state=0``) with
-    ``CANDIDATES_PER_BASIS = c`` (the floor ``min(4 k, 200)`` applies), rho by
+    ``CANDIDATES_PER_BASIS = c`` (the floor ``min(4 k, MIN_CANDIDATES)`` applies;
+    ``min_candidates`` replaces ``MIN_CANDIDATES``), rho by
     GCV over the pencil's default grid, BLAS on one thread; ``cpu`` is the
     CPU time of centres + basis + factor + path. Then the mean and the worst
     RMSE over the seeds.
@@ -306,9 +320,12 @@ def candidates_table(n, ks, mults, n_seeds):
     from skrbf._core._kernel import evaluate_tps
 
     G, truth = grid()
-    default = lf.CANDIDATES_PER_BASIS
+    default, default_min = lf.CANDIDATES_PER_BASIS, lf.MIN_CANDIDATES
+    if min_candidates is not None:
+        lf.MIN_CANDIDATES = min_candidates
     res = {}
-    print(f"# candidates per basis function at N={n}, {n_seeds} data seed(s)")
+    print(f"# candidates per basis function at N={n}, {n_seeds} data seed(s), "
+          f"floor min(4k, {lf.MIN_CANDIDATES})")  # fmt: skip
     print(f"# {'seed':>4} {'k':>4} {'c':>4} {'n_c':>5} {'true RMSE':>10} {'cpu s':>7}")
     try:
         for seed in range(n_seeds):
@@ -333,7 +350,7 @@ def candidates_table(n, ks, mults, n_seeds):
                     n_c = prob.basis.centers.shape[0]
                     print(f"# {seed:4d} {k:4d} {c:4g} {n_c:5d} {e:10.5f} {cpu:7.2f}", flush=True)
     finally:
-        lf.CANDIDATES_PER_BASIS = default
+        lf.CANDIDATES_PER_BASIS, lf.MIN_CANDIDATES = default, default_min
     print(f"# {'k':>4} {'c':>4} {'mean RMSE':>10} {'worst':>8} {'mean cpu s':>10}")
     for (k, c), v in sorted(res.items()):
         v = np.array(v)
@@ -427,10 +444,11 @@ def factor_table(n, k):
 def parts_table(n, k):
     """CPU seconds of each step of one rank-reduced GCV fit at N, BLAS and chunks on one thread.
 
-    Centres and basis, the held design, the data factor (Gram), pencil and
+    Centres and basis, the design, the data factor (Gram), pencil and
     path, the row pass (fit and hat diagonal at every row for the 30 rhos,
-    exact LOO, the no-information error; made up to ``ROW_PASS_MAX`` samples
-    for ``cv_results_``), the k-check; then the whole
+    exact LOO, the no-information error; made for ``cv_results_`` only up to
+    ``ROW_PASS_MAX`` samples with GCV), the k-check (computed when
+    ``k_check_`` is first read); then the whole
     ``ThinPlateSplineCV(n_basis=k, criterion="gcv").fit`` (threads allowed).
     """
     from threadpoolctl import threadpool_limits
@@ -459,19 +477,20 @@ def parts_table(n, k):
             centers=None, random_state=0))  # fmt: skip
         Xn = norm.apply(X)
         # one thread: default_n_threads() follows the BLAS limit
-        src = timed("design (held)", lambda: lr.RowSource(basis, Xn, y2, w, hold=True))
+        src = timed("design", lambda: lr.RowSource(basis, Xn, y2, w, hold=True))
         fac = timed("data factor (Gram) from it", lambda: lr.accumulate(src, n_threads=1))
         pc = timed("pencil", lambda: lr.pencil(fac, basis))
         rhos = lr.rho_grid(pc, 30)
         pf = timed("path (30 rhos)", lambda: lr.path(pc, rhos))
         g = unique_rows(X)[1]
         fitted, _ = lr.row_path(src, pc, pf, n_threads=1)
-        timed("row pass, all of it", lambda: lr.path_criteria(src, pc, pf, rhos, "absolute", g,
-                                                            n_threads=1))  # fmt: skip
+        in_fit = "" if n <= lf.ROW_PASS_MAX else " (not in a GCV fit)"
+        timed(f"row pass{in_fit}", lambda: lr.path_criteria(src, pc, pf, rhos, "absolute", g,
+                                                          n_threads=1))  # fmt: skip
         timed("  of which no-information error", lambda: no_information_error(
             "absolute", y2, np.transpose(fitted, (0, 2, 1))))  # fmt: skip
         prob = lf.LowRankProblem(basis, src, pc, norm, powers, C, k, fac)
-        timed("k-check", lambda: lf.k_check(prob, pf, 6, 0))
+        timed("k-check (on first read)", lambda: lf.k_check(prob, pf, 6, 0))
     ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=0).fit(X[:2000], y[:2000])
     timed("whole fit (threads allowed)", lambda: ThinPlateSplineCV(
         n_basis=k, criterion="gcv", random_state=0).fit(X, y))  # fmt: skip
@@ -505,6 +524,9 @@ def main(argv=None):
     parser.add_argument("--ks", type=int, nargs="+", default=[100, 120, 150])
     parser.add_argument("--mults", type=float, nargs="+", default=[2, 3, 4])
     parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument(
+        "--min-candidates", type=int, help="the candidates' floor for --candidates (default 200)"
+    )
     parser.add_argument(
         "--row-cost", action="store_true", help="only the per-row cost of each step (one core)"
     )
@@ -540,7 +562,7 @@ def main(argv=None):
         return
     if args.candidates:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
-        candidates_table(args.candidates, args.ks, args.mults, args.seeds)
+        candidates_table(args.candidates, args.ks, args.mults, args.seeds, args.min_candidates)
         return
     sizes = [10_000, 100_000] if args.quick else args.sizes
     from skrbf._tps_cv import CV_CRITERIA

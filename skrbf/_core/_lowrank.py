@@ -219,7 +219,7 @@ def _make_basis(Cn, powers, n_basis):
     Q2 = Q[:, m:]
     G = Q2.T @ tps_kernel(Cn) @ Q2
     G = 0.5 * (G + G.T)
-    e, U = linalg.eigh(G, check_finite=False)
+    e, U = linalg.eigh(G, driver="evd", check_finite=False)  # divide and conquer: fastest
     e, U = e[::-1], U[:, ::-1]
     r = n_c - m if n_basis is None else int(n_basis) - m
     e, U = e[:r], U[:, :r]
