@@ -448,3 +448,8 @@ def test_fitted_rows_equals_row_path():
         ref, _ = lr.row_path(src, pc, pf, idx, want_hat=False)
         assert_rel(lr.fitted_rows(src, pf.theta[:, 0, :], idx), ref[:, 0, :], 1e-12)
         assert_rel(lr.fitted_rows(src, pf.theta[:, 0, :]), lr.row_path(src, pc, pf)[0][:, 0], 1e-12)
+        # chunks on threads: the same bits as on one thread
+        np.testing.assert_array_equal(
+            lr.fitted_rows(src, pf.theta[:, 0, :], idx, n_threads=4),
+            lr.fitted_rows(src, pf.theta[:, 0, :], idx, n_threads=1),
+        )
