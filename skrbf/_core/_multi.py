@@ -330,7 +330,7 @@ def batched_kernel(Xn, *, gradient_factor=False):
     # gather (np.take, twice as fast as assigning both triangles)
     buf = np.empty((P, npair + 1))
     buf[:, npair] = _PHI_AT_ZERO
-    F = np.ones((P, n, n)) if gradient_factor else None  # n = 1: the diagonal only
+    F = np.ones((P, n, n)) if gradient_factor and not npair else None  # the diagonal only
     if npair:
         # row by row (pairs (i, j > i) are contiguous in the triangle's row
         # order): slices instead of a fancy-index gather, 2x faster

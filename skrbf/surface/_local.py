@@ -15,6 +15,8 @@ its fitted attributes from the kept pass at the end of ``fit``.
 """
 
 import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from numbers import Integral, Real
 from typing import NamedTuple
 
@@ -300,7 +302,29 @@ def _fit_chunks(selection, chunk_size):
             yield int(deg), sel[start : start + chunk_size]
 
 
-def _fit_heights(frames, selection, data_points, chunk_size, *, blend=False, full=True):
+def _in_order(work, tasks, n_threads):
+    """``work(task)`` for every task, the results yielded in task order.
+
+    On ``n_threads`` threads with at most ``2 * n_threads`` tasks in flight
+    (so that memory stays bounded by a few chunks), inline for one thread.
+    """
+    if n_threads <= 1:
+        for task in tasks:
+            yield work(task)
+        return
+    with ThreadPoolExecutor(max_workers=n_threads) as pool:
+        pending = deque()
+        for task in tasks:
+            pending.append(pool.submit(work, task))
+            if len(pending) >= 2 * n_threads:
+                yield pending.popleft().result()
+        while pending:
+            yield pending.popleft().result()
+
+
+def _fit_heights(
+    frames, selection, data_points, chunk_size, *, blend=False, full=True, n_threads=None
+):
     """Every point's height field at its ``(degree, rho)``; the smoothed points.
 
     Each point is projected onto its own height field, or, with ``blend``,
@@ -309,7 +333,10 @@ def _fit_heights(frames, selection, data_points, chunk_size, *, blend=False, ful
     :func:`_blend_weights` normalized by ``frames.blend_total``). The fits
     go ``chunk_size`` neighborhoods at a time and only their per-point
     results are kept. ``full=False`` computes only what the next pass
-    needs, the smoothed points.
+    needs, the smoothed points. The chunks run on ``n_threads`` threads
+    (``None``: :func:`~skrbf._core._kernel.default_n_threads`); what several
+    chunks add to (blended moves, normals) is added in chunk order, so the
+    results do not depend on the threads.
     """
     n = frames.radius.size
     smoothed = data_points.copy() if blend else np.empty((n, 3))
@@ -318,7 +345,10 @@ def _fit_heights(frames, selection, data_points, chunk_size, *, blend=False, ful
     neighbor = np.empty(n) if full else None
     by_nearest = _rows_by_nearest(frames.nearest) if full else None
     acc = BlendAccumulator(n, (3,)) if blend else None
-    for deg, part in _fit_chunks(selection, chunk_size):
+
+    def work(task):
+        # rows of this chunk only; returns what is summed over chunks
+        deg, part = task
         idx, L = local_rows(frames, data_points, part)
         out = stacked_fits(
             L[:, :, :2],
@@ -327,28 +357,40 @@ def _fit_heights(frames, selection, data_points, chunk_size, *, blend=False, ful
             deg,
             return_loo=full,
             return_gradient=full,
+            n_threads=1,
         )
         fitted = out[0]
+        moves = normals = None
         if blend:
             W = _blend_weights(L) / frames.blend_total[idx]
             move = (fitted - L[:, :, 2]) * frames.radius[part, None]  # (c, k)
-            acc.add(idx, W, move[:, :, None] * frames.basis[part, None, 2, :])
+            moves = (idx, W, move[:, :, None] * frames.basis[part, None, 2, :])
         else:
             center = L[:, 0, :].copy()
             center[:, 2] = fitted[:, 0]
             smoothed[part] = to_world(
                 center[:, None, :], frames.origin[part], frames.basis[part], frames.radius[part]
             )[:, 0, :]
-        if not full:
-            continue
-        _, lam, a, e, grad = out
-        loo[part] = e * frames.radius[part]
-        member_normals = _gradient_normals(frames.basis[part], grad)  # (p, k, 3)
-        for c in range(3):
-            normal_sum[:, c] += np.bincount(
-                idx.reshape(-1), weights=member_normals[..., c].reshape(-1), minlength=n
-            )
-        _neighbor_residuals(frames, data_points, part, L, lam, a, deg, by_nearest, neighbor)
+        if full:
+            _, lam, a, e, grad = out
+            loo[part] = e * frames.radius[part]
+            normals = (idx, _gradient_normals(frames.basis[part], grad))  # (p, k, 3)
+            # each point has one nearest neighbor: the rows written are the chunk's own
+            _neighbor_residuals(frames, data_points, part, L, lam, a, deg, by_nearest, neighbor)
+        return moves, normals
+
+    n_threads = default_n_threads() if n_threads is None else n_threads
+    with single_blas_thread():
+        results = _in_order(work, _fit_chunks(selection, chunk_size), n_threads)
+        for moves, normals in results:
+            if moves is not None:
+                acc.add(*moves)
+            if normals is not None:
+                idx, member_normals = normals
+                for c in range(3):
+                    normal_sum[:, c] += np.bincount(
+                        idx.reshape(-1), weights=member_normals[..., c].reshape(-1), minlength=n
+                    )
     if blend:
         smoothed += acc.out
     normals = None
