@@ -83,9 +83,12 @@ def make_problems(X, y, degree):
     fine &= np.isfinite(scale)
     Xn = D / np.where(fine, scale, 1.0)[:, None, None]
     K = batched_kernel(Xn)
-    if n > 1:  # repeated locations: make_problem merges them
-        iu, ju = np.triu_indices(n, 1)
-        same = np.all(Xn[:, iu] == Xn[:, ju], axis=-1).any(axis=1)
+    if n > 1:
+        # repeated locations (make_problem merges them): a repeated pair has
+        # squared distance 0, so phi(0) off the diagonal; those problems (and
+        # any whose pair's squared distance underflowed) go through
+        # make_problem, whose exact duplicate test decides
+        same = np.count_nonzero(K == _PHI_AT_ZERO, axis=(1, 2)) > n
         fine &= ~same
     Pm = polynomial_matrix(Xn, polynomial_powers(d, degree))
     ones = np.ones(n)
