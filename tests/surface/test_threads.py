@@ -1,0 +1,57 @@
+"""LocalTPSSmoother gives the same results, bit for bit, on any number of threads.
+
+The fits, the selection's decompositions, the blended selection's path fits,
+the frames and the outlier scores run in blocks on the threads of the
+process (``default_n_threads``); here the blocks are made small, so that
+every unit has many of them, and one thread is compared with three (more
+threads than blocks in flight, and than cores, on purpose).
+"""
+
+import numpy as np
+import pytest
+
+from skrbf._core import _kernel, _multi
+from skrbf.datasets import add_noise, make_surface_cloud
+from skrbf.surface import LocalTPSSmoother, _frames, _local
+
+
+@pytest.fixture(scope="module")
+def cloud():
+    clean = make_surface_cloud("torus", 500, random_state=0).points
+    return add_noise(clean, 1.0, random_state=1)
+
+
+def _fit(monkeypatch, points, n_threads, **params):
+    with monkeypatch.context() as m:
+        for module in (_kernel, _multi, _local, _frames):
+            m.setattr(module, "default_n_threads", lambda: n_threads)
+        m.setattr(_multi, "FIT_BLOCK", 16)
+        m.setattr(_multi, "SELECT_BLOCK", 8)
+        m.setattr(_local, "SELECT_BLOCK", 8)
+        m.setattr(_frames, "FRAME_CHUNK", 128)
+        sm = LocalTPSSmoother(20, n_select=120, chunk_size=70, random_state=0, **params)
+        return sm.fit(points)
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{}, {"blend": True}, {"n_passes": 2}, {"criterion": "gcv", "selection": "local"}],
+    ids=["default", "blend", "two passes", "local gcv"],
+)
+def test_same_results_on_one_and_three_threads(monkeypatch, cloud, params):
+    one = _fit(monkeypatch, cloud, 1, **params)
+    three = _fit(monkeypatch, cloud, 3, **params)
+    for name in (
+        "smoothed_points_",
+        "normals_",
+        "frame_normals_",
+        "outlier_score_",
+        "rho_",
+        "degree_",
+        "pass_scores_",
+    ):
+        np.testing.assert_array_equal(getattr(three, name), getattr(one, name), err_msg=name)
+    for degree, curve in one.selection_curves_.items():
+        np.testing.assert_array_equal(three.selection_curves_[degree], curve)
+    # the fitted surfaces too: transform refits the same problems
+    np.testing.assert_array_equal(three.transform(cloud[:50]), one.transform(cloud[:50]))
