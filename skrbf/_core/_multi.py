@@ -376,16 +376,16 @@ def _cholesky_solves(G, b):
     One ``posv`` call per problem (``potrf`` then ``potrs``: the same bits
     as the two calls, with half the calls' overhead).
     """
-    c = np.empty_like(b)
+    # right-hand sides by columns, so that bt[p].T is Fortran-ordered too and
+    # posv solves in place (no copy in and out per call)
+    bt = np.ascontiguousarray(np.swapaxes(b, -1, -2))
     failed = []
     for p in range(G.shape[0]):
         # G[p].T is the Fortran-ordered view of the symmetric G[p]: no copy
-        _, x, info = lapack.dposv(G[p].T, b[p], lower=1, overwrite_a=1)
+        info = lapack.dposv(G[p].T, bt[p].T, lower=1, overwrite_a=1, overwrite_b=1)[2]
         if info != 0:
             failed.append(p)
-            continue
-        c[p] = x
-    return c, np.asarray(failed, dtype=int)
+    return np.ascontiguousarray(np.swapaxes(bt, -1, -2)), np.asarray(failed, dtype=int)
 
 
 def _project(ns, K):
