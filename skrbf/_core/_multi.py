@@ -206,7 +206,7 @@ def _full_errors(problems, rhos, loss, inner=None, columns=None, n_threads=None)
             for c in rest:
                 out[c.column][p] = c.compute(fit, loss)
 
-    if callable(loss) or max(d.K.shape[0] for d in problems) > SMALL_SYSTEM:
+    if callable(loss) or max((d.K.shape[0] for d in problems), default=0) > SMALL_SYSTEM:
         # a user's loss function runs on the calling thread only; a large
         # problem keeps the BLAS threads of decompose
         for idx in blocks:
