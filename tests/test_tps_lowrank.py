@@ -346,3 +346,22 @@ def test_k_check_with_a_generator_instance_draws_at_fit_time():
         states.append(rng.randint(2**31))
     assert states[0] == states[1]
     assert reg._k_check._result is not None
+
+
+def test_gcv_row_pass_only_up_to_row_pass_max(monkeypatch):
+    # with GCV/REML the row-based columns are computed up to ROW_PASS_MAX
+    # samples and NaN beyond; the choice of rho is the same either way
+    from skrbf import _lowrank_fit as lf
+
+    X, y = data(1200, seed=6)
+    fits = {}
+    for limit in (1200, 1199):
+        monkeypatch.setattr(lf, "ROW_PASS_MAX", limit)
+        fits[limit] = ThinPlateSplineCV(criterion="gcv", n_basis=40, random_state=0).fit(X, y)
+    full, one_pass = fits[1200].cv_results_, fits[1199].cv_results_
+    for col in ("loo_error", "training_error", "no_information_error"):
+        assert np.isfinite(full[col]).all() and np.isnan(one_pass[col]).all()
+    # (the held design and the streamed one are blocked differently: rounding)
+    np.testing.assert_allclose(one_pass["gcv"], full["gcv"], rtol=1e-12)
+    assert fits[1199].best_index_ == fits[1200].best_index_
+    assert fits[1199].rho_ == pytest.approx(fits[1200].rho_, rel=1e-12)  # the grid: same
