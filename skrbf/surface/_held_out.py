@@ -32,14 +32,24 @@ from sklearn.base import clone
 from sklearn.utils import check_random_state
 
 from .._core._blend import patch_weight
-from ._frames import to_local
+from ._frames import local_frames, to_local
 
-__all__ = ["blended_moves_at", "fit_neighbor_sizes_held_out", "held_out_split"]
+__all__ = [
+    "HELD_OUT_FRACTION",
+    "blended_moves_at",
+    "fit_neighbor_sizes_held_out",
+    "held_out_error",
+    "held_out_split",
+    "reference_directions",
+]
 
 #: Candidate fits per query point of :func:`blended_moves_at`: its this many
 #: times ``k`` nearest fitted points (a fit's patch covers a point only
 #: when the point is about as near as the fit's farthest member).
 CANDIDATE_FACTOR = 2
+
+#: Share of the distinct points held out by ``neighbor_selection="held_out"``.
+HELD_OUT_FRACTION = 0.1
 
 #: Query points per chunk of :func:`blended_moves_at`.
 QUERY_CHUNK = 1000
@@ -58,7 +68,7 @@ def _common_direction(b, M):
     return t, n
 
 
-def blended_moves_at(frames, selection, data_points, query, fits, heights_at):
+def blended_moves_at(frames, selection, data_points, query, fits, heights_at, direction=None):
     """Moves of ``query`` points onto the blended surface of the fits, along one direction.
 
     Parameters
@@ -76,6 +86,11 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at):
     heights_at : callable
         ``(local, coef, poly, degree, uv) -> heights`` of those fits at
         ``uv`` ``(q, 1, 2)``.
+    direction : ndarray of shape (m, 3) or None
+        Unit directions, one per query point, along which to measure
+        (:func:`_crossings`): each fit's crossing of the line ``x + t r``,
+        blended with the weights. ``None``: the common direction of the
+        fits' normals.
 
     Returns
     -------
@@ -108,6 +123,21 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at):
         keep = w > 0
         pi, r, j, loc, w = pi[keep], r[keep], j[keep], loc[keep], w[keep]
         s = heights_at(local[r], coef[r], poly[r], selection.degree[j], loc[:, None, :2])[:, 0]
+        if direction is not None:
+            d = np.einsum("pc,pac->pa", direction[start : start + m][pi], frames.basis[j])
+            ok = np.abs(d[:, 2]) > 0.1  # the line is not near-parallel to the fit's plane
+            pi, r, j, loc, w, s, d = (a[ok] for a in (pi, r, j, loc, w, s, d))
+            deg = selection.degree[j]
+            t = _crossings(local[r], coef[r], poly[r], deg, loc, s, d, heights_at)
+            t = t * frames.radius[j]
+            tot = np.bincount(pi, weights=w, minlength=m)
+            cov = tot > 0
+            tt = np.bincount(pi, weights=w * t, minlength=m)
+            out = np.zeros((m, 3))
+            out[cov] = (tt[cov] / tot[cov])[:, None] * direction[start : start + m][cov]
+            moves[start : start + m] = out
+            covered[start : start + m] = cov
+            continue
         normal = frames.basis[j, 2]
         move = (s - loc[:, 2]) * frames.radius[j]
         b = np.stack(
@@ -130,6 +160,38 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at):
     return moves, covered
 
 
+def _crossings(local, coef, poly, degree, loc, s0, d, heights_at):
+    """Where the lines ``loc + tau d`` cross the height fields (frame units): ``tau``.
+
+    One secant step from ``tau0 = (s0 - w) / d_w`` (``s0`` the height at
+    ``loc``'s ``(u, v)``): the height field is taken as linear along the
+    line between ``loc`` and the first guess.
+    """
+    w = loc[:, 2]
+    tau0 = (s0 - w) / d[:, 2]
+    s1 = heights_at(local, coef, poly, degree, (loc[:, :2] + tau0[:, None] * d[:, :2])[:, None])
+    s1 = s1[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.where(tau0 != 0, (s1 - s0) / tau0, 0.0)
+        tau = np.where(tau0 != 0, (s0 - w) / (d[:, 2] - g), 0.0)
+    bad = ~np.isfinite(tau) | (np.abs(d[:, 2] - g) < 0.1)
+    tau[bad] = tau0[bad]
+    return tau
+
+
+def reference_directions(kept_points, query, k):
+    """PCA normals ``(m, 3)`` of the ``k`` nearest ``kept_points`` of each query point.
+
+    One direction per held-out point, the same for every neighborhood size
+    compared: measured along it, an estimate tilted against the true
+    surface does not look closer to the point (the perpendicular distance
+    to a tilted plane is shorter than the offset along the true normal).
+    """
+
+    _, idx = cKDTree(kept_points).query(query, k=min(k, kept_points.shape[0]))
+    return local_frames(kept_points, idx.reshape(query.shape[0], -1))[1][:, 2]
+
+
 def held_out_split(n_points, fraction, random_state):
     """Boolean mask ``(n_points,)`` of ``round(fraction * n_points)`` held-out points.
 
@@ -144,7 +206,7 @@ def held_out_split(n_points, fraction, random_state):
     return mask
 
 
-def held_out_error(fitted, points):
+def held_out_error(fitted, points, direction=None):
     """Mean ``|t|`` (world units) of ``points`` over the blended surface of ``fitted``.
 
     ``fitted``: a fitted :class:`~._local.LocalTPSSmoother` (one smoother,
@@ -162,6 +224,7 @@ def held_out_error(fitted, points):
         np.asarray(points, dtype=float) / unit,
         fitted._fits,
         _heights_at,
+        direction,
     )
     if not covered.any():
         raise ValueError("no held-out point lies within a fitted patch.")
@@ -183,11 +246,12 @@ def fit_neighbor_sizes_held_out(smoother, X, sizes, fraction=0.1):
 
     Xd = _distinct_points(X)[0]
     held = held_out_split(Xd.shape[0], fraction, smoother.random_state)
+    direction = reference_directions(Xd[~held], Xd[held], max(sizes))
     scores = []
     for k in sizes:
         kk = max(4, round(k * (1.0 - fraction)))
         sub = clone(smoother).set_params(n_neighbors=kk, neighbor_sizes=None)
-        score = held_out_error(sub.fit(Xd[~held]), Xd[held])
+        score = held_out_error(sub.fit(Xd[~held]), Xd[held], direction)
         scores.append(score)
         smoother._log(f"n_neighbors={k} ({kk} of the kept points): held-out error {score:.6g}")
     best = sizes[int(np.argmin(scores))]

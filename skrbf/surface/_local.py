@@ -44,6 +44,7 @@ from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
 from ._frames import FRAME_CHUNK, Frames, build_frames, local_rows, to_local, to_world
+from ._held_out import HELD_OUT_FRACTION, fit_neighbor_sizes_held_out
 from ._neighbor_sizes import check_neighbor_sizes, fit_neighbor_sizes
 
 __all__ = ["LocalTPSSmoother"]
@@ -729,7 +730,19 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         Costs one fit per size. ``None``: ``n_neighbors``. The criterion
         leaves each point out of the fits but not out of the PCA frames,
         so when the noise is comparable to the point spacing it can favor
-        sizes too small (measured in :ref:`surface_benchmark`).
+        sizes too small (measured in :ref:`surface_benchmark`); see
+        ``neighbor_selection``.
+    neighbor_selection : {"criterion", "held_out"}, default="criterion"
+        How ``neighbor_sizes`` are compared: by that criterion, or by the
+        error of held-out points: 10% of the distinct points (drawn from
+        ``random_state``) are left out of everything (neighborhoods,
+        frames, passes, the choice of rho and degree), a smoother with
+        ``0.9 * k`` neighbors (the same extent at the kept density) is
+        fitted to the others for each size, and each held-out point's
+        distance to the blended surface of its fits (their moves combined
+        along one common direction) is averaged; the chosen size is then
+        fitted to all points (one fit per size and one more). Not with
+        ``degree="average"``.
     outlier_threshold : float, default=4.0
         ``outlier_mask_`` flags the points whose ``outlier_score_`` exceeds
         this (in units of the estimated local noise standard deviation: 4
@@ -812,7 +825,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         Only with ``neighbor_sizes``: the chosen neighborhood size.
     neighbor_scores_ : dict of int to float
         Only with ``neighbor_sizes``: the criterion of each size (world
-        units; the smallest was chosen).
+        units; the smallest was chosen), or with
+        ``neighbor_selection="held_out"`` its held-out error.
     n_features_in_ : int
         Always 3.
 
@@ -848,6 +862,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "store_curves": ["boolean"],
         "blend": ["boolean"],
         "neighbor_sizes": [None, "array-like"],
+        "neighbor_selection": [StrOptions({"criterion", "held_out"})],
         "outlier_threshold": [Interval(Real, 0, None, closed="left")],
         "chunk_size": [Interval(Integral, 1, None, closed="left")],
         "n_jobs": [Integral, None],
@@ -870,6 +885,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         store_curves=False,
         blend=False,
         neighbor_sizes=None,
+        neighbor_selection="criterion",
         outlier_threshold=4.0,
         chunk_size=2000,
         n_jobs=None,
@@ -888,6 +904,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.store_curves = store_curves
         self.blend = blend
         self.neighbor_sizes = neighbor_sizes
+        self.neighbor_selection = neighbor_selection
         self.outlier_threshold = outlier_threshold
         self.chunk_size = chunk_size
         self.n_jobs = n_jobs
@@ -1083,7 +1100,15 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     def _fit_neighbor_sizes(self, X):
         """``neighbor_sizes``: the fitted smoother of the size with the smallest criterion."""
         sizes = check_neighbor_sizes(self.neighbor_sizes, X.shape[0])
-        best, scores = fit_neighbor_sizes(self, X, sizes)
+        if self.neighbor_selection == "held_out":
+            if self.degree == "average":
+                raise ValueError(
+                    "neighbor_selection='held_out' scores the blended surface of one smoother; "
+                    "it does not support degree='average'."
+                )
+            best, scores = fit_neighbor_sizes_held_out(self, X, sizes, HELD_OUT_FRACTION)
+        else:
+            best, scores = fit_neighbor_sizes(self, X, sizes)
         params = best.get_params(deep=False)
         self.__dict__.update({k: v for k, v in vars(best).items() if k not in params})
         self.n_neighbors_ = best.n_neighbors

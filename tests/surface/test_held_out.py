@@ -13,6 +13,7 @@ from skrbf.surface._held_out import (
     fit_neighbor_sizes_held_out,
     held_out_error,
     held_out_split,
+    reference_directions,
 )
 from skrbf.surface._local import _heights_at
 
@@ -93,6 +94,30 @@ def test_plane_moves_are_the_heights_exactly():
     assert held_out_error(sm, query) == pytest.approx(np.abs(query[:, 2]).mean(), rel=1e-9)
 
 
+def test_plane_crossings_along_given_directions_are_exact():
+    """Along a tilted direction the crossing of a plane is ``-z / r_z`` (one secant step)."""
+    rng = np.random.default_rng(5)
+    pts = np.column_stack([rng.uniform(-1, 1, (300, 2)), np.zeros(300)])
+    query = np.column_stack([rng.uniform(-0.4, 0.4, (15, 2)), rng.normal(scale=0.05, size=15)])
+    r = rng.normal(size=(15, 3)) * [0.3, 0.3, 1.0]
+    r /= np.linalg.norm(r, axis=1, keepdims=True)
+    sm = LocalTPSSmoother(n_neighbors=20, degree=1, n_passes=1, random_state=0).fit(pts)
+    kept = sm._pass
+    moves, covered = blended_moves_at(
+        kept.frames, kept.selection, sm._data_scaled, query, sm._fits, _heights_at, r
+    )
+    assert covered.all()
+    np.testing.assert_allclose(moves, (-query[:, 2] / r[:, 2])[:, None] * r, atol=1e-10)
+    np.testing.assert_allclose((query + moves)[:, 2], 0.0, atol=1e-10)
+
+
+def test_reference_directions_are_the_normals_of_a_plane():
+    rng = np.random.default_rng(6)
+    pts = np.column_stack([rng.uniform(-1, 1, (200, 2)), np.zeros(200)])
+    r = reference_directions(pts, pts[:10] + [0.0, 0.0, 0.1], 30)
+    np.testing.assert_allclose(np.abs(r[:, 2]), 1.0, atol=1e-12)
+
+
 def test_common_direction_of_equal_normals_is_the_mean_move():
     n = np.array([0.0, 0.6, 0.8])
     w = np.array([0.2, 0.5, 0.3])
@@ -133,10 +158,31 @@ def test_sizes_scored_on_the_same_held_out_points_then_refitted():
     sm = LocalTPSSmoother(blend=True, random_state=0)
     fitted, scores = fit_neighbor_sizes_held_out(sm, noisy, (20, 40), fraction=0.1)
     held = held_out_split(400, 0.1, 0)
+    r = reference_directions(noisy[~held], noisy[held], 40)
     for k, score in zip((20, 40), scores, strict=True):
         sub = LocalTPSSmoother(n_neighbors=round(k * 0.9), blend=True, random_state=0)
-        assert score == pytest.approx(held_out_error(sub.fit(noisy[~held]), noisy[held]))
+        assert score == pytest.approx(held_out_error(sub.fit(noisy[~held]), noisy[held], r))
     best = (20, 40)[int(np.argmin(scores))]
     assert fitted.n_neighbors == best
     ref = LocalTPSSmoother(n_neighbors=best, blend=True, random_state=0).fit(noisy)
     np.testing.assert_array_equal(fitted.smoothed_points_, ref.smoothed_points_)
+
+
+def test_smoother_parameter_uses_the_held_out_sizes():
+    _, noisy = _paraboloid(400, seed=4)
+    sm = LocalTPSSmoother(
+        blend=True, neighbor_sizes=(40, 20), neighbor_selection="held_out", random_state=0
+    ).fit(noisy)
+    fitted, scores = fit_neighbor_sizes_held_out(
+        LocalTPSSmoother(blend=True, random_state=0), noisy, (20, 40), fraction=0.1
+    )
+    assert sm.n_neighbors_ == fitted.n_neighbors
+    assert sm.neighbor_scores_ == dict(zip((20, 40), scores.tolist(), strict=True))
+    np.testing.assert_array_equal(sm.smoothed_points_, fitted.smoothed_points_)
+
+
+def test_held_out_sizes_refuse_the_degree_average():
+    _, noisy = _paraboloid(200)
+    sm = LocalTPSSmoother(degree="average", neighbor_sizes=(20, 30), neighbor_selection="held_out")
+    with pytest.raises(ValueError, match="degree='average'"):
+        sm.fit(noisy)
