@@ -152,9 +152,9 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at, di
             1,
         ).reshape(m, 3, 3)
         cov = np.bincount(pi, minlength=m) > 0
-        t, direction = _common_direction(b[cov], M[cov])
+        t, common = _common_direction(b[cov], M[cov])
         out = np.zeros((m, 3))
-        out[cov] = t[:, None] * direction
+        out[cov] = t[:, None] * common
         moves[start : start + m] = out
         covered[start : start + m] = cov
     return moves, covered

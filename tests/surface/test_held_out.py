@@ -186,3 +186,18 @@ def test_held_out_sizes_refuse_the_degree_average():
     sm = LocalTPSSmoother(degree="average", neighbor_sizes=(20, 30), neighbor_selection="held_out")
     with pytest.raises(ValueError, match="degree='average'"):
         sm.fit(noisy)
+
+
+@pytest.mark.parametrize("given", [False, True])
+def test_moves_do_not_depend_on_the_query_chunks(monkeypatch, given):
+    _, noisy = _paraboloid(300, seed=7)
+    held = held_out_split(300, 0.1, 1)
+    sm = LocalTPSSmoother(n_neighbors=20, blend=True, random_state=0).fit(noisy[~held])
+    r = reference_directions(noisy[~held], noisy[held], 30) if given else None
+    kept = sm._pass
+    args = (kept.frames, kept.selection, sm._data_scaled, noisy[held], sm._fits, _heights_at, r)
+    whole = blended_moves_at(*args)
+    monkeypatch.setattr(_held_out, "QUERY_CHUNK", 7)
+    chunked = blended_moves_at(*args)
+    np.testing.assert_array_equal(whole[1], chunked[1])
+    np.testing.assert_allclose(whole[0], chunked[0], rtol=1e-12, atol=1e-15)
