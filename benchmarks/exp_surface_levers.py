@@ -19,6 +19,15 @@ Variants (``--variants``, comma-separated):
   every fit evaluates the same points, so the scores are paired), no ground
   truth; the ratios of every candidate ``k`` are printed as well, for
   reference;
+- ``blend_heldout``: ``blend=True``, ``n_neighbors`` chosen from ``--ks``
+  by the error of held-out points (``neighbor_selection="held_out"``: 10%
+  of the points left out of everything, a smoother with ``0.9 k``
+  neighbors fitted to the rest for each ``k``, each held-out point's
+  distance to the blended surface along a reference direction, the PCA
+  normal of its ``max(ks)`` nearest kept points); printed per ``k``: that
+  error, the same along the fits' common direction, and the kept points'
+  ratio (ground truth, for reference); then the chosen size's fit to all
+  points;
 - a suffix ``_w`` on a ``blend`` variant (``blend_w``, ``blend_k100_w``,
   ``blend_autok_w``): distance weights in every local fit,
   ``exp(-(q / --width)**2)`` with ``q`` a member's tangent-plane distance
@@ -42,6 +51,12 @@ from skrbf._core._fit import group_sums
 from skrbf._core._multi import make_problems
 from skrbf._core._path import decompose, path_fit_criteria
 from skrbf.surface import LocalTPSSmoother, _local
+from skrbf.surface._held_out import (
+    HELD_OUT_FRACTION,
+    held_out_error,
+    held_out_split,
+    reference_directions,
+)
 
 #: Width of the distance weights of the ``_w`` variants (``--width``).
 WIDTH = [0.6]
@@ -147,7 +162,36 @@ def _line(cloud, name, m, dt, detail):
     )
 
 
+def run_held_out(cloud, ks, extra, out=print):
+    """``blend_heldout``: each size's held-out error, then the chosen size on all points."""
+    X = cloud.noisy
+    held = held_out_split(X.shape[0], HELD_OUT_FRACTION, 0)
+    ref = reference_directions(X[~held], X[held], max(ks))
+    base = cloud.surface_distance(X[~held]).mean()
+    scores = []
+    for k in ks:
+        kk = max(4, round(k * (1 - HELD_OUT_FRACTION)))
+        t0 = time.perf_counter()
+        sm = LocalTPSSmoother(n_neighbors=kk, blend=True, random_state=0, **extra).fit(X[~held])
+        score = held_out_error(sm, X[held], ref)
+        scores.append(score)
+        common = held_out_error(sm, X[held])
+        kept = cloud.surface_distance(sm.smoothed_points_).mean() / base
+        out(
+            f"{cloud.name:<24}   (blend_heldout k={k}: {kk} of the kept points) held-out "
+            f"{score:.6g} (common direction {common:.6g}), kept ratio {kept:.3f} "
+            f"({time.perf_counter() - t0:.0f} s) {_describe(sm)}",
+            flush=True,
+        )
+    best = ks[int(np.argmin(scores))]
+    smoother, pts, dt = _fit(cloud, True, best, extra)
+    out(_line(cloud.name, "blend_heldout", cloud.metrics(pts), dt, _describe(smoother)), flush=True)
+
+
 def run_variant(cloud, variant, ks, extra, out=print):
+    if variant == "blend_heldout":
+        run_held_out(cloud, ks, extra, out)
+        return
     blend, k, weighted = _spec(variant)
     if k != "auto":
         smoother, pts, dt = _fit(cloud, blend, k, extra, weighted)

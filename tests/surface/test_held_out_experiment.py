@@ -1,0 +1,41 @@
+"""The held-out size choice of benchmarks/exp_surface_levers.py on a tiny cloud."""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
+if not (BENCHMARKS / "exp_surface_levers.py").is_file():  # an installed package
+    pytest.skip("benchmarks/ is not next to the tests", allow_module_level=True)
+sys.path.insert(0, str(BENCHMARKS))
+
+import _surface_peers as sp  # noqa: E402
+import exp_surface_levers as levers  # noqa: E402
+
+from skrbf.surface import LocalTPSSmoother  # noqa: E402
+
+
+def test_blend_heldout_prints_each_size_then_the_choice_on_all_points():
+    (cloud,) = sp.clouds([], ["torus"], [1.0], 800)
+    lines = []
+    levers.run_variant(
+        cloud, "blend_heldout", [20, 40], {"n_passes": 1}, out=lambda s, **_: lines.append(s)
+    )
+    assert len(lines) == 3
+    assert "blend_heldout k=20: 18 of the kept points" in lines[0]
+    assert "blend_heldout k=40: 36 of the kept points" in lines[1]
+    scores = [float(line.split("held-out ")[1].split()[0]) for line in lines[:2]]
+    chosen = (20, 40)[int(np.argmin(scores))]
+    assert lines[2].split()[3] == "blend_heldout"
+    assert f"k{chosen} " in lines[2]
+    ref = LocalTPSSmoother(
+        blend=True,
+        neighbor_sizes=(20, 40),
+        neighbor_selection="held_out",
+        n_passes=1,
+        random_state=0,
+    ).fit(cloud.noisy)
+    assert ref.n_neighbors_ == chosen
+    np.testing.assert_allclose(list(ref.neighbor_scores_.values()), scores, rtol=1e-5)
