@@ -39,3 +39,15 @@ def test_blend_heldout_prints_each_size_then_the_choice_on_all_points():
     ).fit(cloud.noisy)
     assert ref.n_neighbors_ == chosen
     np.testing.assert_allclose(list(ref.neighbor_scores_.values()), scores, rtol=1e-5)
+
+
+def test_criterion_bias_experiment_on_a_tiny_plane():
+    import exp_surface_criterion_bias as bias
+
+    lines = []
+    rows = bias.run(400, 1.0, [12], out=lambda s, **_: lines.append(s))
+    assert [r[:2] for r in rows] == [(12, 1), (12, 2)]
+    assert len(lines) == 2
+    for _, _, score, ref, common, ratio in rows:
+        assert np.isfinite([score, ref, common]).all()
+        assert 0.0 < ratio < 1.0  # the smoothing brings the points closer to the plane
