@@ -28,6 +28,11 @@ Variants (``--variants``, comma-separated):
   error, the same along the fits' common direction, and the kept points'
   ratio (ground truth, for reference); then the chosen size's fit to all
   points;
+- ``jetK`` (e.g. ``jet400``): not skrbf's smoother but the least-squares
+  quadric ("jet") in the PCA frame of each point's ``K`` nearest
+  neighbors, the point projected onto it: how the accuracy of a local
+  fit grows with the neighborhood size on a smooth shape (a quadric costs
+  ``O(K)`` per point, a local thin plate spline ``O(K**3)``);
 - a suffix ``_w`` on a ``blend`` variant (``blend_w``, ``blend_k100_w``,
   ``blend_autok_w``): distance weights in every local fit,
   ``exp(-(q / --width)**2)`` with ``q`` a member's tangent-plane distance
@@ -46,11 +51,13 @@ import time
 
 import numpy as np
 from _surface_peers import clouds
+from scipy.spatial import cKDTree
 
 from skrbf._core._fit import group_sums
 from skrbf._core._multi import make_problems
 from skrbf._core._path import decompose, path_fit_criteria
 from skrbf.surface import LocalTPSSmoother, _local
+from skrbf.surface._frames import local_frames, to_local, to_world
 from skrbf.surface._held_out import (
     HELD_OUT_FRACTION,
     held_out_error,
@@ -188,7 +195,31 @@ def run_held_out(cloud, ks, extra, out=print):
     out(_line(cloud.name, "blend_heldout", cloud.metrics(pts), dt, _describe(smoother)), flush=True)
 
 
+def jet_smooth(points, k, chunk=2000):
+    """Each point projected onto the least-squares quadric of its ``k`` nearest (PCA frame)."""
+    _, idx_all = cKDTree(points).query(points, k=k)
+    out = np.empty_like(points)
+    for start in range(0, points.shape[0], chunk):
+        idx = idx_all[start : start + chunk]
+        origin, basis, radius = local_frames(points, idx)
+        L = to_local(points, idx, origin, basis, radius)
+        u, v = L[..., 0], L[..., 1]
+        P = np.stack([np.ones_like(u), u, v, u * u, u * v, v * v], axis=-1)
+        Pt = np.swapaxes(P, 1, 2)
+        coef = np.linalg.solve(Pt @ P, Pt @ L[..., 2:3])[..., 0]
+        own = L[:, 0].copy()
+        own[:, 2] = np.einsum("pm,pm->p", P[:, 0], coef)
+        out[start : start + chunk] = to_world(own[:, None], origin, basis, radius)[:, 0]
+    return out
+
+
 def run_variant(cloud, variant, ks, extra, out=print):
+    if variant.startswith("jet") and variant[3:].isdigit():
+        t0 = time.perf_counter()
+        pts = jet_smooth(cloud.noisy, int(variant[3:]))
+        dt = time.perf_counter() - t0
+        out(_line(cloud.name, variant, cloud.metrics(pts), dt, "least-squares quadric"), flush=True)
+        return
     if variant == "blend_heldout":
         run_held_out(cloud, ks, extra, out)
         return

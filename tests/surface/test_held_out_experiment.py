@@ -51,3 +51,14 @@ def test_criterion_bias_experiment_on_a_tiny_plane():
     for _, _, score, ref, common, ratio in rows:
         assert np.isfinite([score, ref, common]).all()
         assert 0.0 < ratio < 1.0  # the smoothing brings the points closer to the plane
+
+
+def test_jet_variant_reproduces_a_plane_and_smooths_the_torus():
+    rng = np.random.default_rng(0)
+    plane = np.column_stack([rng.uniform(-1, 1, (200, 2)), np.zeros(200)])
+    np.testing.assert_allclose(levers.jet_smooth(plane, 20)[:, 2], 0.0, atol=1e-12)
+    (cloud,) = sp.clouds([], ["torus"], [1.0], 800)
+    lines = []
+    levers.run_variant(cloud, "jet30", [], {}, out=lambda s, **_: lines.append(s))
+    assert len(lines) == 1 and lines[0].split()[3] == "jet30"
+    assert float(lines[0].split()[4]) < 1.0
