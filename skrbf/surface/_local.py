@@ -728,8 +728,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         the blended output's leave-one-out error at the same evaluation
         points for every size) is kept; ``n_neighbors`` is then ignored.
         Costs one fit per size. ``None``: ``n_neighbors``. The criterion
-        leaves each point out of the fits but not out of the PCA frames,
-        so when the noise is comparable to the point spacing it can favor
+        leaves each point out of the fits but not out of the neighborhoods
+        and PCA frames, so when the noise is comparable to the point spacing it can favor
         sizes too small (measured in :ref:`surface_benchmark`); see
         ``neighbor_selection``.
     neighbor_selection : {"criterion", "held_out"}, default="criterion"
