@@ -31,6 +31,9 @@ def client():
             silence_logs=logging.ERROR,
         )
     client = distributed.Client(cluster)
+    # Under load the workers may register after the client connects; joblib's
+    # Dask backend would then see no cores and run the tasks in this process.
+    client.wait_for_workers(2, timeout=120)
     try:
         yield client
     finally:
