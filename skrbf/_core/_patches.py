@@ -41,7 +41,13 @@ except ImportError:  # pragma: no cover - other scipy layouts: the public functi
     _pdist_sq = _to_square = None
 
 from ._blend import member_weights, patch_weight
-from ._kernel import polynomial_matrix, polynomial_powers, single_blas_thread, tps_from_sqdist
+from ._kernel import (
+    polynomial_matrix,
+    polynomial_powers,
+    single_blas_thread,
+    tps_from_sqdist,
+    tps_kernel,
+)
 from ._linalg import (
     NullSpace,
     lift,
@@ -526,6 +532,11 @@ def _pair_q2(centers, radii, Xq, patch, query):
     return np.einsum("ek,ek->e", diff, diff) / np.square(radii[patch])
 
 
+#: :func:`evaluate_patches` groups the pairs by patch when there are at least
+#: this many per patch on average.
+BY_PATCH_PAIRS = 32
+
+
 def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, chunk=2**22):
     """Values of patch splines at queries, one per pair: ``(E, t)``.
 
@@ -533,14 +544,29 @@ def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, ch
     ``coef (P, n, t)``, ``poly_coef (P, m, t)``, ``frames`` the patches'
     :class:`LocalFrames`, ``patch (E,)`` and ``Xq (E, d)`` the pairs'
     patches and query points (global coordinates). ``chunk`` bounds the
-    scratch entries (pairs times members) per block.
+    scratch entries (pairs times members) per block. With at least
+    :data:`BY_PATCH_PAIRS` pairs per patch the pairs are grouped by patch
+    (one kernel block per patch), else the members are gathered per pair.
     """
     E = patch.size
-    n = Xm_local.shape[1]
+    P, n = Xm_local.shape[:2]
     t = coef.shape[-1]
     out = np.empty((E, t))
     powers = polynomial_powers(Xq.shape[1], degree)
     rows = max(1, chunk // max(n, 1))
+    if E >= BY_PATCH_PAIRS * P:
+        # Many queries per patch (maps): one kernel block per patch against its
+        # members, instead of gathering the members of every pair.
+        order = np.argsort(patch, kind="stable")
+        bounds = np.searchsorted(patch[order], np.arange(P + 1))
+        for p in np.flatnonzero(np.diff(bounds)).tolist():
+            sel = order[bounds[p] : bounds[p + 1]]
+            for start in range(0, sel.size, rows):
+                e = sel[start : start + rows]
+                xl = (np.take(Xq, e, axis=0) - frames.shift[p]) / frames.scale[p]
+                phi = tps_kernel(xl, Xm_local[p])  # (e, n): cdist, threaded when large
+                out[e] = phi @ coef[p] + polynomial_matrix(xl, powers) @ poly_coef[p]
+        return out
     for start in range(0, E, rows):
         sl = slice(start, min(start + rows, E))
         p = patch[sl]

@@ -86,3 +86,23 @@ def test_patch_kernels_public_fallback(monkeypatch):
     fast = patch_kernels(Xl)
     monkeypatch.setattr(_patches, "_pdist_sq", None)
     assert_array_equal(patch_kernels(Xl), fast)
+
+
+@pytest.mark.parametrize("t", [1, 2])
+def test_evaluate_patches_by_patch_equals_by_pair(monkeypatch, t):
+    from skrbf._core import _patches
+    from skrbf._core._patches import evaluate_patches, local_frames
+
+    rng = np.random.default_rng(4)
+    P, n = 6, 15
+    Xm = rng.uniform(size=(P, n, 2))
+    frames = local_frames(Xm)
+    Xl = (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
+    coef, poly = rng.standard_normal((P, n, t)), rng.standard_normal((P, 3, t))
+    patch = rng.integers(0, P - 1, size=400)  # the last patch has no pair
+    Xq = rng.uniform(size=(400, 2))
+    monkeypatch.setattr(_patches, "BY_PATCH_PAIRS", 10**9)
+    by_pair = evaluate_patches(Xl, coef, poly, 1, frames, patch, Xq, chunk=7 * n)
+    monkeypatch.setattr(_patches, "BY_PATCH_PAIRS", 1)
+    by_patch = evaluate_patches(Xl, coef, poly, 1, frames, patch, Xq, chunk=7 * n)
+    assert_allclose(by_patch, by_pair, rtol=1e-12, atol=1e-12)
