@@ -694,7 +694,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         weights of its members; ``"gcv"``: its own GCV); ``cv_results_``
         then still holds the global curves and ``best_error_`` is the
         blended criterion of the per-patch fit.
-    n_select : int or None, default=3000
+    n_select : int or None, default=5000
         Evaluate the criteria on about this many training points (all when
         fewer, or ``None``): runs of neighbouring k-d tree cells spread evenly
         over the data, with every patch that weighs them, so the blended
@@ -779,7 +779,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         criterion="loo",
         loss="absolute",
         rho_selection="global",
-        n_select=3000,
+        n_select=5000,
         n_jobs=None,
     ):
         self.rhos = rhos
