@@ -12,8 +12,7 @@ from numbers import Integral, Real
 from typing import NamedTuple
 
 import numpy as np
-from joblib._parallel_backends import LokyBackend
-from joblib.parallel import get_active_backend
+from joblib import effective_n_jobs
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.parallel import Parallel, delayed
@@ -250,19 +249,18 @@ def _local_rhos(rhos, prep):
 def _parallel(n_jobs):
     """An ordered generator of task results: accumulated in task order, whatever runs them.
 
-    ``n_jobs=None`` outside a ``joblib.parallel_config`` that sets a backend
-    or ``n_jobs``: the blocks run on threads of this process, as many as
+    When joblib would run the blocks one after another (``n_jobs`` or the
+    ``joblib.parallel_config`` in force resolve to one worker), they run on
+    skrbf's own threads instead, as many as
     :func:`~._core._kernel.default_n_threads` (the process's CPUs, at most
     the BLAS thread limit in force), the way BLAS would use the cores: the
     kernels (numpy, scipy's ``pdist``) and the batched LAPACK calls release
     the GIL, and each block runs BLAS on one thread.
     """
-    if n_jobs is None:
-        backend, config_jobs = get_active_backend()
-        if config_jobs is None and isinstance(backend, LokyBackend):
-            n = default_n_threads()
-            if n > 1:
-                return Parallel(n_jobs=n, prefer="threads", return_as="generator")
+    if effective_n_jobs(n_jobs) == 1:
+        n = default_n_threads()
+        if n > 1:
+            return Parallel(n_jobs=n, backend="threading", return_as="generator")
     return Parallel(n_jobs=n_jobs, return_as="generator")
 
 
@@ -488,13 +486,14 @@ _SHARED_PARAMETERS = """
         centre over its radius: ``(1 - q**2)**2`` (C^1 at the rim) or
         Wendland's C^2 ``(1 - q)**4 (4 q + 1)``.
     n_jobs : int, default=None
-        joblib workers over blocks of patches. ``None``: the blocks run on
-        threads of this process (one per CPU, at most the BLAS thread limit
-        in force, e.g. ``threadpoolctl.threadpool_limits(1)`` for one),
-        unless in a ``joblib.parallel_config`` context. The blocks are fixed and their
-        results added in order, so results are identical for every
-        ``n_jobs``, and under joblib's Dask backend (the blocks then run as
-        tasks on the cluster's workers).
+        joblib workers over blocks of patches. ``None`` means 1 unless in a
+        ``joblib.parallel_config`` context; ``-1`` means all processors.
+        When that is one worker, the blocks run on skrbf's own threads, as
+        BLAS does: one per CPU, at most the BLAS thread limit in force
+        (``threadpoolctl.threadpool_limits(1)`` keeps them on one). The
+        blocks are fixed and their results added in order, so results are
+        identical for every ``n_jobs``, and under joblib's Dask backend (the
+        blocks then run as tasks on the cluster's workers).
 """
 
 

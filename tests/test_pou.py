@@ -1,9 +1,12 @@
 """PartitionOfUnityTPSRegressor / PartitionOfUnityTPSCV against exact and naive references."""
 
 import warnings
+from unittest import mock
 
+import joblib
 import numpy as np
 import pytest
+import threadpoolctl
 from numpy.testing import assert_allclose, assert_array_equal
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
@@ -12,8 +15,10 @@ from skrbf import (
     PartitionOfUnityTPSRegressor,
     ThinPlateSplineCV,
     ThinPlateSplineRegressor,
+    _pou,
 )
 from skrbf._core._blend import normalize_weights, patch_weight
+from skrbf._core._kernel import default_n_threads
 from skrbf._core._patches import COVER_Q2, build_cover, evaluation_subset, query_weights
 
 # The check fits 15 samples with 30 features: a degree-1 spline needs 31
@@ -307,6 +312,20 @@ def test_identical_for_every_n_jobs():
     assert_array_equal(a.predict(Xq), b.predict(Xq))
     c = PartitionOfUnityTPSCV(patch_size=30).fit(X[::-1][::-1].copy(), y)
     assert_array_equal(a.predict(Xq), c.predict(Xq))
+    # One joblib worker: the blocks run on skrbf's own threads (three here,
+    # whatever the machine); one thread under a threadpoolctl limit of 1.
+    with mock.patch("skrbf._pou.default_n_threads", return_value=3):
+        assert _pou._parallel(None).n_jobs == 3
+        with joblib.parallel_config(n_jobs=2):
+            assert _pou._parallel(None).n_jobs == 2  # the config's joblib workers
+        t = PartitionOfUnityTPSCV(patch_size=30).fit(X, y)
+    with threadpoolctl.threadpool_limits(1):
+        assert default_n_threads() == 1
+        s = PartitionOfUnityTPSCV(patch_size=30).fit(X, y)
+    for other in (t, s):
+        assert other.rho_ == a.rho_
+        assert_array_equal(a.cv_results_["loo_error"], other.cv_results_["loo_error"])
+        assert_array_equal(a.predict(Xq), other.predict(Xq))
 
 
 def test_per_patch_rhos():
