@@ -34,7 +34,12 @@ from ._core._fit import (
     rho_to_normalized,
     rho_to_user,
 )
-from ._core._kernel import default_n_threads, n_polynomial_terms, single_blas_thread
+from ._core._kernel import (
+    default_n_threads,
+    n_polynomial_terms,
+    ordered_map,
+    single_blas_thread,
+)
 from ._core._patches import (
     LocalFrames,
     PatchFits,
@@ -246,22 +251,26 @@ def _local_rhos(rhos, prep):
     return np.minimum(out, np.finfo(float).max)
 
 
-def _parallel(n_jobs):
-    """An ordered generator of task results: accumulated in task order, whatever runs them.
+def _parallel(n_jobs, tasks):
+    """Results of the ``(function, args)`` tasks, yielded in task order, whatever runs them.
 
     When joblib would run the blocks one after another (``n_jobs`` or the
     ``joblib.parallel_config`` in force resolve to one worker), they run on
-    skrbf's own threads instead, as many as
-    :func:`~._core._kernel.default_n_threads` (the process's CPUs, at most
-    the BLAS thread limit in force), the way BLAS would use the cores: the
-    kernels (numpy, scipy's ``pdist``) and the batched LAPACK calls release
-    the GIL, and each block runs BLAS on one thread.
+    skrbf's own threads instead (:func:`~._core._kernel.ordered_map` on
+    :func:`~._core._kernel.default_n_threads` threads: the process's CPUs,
+    at most the BLAS thread limit in force), the way BLAS would use the
+    cores: the kernels (numpy, scipy's ``pdist``) and the batched LAPACK
+    calls release the GIL, and each block runs BLAS on one thread.
+    Otherwise joblib's workers run them.
     """
     if effective_n_jobs(n_jobs) == 1:
-        n = default_n_threads()
-        if n > 1:
-            return Parallel(n_jobs=n, backend="threading", return_as="generator")
-    return Parallel(n_jobs=n_jobs, return_as="generator")
+        return ordered_map(_call, tasks, default_n_threads())
+    return Parallel(n_jobs=n_jobs, return_as="generator")(delayed(f)(*a) for f, a in tasks)
+
+
+def _call(task):
+    func, args = task
+    return func(*args)
 
 
 def _task_path(Xl, yl, dl, rhos_n, degree, with_coef):
@@ -294,12 +303,13 @@ def _path_tasks(est, prep, patches, rhos_n, with_coef):
     """The path of every patch in ``patches``: ``(indices, PatchPath)`` in a fixed order."""
     chunks = _chunks(patches, prep.per_task)
     tasks = (
-        delayed(_task_path)(
-            prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), rhos_n[idx], est.degree, with_coef
+        (
+            _task_path,
+            (prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), rhos_n[idx], est.degree, with_coef),
         )
         for idx in chunks
     )
-    return zip(chunks, _parallel(est.n_jobs)(tasks), strict=True)
+    return zip(chunks, _parallel(est.n_jobs, tasks), strict=True)
 
 
 def _warn_conditioning(rcond, stacklevel):
@@ -342,7 +352,7 @@ def _fit_model(est, prep, rho_per_patch, known=None):
     todo = np.arange(P) if known is None else np.setdiff1d(np.arange(P), known[0])
     chunks = _chunks(todo, prep.per_task)
     tasks = (
-        delayed(_task_fit)(prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), rho_n[idx], est.degree)
+        (_task_fit, (prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), rho_n[idx], est.degree))
         for idx in chunks
     )
     m = n_polynomial_terms(prep.Xl.shape[2], est.degree)
@@ -351,7 +361,7 @@ def _fit_model(est, prep, rho_per_patch, known=None):
     if known is not None:
         coef[known[0]], poly[known[0]] = known[1], known[2]
     rcond = []
-    for idx, res in zip(chunks, _parallel(est.n_jobs)(tasks), strict=True):
+    for idx, res in zip(chunks, _parallel(est.n_jobs, tasks), strict=True):
         coef[idx], poly[idx] = res.coef, res.poly_coef
         if res.rcond is not None:
             rcond.append(res.rcond)

@@ -314,15 +314,21 @@ def test_identical_for_every_n_jobs():
     assert_array_equal(a.predict(Xq), c.predict(Xq))
     # One joblib worker: the blocks run on skrbf's own threads (three here,
     # whatever the machine); one thread under a threadpoolctl limit of 1.
-    with mock.patch("skrbf._pou.default_n_threads", return_value=3):
-        assert _pou._parallel(None).n_jobs == 3
-        with joblib.parallel_config(n_jobs=2):
-            assert _pou._parallel(None).n_jobs == 2  # the config's joblib workers
+    with (
+        mock.patch("skrbf._pou.default_n_threads", return_value=3),
+        mock.patch("skrbf._pou.ordered_map", wraps=_pou.ordered_map) as threads,
+    ):
         t = PartitionOfUnityTPSCV(patch_size=30).fit(X, y)
+        assert threads.call_count > 0
+        assert {c.args[2] for c in threads.call_args_list} == {3}
+        threads.reset_mock()
+        with joblib.parallel_config(n_jobs=2):  # the config's joblib workers run them
+            u = PartitionOfUnityTPSCV(patch_size=30).fit(X, y)
+        assert threads.call_count == 0
     with threadpoolctl.threadpool_limits(1):
         assert default_n_threads() == 1
         s = PartitionOfUnityTPSCV(patch_size=30).fit(X, y)
-    for other in (t, s):
+    for other in (t, s, u):
         assert other.rho_ == a.rho_
         assert_array_equal(a.cv_results_["loo_error"], other.cv_results_["loo_error"])
         assert_array_equal(a.predict(Xq), other.predict(Xq))

@@ -7,6 +7,7 @@ import contextlib
 import math
 import os
 import threading
+from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from itertools import combinations_with_replacement
 from math import comb
@@ -21,6 +22,7 @@ __all__ = [
     "blas_context",
     "evaluate_tps",
     "n_polynomial_terms",
+    "ordered_map",
     "polynomial_matrix",
     "polynomial_powers",
     "single_blas_thread",
@@ -219,24 +221,66 @@ def default_n_threads():
     return n if limit is None else max(1, min(n, int(limit)))
 
 
-def run_chunks(work, starts, n_threads=None):
-    """Call ``work(start)`` for every start, on a thread pool when useful.
+def ordered_map(work, tasks, n_threads=None, *, ahead=2):
+    """Yield ``work(task)`` for every task, in task order, on a bounded thread pool.
 
-    numpy's ufuncs, scipy's ``cdist`` and BLAS release the GIL, so threads
-    use the cores; BLAS is limited to one thread inside the workers to avoid
-    oversubscription.
+    The one thread mechanism of skrbf's own work (kernel chunks, batched
+    local fits, partition-of-unity blocks). numpy's ufuncs, scipy's
+    distance functions and LAPACK release the GIL, so threads use the cores.
+
+    Parameters
+    ----------
+    work : callable
+        Called with one task; what it returns is yielded.
+    tasks : iterable
+        Consumed lazily: at most ``ahead * n_threads`` tasks are submitted
+        before their results are taken, so memory stays bounded by a few
+        tasks' results however many tasks there are.
+    n_threads : int or None
+        ``None``: :func:`default_n_threads`. With one thread (or one task)
+        the tasks run inline, in this thread.
+    ahead : int
+        Tasks in flight per thread.
+
+    Yields
+    ------
+    result
+        ``work(task)``, in the order of ``tasks`` whatever thread ran it, so
+        what the caller accumulates does not depend on the threads.
+
+    Notes
+    -----
+    While the pool runs, BLAS is limited to one thread
+    (:func:`single_blas_thread`) to avoid oversubscription.
     """
     if n_threads is None:
         n_threads = default_n_threads()
-    n_threads = max(1, min(int(n_threads), len(starts)))
+    n_threads = max(1, int(n_threads))
+    if hasattr(tasks, "__len__"):
+        n_threads = max(1, min(n_threads, len(tasks)))
     if n_threads == 1:
-        for s in starts:
-            work(s)
+        for task in tasks:
+            yield work(task)
         return
-    with single_blas_thread():
-        with ThreadPoolExecutor(max_workers=n_threads) as pool:
-            for _ in pool.map(work, starts):
-                pass
+    limit = max(1, int(ahead)) * n_threads
+    with single_blas_thread(), ThreadPoolExecutor(max_workers=n_threads) as pool:
+        pending = deque()
+        try:
+            for task in tasks:
+                pending.append(pool.submit(work, task))
+                if len(pending) >= limit:
+                    yield pending.popleft().result()
+            while pending:
+                yield pending.popleft().result()
+        finally:
+            for future in pending:  # an error or an abandoned generator
+                future.cancel()
+
+
+def run_chunks(work, starts, n_threads=None):
+    """Call ``work(start)`` for every start (:func:`ordered_map`, results dropped)."""
+    for _ in ordered_map(work, starts, n_threads):
+        pass
 
 
 def tps_kernel(X, Y=None, *, n_threads=None):

@@ -15,8 +15,6 @@ its fitted attributes from the kept pass at the end of ``fit``.
 """
 
 import time
-from collections import deque
-from concurrent.futures import ThreadPoolExecutor
 from numbers import Integral, Real
 from typing import NamedTuple
 
@@ -32,6 +30,7 @@ from .._core._blend import BlendAccumulator, member_weights
 from .._core._fit import group_sums
 from .._core._kernel import (
     default_n_threads,
+    ordered_map,
     polynomial_matrix,
     polynomial_powers,
     run_chunks,
@@ -303,26 +302,6 @@ def _fit_chunks(selection, chunk_size):
             yield int(deg), sel[start : start + chunk_size]
 
 
-def _in_order(work, tasks, n_threads):
-    """``work(task)`` for every task, the results yielded in task order.
-
-    On ``n_threads`` threads with at most ``2 * n_threads`` tasks in flight
-    (so that memory stays bounded by a few chunks), inline for one thread.
-    """
-    if n_threads <= 1:
-        for task in tasks:
-            yield work(task)
-        return
-    with ThreadPoolExecutor(max_workers=n_threads) as pool:
-        pending = deque()
-        for task in tasks:
-            pending.append(pool.submit(work, task))
-            if len(pending) >= 2 * n_threads:
-                yield pending.popleft().result()
-        while pending:
-            yield pending.popleft().result()
-
-
 def _fit_heights(
     frames, selection, data_points, chunk_size, *, blend=False, full=True, n_threads=None
 ):
@@ -382,7 +361,7 @@ def _fit_heights(
 
     n_threads = default_n_threads() if n_threads is None else n_threads
     with single_blas_thread():
-        results = _in_order(work, _fit_chunks(selection, chunk_size), n_threads)
+        results = ordered_map(work, _fit_chunks(selection, chunk_size), n_threads)
         for moves, normals in results:
             if moves is not None:
                 acc.add(*moves)

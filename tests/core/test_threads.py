@@ -144,3 +144,56 @@ def test_cv_bit_identical_for_every_n_jobs_and_load(monkeypatch):
         for key, val in ref[0].items():
             if isinstance(val, np.ndarray) and val.dtype.kind == "f":
                 np.testing.assert_array_equal(res[key], val, err_msg=key)
+
+
+# ------------------------------------------------- ordered_map: the one thread pool
+def test_ordered_map_yields_in_task_order_whatever_finishes_first():
+    import threading
+    import time
+
+    def work(i):
+        time.sleep(0.002 * (5 - i % 5))  # later tasks finish first
+        return i, threading.get_ident()
+
+    out = list(_kernel.ordered_map(work, range(20), 3))
+    assert [i for i, _ in out] == list(range(20))
+    assert len({t for _, t in out}) > 1  # it did use several threads
+    inline = list(_kernel.ordered_map(work, iter(range(4)), 1))
+    assert {t for _, t in inline} == {threading.get_ident()}  # one thread: inline
+
+
+def test_ordered_map_bounds_the_tasks_in_flight():
+    # The tasks are consumed lazily: never more than ahead * n_threads ahead
+    # of the results taken.
+    drawn = []
+
+    def tasks():
+        for i in range(50):
+            drawn.append(i)
+            yield i
+
+    for i, r in enumerate(_kernel.ordered_map(lambda t: t * 2, tasks(), 2, ahead=2)):
+        assert r == 2 * i
+        assert len(drawn) - i <= 2 * 2 + 1
+
+
+def test_ordered_map_runs_blas_on_one_thread_and_restores_it():
+    before = _blas_counts()
+    seen = list(_kernel.ordered_map(lambda _: blas_thread_limit(), range(6), 2))
+    assert set(seen) <= {1, None}
+    assert _blas_counts() == before
+
+
+def test_ordered_map_propagates_errors_and_cleans_up():
+    def work(i):
+        if i == 3:
+            raise ValueError("task 3")
+        return i
+
+    before = _blas_counts()
+    with pytest.raises(ValueError, match="task 3"):
+        list(_kernel.ordered_map(work, range(40), 2))
+    gen = _kernel.ordered_map(lambda t: t, range(40), 2)
+    assert next(gen) == 0
+    gen.close()  # an abandoned generator releases its pool and the BLAS limit
+    assert _blas_counts() == before
