@@ -839,6 +839,23 @@ def plot(rows, path):
     fig.savefig(path, dpi=110)
 
 
+def _by_groups(design, run, args):
+    """``run(descs)`` per group of data sets with the same sites; rows appended to --out."""
+    groups = {}
+    for desc in design:
+        groups.setdefault(_group_key(desc), []).append(desc)
+    rows, done, t0 = [], 0, time.perf_counter()
+    for descs in groups.values():
+        group_rows = run(descs)
+        done += len(group_rows)
+        rows += group_rows
+        if args.out:
+            with open(args.out, "a") as fh:
+                fh.write("".join(json.dumps(row) + "\n" for row in group_rows))
+        print(f"[{done}/{len(design)} data sets, {time.perf_counter() - t0:.0f} s]", flush=True)
+    return rows
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="a few minutes")
@@ -921,43 +938,29 @@ def main(argv=None):
     rows, spread_done = [], {}
     t0 = time.perf_counter()
     if args.spread_only:
-        groups = {}
-        for desc in design:
-            groups.setdefault(_group_key(desc), []).append(desc)
-        done = 0
-        for descs in groups.values():
-            group_rows = spread_group(descs, args.n_bootstraps, args.spread_seeds)
-            done += len(group_rows)
-            rows += group_rows
-            if args.out:
-                with open(args.out, "a") as fh:
-                    fh.write("".join(json.dumps(row) + "\n" for row in group_rows))
-            print(f"[{done}/{len(design)} data sets, {time.perf_counter() - t0:.0f} s]", flush=True)
+        rows = _by_groups(
+            design, lambda descs: spread_group(descs, args.n_bootstraps, args.spread_seeds), args
+        )
         spread_report(rows)
         return
     if args.shared:
         # Data sets with the same sites (same seed, N, dimension and site kind)
         # share their decompositions and bootstrap reductions.
-        groups = {}
-        for desc in design:
-            groups.setdefault(_group_key(desc), []).append(desc)
-        done = 0
-        for descs in groups.values():
+        verified = [0]
+
+        def shared(descs):
             group_rows = run_group_shared(descs, args.n_bootstraps)
             for desc, row in zip(descs, group_rows, strict=True):
-                if done < args.verify:
+                if verified[0] < args.verify:
                     plain = run_dataset(desc, args.n_bootstraps)
                     bad = [k for k in plain["ratio"] if plain["ratio"][k] != row["ratio"].get(k)]
                     row["verified"] = {"settings": len(plain["ratio"]), "mismatch": bad}
                     row["time"] = plain["time"]
                     print(f"# verify {desc}: {len(bad)} mismatches {bad}", flush=True)
-                done += 1
-            rows += group_rows
-            if args.out:
-                with open(args.out, "a") as fh:
-                    fh.write("".join(json.dumps(row) + "\n" for row in group_rows))
-            print(f"[{done}/{len(design)} data sets, {time.perf_counter() - t0:.0f} s]", flush=True)
-        report(rows)
+                verified[0] += 1
+            return group_rows
+
+        report(_by_groups(design, shared, args))
         return
     for i, desc in enumerate(design):
         n = desc[1]
