@@ -484,7 +484,7 @@ _PATCH_SIZES = """
 """
 
 _SHARED_PARAMETERS = """
-    overlap : float, default=3.0
+    overlap : float, default=2.5
         About how many patches each point belongs to (``>= 1``): the k-d
         tree's cells hold at most ``ceil(patch_size / overlap)`` points, one
         patch per cell. More overlap blends more fits (smoother transitions,
@@ -612,7 +612,7 @@ class PartitionOfUnityTPSRegressor(_PoUBase):
     }
 
     def __init__(
-        self, rho=0.0, *, patch_size=100, overlap=3.0, degree=1, weight="quartic", n_jobs=None
+        self, rho=0.0, *, patch_size=100, overlap=2.5, degree=1, weight="quartic", n_jobs=None
     ):
         self.rho = rho
         self.patch_size = patch_size
@@ -782,7 +782,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         rhos=None,
         *,
         patch_size="auto",
-        overlap=3.0,
+        overlap=2.5,
         degree=1,
         weight="quartic",
         criterion="loo",
@@ -934,12 +934,17 @@ class PartitionOfUnityTPSCV(_PoUBase):
         # budget (without a subset, no second pass is needed then).
         store = 8 * patches.size * (n + m) * R * t <= _STORE_BYTES
         rhos_n = _local_rhos(np.broadcast_to(rhos, (P, R)), prep)
-        acc = [BlendAccumulator(G, (R, t)), BlendAccumulator(G, (R, t)), BlendAccumulator(G, (R,))]
+        # Blended values at the evaluation locations only: location locs[k] is
+        # row k of the accumulators, every other member goes to a scratch row S.
+        S = locs.size
+        slot = np.full(G, S)
+        slot[locs] = np.arange(S)
+        acc = [BlendAccumulator(S + 1, (R, t)) for _ in range(2)] + [BlendAccumulator(S + 1, (R,))]
         # The per-patch fit: each patch's values at its own rho.
-        own = [BlendAccumulator(G, (1, t)), BlendAccumulator(G, (1, t)), BlendAccumulator(G, (1,))]
+        own = [BlendAccumulator(S + 1, (1, t)) for _ in range(2)] + [BlendAccumulator(S + 1, (1,))]
         choice, coefs, polys, rconds = [], [], [], []
         for idx, res in _path_tasks(self, prep, patches, rhos_n, store):
-            rows, W = prep.cover.members[idx], prep.W[idx]
+            rows, W = slot[prep.cover.members[idx]], prep.W[idx]
             values = (res.fitted, res.loo, res.hat)
             for a, v in zip(acc, values, strict=True):
                 a.add(rows, W, v)
@@ -953,7 +958,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 polys.append(res.poly_coef)
                 rconds.append(res.rcond)
         samples = slice(None) if everything else np.flatnonzero(np.isin(inp.group_of, locs))
-        g = inp.group_of[samples]
+        g = slot[inp.group_of[samples]]
 
         def criteria(accs, grid):
             return blended_criteria(
@@ -961,7 +966,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 inp.w[samples],
                 accs[0].out[g],
                 accs[1].out[g],
-                accs[2].out[locs].sum(axis=0),
+                accs[2].out[:S].sum(axis=0),
                 grid,
                 self.loss,
             )
@@ -988,7 +993,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         return _Evaluation(
             rhos,
             errors,
-            acc[2].out[locs].sum(axis=0),
+            acc[2].out[:S].sum(axis=0),
             best,
             error,
             rhos[j],

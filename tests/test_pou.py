@@ -206,7 +206,7 @@ def test_subset_criteria_cover_their_points_completely():
     touching = np.isin(cover.members, sub.locations) & (W > 0)
     assert np.all(need[touching.any(axis=1)])  # every weighing patch is evaluated
     assert sub.patches.size < 0.5 * cover.members.shape[0]
-    cv = PartitionOfUnityTPSCV(patch_size=40, n_select=500).fit(X, np.sin(X[:, 0]))
+    cv = PartitionOfUnityTPSCV(patch_size=40, overlap=3.0, n_select=500).fit(X, np.sin(X[:, 0]))
     assert cv.n_select_ == sub.locations.size
 
 

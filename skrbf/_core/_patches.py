@@ -30,7 +30,7 @@ from math import ceil
 from typing import NamedTuple
 
 import numpy as np
-from scipy.linalg import lapack
+from scipy.linalg import blas, lapack
 from scipy.spatial import cKDTree
 from scipy.spatial.distance import pdist, squareform
 
@@ -49,13 +49,11 @@ from ._kernel import (
     tps_kernel,
 )
 from ._linalg import (
-    NullSpace,
     lift,
+    linalg_solve_triangular,
     nullspace,
-    polynomial_part,
     project_blocks,
     project_vector,
-    projected_system,
 )
 from ._path import decompose, path_fit_criteria, path_polynomial, rho_fraction
 from ._tolerances import UNISOLVENT_RTOL, singular_tolerance
@@ -204,15 +202,19 @@ def build_cover(X, patch_size, overlap, kind="quartic"):
     best = np.full(G, np.inf)
     np.minimum.at(best, members.reshape(-1), q2.reshape(-1))
     extra_c, extra_r, extra_m = [], [], []
-    for i in np.flatnonzero(best > COVER_Q2):
-        if best[i] <= COVER_Q2:  # covered by a repair patch added meanwhile
-            continue
-        r, m = _knn(tree, X[i][None], patch_size)
-        extra_c.append(X[i])
-        extra_r.append(r[0])
-        extra_m.append(m[0])
-        q2i = _q2(X[m[0]][None], X[i][None], r)[0]
-        np.minimum.at(best, m[0], q2i)
+    uncovered = np.flatnonzero(best > COVER_Q2)
+    if uncovered.size:
+        # Every candidate's patch at once; then the same greedy pass in order
+        # (a repair patch covers later candidates it holds well inside).
+        cand_r, cand_m = _knn(tree, X[uncovered], patch_size)
+        cand_q2 = _q2(np.take(X, cand_m, axis=0), X[uncovered], cand_r)
+        for k, i in enumerate(uncovered.tolist()):
+            if best[i] <= COVER_Q2:  # covered by a repair patch added meanwhile
+                continue
+            extra_c.append(X[i])
+            extra_r.append(cand_r[k])
+            extra_m.append(cand_m[k])
+            np.minimum.at(best, cand_m[k], cand_q2[k])
     if extra_c:
         c = np.stack(extra_c)
         r = np.array(extra_r)
@@ -419,7 +421,12 @@ def patch_solve(Xl, y, d, rho_n, degree):
 
     The projected system ``(Q2^T K~ Q2 + rho I) c = Q2^T y~`` of each patch
     (:mod:`._linalg`) by LAPACK Cholesky, in cache-sized blocks; only the
-    coefficients are formed (no fitted values, no condition estimate). A
+    coefficients are formed (no fitted values, no condition estimate). The
+    block's Householder factors, the rank-``2m`` update's factor ``Z`` and
+    the coupling ``Q1^T K~ Q2`` are batched; per patch, one copy of the
+    kernel's trailing block (symmetric: its C-ordered copy is the
+    Fortran-ordered matrix BLAS updates in place), ``syr2k``, ``potrf`` and
+    ``potrs``. The polynomial part is ``R^-1 (Q1^T y~ - Q1^T K~ Q2 c)``. A
     patch whose system is not numerically positive definite falls back to
     the eigendecomposition (:func:`patch_fits`, minimum-norm solution).
     """
@@ -443,14 +450,22 @@ def patch_solve(Xl, y, d, rho_n, degree):
             Pm *= dd[:, :, None]
             yt = yt * dd[:, :, None]
         ns = nullspace(Pm)
+        h1, b = project_vector(ns, yt)
+        Y, T = ns.Y, ns.T
+        Yt = np.swapaxes(Y, -1, -2)
+        W = (K @ Y) @ T
+        Z = W - 0.5 * (Y @ (np.swapaxes(T, -1, -2) @ (Yt @ W)))
+        # Q1^T K Q2 (the m rows coupling the polynomial to the null space)
+        C1 = K[:, :m, m:] - Z[:, :m] @ Yt[:, :, m:] - Y[:, :m] @ np.swapaxes(Z[:, m:], -1, -2)
+        Zm, Ym = Z[:, m:], Y[:, m:]
         r = rho_n[sl]
-        _, b = project_vector(ns, yt)
         c = np.empty_like(b)
         for j in range(K.shape[0]):
-            # Only the upper triangle of Q2^T K Q2 (Fortran order, BLAS syr2k):
-            # one copy of the kernel's trailing block, updated in place.
-            G = projected_system(NullSpace(ns.Y[j], ns.T[j], ns.R[j]), K[j])
-            G.flat[:: G.shape[0] + 1] += r[j]
+            # Only the upper triangle of Q2^T K Q2 (BLAS syr2k on the copy of
+            # the trailing block, in place).
+            G = np.ascontiguousarray(K[j, m:, m:]).T
+            G = blas.dsyr2k(-1.0, Zm[j], Ym[j], beta=1.0, c=G, trans=0, lower=0, overwrite_c=1)
+            G.ravel(order="F")[:: G.shape[0] + 1] += r[j]  # a view: G is Fortran-ordered
             factor, info = lapack.dpotrf(G, lower=0, clean=0, overwrite_a=1)
             if info != 0:
                 failed.append(start + j)
@@ -458,7 +473,7 @@ def patch_solve(Xl, y, d, rho_n, degree):
                 continue
             c[j], _ = lapack.dpotrs(factor, b[j], lower=0)
         mu = lift(ns, c)
-        poly[sl] = polynomial_part(ns, yt - K @ mu - r[:, None, None] * mu)
+        poly[sl] = linalg_solve_triangular(ns.R, h1 - C1 @ c)
         coef[sl] = mu if d is None else mu * dd[:, :, None]
     if failed:
         f = np.asarray(failed)
@@ -537,7 +552,7 @@ def _pair_q2(centers, radii, Xq, patch, query):
 BY_PATCH_PAIRS = 32
 
 
-def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, chunk=2**22):
+def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, chunk=2**16):
     """Values of patch splines at queries, one per pair: ``(E, t)``.
 
     ``Xm_local (P, n, d)`` the members in each patch's coordinates,
@@ -590,20 +605,21 @@ def evaluation_subset(cover, W, n_select, group=64):
     """About ``n_select`` locations, in compact groups spread over the data.
 
     The k-d tree's cells, in tree order, are taken in runs of ``group``
-    consecutive cells (spatially compact sub-boxes); evenly spaced runs are
-    chosen until they hold about ``n_select`` locations. Returns ``None``
-    when that would be every location. ``W`` ``(P, n)`` are the normalised
-    blend weights at the members: the patches returned are those with a
-    positive weight at some chosen location, so the blend there is complete.
-    Deterministic.
+    consecutive cells (spatially compact sub-boxes; a shorter last run is
+    never chosen, so each run holds about ``group`` cells); evenly spaced
+    runs are chosen until they hold at least ``n_select`` locations. Returns
+    ``None`` when that would be every location. ``W`` ``(P, n)`` are the
+    normalised blend weights at the members: the patches returned are those
+    with a positive weight at some chosen location, so the blend there is
+    complete. Deterministic.
     """
     cells = cover.cells
     G = int(sum(c.size for c in cells))
     if n_select is None or n_select >= G or len(cells) <= group:
         return None
-    n_groups = -(-len(cells) // group)
-    per_group = G / n_groups
-    k = min(n_groups, max(1, ceil(n_select / per_group)))
+    n_groups = len(cells) // group  # full runs
+    per_group = G * group / len(cells)
+    k = max(1, ceil(n_select / per_group))
     if k >= n_groups:
         return None
     take = np.unique(np.linspace(0, n_groups - 1, k).round().astype(int))
