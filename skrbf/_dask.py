@@ -155,7 +155,16 @@ def _chunk_stats(x, y, w):
     out["big"] = big
     # the column sums in units of this chunk's largest coordinate (no overflow)
     out["sum"] = (xp / big).sum(axis=0) if big > 0 else np.zeros(x.shape[1])
+    # the box of the rows with positive weight (the grid of discretize)
+    out["lo"] = xp.min(axis=0) if xp.shape[0] else np.full(x.shape[1], np.inf)
+    out["hi"] = xp.max(axis=0) if xp.shape[0] else np.full(x.shape[1], -np.inf)
     return out
+
+
+def _chunk_cells(x, y, w, grid):
+    """This chunk's per-cell sums (:func:`~._core._lowrank.cell_stats`)."""
+    x, y, w = _chunk_arrays(x, y, w)
+    return lr.cell_stats(grid, x, y, w)
 
 
 def _chunk_spread(x, w, shift):
@@ -393,8 +402,9 @@ def _repeated_table(parts):
 
 
 def lowrank_problem(
-    estimator, X, y, sample_weight, *, degree, n_basis, centers, random_state, rows=False
-):
+    estimator, X, y, sample_weight, *, degree, n_basis, centers, random_state, rows=False,
+    discretize=None,
+):  # fmt: skip
     """The :class:`~skrbf._lowrank_fit.LowRankProblem` of dask inputs.
 
     Validates the inputs (the same checks as in memory, evaluated chunk by
@@ -407,6 +417,13 @@ def lowrank_problem(
     tree on the workers; only the repeated hashes, then those rows, come to
     the client), so leave-one-out leaves a location out with all its copies
     wherever they are, as in memory.
+
+    With ``discretize`` every chunk is reduced on its worker to per-cell
+    sums (:func:`~._core._lowrank.cell_stats` on the grid of the rows with
+    positive weight, from a first reduction of their box), merged by cell id
+    in a fixed tree (:func:`~._core._lowrank.merge_cells`); only those sums
+    travel, and the problem is built from them on the client as in memory
+    (``rows`` must then be False).
 
     Raises
     ------
@@ -439,6 +456,20 @@ def lowrank_problem(
     if n_pos == 0:
         raise ValueError(ZERO_WEIGHT_MESSAGE)
     d = X.shape[1]
+    if discretize is not None:
+        from ._lowrank_fit import _bins, binned_problem
+
+        bins = _bins(discretize, n_basis, centers)
+        lo = np.min([s["lo"] for s in stats], axis=0)
+        hi = np.max([s["hi"] for s in stats], axis=0)
+        grid = lr.make_grid(lo, hi, bins)
+        parts = [delayed(_chunk_cells)(x, yy, ww, grid) for x, yy, ww in blocks]
+        cells = dask.compute(_merge_tree(parts, lr.merge_cells))[0]
+        prob = binned_problem(
+            grid, bins, cells, degree=degree, n_basis=n_basis, centers=centers,
+            random_state=random_state,
+        )  # fmt: skip
+        return prob, y_1d
     norm = _normalization(blocks, stats, n_pos, d)
     basis, powers, C_orig = lowrank_basis(
         lambda idx: _gather(blocks, counts, idx)[0], n_pos, d, norm,

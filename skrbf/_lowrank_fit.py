@@ -16,7 +16,10 @@ from sklearn.utils.validation import validate_data
 
 from ._core import _lowrank as lr
 from ._core._fit import (
+    Normalization,
     TPSFit,
+    check_scale,
+    check_span,
     check_unisolvent,
     normalize,
     poly_coef_in_original_coordinates,
@@ -38,12 +41,16 @@ __all__ = [
     "ONE_PASS_CRITERIA",
     "KCheck",
     "LowRankProblem",
+    "binned_problem",
+    "check_discretize",
     "check_one_pass",
+    "default_bins",
     "fit_at_rho",
     "k_check",
     "k_check_rows",
     "lowrank_basis",
     "n_candidates",
+    "prepare_binned",
     "prepare_k_check",
     "prepare_lowrank",
     "stream_update",
@@ -127,6 +134,15 @@ class LowRankProblem(NamedTuple):
     n_basis: int
     factor: object = None  # the streamed data factor (for partial_fit)
     check: object = None  # (RowSource, RandomState state): k-check rows drawn already (Dask)
+    cells: object = None  # BinnedDesign of a discretized fit (the source's rows are cells)
+
+
+class BinnedDesign(NamedTuple):
+    """What a discretized fit was computed from: the grid, its bins and occupied cells."""
+
+    grid: lr.Grid
+    bins: int
+    n_cells: int
 
 
 def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=None):
@@ -159,6 +175,128 @@ def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=Non
     factor = lr.accumulate(source)
     pc = lr.pencil(factor, basis)
     return LowRankProblem(basis, source, pc, norm, powers, C_orig, basis.n_basis, factor)
+
+
+#: ``discretize="auto"``: ``ceil(BINS_PER_SQRT_K * sqrt(n_basis))`` bins along
+#: the widest axis (see :ref:`large_n` for the measurement behind it).
+BINS_PER_SQRT_K = 10.0
+DISCRETIZE_NEEDS_N_BASIS = (
+    "discretize={discretize!r} rounds the points onto a grid for the rank-reduced "
+    "spline; set n_basis=k (or centers). The exact spline (n_basis=None) has one "
+    "basis function per point and is not discretized."
+)
+DISCRETIZE_ONE_PASS = (
+    "criterion={criterion!r} needs the rows themselves (exact leave-one-out, the "
+    "training error and the bootstrap sets are per sample), which a discretized fit "
+    "(discretize={discretize!r}) replaces by per-cell sums. Use criterion='gcv' or "
+    "criterion='reml', or discretize=None."
+)
+DISCRETIZE_STREAM = (
+    "partial_fit does not support discretize={discretize!r}: the grid and the cell "
+    "sites (weighted centroids) are defined by all the data, which partial_fit never "
+    "sees at once. Use fit (in memory, or on a dask array, whose chunks are reduced "
+    "to per-cell sums on the workers), or discretize=None."
+)
+
+
+def check_discretize(discretize, n_basis, centers, criterion=None):
+    """``ValueError`` when ``discretize`` cannot serve this fit; returns it."""
+    if discretize is None:
+        return None
+    if n_basis is None and centers is None:
+        raise ValueError(DISCRETIZE_NEEDS_N_BASIS.format(discretize=discretize))
+    if criterion is not None and criterion not in ONE_PASS_CRITERIA:
+        raise ValueError(DISCRETIZE_ONE_PASS.format(criterion=criterion, discretize=discretize))
+    return discretize
+
+
+def default_bins(k):
+    """``discretize="auto"``: bins along the widest axis for ``k`` basis functions."""
+    return int(np.ceil(BINS_PER_SQRT_K * np.sqrt(k)))
+
+
+def _bins(discretize, n_basis, centers):
+    if discretize != "auto":
+        return int(discretize)
+    k = n_basis if n_basis is not None else len(centers)
+    return default_bins(k)
+
+
+def normalize_repeated(sites, counts):
+    """:func:`~skrbf._core._fit.normalize` of ``sites`` repeated ``counts`` times.
+
+    The same centroid (of ``X / big``), largest offset and radius, without
+    forming the repeated rows (equal to rounding).
+    """
+    big = float(np.abs(sites).max()) if sites.size else 0.0
+    if big == 0.0 or not np.isfinite(big):
+        return Normalization(np.zeros(sites.shape[1]), 1.0)
+    c = counts.astype(float)
+    shift = (c @ (sites / big)) / c.sum() * big
+    with np.errstate(over="ignore", invalid="ignore"):
+        D = sites - shift
+        span = float(np.abs(D).max())
+    if not check_span(span):
+        return Normalization(shift, 1.0)
+    with np.errstate(over="ignore"):
+        scale = float(span * np.sqrt(((D / span) ** 2).sum(axis=1).max()))
+    return Normalization(shift, check_scale(scale))
+
+
+def prepare_binned(X, y, w, *, degree, n_basis, centers, random_state, discretize):
+    """The problem of a discretized rank-reduced fit of in-memory ``(X, y, w)``.
+
+    The grid spans the rows with positive weight (:func:`_core._lowrank.make_grid`
+    with the bins of ``discretize``); see :func:`binned_problem`.
+    """
+    pos = w > 0
+    Xp = X if pos.all() else X[pos]
+    bins = _bins(discretize, n_basis, centers)
+    grid = lr.make_grid(Xp.min(axis=0), Xp.max(axis=0), bins)
+    cells = lr.cell_stats(grid, X, y, w)
+    return binned_problem(
+        grid, bins, cells, degree=degree, n_basis=n_basis, centers=centers,
+        random_state=random_state,
+    )  # fmt: skip
+
+
+def binned_problem(grid, bins, cells, *, degree, n_basis, centers, random_state):
+    """The rank-reduced problem of the data with every point replaced by its cell's site.
+
+    ``cells`` (:class:`~skrbf._core._lowrank.Cells`, rows of positive weight)
+    give each occupied cell its site ``s_c`` (the weighted centroid of its
+    points), summed weight ``W_c``, weighted mean target ``ybar_c`` and sum
+    of squares ``m2_c`` about it. The fit is the ordinary rank-reduced fit of
+    the rows ``(s_c(i), y_i, w_i)``: its Gram is ``sum_c W_c z(s_c) z(s_c)^T``,
+    its ``Z^T W y`` is ``sum_c W_c ybar_c z(s_c)``, and the residual sums of
+    squares gain the pure error ``sum_c m2_c``; ``n`` stays the number of
+    rows. The normalisation is that of the replaced rows, and the centres are
+    chosen among the distinct sites (by position in cell order, as among the
+    rows of an ordinary fit), so the design is evaluated once per occupied
+    cell and nothing depends on the order or chunking of the rows.
+    """
+    sites = lr.cell_sites(grid, cells)
+    ybar = lr.cell_means(cells)
+    norm = normalize_repeated(sites, cells.count)
+    d = sites.shape[1]
+    basis, powers, C_orig = lowrank_basis(
+        lambda idx: sites if idx is None else sites[idx], sites.shape[0], d, norm,
+        degree=degree, n_basis=n_basis, centers=centers, random_state=random_state,
+    )  # fmt: skip
+    budget = memory_budget()
+    limit = HOLD_DESIGN_BYTES if budget is None else min(HOLD_DESIGN_BYTES, budget // 4)
+    hold = 8 * sites.shape[0] * basis.n_basis <= limit
+    source = lr.RowSource(basis, norm.apply(sites), ybar, cells.w, hold=hold)
+    factor = lr.accumulate(source)
+    # tri=None: the triangle no longer holds r0, so it is not for merging
+    factor = factor._replace(
+        r0=factor.r0 + cells.m2.sum(axis=0), n=int(cells.count.sum()), tri=None
+    )
+    pc = lr.pencil(factor, basis)
+    info = BinnedDesign(grid, int(bins), int(sites.shape[0]))
+    return LowRankProblem(
+        basis, source, pc, norm, powers, C_orig, basis.n_basis, factor, cells=info
+    )
 
 
 def n_candidates(k):
@@ -423,20 +561,29 @@ class LowRankRhoPath:
 
     def __init__(
         self, X, y, w, degree, *, n_basis, centers, random_state, criterion, prob=None,
-        row_pass=None,
+        row_pass=None, discretize=None,
     ):  # fmt: skip
         self.X = X
         self.degree = degree
+        self.discretize = check_discretize(discretize, n_basis, centers, criterion)
         # a pass over rows held elsewhere (dask chunks on the workers):
         # row_pass(pencil, path, loss) -> (training_error, loo_error)
         self.row_pass = row_pass
         # The row pass (training error, exact LOO, no-information error) is
         # O(N k R): made when the criterion needs it, or for small N; never
-        # for streamed data (X is None: the rows are gone).
-        self.rows = X is not None and (
-            criterion not in ONE_PASS_CRITERIA or X.shape[0] <= ROW_PASS_MAX
+        # for streamed data (X is None: the rows are gone) or a discretized
+        # fit (its rows are cells).
+        self.rows = (
+            X is not None
+            and discretize is None
+            and (criterion not in ONE_PASS_CRITERIA or X.shape[0] <= ROW_PASS_MAX)
         )
-        if prob is None:
+        if prob is None and discretize is not None:
+            prob = prepare_binned(
+                X, y, w, degree=degree, n_basis=n_basis, centers=centers,
+                random_state=random_state, discretize=discretize,
+            )  # fmt: skip
+        elif prob is None:
             # without a second pass the design is not held (one pass, no copy)
             prob = prepare_lowrank(
                 X, y, w, degree=degree, n_basis=n_basis, centers=centers,
@@ -450,7 +597,10 @@ class LowRankRhoPath:
         self._group_of = None
 
     @classmethod
-    def streamed(cls, prob, degree, *, n_basis, centers, random_state, criterion, row_pass=None):
+    def streamed(
+        cls, prob, degree, *, n_basis, centers, random_state, criterion, row_pass=None,
+        discretize=None,
+    ):  # fmt: skip
         """The path of a factor accumulated by ``partial_fit`` or on dask chunks.
 
         Without ``row_pass`` (``partial_fit``: no rows kept) only the
@@ -465,6 +615,7 @@ class LowRankRhoPath:
         return cls(
             None, None, None, degree, n_basis=n_basis, centers=centers,
             random_state=random_state, criterion=criterion, prob=prob, row_pass=row_pass,
+            discretize=discretize,
         )  # fmt: skip
 
     def default_grid(self, n_rhos):
@@ -539,7 +690,7 @@ class LowRankRhoPath:
 
         reg = ThinPlateSplineRegressor(
             rho=rho, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
-            random_state=self.random_state,
+            random_state=self.random_state, discretize=self.discretize,
         )  # fmt: skip
         for name in ("n_features_in_", "feature_names_in_"):
             if hasattr(estimator, name):

@@ -8,6 +8,7 @@ import numpy as np
 from sklearn.base import BaseEstimator, RegressorMixin, _fit_context
 from sklearn.utils import check_random_state
 from sklearn.utils._available_if import available_if
+from sklearn.utils._param_validation import StrOptions
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from . import _dask
@@ -156,6 +157,16 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         basis on them.
     random_state : int, RandomState instance or None, default=None
         Seeds the choice of centers (rank-reduced path only).
+    discretize : int, "auto" or None, default=None
+        Rank-reduced path only (as mgcv's ``bam(discrete=TRUE)``). ``None``:
+        every row enters the design. An int ``b``: the points are binned on
+        a grid of square cells, ``b`` along the widest axis of the points
+        with positive weight, and every point is replaced by its cell's
+        site, the weighted centroid of the cell's points; the fit equals
+        the rank-reduced fit of those replaced points (centers chosen among
+        the sites), computed from per-cell sums, so the design is evaluated
+        once per occupied cell. ``"auto"``: ``ceil(10 sqrt(n_basis))``
+        bins. Not with ``partial_fit``. See :ref:`large_n`.
 
     Attributes
     ----------
@@ -188,7 +199,10 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         mgcv-style check that ``n_basis`` was large enough (rank-reduced
         path only): ``n_basis``, ``effective_dof``, ``k_index``,
         ``p_value``, ``adequate``; see :ref:`large_n`. Computed on first
-        access (its permutations are not part of the fit's time).
+        access (its permutations are not part of the fit's time); with
+        ``discretize``, on the cells (sites and mean targets).
+    n_cells_ : int
+        Number of occupied grid cells (only with ``discretize``).
     n_features_in_ : int
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (n_features_in_,)
@@ -232,14 +246,23 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         "n_basis": [None, NumberInterval(Integral, 1, None, closed="left")],
         "centers": [None, "array-like"],
         "random_state": ["random_state"],
+        "discretize": [
+            None,
+            StrOptions({"auto"}),
+            NumberInterval(Integral, 1, None, closed="left"),
+        ],
     }
 
-    def __init__(self, rho=0.0, *, degree=1, n_basis=None, centers=None, random_state=None):
+    def __init__(
+        self, rho=0.0, *, degree=1, n_basis=None, centers=None, random_state=None,
+        discretize=None,
+    ):  # fmt: skip
         self.rho = rho
         self.degree = degree
         self.n_basis = n_basis
         self.centers = centers
         self.random_state = random_state
+        self.discretize = discretize
 
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, X, y, sample_weight=None):
@@ -268,11 +291,15 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         TypeError
             For sparse input.
         """
+        from ._lowrank_fit import check_discretize
+
         self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
+        check_discretize(self.discretize, self.n_basis, self.centers)
         if _dask.any_dask(X, y, sample_weight):  # issue 9: the factor on the workers
             prob, y_1d = _dask.lowrank_problem(
                 self, X, y, sample_weight, degree=self.degree, n_basis=self.n_basis,
                 centers=self.centers, random_state=self.random_state,
+                discretize=self.discretize,
             )  # fmt: skip
             return self._set_lowrank(
                 prob, float(rho_to_normalized(self.rho, prob.norm.scale)), y_1d
@@ -288,19 +315,25 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         self._uq = uq
         self.__dict__.pop("_posterior_cache", None)  # built on first use (issue 14)
         self.n_basis_ = fitted.centers.shape[0]
-        for name in ("effective_dof_", "_k_check"):
+        for name in ("effective_dof_", "_k_check", "n_cells_"):
             self.__dict__.pop(name, None)
         return self
 
     def _fit_lowrank(self, X, y, sample_weight):
         """The rank-reduced path (``n_basis`` or ``centers`` given)."""
-        from ._lowrank_fit import prepare_lowrank, validate_lowrank_input
+        from ._lowrank_fit import prepare_binned, prepare_lowrank, validate_lowrank_input
 
         X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight)
-        prob = prepare_lowrank(
-            X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
-            random_state=self.random_state,
-        )  # fmt: skip
+        if self.discretize is not None:
+            prob = prepare_binned(
+                X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
+                random_state=self.random_state, discretize=self.discretize,
+            )  # fmt: skip
+        else:
+            prob = prepare_lowrank(
+                X, y2, w, degree=self.degree, n_basis=self.n_basis, centers=self.centers,
+                random_state=self.random_state,
+            )  # fmt: skip
         return self._set_lowrank(prob, float(rho_to_normalized(self.rho, prob.norm.scale)), y_1d)
 
     @available_if(_is_rank_reduced)
@@ -330,12 +363,19 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         self : ThinPlateSplineRegressor
             The estimator, fitted to every batch so far.
         """
-        from ._lowrank_fit import prepare_lowrank, stream_update, validate_lowrank_input
+        from ._lowrank_fit import (
+            DISCRETIZE_STREAM,
+            prepare_lowrank,
+            stream_update,
+            validate_lowrank_input,
+        )
 
         prob = self.__dict__.get("_stream")
         first = prob is None
         if first:
             self._validate_params()
+        if self.discretize is not None:
+            raise ValueError(DISCRETIZE_STREAM.format(discretize=self.discretize))
         X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight, reset=first)
         if not first and (y2.shape[1] != prob.factor.f.shape[1] or y_1d != self._y_1d):
             raise ValueError(
@@ -369,6 +409,10 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         fitted = _Fitted(**{f: res[f] for f in _Fitted._fields})
         self._set_fitted(fitted, y_1d)
         self.n_basis_ = prob.n_basis
+        if prob.cells is not None:
+            self.n_cells_ = prob.cells.n_cells
+        else:
+            self.__dict__.pop("n_cells_", None)
         self.effective_dof_ = res["effective_dof"]
         self._k_check = check
         self._uq = lowrank_posterior(prob.basis, prob.pencil, rho_n)  # O(k^2)

@@ -28,6 +28,7 @@ from ._core._spacing import mean_nn_distance
 from ._core._tolerances import RCOND_WARN
 from ._dask import any_dask
 from ._input import LOSS_CONSTRAINT, NumberInterval, check_rhos, prepare_fit_input
+from ._lowrank_fit import check_discretize
 from ._tps import ThinPlateSplineRegressor, conditioning_message
 from .exceptions import ConditioningWarning
 
@@ -248,6 +249,14 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
     centers : array-like of shape (n_centers, n_features), default=None
         Fixed centres of the rank-reduced basis (``n_basis`` then defaults
         to their number).
+    discretize : int, "auto" or None, default=None
+        Bin the points of the rank-reduced fit on a grid and evaluate the
+        design once per occupied cell (see
+        :class:`ThinPlateSplineRegressor` and :ref:`large_n`): the search
+        equals the one on the points replaced by their cells' sites
+        (weighted centroids). Criteria ``"gcv"`` and ``"reml"`` only (the
+        row-based columns of ``cv_results_`` are NaN); not with
+        ``partial_fit``.
 
     Attributes
     ----------
@@ -291,6 +300,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         duplicates their pure error included), see :ref:`uncertainty`.
     n_basis_ : int
         Number of basis functions of the rank-reduced path (only then).
+    n_cells_ : int
+        Number of occupied grid cells (only with ``discretize``).
     n_features_in_ : int
         Number of features seen during fit.
     feature_names_in_ : ndarray of shape (`n_features_in_`,)
@@ -330,6 +341,11 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         "random_state": ["random_state"],
         "n_basis": [None, NumberInterval(Integral, 1, None, closed="left")],
         "centers": [None, "array-like"],
+        "discretize": [
+            None,
+            StrOptions({"auto"}),
+            NumberInterval(Integral, 1, None, closed="left"),
+        ],
     }
 
     def __init__(
@@ -349,6 +365,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         random_state=None,
         n_basis=None,
         centers=None,
+        discretize=None,
     ):
         self.rhos = rhos
         self.degree = degree
@@ -364,6 +381,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self.random_state = random_state
         self.n_basis = n_basis
         self.centers = centers
+        self.discretize = discretize
 
     # ------------------------------------------------------------------ fit
     @_fit_context(prefer_skip_nested_validation=True)
@@ -393,6 +411,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         """
         self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
         self._check_selection()
+        check_discretize(self.discretize, self.n_basis, self.centers, self.criterion)
         if any_dask(X, y, sample_weight):
             return self._fit_dask(X, y, sample_weight)
         lowrank = self.n_basis is not None or self.centers is not None
@@ -410,6 +429,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             path = LowRankRhoPath(
                 Xv, yv, wv, self.degree, n_basis=self.n_basis, centers=self.centers,
                 random_state=self.random_state, criterion=self.criterion,
+                discretize=self.discretize,
             )  # fmt: skip
         else:
             path = RhoPath(Xv, yv, wv, self.degree, locations=inp.centers, group_of=inp.group_of)
@@ -483,6 +503,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         True
         """
         from ._lowrank_fit import (
+            DISCRETIZE_STREAM,
             LowRankRhoPath,
             check_one_pass,
             prepare_lowrank,
@@ -494,6 +515,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         first = prob is None
         if first:
             self._validate_params()
+        if self.discretize is not None:
+            raise ValueError(DISCRETIZE_STREAM.format(discretize=self.discretize))
         check_one_pass(self.criterion)
         X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight, reset=first)
         if not first and (y2.shape[1] != prob.factor.f.shape[1] or y_1d != self._y_1d):
@@ -527,14 +550,16 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         # the second pass over the chunks when the criterion needs it, or for
         # as few samples as in memory (the same cv_results_ columns)
         rows = self.criterion not in ONE_PASS_CRITERIA or np.shape(X)[0] <= ROW_PASS_MAX
+        rows = rows and self.discretize is None  # the rows of a discretized fit are cells
         prob, y_1d, *row_pass = lowrank_problem(
             self, X, y, sample_weight, degree=self.degree, n_basis=self.n_basis,
             centers=self.centers, random_state=self.random_state, rows=rows,
+            discretize=self.discretize,
         )  # fmt: skip
         path = LowRankRhoPath.streamed(
             prob, self.degree, n_basis=self.n_basis, centers=self.centers,
             random_state=self.random_state, criterion=self.criterion,
-            row_pass=row_pass[0] if row_pass else None,
+            row_pass=row_pass[0] if row_pass else None, discretize=self.discretize,
         )  # fmt: skip
         return self._search(path, self._given_rhos(), None, y_1d, True, None, stacklevel=5)
 
@@ -622,6 +647,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         _set_or_clear(self, "point_errors_", res.point_errors)
         _set_or_clear(self, "best_estimator_", best_estimator)
         _set_or_clear(self, "n_basis_", path.prob.n_basis if lowrank else None)
+        cells = path.prob.cells if lowrank else None
+        _set_or_clear(self, "n_cells_", None if cells is None else cells.n_cells)
         _set_or_clear(self, "noise_std_", noise_std)
         return self
 

@@ -423,3 +423,36 @@ def test_dask_bad_input(client):
     fitted = reg.fit(Xd, yd)
     with pytest.raises(ValueError, match="features"):
         fitted.predict(da.ones((10, 3), chunks=5))
+
+
+@pytest.mark.parametrize("t", [1, 2])
+def test_dask_discretize_equals_in_memory(client, t):
+    # Each chunk is reduced to per-cell sums on its worker; the sums are
+    # merged by cell id and the fit is built from them as in memory.
+    da = pytest.importorskip("dask.array")
+    X, y, w = _lowrank_data(5000, seed=2, t=t)
+    params = dict(rho=1e-4, n_basis=50, discretize=30, random_state=0)
+    ref = ThinPlateSplineRegressor(**params).fit(X, y, sample_weight=w)
+    for chunks in (700, 2600):
+        Xd, yd, wd = (da.from_array(a, chunks=chunks) for a in (X, y, w))
+        got = _on_workers(
+            client,
+            lambda Xd=Xd, yd=yd, wd=wd: ThinPlateSplineRegressor(**params).fit(
+                Xd, yd, sample_weight=wd
+            ),
+        )
+        assert got.n_cells_ == ref.n_cells_
+        np.testing.assert_allclose(got.centers_, ref.centers_, rtol=1e-13)
+        assert _rel(got.predict(X[:200]), ref.predict(X[:200])) < 1e-10
+        assert got.effective_dof_ == pytest.approx(ref.effective_dof_, rel=1e-10)
+    cv_params = dict(criterion="reml", n_basis=50, discretize="auto", random_state=0)
+    cref = ThinPlateSplineCV(**cv_params).fit(X, y, sample_weight=w)
+    Xd, yd, wd = (da.from_array(a, chunks=900) for a in (X, y, w))
+    got = _on_workers(client, lambda: ThinPlateSplineCV(**cv_params).fit(Xd, yd, sample_weight=wd))
+    assert got.best_index_ == cref.best_index_ and got.n_cells_ == cref.n_cells_
+    for col in ("gcv", "reml", "effective_dof"):
+        ok = np.isfinite(cref.cv_results_[col])
+        assert _rel(got.cv_results_[col][ok], cref.cv_results_[col][ok]) < 1e-10
+    assert _rel(got.predict(X[:200]), cref.predict(X[:200])) < 1e-10
+    with pytest.raises(ValueError, match="needs the rows themselves"):
+        ThinPlateSplineCV(criterion="loo", n_basis=50, discretize=30).fit(Xd, yd)

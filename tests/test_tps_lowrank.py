@@ -365,3 +365,123 @@ def test_gcv_row_pass_only_up_to_row_pass_max(monkeypatch):
     np.testing.assert_allclose(one_pass["gcv"], full["gcv"], rtol=1e-12)
     assert fits[1199].best_index_ == fits[1200].best_index_
     assert fits[1199].rho_ == pytest.approx(fits[1200].rho_, rel=1e-12)  # the grid: same
+
+
+# --------------------------------------------------------------------------
+# discretize: the binned design
+# --------------------------------------------------------------------------
+def replaced_by_sites(X, w, bins):
+    """Every point replaced by its cell's weighted centroid, computed by a loop."""
+    pos = w > 0
+    lo, hi = X[pos].min(axis=0), X[pos].max(axis=0)
+    width = (hi - lo).max() / bins
+    shape = np.maximum(1, np.ceil((hi - lo) / width - 1e-9)).astype(int)
+    idx = np.clip(np.floor((X - lo) / width), 0, shape - 1).astype(int)
+    Xr = X.copy()
+    for cell in {tuple(i) for i in idx[pos]}:
+        members = np.all(idx == cell, axis=1)
+        wm = np.where(members & pos, w, 0.0)
+        Xr[members] = (wm[:, None] * X).sum(axis=0) / wm.sum()
+    return Xr, len({tuple(i) for i in idx[pos]})
+
+
+@pytest.mark.parametrize("degree", [1, 2])
+@pytest.mark.parametrize("t", [1, 2])
+def test_discretize_equals_the_fit_on_replaced_points(degree, t):
+    X, y = data(1500, seed=3, t=t)
+    X = np.vstack([X, X[:30]])  # duplicates
+    y = np.concatenate([y, y[:30] + 0.05])
+    w = np.random.default_rng(5).uniform(0.5, 2.0, X.shape[0])
+    w[::23] = 0.0
+    Xr, n_cells = replaced_by_sites(X, w, 12)
+    Q = np.random.default_rng(2).uniform(size=(40, 2))
+    for rho in (1e-5, 1e-3):
+        binned = ThinPlateSplineRegressor(
+            rho, degree=degree, n_basis=30, discretize=12, random_state=0
+        ).fit(X, y, sample_weight=w)
+        # the centres are chosen among the sites ...
+        assert binned.n_cells_ == n_cells
+        assert all(np.isclose(Xr, c).all(axis=1).any() for c in binned.centers_)
+        # ... and with them the fit is the ordinary one on the replaced points
+        ref = ThinPlateSplineRegressor(rho, degree=degree, n_basis=30, centers=binned.centers_).fit(
+            Xr, y, sample_weight=w
+        )
+        assert_rel(binned.predict(Q), ref.predict(Q), 1e-8)
+        assert binned.predict(Q).shape == ref.predict(Q).shape
+        np.testing.assert_allclose(binned.effective_dof_, ref.effective_dof_, rtol=1e-8)
+        np.testing.assert_allclose(binned.noise_std_, ref.noise_std_, rtol=1e-8)
+    rhos = np.geomspace(1e-6, 1e-1, 6)
+    for criterion in ("gcv", "reml"):
+        cv = ThinPlateSplineCV(
+            rhos, degree=degree, criterion=criterion, n_basis=30, discretize=12, random_state=0
+        ).fit(X, y, sample_weight=w)
+        cref = ThinPlateSplineCV(
+            rhos, degree=degree, criterion=criterion, centers=cv.best_estimator_.centers_,
+            n_basis=30,
+        ).fit(Xr, y, sample_weight=w)  # fmt: skip
+        for col in ("gcv", "reml", "effective_dof"):
+            np.testing.assert_allclose(cv.cv_results_[col], cref.cv_results_[col], rtol=1e-8)
+        assert cv.rho_ == cref.rho_ and cv.n_cells_ == n_cells
+        assert_rel(cv.predict(Q), cref.predict(Q), 1e-8)
+        assert np.isnan(cv.cv_results_["loo_error"]).all()  # the rows are cells
+
+
+def test_discretize_ignores_row_order_and_is_deterministic():
+    X, y = data(3000, seed=4)
+    w = np.random.default_rng(6).uniform(0.5, 2.0, 3000)
+    perm = np.random.default_rng(7).permutation(3000)
+    a = ThinPlateSplineCV(criterion="gcv", n_basis=40, discretize=25, random_state=1)
+    b = ThinPlateSplineCV(criterion="gcv", n_basis=40, discretize=25, random_state=1)
+    a.fit(X, y, sample_weight=w)
+    b.fit(X[perm], y[perm], sample_weight=w[perm])
+    # the same sites (to the rounding of the sums, which follow the row order)
+    np.testing.assert_allclose(a.best_estimator_.centers_, b.best_estimator_.centers_, rtol=1e-13)
+    np.testing.assert_allclose(a.cv_results_["gcv"], b.cv_results_["gcv"], rtol=1e-10)
+    assert_rel(b.predict(X[:30]), a.predict(X[:30]), 1e-10)
+    c = ThinPlateSplineCV(criterion="gcv", n_basis=40, discretize=25, random_state=1)
+    np.testing.assert_array_equal(c.fit(X, y, sample_weight=w).predict(X[:30]), a.predict(X[:30]))
+
+
+def test_discretize_auto_and_fine_grid():
+    from skrbf._lowrank_fit import default_bins
+
+    X, y = data(2000, seed=8)
+    auto = ThinPlateSplineRegressor(1e-4, n_basis=40, discretize="auto", random_state=0)
+    auto.fit(X, y)
+    b = default_bins(40)
+    same = ThinPlateSplineRegressor(1e-4, n_basis=40, discretize=b, random_state=0).fit(X, y)
+    np.testing.assert_array_equal(auto.predict(X[:20]), same.predict(X[:20]))
+    assert auto.n_cells_ <= b * b
+    # a grid so fine that every point has its own cell is the ordinary fit
+    fine = ThinPlateSplineRegressor(1e-4, n_basis=40, discretize=10**6, random_state=0)
+    fine.fit(X, y)
+    assert fine.n_cells_ == 2000
+    ref = ThinPlateSplineRegressor(1e-4, n_basis=40, centers=fine.centers_).fit(X, y)
+    assert_rel(fine.predict(X[:20]), ref.predict(X[:20]), 1e-8)
+    # refitting without discretize removes n_cells_
+    assert not hasattr(fine.set_params(discretize=None).fit(X, y), "n_cells_")
+
+
+def test_discretize_bad_input():
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    X, y = data(500)
+    for bad in (0, -3, 2.5, True, "fine"):
+        with pytest.raises(InvalidParameterError, match="discretize"):
+            ThinPlateSplineRegressor(n_basis=20, discretize=bad).fit(X, y)
+        with pytest.raises(InvalidParameterError, match="discretize"):
+            ThinPlateSplineCV(criterion="gcv", n_basis=20, discretize=bad).fit(X, y)
+    with pytest.raises(ValueError, match="set n_basis=k"):
+        ThinPlateSplineRegressor(discretize=10).fit(X, y)
+    with pytest.raises(ValueError, match="set n_basis=k"):
+        ThinPlateSplineCV(criterion="gcv", discretize=10).fit(X, y)
+    for criterion in ("loo", "bootstrap_loo", "632plus"):
+        with pytest.raises(ValueError, match="needs the rows themselves"):
+            ThinPlateSplineCV(criterion=criterion, n_basis=20, discretize=10).fit(X, y)
+    with pytest.raises(ValueError, match="partial_fit does not support discretize"):
+        ThinPlateSplineRegressor(n_basis=20, discretize=10).partial_fit(X, y)
+    with pytest.raises(ValueError, match="partial_fit does not support discretize"):
+        ThinPlateSplineCV(criterion="gcv", n_basis=20, discretize=10).partial_fit(X, y)
+    # one bin: every point in one cell, which cannot determine the polynomial
+    with pytest.raises(ValueError, match="polynomial|distinct"):
+        ThinPlateSplineRegressor(n_basis=20, discretize=1).fit(X, y)

@@ -77,11 +77,17 @@ from ._tolerances import TINY, TINY_SQDIST, singular_tolerance
 __all__ = [
     "GRAM_TOL",
     "Basis",
+    "Cells",
     "Factor",
+    "Grid",
     "LowRankPath",
     "Pencil",
     "RowSource",
     "accumulate",
+    "cell_keys",
+    "cell_means",
+    "cell_sites",
+    "cell_stats",
     "chunk_rows",
     "design_rows",
     "fitted_rows",
@@ -91,6 +97,8 @@ __all__ = [
     "loo_predictions",
     "lowrank_bootstrap",
     "make_basis",
+    "make_grid",
+    "merge_cells",
     "merge_factors",
     "path",
     "path_criteria",
@@ -877,3 +885,166 @@ def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_t
         loo_values=loo,
     )
     return out
+
+
+# --------------------------------------------------------------------------
+# The discretized design (mgcv's bam(discrete=TRUE)): per-cell sufficient statistics
+# --------------------------------------------------------------------------
+#: Occupied cells are found by counting over the whole grid (``bincount``)
+#: when it has at most this many cells (or twice the rows), by sorting the
+#: cell ids otherwise.
+_DENSE_CELLS = 2**22
+
+
+class Grid(NamedTuple):
+    """Square cells: ``lo (d,)`` the lower corner, ``width`` the side, ``shape`` cells per axis."""
+
+    lo: np.ndarray
+    width: float
+    shape: tuple
+
+
+def make_grid(lo, hi, bins):
+    """The grid of square cells with ``bins`` cells along the widest axis of ``[lo, hi]``.
+
+    The side is ``width = max(hi - lo) / bins``; an axis of extent ``e``
+    has ``max(1, ceil(e / width))`` cells (to a relative ``1e-9``, so the
+    widest has exactly ``bins``). A degenerate box (all points equal) has
+    one cell.
+
+    Raises
+    ------
+    ValueError
+        When the grid has more cells than a 63-bit cell id can number.
+    """
+    lo = np.asarray(lo, dtype=float)
+    ext = np.asarray(hi, dtype=float) - lo
+    top = float(ext.max(initial=0.0))
+    width = top / int(bins) if top > 0 else 1.0
+    shape = tuple(int(max(1, np.ceil(e / width - 1e-9))) for e in ext)
+    if float(np.prod([float(s) for s in shape])) >= 2.0**62:
+        raise ValueError(
+            f"discretize={bins} in {lo.size} dimensions gives a grid of more than 2**62 "
+            "cells; use fewer bins."
+        )
+    return Grid(lo, float(width), shape)
+
+
+def _cell_index(grid, X):
+    """Integer cell coordinates ``(N, d)`` of the rows (clipped into the grid)."""
+    idx = np.floor((X - grid.lo) / grid.width)
+    np.clip(idx, 0, np.asarray(grid.shape) - 1, out=idx)
+    return idx.astype(np.int64)
+
+
+def cell_keys(grid, X):
+    """The cell id of each row of ``X`` (row-major over ``grid.shape``).
+
+    Cell ``(i_1, ..., i_d)`` with ``i_j = floor((x_j - lo_j) / width)``,
+    clipped to ``0 .. shape_j - 1`` (the upper boundary belongs to the last
+    cell).
+    """
+    return np.ravel_multi_index(tuple(_cell_index(grid, X).T), grid.shape)
+
+
+def _corners(grid, keys):
+    """Lower corners of the cells ``keys``: ``lo + i * width`` (the same rounding everywhere)."""
+    idx = np.stack(np.unravel_index(keys, grid.shape), axis=1)
+    return grid.lo + idx * grid.width
+
+
+class Cells(NamedTuple):
+    """Sufficient statistics of the occupied cells (rows with positive weight).
+
+    ``key (M,)`` sorted cell ids, ``count (M,)`` rows, ``w (M,)`` summed
+    weights, ``dx (M, d)`` the weighted sums of ``x - corner`` (offsets from
+    the cell's lower corner: no cancellation), ``wy (M, t)`` the weighted
+    sums of ``y`` and ``m2 (M, t)`` the weighted sums of squares about the
+    weighted mean.
+    """
+
+    key: np.ndarray
+    count: np.ndarray
+    w: np.ndarray
+    dx: np.ndarray
+    wy: np.ndarray
+    m2: np.ndarray
+
+
+def cell_stats(grid, X, y, w):
+    """The :class:`Cells` of the rows ``X (N, d)``, ``y (N, t)``, ``w (N,)``.
+
+    Rows with zero weight are left out. ``O(N)`` (plus a sort of the cell ids
+    when the grid is large); nothing of size ``N x k``.
+    """
+    pos = w > 0
+    if not pos.all():
+        X, y, w = X[pos], y[pos], w[pos]
+    n, d = X.shape
+    t = y.shape[1]
+    idx = _cell_index(grid, X)
+    keys = np.ravel_multi_index(tuple(idx.T), grid.shape)
+    total = int(np.prod(grid.shape))
+    if total <= max(_DENSE_CELLS, 2 * n):
+        counts = np.bincount(keys, minlength=total)
+        key = np.flatnonzero(counts)
+        where = np.empty(total, dtype=np.intp)
+        where[key] = np.arange(key.size)
+        inv = where[keys]
+        count = counts[key]
+    else:
+        key, inv, count = np.unique(keys, return_inverse=True, return_counts=True)
+        inv = inv.reshape(-1)
+    M = key.size
+    unit = bool((w == 1.0).all())
+    W = count.astype(float) if unit else np.bincount(inv, weights=w, minlength=M)
+    off = X - (grid.lo + idx * grid.width)
+    dx = np.empty((M, d))
+    for j in range(d):
+        dx[:, j] = np.bincount(inv, weights=off[:, j] if unit else w * off[:, j], minlength=M)
+    wy = np.empty((M, t))
+    m2 = np.empty((M, t))
+    for j in range(t):
+        yj = y[:, j]
+        wy[:, j] = np.bincount(inv, weights=yj if unit else w * yj, minlength=M)
+        r = yj - (wy[:, j] / W)[inv]
+        r *= r
+        m2[:, j] = np.bincount(inv, weights=r if unit else w * r, minlength=M)
+    return Cells(key, count.astype(np.int64), W, dx, wy, m2)
+
+
+def merge_cells(a, b):
+    """The :class:`Cells` of the union of the rows of ``a`` and ``b`` (same grid).
+
+    Sums add; the sums of squares combine with the pooled-variance update
+    ``m2 = m2_a + m2_b + W_a W_b / (W_a + W_b) (ybar_a - ybar_b)^2``.
+    """
+    key = np.union1d(a.key, b.key)
+    ia = np.searchsorted(key, a.key)
+    ib = np.searchsorted(key, b.key)
+    M = key.size
+
+    def add(fa, fb):
+        out = np.zeros((M,) + fa.shape[1:], dtype=fa.dtype)
+        out[ia] += fa
+        out[ib] += fb
+        return out
+
+    W = add(a.w, b.w)
+    m2 = add(a.m2, b.m2)
+    common, ca, cb = np.intersect1d(a.key, b.key, assume_unique=True, return_indices=True)
+    if common.size:
+        wa, wb = a.w[ca], b.w[cb]
+        delta = a.wy[ca] / wa[:, None] - b.wy[cb] / wb[:, None]
+        m2[np.searchsorted(key, common)] += (wa * wb / (wa + wb))[:, None] * delta**2
+    return Cells(key, add(a.count, b.count), W, add(a.dx, b.dx), add(a.wy, b.wy), m2)
+
+
+def cell_sites(grid, cells):
+    """Each cell's site: the weighted centroid of its rows, ``corner + dx / w``."""
+    return _corners(grid, cells.key) + cells.dx / cells.w[:, None]
+
+
+def cell_means(cells):
+    """Each cell's weighted mean target ``wy / w``."""
+    return cells.wy / cells.w[:, None]

@@ -453,3 +453,92 @@ def test_fitted_rows_equals_row_path():
             lr.fitted_rows(src, pf.theta[:, 0, :], idx, n_threads=4),
             lr.fitted_rows(src, pf.theta[:, 0, :], idx, n_threads=1),
         )
+
+
+# --------------------------------------------------------------------------
+# The discretized design: per-cell sufficient statistics
+# --------------------------------------------------------------------------
+def _naive_cells(X, y, w, lo, width, shape):
+    """Per-cell sums by a loop over the rows (the definition of lr.cell_stats)."""
+    cells = {}
+    for x, yi, wi in zip(X, y, w, strict=True):
+        if wi <= 0:
+            continue
+        idx = tuple(
+            int(min(max(np.floor((x[j] - lo[j]) / width), 0), shape[j] - 1)) for j in range(x.size)
+        )
+        cells.setdefault(idx, []).append((x, yi, wi))
+    out = {}
+    for idx, rows in cells.items():
+        xs = np.array([r[0] for r in rows])
+        ys = np.array([r[1] for r in rows])
+        ws = np.array([r[2] for r in rows])
+        ybar = (ws[:, None] * ys).sum(axis=0) / ws.sum()
+        out[np.ravel_multi_index(idx, shape)] = (
+            len(rows), ws.sum(), (ws[:, None] * xs).sum(axis=0) / ws.sum(), ybar,
+            (ws[:, None] * (ys - ybar) ** 2).sum(axis=0),
+        )  # fmt: skip
+    return out
+
+
+@pytest.mark.parametrize("d", [1, 2, 3])
+def test_cell_stats_equal_a_naive_loop(d):
+    X, y = points(300, d=d, seed=3)
+    X = np.vstack([X, X[:20]])  # exact duplicates
+    y = np.vstack([y, y[:20] + 0.1])
+    w = np.random.default_rng(4).uniform(0.5, 2.0, X.shape[0])
+    w[::17] = 0.0
+    grid = lr.make_grid(X[w > 0].min(axis=0), X[w > 0].max(axis=0), 6)
+    assert max(grid.shape) == 6
+    cells = lr.cell_stats(grid, X, y, w)
+    ref = _naive_cells(X, y, w, grid.lo, grid.width, grid.shape)
+    assert list(cells.key) == sorted(ref)
+    sites = lr.cell_sites(grid, cells)
+    means = lr.cell_means(cells)
+    for j, key in enumerate(cells.key):
+        count, W, site, ybar, m2 = ref[key]
+        assert cells.count[j] == count
+        np.testing.assert_allclose(cells.w[j], W, rtol=1e-13)
+        np.testing.assert_allclose(sites[j], site, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(means[j], ybar, rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(cells.m2[j], m2, rtol=1e-10, atol=1e-14)
+    # each row's cell id is the cell that holds it
+    keys = lr.cell_keys(grid, X[w > 0])
+    assert set(keys) == set(cells.key)
+    assert np.bincount(np.searchsorted(cells.key, keys)).tolist() == cells.count.tolist()
+
+
+def test_cell_stats_merge_is_chunk_independent():
+    X, y = points(2000, seed=5)
+    w = np.random.default_rng(6).uniform(0.0, 2.0, X.shape[0])
+    grid = lr.make_grid(X.min(axis=0), X.max(axis=0), 9)
+    whole = lr.cell_stats(grid, X, y, w)
+    for cuts in ([700, 1400], [1, 5, 1999], [1000]):
+        parts = [
+            lr.cell_stats(grid, *a)
+            for a in zip(*(np.split(v, cuts) for v in (X, y, w)), strict=True)
+        ]
+        merged = parts[0]
+        for p in parts[1:]:
+            merged = lr.merge_cells(merged, p)
+        np.testing.assert_array_equal(merged.key, whole.key)
+        np.testing.assert_array_equal(merged.count, whole.count)
+        for a, b in zip(merged[2:], whole[2:], strict=True):
+            assert_rel(a, b, 1e-12)
+    # a large grid (sorted cell ids instead of counting) gives the same cells
+    big = lr.make_grid(X.min(axis=0), X.max(axis=0), 3000)
+    assert int(np.prod(big.shape)) > 2**22
+    a = lr.cell_stats(big, X, y, w)
+    assert a.key.size == int((w > 0).sum())  # one point per cell
+    np.testing.assert_allclose(
+        lr.cell_sites(big, a), X[w > 0][np.argsort(lr.cell_keys(big, X[w > 0]))]
+    )
+
+
+def test_make_grid():
+    g = lr.make_grid(np.array([0.0, 0.0]), np.array([2.0, 0.5]), 8)
+    assert g.shape == (8, 2) and g.width == 0.25
+    g = lr.make_grid(np.array([1.0, 1.0]), np.array([1.0, 1.0]), 8)  # all points equal
+    assert g.shape == (1, 1)
+    with pytest.raises(ValueError, match="2\\*\\*62 cells"):
+        lr.make_grid(np.zeros(8), np.ones(8), 300)
