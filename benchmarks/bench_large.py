@@ -87,12 +87,14 @@ def rmse(pred, truth):
 # --------------------------------------------------------------------------
 # One measurement (run in a child process)
 # --------------------------------------------------------------------------
-def _skrbf_cv(X, y, k, criterion):
+def _skrbf_cv(X, y, k, criterion, bins=None):
     from skrbf import ThinPlateSplineCV
     from skrbf._tps_cv import CV_CRITERIA
 
     if criterion in CV_CRITERIA:
-        return ThinPlateSplineCV(n_basis=k, criterion=criterion, random_state=SEED).fit(X, y)
+        return ThinPlateSplineCV(
+            n_basis=k, criterion=criterion, random_state=SEED, discretize=bins
+        ).fit(X, y)
     # REML before ThinPlateSplineCV accepts criterion="reml": the same path
     # object ThinPlateSplineCV uses, rho = argmin of its "reml" column.
     from types import SimpleNamespace
@@ -123,14 +125,17 @@ def run_one(spec):
         # one warm-up fit on other data (imports, BLAS and thread start-up), as
         # the peers are timed after their oracle search: every row is timed warm
         Xw, yw = franke_data(2000, seed=SEED + 1)
-        _skrbf_cv(Xw, yw, min(spec["k"], 100), spec["criterion"])
+        bins = spec.get("bins")
+        _skrbf_cv(Xw, yw, min(spec["k"], 100), spec["criterion"], bins)
         t0, c0 = time.perf_counter(), time.process_time()
-        cv = _skrbf_cv(X, y, spec["k"], spec["criterion"])
+        cv = _skrbf_cv(X, y, spec["k"], spec["criterion"], bins)
         out["time"] = time.perf_counter() - t0
         out["cpu"] = time.process_time() - c0
         out["rmse"] = rmse(cv.predict(G), truth)
         kc = cv.best_estimator_.k_check_
         out["info"] = f"edf {kc['effective_dof']:.0f}, k-index {kc['k_index']:.2f}"
+        if bins is not None:
+            out["info"] += f", {cv.n_cells_} cells"
     elif kind == "exact":
         from skrbf import ThinPlateSplineCV
 
@@ -496,6 +501,109 @@ def parts_table(n, k):
         n_basis=k, criterion="gcv", random_state=0).fit(X, y))  # fmt: skip
 
 
+def bins_table(n, ks, bins_list, criteria):
+    """True RMSE and CPU time of the discretized fit against the bins (one process).
+
+    For each ``k`` the rows ``discretize=None`` (every row in the design)
+    and each ``b`` of ``bins_list``; the fit with rho chosen by each
+    criterion, timed warm (one fit before).
+    """
+    from skrbf import ThinPlateSplineCV
+
+    G, truth = grid()
+    X, y = franke_data(n)
+    ThinPlateSplineCV(criterion="gcv", n_basis=60, discretize=50).fit(X[:5000], y[:5000])
+    print(f"# load average: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    print(f"# Franke + N(0, {NOISE}^2), N={n}; true RMSE on a 100 x 100 grid")
+    head = " ".join(f"{c.upper() + ' RMSE':>10} {'cpu s':>6}" for c in criteria)
+    print(f"{'k':>5} {'bins':>6} {'cells':>7} {head}")
+    for k in ks:
+        for b in [None, *bins_list]:
+            cells, parts = "-", []
+            for c in criteria:
+                c0 = time.process_time()
+                cv = ThinPlateSplineCV(n_basis=k, criterion=c, random_state=SEED, discretize=b)
+                cv.fit(X, y)
+                cpu = time.process_time() - c0
+                parts.append(f"{rmse(cv.predict(G), truth):10.5f} {cpu:6.2f}")
+                cells = getattr(cv, "n_cells_", "-")
+            print(f"{k:>5} {b!s:>6} {cells!s:>7} " + " ".join(parts), flush=True)
+    print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+
+
+def _peer_fit(kind, X, y, G, param, forces=None):
+    """One timed fit + grid prediction of a peer at its oracle parameter."""
+    if kind == "scipy":
+        from scipy.interpolate import RBFInterpolator
+
+        f = RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=param)
+        return f(G)
+    import warnings
+
+    import verde as vd
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        sp = vd.Spline(damping=param, force_coords=forces).fit((X[:, 0], X[:, 1]), y)
+        return sp.predict((G[:, 0], G[:, 1]))
+
+
+def versus_table(n, peer, k, bins, criteria, repeats):
+    """skrbf against scipy or verde in ONE process, runs alternating.
+
+    The peer's parameter is chosen with the truth first (not timed); then
+    ``repeats`` rounds of [peer, skrbf per criterion], each timed as fit +
+    prediction on the 100 x 100 grid (CPU seconds of all threads, and wall).
+    Medians are printed at the end.
+    """
+    from skrbf import ThinPlateSplineCV
+
+    G, truth = grid()
+    X, y = franke_data(n)
+    forces = None
+    if peer == "scipy":
+        params = [1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0]
+    else:
+        rng = np.random.RandomState(SEED)
+        f = X[rng.choice(n, 200, replace=False)]
+        forces = (f[:, 0], f[:, 1])
+        params = VERDE_DAMPINGS
+    errs = [rmse(_peer_fit(peer, X, y, G, p, forces), truth) for p in params]
+    best = params[int(np.argmin(errs))]
+    label = {"scipy": "scipy RBF neighbors=50", "verde": "verde Spline 200 forces"}[peer]
+    # warm-up of skrbf on other data (imports, threads), as the peer's search warmed it
+    Xw, yw = franke_data(2000, seed=SEED + 1)
+    ThinPlateSplineCV(n_basis=min(k, 100), criterion="gcv", discretize=bins).fit(Xw, yw)
+
+    def skrbf(c):
+        cv = ThinPlateSplineCV(n_basis=k, criterion=c, random_state=SEED, discretize=bins)
+        return cv.fit(X, y).predict(G)
+
+    runs = {label: [], **{f"skrbf {c.upper()}": [] for c in criteria}}
+    jobs = [(label, lambda: _peer_fit(peer, X, y, G, best, forces))]
+    jobs += [(f"skrbf {c.upper()}", lambda c=c: skrbf(c)) for c in criteria]
+    print(f"# N={n}: {label} at its oracle parameter {best:g} (chosen with the truth) vs")
+    print(f"#   skrbf ThinPlateSplineCV(n_basis={k}, discretize={bins}), rho by the criterion")
+    print("# each run: fit + prediction on the 100 x 100 grid, in this one process, alternating")
+    print(f"# load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    for r in range(repeats):
+        line = []
+        for name, fn in jobs:
+            t0, c0 = time.perf_counter(), time.process_time()
+            pred = fn()
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            runs[name].append((wall, cpu, rmse(pred, truth)))
+            line.append(f"{name}: {cpu:.2f} cpu s / {wall:.2f} s")
+        print(f"# run {r + 1}: " + "; ".join(line) + f"; load {os.getloadavg()[0]:.1f}", flush=True)
+    print(f"{'method':<28} {'median s':>9} {'median cpu s':>12} {'cpu ratio':>9} {'true RMSE':>10}")
+    base = np.median([c for _, c, _ in runs[label]])
+    for name, vals in runs.items():
+        wall = np.median([v[0] for v in vals])
+        cpu = np.median([v[1] for v in vals])
+        print(f"{name:<28} {wall:9.2f} {cpu:12.2f} {cpu / base:9.2f} {vals[0][2]:10.5f}")
+    print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -536,10 +644,44 @@ def main(argv=None):
     parser.add_argument(
         "--parts", type=int, metavar="N", help="only the CPU time of each step of a GCV fit"
     )
+    parser.add_argument(
+        "--discretize",
+        nargs="*",
+        default=[],
+        help="more skrbf rows with discretize= these (ints or 'auto'), recommended k",
+    )
+    parser.add_argument(
+        "--bins", type=int, metavar="N", help="only the RMSE-against-bins table at N (--ks)"
+    )
+    parser.add_argument(
+        "--bins-list", type=int, nargs="+", default=[25, 50, 75, 100, 150, 200, 300]
+    )
+    parser.add_argument(
+        "--versus",
+        nargs=2,
+        metavar=("PEER", "N"),
+        help="only skrbf against scipy or verde at N in one process, runs alternating",
+    )
+    parser.add_argument("--versus-k", type=int, help="n_basis of --versus (default: the rule)")
+    parser.add_argument(
+        "--versus-bins", default="auto", help="discretize of --versus ('none' for the rows)"
+    )
+    parser.add_argument("--repeats", type=int, default=5, help="rounds of --versus")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
         child_main(args.child)
+        return
+    if args.bins:
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        bins_table(args.bins, args.ks, args.bins_list, args.criteria)
+        return
+    if args.versus:
+        peer, n = args.versus[0], int(args.versus[1])
+        vb = args.versus_bins
+        vb = None if vb == "none" else (vb if vb == "auto" else int(vb))
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        versus_table(n, peer, args.versus_k or recommended_k(n), vb, args.criteria, args.repeats)
         return
     if args.parts:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
@@ -623,6 +765,11 @@ def main(argv=None):
         for kx in args.extra_ks:
             res = measure({"kind": "skrbf", "n": n, "k": kx, "criterion": criteria[0]})
             report(n, f"skrbf n_basis={kx} {criteria[0].upper()}", res, base)
+        for b in args.discretize:
+            b = b if b == "auto" else int(b)
+            for crit in criteria:
+                res = measure({"kind": "skrbf", "n": n, "k": k, "criterion": crit, "bins": b})
+                report(n, f"skrbf k={k} discretize={b} {crit.upper()}", res, base)
         if args.no_peers:
             continue
         res = measure({"kind": "scipy", "n": n, "smoothings": [1e-4, 1e-3, 1e-2, 0.1, 1.0, 10.0]})

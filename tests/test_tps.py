@@ -295,6 +295,7 @@ def test_pipeline_clone_gridsearch_pickle():
         "n_basis": None,
         "centers": None,
         "random_state": None,
+        "discretize": None,
     }
     assert not hasattr(twin, "rbf_coef_")
     again = pickle.loads(pickle.dumps(reg))
