@@ -703,10 +703,11 @@ class PartitionOfUnityTPSCV(_PoUBase):
         weights of its members; ``"gcv"``: its own GCV); ``cv_results_``
         then still holds the global curves and ``best_error_`` is the
         blended criterion of the per-patch fit.
-    n_select : int or None, default=5000
-        Evaluate the criteria on about this many training points (all when
-        fewer, or ``None``): runs of neighbouring k-d tree cells spread evenly
-        over the data, with every patch that weighs them, so the blended
+    n_select : int or None, default=2500
+        Evaluate the criteria on at least this many training points (all
+        when fewer, or ``None``): runs of 32 neighbouring k-d tree cells
+        spread evenly over the data (the fewest that hold ``n_select``
+        points), with every patch that weighs them, so the blended
         criteria there are exact; only those patches are decomposed, and the
         final fit solves every patch once at the chosen rho. It bounds the
         cost of the choice; ``"per_patch"`` always evaluates every patch.
@@ -788,7 +789,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         criterion="loo",
         loss="absolute",
         rho_selection="global",
-        n_select=5000,
+        n_select=2500,
         n_jobs=None,
     ):
         self.rhos = rhos

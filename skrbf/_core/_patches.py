@@ -459,13 +459,14 @@ def patch_solve(Xl, y, d, rho_n, degree):
         C1 = K[:, :m, m:] - Z[:, :m] @ Yt[:, :, m:] - Y[:, :m] @ np.swapaxes(Z[:, m:], -1, -2)
         Zm, Ym = Z[:, m:], Y[:, m:]
         r = rho_n[sl]
+        # K + rho I from here on (Q2 has orthonormal columns: Q2^T (K + rho I) Q2 = G + rho I)
+        K.reshape(K.shape[0], n * n)[:, :: n + 1] += r[:, None]
         c = np.empty_like(b)
         for j in range(K.shape[0]):
-            # Only the upper triangle of Q2^T K Q2 (BLAS syr2k on the copy of
-            # the trailing block, in place).
+            # Only the upper triangle of Q2^T K Q2 + rho I (BLAS syr2k on the
+            # copy of the trailing block, in place).
             G = np.ascontiguousarray(K[j, m:, m:]).T
             G = blas.dsyr2k(-1.0, Zm[j], Ym[j], beta=1.0, c=G, trans=0, lower=0, overwrite_c=1)
-            G.ravel(order="F")[:: G.shape[0] + 1] += r[j]  # a view: G is Fortran-ordered
             factor, info = lapack.dpotrf(G, lower=0, clean=0, overwrite_a=1)
             if info != 0:
                 failed.append(start + j)
@@ -601,13 +602,14 @@ class Subset(NamedTuple):
     patches: np.ndarray
 
 
-def evaluation_subset(cover, W, n_select, group=64):
+def evaluation_subset(cover, W, n_select, group=32):
     """About ``n_select`` locations, in compact groups spread over the data.
 
     The k-d tree's cells, in tree order, are taken in runs of ``group``
     consecutive cells (spatially compact sub-boxes; a shorter last run is
-    never chosen, so each run holds about ``group`` cells); evenly spaced
-    runs are chosen until they hold at least ``n_select`` locations. Returns
+    never chosen, so each run holds about ``group`` cells); the runs in the
+    middles of ``k`` equal segments of the tree order are chosen, ``k`` the
+    fewest that hold at least ``n_select`` locations. Returns
     ``None`` when that would be every location. ``W`` ``(P, n)`` are the
     normalised blend weights at the members: the patches returned are those
     with a positive weight at some chosen location, so the blend there is
@@ -622,7 +624,7 @@ def evaluation_subset(cover, W, n_select, group=64):
     k = max(1, ceil(n_select / per_group))
     if k >= n_groups:
         return None
-    take = np.unique(np.linspace(0, n_groups - 1, k).round().astype(int))
+    take = np.unique(((np.arange(k) + 0.5) * (n_groups / k)).astype(int))  # segment middles
     locs = np.sort(np.concatenate([c for g in take for c in cells[g * group : (g + 1) * group]]))
     return Subset(locs, covering_patches(cover, W, locs))
 
