@@ -42,6 +42,7 @@ except ImportError:  # pragma: no cover - other scipy layouts: the public functi
 
 from ._blend import member_weights, patch_weight
 from ._kernel import (
+    default_n_threads,
     polynomial_matrix,
     polynomial_powers,
     single_blas_thread,
@@ -152,8 +153,15 @@ def kd_cells(X, cap):
     return np.split(order, starts[1:])
 
 
+def _tree(X):
+    """A k-d tree of ``X`` for exact neighbour queries (sliding-midpoint splits:
+    half the build time of the balanced tree, the same answers)."""
+    return cKDTree(X, balanced_tree=False, compact_nodes=False)
+
+
 def _knn(tree, centers, n):
-    dist, members = tree.query(centers, k=n)
+    # scipy's query threads (``workers``): as many as skrbf's own threads.
+    dist, members = tree.query(centers, k=n, workers=default_n_threads())
     dist = np.asarray(dist).reshape(centers.shape[0], n)
     members = np.asarray(members).reshape(centers.shape[0], n)
     return dist[:, -1], members
@@ -194,7 +202,7 @@ def build_cover(X, patch_size, overlap, kind="quartic"):
     starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
     centers = np.add.reduceat(np.take(X, np.concatenate(cells), axis=0), starts, axis=0)
     centers /= sizes[:, None]
-    tree = cKDTree(X)
+    tree = _tree(X)
     radii, members = _knn(tree, centers, patch_size)
     Xm = np.take(X, members, axis=0)
     weights = member_weights(Xm, centers, radii, kind)
@@ -509,8 +517,8 @@ def query_weights(centers, radii, Xq, kind="quartic", *, chunk=4096):
         return empty, empty, np.zeros(0)
     if np.isinf(radii).any():  # one patch of everything: weight 1 everywhere
         return np.zeros(Q, dtype=np.intp), np.arange(Q), np.ones(Q)
-    tree = cKDTree(Xq)
-    hits = tree.query_ball_point(centers, radii)
+    tree = _tree(Xq)
+    hits = tree.query_ball_point(centers, radii, workers=default_n_threads())
     counts = np.fromiter((len(h) for h in hits), dtype=np.intp, count=P)
     patch = np.repeat(np.arange(P), counts)
     query = (
