@@ -66,7 +66,7 @@ __all__ = ["PartitionOfUnityTPSCV", "PartitionOfUnityTPSRegressor"]
 #: Scratch budget of one task: patches per task so that the stacked kernel
 #: matrices hold at most this many entries (fixed, so results do not depend
 #: on ``n_jobs``).
-_TASK_ENTRIES = 2**21
+_TASK_ENTRIES = 2**19
 #: Queries per block of ``predict`` (bounded memory).
 _QUERY_BLOCK = 2**16
 #: Patches whose spectra give the default rho grid.

@@ -45,6 +45,7 @@ from ._kernel import (
     default_n_threads,
     polynomial_matrix,
     polynomial_powers,
+    run_chunks,
     single_blas_thread,
     tps_from_sqdist,
     tps_kernel,
@@ -559,6 +560,8 @@ def _pair_q2(centers, radii, Xq, patch, query):
 #: :func:`evaluate_patches` groups the pairs by patch when there are at least
 #: this many per patch on average.
 BY_PATCH_PAIRS = 32
+#: Patches per block of :func:`evaluate_patches` when grouped by patch.
+BY_PATCH_GROUP = 64
 
 
 def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, chunk=2**16):
@@ -571,6 +574,9 @@ def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, ch
     scratch entries (pairs times members) per block. With at least
     :data:`BY_PATCH_PAIRS` pairs per patch the pairs are grouped by patch
     (one kernel block per patch), else the members are gathered per pair.
+    The blocks (fixed by ``chunk``, and of :data:`BY_PATCH_GROUP` patches)
+    run on skrbf's own threads (:func:`~._kernel.run_chunks`); each pair's
+    value does not depend on them.
     """
     E = patch.size
     P, n = Xm_local.shape[:2]
@@ -583,23 +589,30 @@ def evaluate_patches(Xm_local, coef, poly_coef, degree, frames, patch, Xq, *, ch
         # members, instead of gathering the members of every pair.
         order = np.argsort(patch, kind="stable")
         bounds = np.searchsorted(patch[order], np.arange(P + 1))
-        for p in np.flatnonzero(np.diff(bounds)).tolist():
-            sel = order[bounds[p] : bounds[p + 1]]
-            for start in range(0, sel.size, rows):
-                e = sel[start : start + rows]
-                xl = (np.take(Xq, e, axis=0) - frames.shift[p]) / frames.scale[p]
-                phi = tps_kernel(xl, Xm_local[p])  # (e, n): cdist, threaded when large
-                out[e] = phi @ coef[p] + polynomial_matrix(xl, powers) @ poly_coef[p]
+        used = np.flatnonzero(np.diff(bounds))
+
+        def by_patch(g):
+            for p in used[g : g + BY_PATCH_GROUP].tolist():
+                sel = order[bounds[p] : bounds[p + 1]]
+                for start in range(0, sel.size, rows):
+                    e = sel[start : start + rows]
+                    xl = (np.take(Xq, e, axis=0) - frames.shift[p]) / frames.scale[p]
+                    phi = tps_kernel(xl, Xm_local[p], n_threads=1)  # (e, n)
+                    out[e] = phi @ coef[p] + polynomial_matrix(xl, powers) @ poly_coef[p]
+
+        run_chunks(by_patch, list(range(0, used.size, BY_PATCH_GROUP)))
         return out
-    for start in range(0, E, rows):
+
+    def by_pair(start):
         sl = slice(start, min(start + rows, E))
         p = patch[sl]
         xl = (Xq[sl] - np.take(frames.shift, p, axis=0)) / frames.scale[p, None]
         phi = stacked_kernel(xl[:, None, :], np.take(Xm_local, p, axis=0))[:, 0, :]  # (e, n)
-        out[sl] = np.einsum("en,ent->et", phi, np.take(coef, p, axis=0))
-        out[sl] += np.einsum(
-            "em,emt->et", polynomial_matrix(xl, powers), np.take(poly_coef, p, axis=0)
-        )
+        val = np.einsum("en,ent->et", phi, np.take(coef, p, axis=0))
+        val += np.einsum("em,emt->et", polynomial_matrix(xl, powers), np.take(poly_coef, p, axis=0))
+        out[sl] = val
+
+    run_chunks(by_pair, list(range(0, E, rows)))
     return out
 
 

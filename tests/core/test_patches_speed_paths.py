@@ -106,3 +106,37 @@ def test_evaluate_patches_by_patch_equals_by_pair(monkeypatch, t):
     monkeypatch.setattr(_patches, "BY_PATCH_PAIRS", 1)
     by_patch = evaluate_patches(Xl, coef, poly, 1, frames, patch, Xq, chunk=7 * n)
     assert_allclose(by_patch, by_pair, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("by_patch", [False, True])
+def test_evaluate_patches_same_bits_on_any_threads(monkeypatch, by_patch):
+    """The blocks of evaluate_patches are fixed: one thread or three, the same values."""
+    import threadpoolctl
+
+    from skrbf._core import _kernel, _patches
+    from skrbf._core._patches import evaluate_patches, local_frames
+
+    rng = np.random.default_rng(5)
+    P, n = 9, 15
+    Xm = rng.uniform(size=(P, n, 2))
+    frames = local_frames(Xm)
+    Xl = (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
+    coef, poly = rng.standard_normal((P, n, 2)), rng.standard_normal((P, 3, 2))
+    patch = rng.integers(0, P, size=700)
+    Xq = rng.uniform(size=(700, 2))
+    monkeypatch.setattr(_patches, "BY_PATCH_PAIRS", 1 if by_patch else 10**9)
+    monkeypatch.setattr(_patches, "BY_PATCH_GROUP", 2)
+    calls = []
+    real = _kernel.ordered_map
+
+    def spy(work, tasks, n_threads=None, **kw):
+        calls.append((len(tasks), n_threads))
+        return real(work, tasks, 3, **kw)
+
+    monkeypatch.setattr(_kernel, "ordered_map", spy)
+    threaded = evaluate_patches(Xl, coef, poly, 1, frames, patch, Xq, chunk=5 * n)
+    assert calls and calls[0][0] > 3  # several blocks, run on three threads
+    monkeypatch.setattr(_kernel, "ordered_map", real)
+    with threadpoolctl.threadpool_limits(1):
+        one = evaluate_patches(Xl, coef, poly, 1, frames, patch, Xq, chunk=5 * n)
+    assert_array_equal(threaded, one)
