@@ -58,6 +58,7 @@ from ._core._patches import (
 from ._core._path import rho_grid_from_spectrum
 from ._core._rho_cv import CRITERIA, DEFAULT_N_RHOS, best_index, rank_errors
 from ._core._tolerances import RCOND_WARN
+from ._dask import is_dask_array
 from ._input import LOSS_CONSTRAINT, NumberInterval, check_rhos, prepare_fit_input
 from .exceptions import ConditioningWarning
 
@@ -119,7 +120,26 @@ class _Data(NamedTuple):
     Xg: np.ndarray  # (G, d) distinct locations, normalised
 
 
+def _gather(X, y, sample_weight):
+    """The dask arrays among ``X``, ``y``, ``sample_weight`` computed (in one graph).
+
+    The cover is a k-d tree of all distinct locations and each patch gathers
+    its members' targets, so the data are brought to this process (on a
+    ``distributed`` cluster the chunks are computed on the workers); the fit
+    is then the in-memory one.
+    """
+    arrays = [X, y, sample_weight]
+    lazy = [i for i, a in enumerate(arrays) if is_dask_array(a)]
+    if lazy:
+        import dask
+
+        for i, value in zip(lazy, dask.compute(*(arrays[i] for i in lazy)), strict=True):
+            arrays[i] = value
+    return arrays
+
+
 def _validate(est, X, y, sample_weight, patch_sizes):
+    X, y, sample_weight = _gather(X, y, sample_weight)
     inp = prepare_fit_input(est, X, y, sample_weight)
     m = n_polynomial_terms(inp.X.shape[1], est.degree)
     small = [p for p in patch_sizes if p <= m]
@@ -390,6 +410,10 @@ def _predict(model, Xg):
     return out
 
 
+def _predict_block(block, est):
+    return est.predict(block)
+
+
 class _PoUBase(RegressorMixin, BaseEstimator):
     """Shared fitted-state handling and ``predict``."""
 
@@ -424,14 +448,18 @@ class _PoUBase(RegressorMixin, BaseEstimator):
 
         Parameters
         ----------
-        X : array-like of shape (n_queries, n_features)
+        X : array-like or dask array of shape (n_queries, n_features)
             Query points (anywhere: the surface is continuous everywhere).
 
         Returns
         -------
-        ndarray of shape (n_queries,) or (n_queries, n_targets)
-            The blended surface at ``X``.
+        ndarray or dask array of shape (n_queries,) or (n_queries, n_targets)
+            The blended surface at ``X``; for a dask array, a dask array of
+            the same row chunks (each chunk predicted by a task, nothing
+            computed until asked).
         """
+        if is_dask_array(X):
+            return self._predict_dask(X)
         Xg = self._queries(X)
         with np.errstate(over="ignore", invalid="ignore"):
             out = _predict(self._model, Xg)
@@ -444,6 +472,32 @@ class _PoUBase(RegressorMixin, BaseEstimator):
                 "overflows a double."
             )
         return out[:, 0] if self._y_1d else out
+
+    def _predict_dask(self, X):
+        import dask
+
+        check_is_fitted(self, "_model")
+        if X.ndim != 2:
+            raise ValueError(f"Expected a 2D array for X, got a {X.ndim}D dask array.")
+        if X.shape[1] != self.n_features_in_:
+            raise ValueError(
+                f"X has {X.shape[1]} features, but {type(self).__name__} is expecting "
+                f"{self.n_features_in_} features as input."
+            )
+        X = X.rechunk({1: -1})
+        t = self._model.coef.shape[-1]
+        chunks = (X.chunks[0],) if self._y_1d else (X.chunks[0], (t,))
+        # The fitted estimator is one node of the graph (shipped once per
+        # worker, not once per chunk).
+        est = dask.delayed(self, pure=False, traverse=False)
+        return X.map_blocks(
+            _predict_block,
+            est,
+            dtype=np.float64,
+            chunks=chunks,
+            drop_axis=[1] if self._y_1d else [],
+            meta=np.empty((0,) * (1 if self._y_1d else 2)),
+        )
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
@@ -627,8 +681,10 @@ class PartitionOfUnityTPSRegressor(_PoUBase):
 
         Parameters
         ----------
-        X : array-like of shape (n_samples, n_features)
-            Training points.
+        X : array-like or dask array of shape (n_samples, n_features)
+            Training points. Dask arrays (here and for ``y`` and
+            ``sample_weight``) are computed and gathered to this process:
+            the cover needs every location.
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
             Targets.
         sample_weight : array-like of shape (n_samples,), default=None
@@ -826,8 +882,10 @@ class PartitionOfUnityTPSCV(_PoUBase):
 
         Parameters
         ----------
-        X : array-like of shape (n_samples, n_features)
-            Training points.
+        X : array-like or dask array of shape (n_samples, n_features)
+            Training points. Dask arrays (here and for ``y`` and
+            ``sample_weight``) are computed and gathered to this process:
+            the cover needs every location.
         y : array-like of shape (n_samples,) or (n_samples, n_targets)
             Targets.
         sample_weight : array-like of shape (n_samples,), default=None

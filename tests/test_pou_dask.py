@@ -5,14 +5,17 @@ inside ``joblib.parallel_config(backend="dask")`` with a
 ``distributed.Client`` of a two-worker ``LocalCluster`` (worker processes:
 every block of patches is pickled, shipped and solved on a worker). The
 blocks are fixed, each task runs BLAS on one thread and the results are
-accumulated in task order, so every number must be *identical*.
+accumulated in task order, so every number must be *identical*. Dask
+*arrays* (``X``, ``y``, weights) are computed on the cluster and give the
+in-memory fit; ``predict`` of a dask array is a dask array of its row chunks.
 
 Needs the optional ``dask`` extra; skipped otherwise.
 """
 
 import numpy as np
 import pytest
-from numpy.testing import assert_array_equal
+from numpy.testing import assert_allclose, assert_array_equal
+from sklearn.base import clone
 
 distributed = pytest.importorskip("distributed")
 joblib = pytest.importorskip("joblib")
@@ -92,3 +95,43 @@ def test_regressor_on_dask_equals_sequential(client, rho):
         client, lambda: PartitionOfUnityTPSRegressor(rho=rho, patch_size=40, n_jobs=2).fit(X, y)
     )
     _assert_same_fit(ref, got, Xq)
+
+
+# ------------------------------------------------------------ dask arrays
+def test_fit_on_dask_arrays_equals_in_memory(client):
+    """Dask X, y and weights (any chunks, even unknown sizes) fit as the numpy arrays."""
+    da = pytest.importorskip("dask.array")
+    X, Y, Xq = _data(t=2, seed=4)
+    w = np.random.default_rng(5).uniform(0.5, 2.0, X.shape[0])
+    keep = X[:, 0] > 0.05
+    ref = PartitionOfUnityTPSCV(patch_size=40, n_select=800).fit(X[keep], Y[keep], w[keep])
+    Xd, Yd, wd = (da.from_array(a, chunks=(333,) + a.shape[1:]) for a in (X, Y, w))
+    mask = Xd[:, 0] > 0.05  # boolean indexing: unknown chunk sizes
+    with distributed.get_task_stream(client) as stream:
+        got = PartitionOfUnityTPSCV(patch_size=40, n_select=800).fit(Xd[mask], Yd[mask], wd[mask])
+    assert len(stream.data) > 0, "the dask arrays were not computed on the cluster"
+    _assert_same_fit(ref, got, Xq)
+    reg = PartitionOfUnityTPSRegressor(rho=1e-4, patch_size=40)
+    _assert_same_fit(clone(reg).fit(X, Y[:, 0]), clone(reg).fit(Xd, Yd[:, 0]), Xq)
+
+
+@pytest.mark.parametrize("t", [1, 2])
+def test_predict_on_a_dask_array_returns_a_dask_array(client, t):
+    da = pytest.importorskip("dask.array")
+    X, y, _ = _data(t=t, seed=6)
+    cv = PartitionOfUnityTPSCV(patch_size=40, n_select=800).fit(X, y)
+    Xq = np.random.default_rng(7).uniform(-0.1, 1.1, size=(1500, 2))
+    Xqd = da.from_array(Xq, chunks=(400, 1))
+    out = cv.predict(Xqd)
+    assert isinstance(out, da.Array)
+    assert out.chunks[0] == Xqd.chunks[0] and out.shape == cv.predict(Xq).shape
+    with distributed.get_task_stream(client) as stream:
+        got = out.compute()
+    assert len(stream.data) >= 4, "the chunks were not predicted on the cluster"
+    # Each chunk is one in-memory predict: the same values to rounding.
+    assert_allclose(got, cv.predict(Xq), rtol=1e-13, atol=1e-13)
+    assert_array_equal(got[:400], cv.predict(Xq[:400]))
+    with pytest.raises(ValueError, match="features"):
+        cv.predict(da.from_array(np.zeros((10, 3))))
+    with pytest.raises(ValueError, match="2D"):
+        cv.predict(da.zeros(10))
