@@ -379,6 +379,41 @@ def _fit_heights(
     return _Heights(smoothed, normals, loo, neighbor)
 
 
+def _plane_heights(frames, data_points, chunk_size, *, n_threads=None):
+    """The cloud smoothed by its blended PCA planes, for the next pass's frames.
+
+    Every neighborhood's plane is its frame's tangent plane (through the
+    centroid, normal ``e3``): each member of the neighborhood is projected
+    onto it along ``e3``, and each point gets the partition-of-unity mean of
+    the projections of every neighborhood it belongs to (the weights of
+    :func:`_blend_weights`; its own neighborhood weighs 1 at it, so every
+    point is covered). No fit is made: what ``refine="planes"`` uses
+    instead of :func:`_fit_heights` for a pass that only feeds the next
+    pass's frames. Chunks of ``chunk_size`` neighborhoods run on
+    ``n_threads`` threads (``None``: :func:`~skrbf._core._kernel.default_n_threads`)
+    and are added in chunk order, so the result does not depend on the
+    threads. Returns :class:`_Heights` with only ``smoothed``.
+    """
+    n = frames.radius.size
+    acc = BlendAccumulator(n, (4,))  # the weighted moves (3) and the weight totals
+
+    def work(start):
+        rows = np.arange(start, min(start + chunk_size, n))
+        idx, L = local_rows(frames, data_points, rows)
+        values = np.empty(L.shape[:2] + (4,))
+        move = L[:, :, 2] * -frames.radius[rows, None]  # onto the plane w = 0
+        values[..., :3] = move[..., None] * frames.basis[rows, None, 2, :]
+        values[..., 3] = 1.0
+        return idx, _blend_weights(L), values
+
+    n_threads = default_n_threads() if n_threads is None else n_threads
+    with single_blas_thread():
+        for idx, W, values in ordered_map(work, range(0, n, chunk_size), n_threads):
+            acc.add(idx, W, values)
+    total = acc.out
+    return _Heights(data_points + total[:, :3] / total[:, 3:], None, None, None)
+
+
 def _refit(frames, selection, data_points, rows):
     """The fits of the neighborhoods ``rows`` again: ``(local, coef, poly)``.
 
@@ -685,6 +720,17 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         deviation estimated from the first pass's criterion exceeds 0.75
         mean nearest-neighbor distances: PCA normals degrade when the
         noise is comparable to the point spacing.
+    refine : {"fit", "planes"}, default="fit"
+        How a pass that is not the last smooths the cloud whose
+        neighborhoods and frames the next pass uses: ``"fit"`` with its local
+        fits (at its chosen rho and degree; blended with ``blend=True``);
+        ``"planes"`` with no fit, each point moved to the partition-of-unity
+        mean of its projections onto the PCA planes of the neighborhoods it
+        belongs to (the weights of ``blend``). ``"planes"`` saves the first
+        pass's fits when two passes are made (about a fifth of the time);
+        its accuracy is measured in the :ref:`User Guide <surface>` (better at
+        high noise, slightly worse near the two-pass threshold). The last
+        pass always fits.
     scale_rho_by_size : bool, default=True
         Fit bootstrap sets with ``rho * n_b / k`` (see
         :class:`~skrbf.ThinPlateSplineCV`).
@@ -837,6 +883,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
         "n_select": [None, Interval(Integral, 1, None, closed="left")],
         "n_passes": [StrOptions({"auto"}), Interval(Integral, 1, None, closed="left")],
+        "refine": [StrOptions({"fit", "planes"})],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "blend": ["boolean"],
@@ -860,6 +907,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         n_bootstraps=50,
         n_select=1000,
         n_passes="auto",
+        refine="fit",
         scale_rho_by_size=True,
         store_curves=False,
         blend=False,
@@ -879,6 +927,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.n_bootstraps = n_bootstraps
         self.n_select = n_select
         self.n_passes = n_passes
+        self.refine = refine
         self.scale_rho_by_size = scale_rho_by_size
         self.store_curves = store_curves
         self.blend = blend
@@ -1019,9 +1068,14 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             final = it == max_passes - 1 or (
                 auto and noise <= _AUTO_NOISE_TO_SPACING * mean_nn_distance(Xs)
             )
-            # a pass that only feeds the next pass's frames needs only the
-            # smoothed points (no gradients, LOO residuals or normals)
-            heights = _fit_heights(frames, sel, Xs, self.chunk_size, blend=self.blend, full=final)
+            if not final and self.refine == "planes":
+                heights = _plane_heights(frames, Xs, self.chunk_size)
+            else:
+                # a pass that only feeds the next pass's frames needs only the
+                # smoothed points (no gradients, LOO residuals or normals)
+                heights = _fit_heights(
+                    frames, sel, Xs, self.chunk_size, blend=self.blend, full=final
+                )
             self._log(
                 f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
                 f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "

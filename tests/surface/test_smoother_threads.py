@@ -35,8 +35,14 @@ def _fit(monkeypatch, points, n_threads, **params):
 
 @pytest.mark.parametrize(
     "params",
-    [{}, {"blend": True}, {"n_passes": 2}, {"criterion": "gcv", "selection": "local"}],
-    ids=["default", "blend", "two passes", "local gcv"],
+    [
+        {},
+        {"blend": True},
+        {"n_passes": 2},
+        {"n_passes": 2, "refine": "planes"},
+        {"criterion": "gcv", "selection": "local"},
+    ],
+    ids=["default", "blend", "two passes", "two passes, planes", "local gcv"],
 )
 def test_same_results_on_one_and_three_threads(monkeypatch, cloud, params):
     one = _fit(monkeypatch, cloud, 1, **params)

@@ -1,0 +1,100 @@
+"""``refine="planes"``: the passes before the last smooth by blended PCA planes.
+
+:func:`~skrbf.surface._local._plane_heights` against a point-by-point
+computation of the blended projections, and the smoother's passes with it.
+"""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from skrbf.surface import LocalTPSSmoother, _local
+from skrbf.surface._frames import build_frames
+
+
+def _sphere(n, *, radius=1.5, noise=0.03, seed=1):
+    rng = np.random.default_rng(seed)
+    p = rng.normal(size=(n, 3))
+    p = radius * p / np.linalg.norm(p, axis=1, keepdims=True)
+    return p + rng.normal(scale=noise, size=p.shape)
+
+
+def _naive_planes(frames, data, k):
+    """Each point: the weighted mean of its projections onto its neighborhoods' planes."""
+    n = data.shape[0]
+    num, den = np.zeros((n, 3)), np.zeros(n)
+    for i in range(n):
+        members = frames.neighborhoods.rows(np.array([i]))[0]
+        o, (e1, e2, nrm), r = frames.origin[i], frames.basis[i], frames.radius[i]
+        rel = data[members] - o
+        uv = np.column_stack([rel @ e1, rel @ e2]) / r
+        q2 = ((uv - uv[0]) ** 2).sum(axis=1)
+        w = (1.0 - q2 / q2.max()) ** 2  # 1 at the point itself, 0 at the farthest
+        proj = data[members] - np.outer(rel @ nrm, nrm)
+        for j, m in enumerate(members):
+            num[m] += w[j] * proj[j]
+            den[m] += w[j]
+    return num / den[:, None]
+
+
+@pytest.fixture(scope="module")
+def noisy():
+    return _sphere(400)
+
+
+@pytest.mark.parametrize("chunk_size", [37, 1000])
+def test_plane_heights_match_pointwise_projections(noisy, chunk_size):
+    frames = build_frames(noisy, noisy, 15)
+    got = _local._plane_heights(frames, noisy, chunk_size)
+    np.testing.assert_allclose(got.smoothed, _naive_planes(frames, noisy, 15), rtol=0, atol=1e-13)
+    assert got.normals is None and got.loo is None and got.neighbor is None
+    # the same bits on one thread and on three
+    three = _local._plane_heights(frames, noisy, chunk_size, n_threads=3)
+    np.testing.assert_array_equal(three.smoothed, got.smoothed)
+
+
+def test_planes_on_the_frames_of_a_second_pass(noisy):
+    # frame points apart from the data: the data are projected onto the frames' planes
+    shifted = noisy * 1.001
+    frames = build_frames(shifted, noisy, 15)
+    got = _local._plane_heights(frames, noisy, 50)
+    np.testing.assert_allclose(got.smoothed, _naive_planes(frames, noisy, 15), rtol=0, atol=1e-13)
+
+
+KW = dict(n_neighbors=20, n_select=100, random_state=7)
+
+
+def test_one_pass_is_unchanged(noisy):
+    fit = LocalTPSSmoother(n_passes=1, **KW).fit(noisy)
+    planes = LocalTPSSmoother(n_passes=1, refine="planes", **KW).fit(noisy)
+    np.testing.assert_array_equal(planes.smoothed_points_, fit.smoothed_points_)
+    np.testing.assert_array_equal(planes.normals_, fit.normals_)
+
+
+def test_second_pass_uses_the_plane_smoothed_cloud(noisy):
+    fit = LocalTPSSmoother(n_passes=2, **KW).fit(noisy)
+    sm = LocalTPSSmoother(n_passes=2, refine="planes", **KW).fit(noisy)
+    assert sm.n_passes_ == 2
+    # the first pass is the same (frames, selection); only its smoothing differs
+    assert sm.pass_scores_[0] == fit.pass_scores_[0]
+    first = _naive_planes(build_frames(noisy, noisy, 20), noisy, 20)
+    expect = cKDTree(first).query(first, k=20)[1]
+    np.testing.assert_array_equal(np.sort(sm.neighbors_, 1), np.sort(expect, 1))
+    # the original points are fitted in the new frames, and the result is smoother
+    np.testing.assert_array_equal(sm.local_surface(10)["points"], noisy[sm.neighbors_[10]])
+    assert not np.array_equal(sm.smoothed_points_, fit.smoothed_points_)
+    dist = np.abs(np.linalg.norm(sm.smoothed_points_, axis=1) - 1.5).mean()
+    assert dist < 0.7 * np.abs(np.linalg.norm(noisy, axis=1) - 1.5).mean()
+
+
+def test_auto_passes_with_planes_equal_two_fixed_passes():
+    noisy = _sphere(600, noise=0.15, seed=1)
+    auto = LocalTPSSmoother(refine="planes", **KW).fit(noisy)
+    assert auto.n_passes_ == 2
+    fixed = LocalTPSSmoother(n_passes=2, refine="planes", **KW).fit(noisy)
+    np.testing.assert_array_equal(auto.smoothed_points_, fixed.smoothed_points_)
+
+
+def test_bad_refine_is_rejected(noisy):
+    with pytest.raises(ValueError, match="refine"):
+        LocalTPSSmoother(refine="plane").fit(noisy)
