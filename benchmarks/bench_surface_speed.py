@@ -1,0 +1,155 @@
+"""Where the time of a LocalTPSSmoother fit goes, per phase, and what its variants give.
+
+For each noise level of the whole bunny (Gaussian, per coordinate, in units
+of h, the clean bunny's mean nearest-neighbor distance) and each variant
+(``--variants``: ``default`` or comma-free keyword sets such as
+``refine=planes`` or ``refine=planes;blend=True``), the variants run
+alternately in this process, ``--repeats`` rounds, each one fit of
+``LocalTPSSmoother(50, random_state=0, **variant)``. Printed per fit: the
+surface-distance ratio (mean distance of the smoothed points to the clean
+mesh over the noisy input's), the wall and CPU seconds (all threads,
+``time.process_time``) of the fit and of its phases -- ``frames``
+(neighborhoods, PCA frames, orientation), ``select`` (the criterion curves
+and the choice of degree and rho), ``fits`` (the local fits at the chosen
+rho), ``planes`` (``refine="planes"``'s blended plane smoothing),
+``outliers`` (the outlier scores) -- what was chosen, and the 1-minute load
+average after the fit. Then each variant's mean CPU time and its ratio to
+the first variant's.
+
+``--threads 1`` runs under ``threadpool_limits(1)`` (one thread for BLAS
+and skrbf's own work); ``--profile`` prints the cProfile (CPU-time timer)
+top functions of each variant's first fit.
+
+Run: ``python benchmarks/bench_surface_speed.py [--levels 0.5,2]
+[--variants default,refine=planes] [--repeats 2] [--threads 1] [--profile]``
+"""
+
+import argparse
+import contextlib
+import cProfile
+import os
+import pstats
+import time
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from skrbf.datasets import add_noise, load_bunny
+from skrbf.surface import LocalTPSSmoother, _local, distance_to_mesh
+
+#: Phase name -> the functions of ``skrbf.surface._local`` it times.
+PHASES = {
+    "frames": ("build_frames",),
+    "select": ("_select_pooled", "_select_local", "_select_blended"),
+    "fits": ("_fit_heights",),
+    "planes": ("_plane_heights",),
+    "outliers": ("_outlier_scores",),
+}
+
+
+def _value(text):
+    for cast in (int, float):
+        try:
+            return cast(text)
+        except ValueError:
+            pass
+    return {"True": True, "False": False, "None": None}.get(text, text)
+
+
+def parse_variant(spec):
+    """``"default"`` -> ``{}``; ``"refine=planes;blend=True"`` -> keyword dict."""
+    if spec == "default":
+        return {}
+    items = (item.split("=", 1) for item in spec.split(";") if item)
+    return {key.strip(): _value(value.strip()) for key, value in items}
+
+
+@contextlib.contextmanager
+def phase_timers(totals):
+    """Accumulate wall and CPU seconds of each phase's functions into ``totals``."""
+    originals = {}
+
+    def timed(name, fn):
+        def run(*args, **kwargs):
+            t0, c0 = time.perf_counter(), time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                wall, cpu = totals.get(name, (0.0, 0.0))
+                totals[name] = (
+                    wall + time.perf_counter() - t0,
+                    cpu + time.process_time() - c0,
+                )
+
+        return run
+
+    for phase, names in PHASES.items():
+        for name in names:
+            originals[name] = getattr(_local, name)
+            setattr(_local, name, timed(phase, originals[name]))
+    try:
+        yield totals
+    finally:
+        for name, fn in originals.items():
+            setattr(_local, name, fn)
+
+
+def one_fit(noisy, params, profile=False):
+    """One timed fit: ``(smoother, wall, cpu, phases, profiler or None)``."""
+    smoother = LocalTPSSmoother(50, random_state=0, **params)
+    prof = cProfile.Profile(time.process_time) if profile else None
+    with phase_timers({}) as phases:
+        t0, c0 = time.perf_counter(), time.process_time()
+        if prof is not None:
+            prof.enable()
+        smoother.fit(noisy)
+        if prof is not None:
+            prof.disable()
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return smoother, wall, cpu, dict(phases), prof
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--levels", default="0.5,2")
+    parser.add_argument("--variants", default="default,refine=planes")
+    parser.add_argument("--repeats", type=int, default=1)
+    parser.add_argument("--threads", type=int, default=None, help="threadpool_limits(N)")
+    parser.add_argument("--profile", action="store_true", help="cProfile of the first fits")
+    args = parser.parse_args(argv)
+    bunny = load_bunny()
+    V, F = bunny.vertices, bunny.faces
+    variants = args.variants.split(",")
+    limit = threadpool_limits(args.threads) if args.threads else contextlib.nullcontext()
+    cpu_of = {v: [] for v in variants}
+    with limit:
+        for lv in (float(v) for v in args.levels.split(",")):
+            noisy = add_noise(V, lv, random_state=0)
+            base = distance_to_mesh(noisy, V, F).mean()
+            for r in range(args.repeats):
+                for spec in variants:
+                    sm, wall, cpu, phases, prof = one_fit(
+                        noisy, parse_variant(spec), args.profile and r == 0
+                    )
+                    ratio = distance_to_mesh(sm.smoothed_points_, V, F).mean() / base
+                    cpu_of[spec].append(cpu)
+                    parts = " ".join(
+                        f"{k} {w:.2f}/{c:.2f}" for k, (w, c) in phases.items() if w or c
+                    )
+                    deg = "avg" if sm.estimators_ else "/".join(map(str, np.unique(sm.degree_)))
+                    print(
+                        f"level {lv:g} h  {spec:<24} ratio {ratio:.4f}  wall {wall:6.2f} s  "
+                        f"CPU {cpu:6.2f} s  [{parts}]  d{deg} p{sm.n_passes_} "
+                        f"r{np.median(sm.rho_):.3g}  load {os.getloadavg()[0]:.1f}",
+                        flush=True,
+                    )
+                    if prof is not None:
+                        pstats.Stats(prof).sort_stats("tottime").print_stats(15)
+    first = np.mean(cpu_of[variants[0]])
+    print("(phases: wall/CPU s; CPU: all threads)")
+    for spec, cpus in cpu_of.items():
+        print(f"{spec:<24} mean CPU {np.mean(cpus):6.2f} s ({np.mean(cpus) / first:.2f}x)")
+
+
+if __name__ == "__main__":
+    main()
