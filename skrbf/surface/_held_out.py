@@ -39,6 +39,7 @@ __all__ = [
     "blended_moves_at",
     "fit_neighbor_sizes_held_out",
     "held_out_error",
+    "held_out_scores",
     "held_out_split",
     "reference_directions",
 ]
@@ -231,16 +232,15 @@ def held_out_error(fitted, points, direction=None):
     return float(np.linalg.norm(moves[covered], axis=1).mean() * unit)
 
 
-def fit_neighbor_sizes_held_out(smoother, X, sizes, fraction=0.1):
-    """The neighborhood size with the smallest held-out error; the smoother fitted with it.
+def held_out_scores(smoother, X, sizes, fraction=0.1):
+    """The held-out error ``(len(sizes),)`` of each neighborhood size, in world units.
 
     ``round(fraction * n)`` distinct points, drawn from the smoother's
     ``random_state``, are held out; for each size ``k`` a clone with
     ``round(k * (1 - fraction))`` neighbors (the same neighborhood extent
     at the kept points' density) is fitted to the others and scored by
-    :func:`held_out_error`. The size with the smallest score (ties: the
-    smaller) is fitted to all points. Returns ``(fitted, scores)``, the
-    scores in the order of ``sizes``.
+    :func:`held_out_error` along :func:`reference_directions` (the same
+    held-out points and directions for every size).
     """
     from ._local import _distinct_points
 
@@ -254,6 +254,17 @@ def fit_neighbor_sizes_held_out(smoother, X, sizes, fraction=0.1):
         score = held_out_error(sub.fit(Xd[~held]), Xd[held], direction)
         scores.append(score)
         smoother._log(f"n_neighbors={k} ({kk} of the kept points): held-out error {score:.6g}")
+    return np.asarray(scores)
+
+
+def fit_neighbor_sizes_held_out(smoother, X, sizes, fraction=0.1):
+    """The neighborhood size with the smallest held-out error; the smoother fitted with it.
+
+    The sizes are scored by :func:`held_out_scores`; the one with the
+    smallest score (ties: the smaller) is fitted to all points. Returns
+    ``(fitted, scores)``, the scores in the order of ``sizes``.
+    """
+    scores = held_out_scores(smoother, X, sizes, fraction)
     best = sizes[int(np.argmin(scores))]
     fitted = clone(smoother).set_params(n_neighbors=best, neighbor_sizes=None).fit(X)
-    return fitted, np.asarray(scores)
+    return fitted, scores

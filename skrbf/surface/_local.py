@@ -45,6 +45,7 @@ from .._input import check_rhos
 from ._frames import FRAME_CHUNK, Frames, build_frames, local_rows, to_local, to_world
 from ._held_out import HELD_OUT_FRACTION, fit_neighbor_sizes_held_out
 from ._neighbor_sizes import check_neighbor_sizes, fit_neighbor_sizes
+from ._size_choice import fit_neighbor_sizes_auto
 
 __all__ = ["LocalTPSSmoother"]
 
@@ -766,7 +767,13 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         fitted to the others for each size, and each held-out point's
         distance to the blended surface of its fits (their moves combined
         along one common direction) is averaged; the chosen size is then
-        fitted to all points (one fit per size and one more). Not with
+        fitted to all points (one fit per size and one more). ``"auto"``:
+        every size is fitted to all points and compared by the criterion,
+        and when the chosen fit's ``noise_estimate_`` exceeds 0.75 mean
+        nearest-neighbor distances (where ``n_passes="auto"`` refines the
+        frames, and where the criterion's bias sets in) again by the
+        held-out error, keeping that size's fit (one more fit per size
+        then). ``"held_out"`` and ``"auto"`` are not for
         ``degree="average"``.
     outlier_threshold : float, default=4.0
         ``outlier_mask_`` flags the points whose ``outlier_score_`` exceeds
@@ -850,8 +857,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         Only with ``neighbor_sizes``: the chosen neighborhood size.
     neighbor_scores_ : dict of int to float
         Only with ``neighbor_sizes``: the criterion of each size (world
-        units; the smallest was chosen), or with
-        ``neighbor_selection="held_out"`` its held-out error.
+        units; the smallest was chosen), or, where held-out points chose
+        (``neighbor_selection_ == "held_out"``), its held-out error.
+    neighbor_selection_ : str
+        Only with ``neighbor_sizes``: which comparison chose the size,
+        ``"criterion"`` or ``"held_out"`` (with ``neighbor_selection="auto"``
+        it depends on the noise estimate).
     n_features_in_ : int
         Always 3.
 
@@ -888,7 +899,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "store_curves": ["boolean"],
         "blend": ["boolean"],
         "neighbor_sizes": [None, "array-like"],
-        "neighbor_selection": [StrOptions({"criterion", "held_out"})],
+        "neighbor_selection": [StrOptions({"criterion", "held_out", "auto"})],
         "outlier_threshold": [Interval(Real, 0, None, closed="left")],
         "chunk_size": [Interval(Integral, 1, None, closed="left")],
         "n_jobs": [Integral, None],
@@ -1133,19 +1144,23 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     def _fit_neighbor_sizes(self, X):
         """``neighbor_sizes``: the fitted smoother of the size with the smallest criterion."""
         sizes = check_neighbor_sizes(self.neighbor_sizes, X.shape[0])
-        if self.neighbor_selection == "held_out":
-            if self.degree == "average":
-                raise ValueError(
-                    "neighbor_selection='held_out' scores the blended surface of one smoother; "
-                    "it does not support degree='average'."
-                )
+        how = self.neighbor_selection
+        if how in ("held_out", "auto") and self.degree == "average":
+            raise ValueError(
+                f"neighbor_selection={how!r} scores the blended surface of one smoother; "
+                "it does not support degree='average'."
+            )
+        if how == "held_out":
             best, scores = fit_neighbor_sizes_held_out(self, X, sizes, HELD_OUT_FRACTION)
+        elif how == "auto":
+            best, scores, how = fit_neighbor_sizes_auto(self, X, sizes, HELD_OUT_FRACTION)
         else:
             best, scores = fit_neighbor_sizes(self, X, sizes)
         params = best.get_params(deep=False)
         self.__dict__.update({k: v for k, v in vars(best).items() if k not in params})
         self.n_neighbors_ = best.n_neighbors
         self.neighbor_scores_ = dict(zip(sizes, scores.tolist(), strict=True))
+        self.neighbor_selection_ = how
         return self
 
     @property
