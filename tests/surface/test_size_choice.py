@@ -70,7 +70,8 @@ def test_high_noise_compares_by_held_out_points(monkeypatch):
     sm = LocalTPSSmoother(neighbor_sizes=SIZES, neighbor_selection="auto", **_common())
     sm.fit(noisy)
     assert sm.neighbor_selection_ == "held_out"
-    assert sm.neighbor_scores_ == pytest.approx(dict(zip(SIZES, held.tolist())), rel=1e-12)
+    expected = dict(zip(SIZES, held.tolist(), strict=True))
+    assert sm.neighbor_scores_ == pytest.approx(expected, rel=1e-12)
     assert sm.n_neighbors_ == best
     _assert_same_fit(sm, direct[best])
     # the same size and fit as neighbor_selection="held_out"
