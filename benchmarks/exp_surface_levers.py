@@ -28,6 +28,11 @@ Variants (``--variants``, comma-separated):
   error, the same along the fits' common direction, and the kept points'
   ratio (ground truth, for reference); then the chosen size's fit to all
   points;
+- ``blend_auto``: ``LocalTPSSmoother(blend=True, neighbor_sizes=ks,
+  neighbor_selection="auto")``: the sizes compared by the criterion, and
+  by held-out points when the chosen fit's noise estimate exceeds 0.75
+  point spacings; printed: which comparison decided, every size's score,
+  the noise estimate over the spacing;
 - ``jetK`` (e.g. ``jet400``): not skrbf's smoother but the least-squares
   quadric ("jet") in the PCA frame of each point's ``K`` nearest
   neighbors, the point projected onto it: how the accuracy of a local
@@ -55,6 +60,7 @@ from scipy.spatial import cKDTree
 
 from skrbf._core._fit import group_sums
 from skrbf._core._multi import make_problems
+from skrbf._core._spacing import mean_nn_distance
 from skrbf._core._path import decompose, path_fit_criteria
 from skrbf.surface import LocalTPSSmoother, _local
 from skrbf.surface._frames import local_frames, to_local, to_world
@@ -155,8 +161,9 @@ def _describe(smoother):
     """
     deg = "/".join(map(str, np.unique(smoother.degree_)))
     own = np.mean(np.abs(smoother._pass.heights.loo)) * smoother._unit
+    k = getattr(smoother, "n_neighbors_", smoother.n_neighbors)
     return (
-        f"k{smoother.n_neighbors} d{deg} p{smoother.n_passes_} "
+        f"k{k} d{deg} p{smoother.n_passes_} "
         f"r{np.median(smoother.rho_):.3g} score {smoother.pass_scores_[-1]:.4g} own LOO {own:.4g}"
         f" pass scores {' '.join(f'{v:.4g}' for v in smoother.pass_scores_)}"
     )
@@ -195,6 +202,23 @@ def run_held_out(cloud, ks, extra, out=print):
     out(_line(cloud.name, "blend_heldout", cloud.metrics(pts), dt, _describe(smoother)), flush=True)
 
 
+def run_auto(cloud, ks, extra, out=print):
+    """``blend_auto``: ``neighbor_selection="auto"`` over ``ks``; what decided, the scores."""
+    smoother = LocalTPSSmoother(
+        blend=True, neighbor_sizes=ks, neighbor_selection="auto", random_state=0, **extra
+    )
+    t0 = time.perf_counter()
+    pts = smoother.fit_transform(cloud.noisy)
+    dt = time.perf_counter() - t0
+    spacing = mean_nn_distance(cloud.noisy)
+    scores = " ".join(f"{k}: {v:.6g}" for k, v in smoother.neighbor_scores_.items())
+    detail = (
+        f"k{smoother.n_neighbors_} by {smoother.neighbor_selection_} ({scores}), noise estimate"
+        f" / spacing {smoother.noise_estimate_ / spacing:.3f}, {_describe(smoother)}"
+    )
+    out(_line(cloud.name, "blend_auto", cloud.metrics(pts), dt, detail), flush=True)
+
+
 def jet_smooth(points, k, chunk=2000):
     """Each point projected onto the least-squares quadric of its ``k`` nearest (PCA frame)."""
     _, idx_all = cKDTree(points).query(points, k=k)
@@ -222,6 +246,9 @@ def run_variant(cloud, variant, ks, extra, out=print):
         return
     if variant == "blend_heldout":
         run_held_out(cloud, ks, extra, out)
+        return
+    if variant == "blend_auto":
+        run_auto(cloud, ks, extra, out)
         return
     blend, k, weighted = _spec(variant)
     if k != "auto":
