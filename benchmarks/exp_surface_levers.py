@@ -60,8 +60,8 @@ from scipy.spatial import cKDTree
 
 from skrbf._core._fit import group_sums
 from skrbf._core._multi import make_problems
-from skrbf._core._spacing import mean_nn_distance
 from skrbf._core._path import decompose, path_fit_criteria
+from skrbf._core._spacing import mean_nn_distance
 from skrbf.surface import LocalTPSSmoother, _local
 from skrbf.surface._frames import local_frames, to_local, to_world
 from skrbf.surface._held_out import (

@@ -26,7 +26,8 @@ def test_jets_are_least_squares_fits_with_exact_leave_one_out(degree):
         u, v, w = L[p].T
         cols = [np.ones_like(u), u, v] + ([u * u, u * v, v * v] if degree == 2 else [])
         A = np.column_stack(cols)
-        np.testing.assert_allclose(fitted[p], A @ np.linalg.lstsq(A, w, rcond=None)[0])
+        np.testing.assert_allclose(coef[p], np.linalg.lstsq(A, w, rcond=None)[0], atol=1e-12)
+        np.testing.assert_allclose(fitted[p], A @ coef[p], atol=1e-12)
         for i in range(20):
             keep = np.arange(20) != i
             c = np.linalg.lstsq(A[keep], w[keep], rcond=None)[0]
