@@ -758,7 +758,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         and PCA frames, so when the noise is comparable to the point spacing it can favor
         sizes too small (measured in :ref:`surface_benchmark`); see
         ``neighbor_selection``.
-    neighbor_selection : {"criterion", "held_out"}, default="criterion"
+    neighbor_selection : {"criterion", "held_out", "auto"}, default="criterion"
         How ``neighbor_sizes`` are compared: by that criterion, or by the
         error of held-out points: 10% of the distinct points (drawn from
         ``random_state``) are left out of everything (neighborhoods,
