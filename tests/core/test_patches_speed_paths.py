@@ -140,3 +140,36 @@ def test_evaluate_patches_same_bits_on_any_threads(monkeypatch, by_patch):
     with threadpoolctl.threadpool_limits(1):
         one = evaluate_patches(Xl, coef, poly, 1, frames, patch, Xq, chunk=5 * n)
     assert_array_equal(threaded, one)
+
+
+def test_patch_solve_falls_back_to_the_eigen_path(monkeypatch):
+    """A system Cholesky rejects is solved by the eigendecomposition (minimum norm)."""
+    from types import SimpleNamespace
+
+    from scipy.linalg import lapack
+
+    from skrbf._core import _patches
+    from skrbf._core._patches import patch_fits, patch_solve
+
+    rng = np.random.default_rng(6)
+    P, n = 20, 18
+    Xl = rng.uniform(-1, 1, size=(P, n, 2))
+    y = rng.standard_normal((P, n, 1))
+    rho = np.full(P, 1e-3)
+    calls = []
+
+    def potrf(a, **kw):
+        calls.append(1)
+        factor, info = lapack.dpotrf(a, **kw)
+        return factor, (1 if len(calls) in (3, 18) else info)  # patches 2 and 17 "fail"
+
+    fake = SimpleNamespace(dpotrf=potrf, dpotrs=lapack.dpotrs)
+    monkeypatch.setattr(_patches, "lapack", fake)
+    coef, poly = patch_solve(Xl, y, None, rho, 1)
+    assert len(calls) == P
+    monkeypatch.undo()
+    ref = patch_fits(Xl, y, None, rho, 1)
+    for j in (2, 17):  # exactly the eigen path's solution there
+        assert_array_equal(coef[j], patch_fits(Xl[[j]], y[[j]], None, rho[[j]], 1).coef[0])
+    assert_allclose(coef, ref.coef, rtol=1e-8, atol=1e-8 * np.abs(ref.coef).max())
+    assert_allclose(poly, ref.poly_coef, rtol=1e-8, atol=1e-8 * np.abs(ref.poly_coef).max())
