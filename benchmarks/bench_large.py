@@ -501,12 +501,15 @@ def parts_table(n, k):
         n_basis=k, criterion="gcv", random_state=0).fit(X, y))  # fmt: skip
 
 
-def bins_table(n, ks, bins_list, criteria):
+def bins_table(n, ks, bins_list, criteria, n_seeds=3):
     """True RMSE and CPU time of the discretized fit against the bins (one process).
 
     For each ``k`` the rows ``discretize=None`` (every row in the design)
     and each ``b`` of ``bins_list``; the fit with rho chosen by each
-    criterion, timed warm (one fit before).
+    criterion, for ``random_state`` 0 .. ``n_seeds - 1`` (the centres
+    differ between seeds, and so does the error: the mean and the range
+    over the seeds separate the binning from the choice of centres); timed
+    warm (one fit before).
     """
     from skrbf import ThinPlateSplineCV
 
@@ -514,19 +517,28 @@ def bins_table(n, ks, bins_list, criteria):
     X, y = franke_data(n)
     ThinPlateSplineCV(criterion="gcv", n_basis=60, discretize=50).fit(X[:5000], y[:5000])
     print(f"# load average: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
-    print(f"# Franke + N(0, {NOISE}^2), N={n}; true RMSE on a 100 x 100 grid")
-    head = " ".join(f"{c.upper() + ' RMSE':>10} {'cpu s':>6}" for c in criteria)
+    print(
+        f"# Franke + N(0, {NOISE}^2), N={n}; true RMSE on a 100 x 100 grid: mean "
+        f"[min, max] over random_state 0..{n_seeds - 1}; cpu s: mean of the fits"
+    )
+    head = " ".join(f"{c.upper() + ' RMSE mean [min, max]':>31} {'cpu s':>6}" for c in criteria)
     print(f"{'k':>5} {'bins':>6} {'cells':>7} {head}")
     for k in ks:
         for b in [None, *bins_list]:
             cells, parts = "-", []
             for c in criteria:
-                c0 = time.process_time()
-                cv = ThinPlateSplineCV(n_basis=k, criterion=c, random_state=SEED, discretize=b)
-                cv.fit(X, y)
-                cpu = time.process_time() - c0
-                parts.append(f"{rmse(cv.predict(G), truth):10.5f} {cpu:6.2f}")
-                cells = getattr(cv, "n_cells_", "-")
+                errs, cpus = [], []
+                for seed in range(n_seeds):
+                    c0 = time.process_time()
+                    cv = ThinPlateSplineCV(
+                        n_basis=k, criterion=c, random_state=seed, discretize=b
+                    ).fit(X, y)
+                    cpus.append(time.process_time() - c0)
+                    errs.append(rmse(cv.predict(G), truth))
+                    cells = getattr(cv, "n_cells_", "-")
+                parts.append(
+                    f"{np.mean(errs):13.5f} [{min(errs):.5f}, {max(errs):.5f}] {np.mean(cpus):6.2f}"
+                )
             print(f"{k:>5} {b!s:>6} {cells!s:>7} " + " ".join(parts), flush=True)
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
 
@@ -674,7 +686,7 @@ def main(argv=None):
         return
     if args.bins:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
-        bins_table(args.bins, args.ks, args.bins_list, args.criteria)
+        bins_table(args.bins, args.ks, args.bins_list, args.criteria, args.seeds)
         return
     if args.versus:
         peer, n = args.versus[0], int(args.versus[1])

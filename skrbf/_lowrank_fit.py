@@ -179,7 +179,7 @@ def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=Non
 
 #: ``discretize="auto"``: ``ceil(BINS_PER_SQRT_K * sqrt(n_basis))`` bins along
 #: the widest axis (see :ref:`large_n` for the measurement behind it).
-BINS_PER_SQRT_K = 10.0
+BINS_PER_SQRT_K = 12.0
 DISCRETIZE_NEEDS_N_BASIS = (
     "discretize={discretize!r} rounds the points onto a grid for the rank-reduced "
     "spline; set n_basis=k (or centers). The exact spline (n_basis=None) has one "

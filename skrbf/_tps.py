@@ -165,7 +165,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         site, the weighted centroid of the cell's points; the fit equals
         the rank-reduced fit of those replaced points (centers chosen among
         the sites), computed from per-cell sums, so the design is evaluated
-        once per occupied cell. ``"auto"``: ``ceil(10 sqrt(n_basis))``
+        once per occupied cell. ``"auto"``: ``ceil(12 sqrt(n_basis))``
         bins. Not with ``partial_fit``. See :ref:`large_n`.
 
     Attributes
