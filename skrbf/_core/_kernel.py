@@ -375,15 +375,37 @@ def tps_kernel_upper(X, *, weights=None, n_threads=None):
     return K.T
 
 
+#: Scratch bytes of one block of :func:`_evaluate_chunk` (two such arrays:
+#: they stay in cache, where the whole chunk's kernel would not).
+_EVAL_BLOCK_BYTES = 2**20
+
+
 def _evaluate_chunk(Xq, centers, sq_centers, coef, poly_coef, powers):
     # Squared distances by expansion (one BLAS call); rounding can only
     # perturb them by ~1e-16 in the normalized coordinates used here.
-    d2 = Xq @ centers.T
-    d2 *= -2.0
-    d2 += np.einsum("ij,ij->i", Xq, Xq)[:, None]
-    d2 += sq_centers[None, :]
-    phi = tps_from_sqdist(d2, out=d2)
-    return phi @ coef + polynomial_matrix(Xq, powers) @ poly_coef
+    # Cache-blocked: each block of rows is taken from the distances to the
+    # kernel (tps_from_sqdist's arithmetic: 0.5 * (log t * t), t clipped at
+    # TINY_SQDIST) and its weighted sum while its two scratch arrays are in
+    # cache, instead of five passes over a chunk-sized array in memory.
+    rows, n_c = Xq.shape[0], centers.shape[0]
+    out = polynomial_matrix(Xq, powers) @ poly_coef
+    b = max(16, min(rows, _EVAL_BLOCK_BYTES // (8 * max(n_c, 1))))
+    d2 = np.empty((b, n_c))
+    lg = np.empty((b, n_c))
+    sq_q = np.einsum("ij,ij->i", Xq, Xq)
+    for s in range(0, rows, b):
+        e = min(s + b, rows)
+        dd, ll = d2[: e - s], lg[: e - s]
+        np.matmul(Xq[s:e], centers.T, out=dd)
+        dd *= -2.0
+        dd += sq_q[s:e, None]
+        dd += sq_centers[None, :]
+        np.maximum(dd, TINY_SQDIST, out=dd)
+        np.log(dd, out=ll)
+        ll *= dd
+        ll *= 0.5
+        out[s:e] += ll @ coef
+    return out
 
 
 def evaluate_tps(
