@@ -679,6 +679,7 @@ def main(argv=None):
         "--versus-bins", default="auto", help="discretize of --versus ('none' for the rows)"
     )
     parser.add_argument("--repeats", type=int, default=5, help="rounds of --versus")
+    parser.add_argument("--parts-k", type=int, help="n_basis of --parts (default: the rule)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -698,7 +699,7 @@ def main(argv=None):
     if args.parts:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
         print(f"# load average: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
-        parts_table(args.parts, recommended_k(args.parts))
+        parts_table(args.parts, args.parts_k or recommended_k(args.parts))
         return
     if args.factor:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
