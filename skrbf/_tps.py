@@ -238,6 +238,17 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
     >>> reg = ThinPlateSplineRegressor(rho=0.1).fit(X, y)
     >>> reg.predict([[0.5, 0.5]]).round(6)
     array([1.5])
+
+    Many points: a rank-reduced spline, the points binned on a 40 x 40 grid
+    (the design is evaluated once per occupied cell):
+
+    >>> from skrbf.datasets import make_franke
+    >>> X, y = make_franke(20000, noise=0.05, random_state=0)
+    >>> binned = ThinPlateSplineRegressor(1e-4, n_basis=60, discretize=40, random_state=0)
+    >>> binned.fit(X, y).n_cells_
+    1600
+    >>> bool(np.sqrt(np.mean((binned.predict(X) - y) ** 2)) < 0.06)  # about the noise
+    True
     """
 
     _parameter_constraints: dict = {
