@@ -485,3 +485,19 @@ def test_discretize_bad_input():
     # one bin: every point in one cell, which cannot determine the polynomial
     with pytest.raises(ValueError, match="polynomial|distinct"):
         ThinPlateSplineRegressor(n_basis=20, discretize=1).fit(X, y)
+
+
+def test_discretize_with_given_centers_and_one_dimension():
+    X, y = data(1200, seed=9)
+    C = X[:50]
+    binned = ThinPlateSplineRegressor(1e-4, centers=C, n_basis=30, discretize=15).fit(X, y)
+    Xr, _ = replaced_by_sites(X, np.ones(1200), 15)
+    ref = ThinPlateSplineRegressor(1e-4, centers=C, n_basis=30).fit(Xr, y)
+    assert_rel(binned.predict(X[:40]), ref.predict(X[:40]), 1e-8)
+    np.testing.assert_array_equal(binned.centers_, ref.centers_)  # the given centres
+    x1 = X[:, :1]
+    one = ThinPlateSplineRegressor(1e-5, n_basis=12, discretize=40, random_state=0).fit(x1, y)
+    assert one.n_cells_ == 40
+    x1r, _ = replaced_by_sites(x1, np.ones(1200), 40)
+    ref1 = ThinPlateSplineRegressor(1e-5, centers=one.centers_, n_basis=12).fit(x1r, y)
+    assert_rel(one.predict(x1[:40]), ref1.predict(x1[:40]), 1e-8)
