@@ -75,3 +75,21 @@ im = axes[1].pcolormesh(gx, gy, err.reshape(gx.shape), shading="auto", cmap="RdB
 axes[1].set_title("fit - truth")
 fig.colorbar(im, ax=axes[1])
 plt.show()
+
+# %%
+# Binned data (``discretize``, as mgcv's ``bam(discrete=TRUE)``): the points
+# are rounded onto a grid of square cells, each replaced by its cell's
+# weighted centroid, and the design is evaluated once per occupied cell
+# (``"auto"``: ``ceil(12 sqrt(n_basis))`` bins along the widest axis). The fit
+# is the rank-reduced fit of the replaced points, from per-cell sums.
+
+t0 = time.perf_counter()
+binned = ThinPlateSplineCV(n_basis=120, criterion="gcv", discretize="auto", random_state=0).fit(
+    X, y
+)
+elapsed_binned = time.perf_counter() - t0
+err_binned = binned.predict(grid) - franke(grid)
+print(
+    f"discretize='auto': {binned.n_cells_} cells, rho = {binned.rho_:.3g} in "
+    f"{elapsed_binned:.2f} s, true RMSE {np.sqrt(np.mean(err_binned**2)):.5f}"
+)
