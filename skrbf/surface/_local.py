@@ -728,8 +728,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         ``"planes"`` with no fit, each point moved to the partition-of-unity
         mean of its projections onto the PCA planes of the neighborhoods it
         belongs to (the weights of ``blend``). ``"planes"`` saves the first
-        pass's fits when two passes are made (about a fifth of the time);
-        its accuracy is measured in the :ref:`User Guide <surface>` (better at
+        pass's fits when two passes are made (most of that pass's time);
+        its cost and accuracy is measured in the :ref:`User Guide <surface>` (better at
         high noise, slightly worse near the two-pass threshold). The last
         pass always fits.
     scale_rho_by_size : bool, default=True
