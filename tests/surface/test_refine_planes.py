@@ -98,3 +98,13 @@ def test_auto_passes_with_planes_equal_two_fixed_passes():
 def test_bad_refine_is_rejected(noisy):
     with pytest.raises(ValueError, match="refine"):
         LocalTPSSmoother(refine="plane").fit(noisy)
+
+
+def test_planes_do_not_depend_on_blend_or_degree(noisy):
+    # the first pass's plane smoothing uses only its frames: the second pass's
+    # neighborhoods are the same for blended and single fits, and either degree
+    base = LocalTPSSmoother(n_passes=2, refine="planes", **KW).fit(noisy)
+    for extra in ({"blend": True}, {"degree": 1}):
+        other = LocalTPSSmoother(n_passes=2, refine="planes", **KW, **extra).fit(noisy)
+        np.testing.assert_array_equal(other.neighbors_, base.neighbors_)
+        np.testing.assert_array_equal(other.frame_normals_, base.frame_normals_)
