@@ -156,8 +156,7 @@ def _chunk_stats(x, y, w):
     # the column sums in units of this chunk's largest coordinate (no overflow)
     out["sum"] = (xp / big).sum(axis=0) if big > 0 else np.zeros(x.shape[1])
     # the box of the rows with positive weight (the grid of discretize)
-    out["lo"] = xp.min(axis=0) if xp.shape[0] else np.full(x.shape[1], np.inf)
-    out["hi"] = xp.max(axis=0) if xp.shape[0] else np.full(x.shape[1], -np.inf)
+    out["lo"], out["hi"] = lr.column_range(xp)
     return out
 
 

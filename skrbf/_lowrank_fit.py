@@ -252,7 +252,7 @@ def prepare_binned(X, y, w, *, degree, n_basis, centers, random_state, discretiz
     pos = w > 0
     Xp = X if pos.all() else X[pos]
     bins = _bins(discretize, n_basis, centers)
-    grid = lr.make_grid(Xp.min(axis=0), Xp.max(axis=0), bins)
+    grid = lr.make_grid(*lr.column_range(Xp), bins)
     cells = lr.cell_stats(grid, X, y, w)
     return binned_problem(
         grid, bins, cells, degree=degree, n_basis=n_basis, centers=centers,

@@ -89,6 +89,7 @@ __all__ = [
     "cell_sites",
     "cell_stats",
     "chunk_rows",
+    "column_range",
     "design_rows",
     "fitted_rows",
     "gcv_from_path",
@@ -930,11 +931,25 @@ def make_grid(lo, hi, bins):
     return Grid(lo, float(width), shape)
 
 
+def column_range(X):
+    """``(min, max)`` of each column of ``X`` (column by column: several times
+    faster than ``X.min(axis=0)`` on a C-ordered array)."""
+    d = X.shape[1]
+    lo = np.array([X[:, j].min() for j in range(d)]) if X.shape[0] else np.full(d, np.inf)
+    hi = np.array([X[:, j].max() for j in range(d)]) if X.shape[0] else np.full(d, -np.inf)
+    return lo, hi
+
+
 def _cell_index(grid, X):
-    """Integer cell coordinates ``(N, d)`` of the rows (clipped into the grid)."""
-    idx = np.floor((X - grid.lo) / grid.width)
-    np.clip(idx, 0, np.asarray(grid.shape) - 1, out=idx)
-    return idx.astype(np.int64)
+    """Integer cell coordinates of the rows, one array per axis (clipped into the grid)."""
+    out = []
+    for j in range(X.shape[1]):
+        t = X[:, j] - grid.lo[j]
+        t /= grid.width
+        np.floor(t, out=t)
+        np.clip(t, 0, grid.shape[j] - 1, out=t)
+        out.append(t.astype(np.int64))
+    return out
 
 
 def cell_keys(grid, X):
@@ -944,7 +959,7 @@ def cell_keys(grid, X):
     clipped to ``0 .. shape_j - 1`` (the upper boundary belongs to the last
     cell).
     """
-    return np.ravel_multi_index(tuple(_cell_index(grid, X).T), grid.shape)
+    return np.ravel_multi_index(tuple(_cell_index(grid, X)), grid.shape)
 
 
 def _corners(grid, keys):
@@ -983,7 +998,7 @@ def cell_stats(grid, X, y, w):
     n, d = X.shape
     t = y.shape[1]
     idx = _cell_index(grid, X)
-    keys = np.ravel_multi_index(tuple(idx.T), grid.shape)
+    keys = np.ravel_multi_index(tuple(idx), grid.shape)
     total = int(np.prod(grid.shape))
     if total <= max(_DENSE_CELLS, 2 * n):
         counts = np.bincount(keys, minlength=total)
@@ -998,10 +1013,11 @@ def cell_stats(grid, X, y, w):
     M = key.size
     unit = bool((w == 1.0).all())
     W = count.astype(float) if unit else np.bincount(inv, weights=w, minlength=M)
-    off = X - (grid.lo + idx * grid.width)
     dx = np.empty((M, d))
     for j in range(d):
-        dx[:, j] = np.bincount(inv, weights=off[:, j] if unit else w * off[:, j], minlength=M)
+        # the offset from the cell's lower corner, as _corners computes it
+        off = X[:, j] - (grid.lo[j] + idx[j] * grid.width)
+        dx[:, j] = np.bincount(inv, weights=off if unit else w * off, minlength=M)
     wy = np.empty((M, t))
     m2 = np.empty((M, t))
     for j in range(t):
