@@ -21,7 +21,10 @@ without the ground truth:
   error of held-out points (``held``: 10% of the points left out of
   everything, the fits made on the rest with ``0.9 K`` neighbors, each
   held-out point's distance to their blended surface along the PCA normal of
-  its ``max(ks)`` nearest kept points, as ``neighbor_selection="held_out"``).
+  its ``max(ks)`` nearest kept points, as ``neighbor_selection="held_out"``);
+- with ``--tps-ks``, the held-out error of ``LocalTPSSmoother(blend=True)``
+  at those sizes too (the same points and directions, those of the largest
+  size of either kind), and the candidate of either kind with the smallest.
 
 Printed per cloud and ``K``: the surface-distance ratio, RMS distance (h),
 vertex-distance ratio (ground truth, for reference), the time, the chosen
@@ -41,10 +44,12 @@ from _surface_peers import clouds
 
 from skrbf._core._kernel import polynomial_matrix, polynomial_powers
 from skrbf._core._spacing import mean_nn_distance
+from skrbf.surface import LocalTPSSmoother
 from skrbf.surface._frames import build_frames, local_rows
 from skrbf.surface._held_out import (
     HELD_OUT_FRACTION,
     blended_moves_at,
+    held_out_error,
     held_out_split,
     reference_directions,
 )
@@ -142,11 +147,17 @@ def held_out_jet_error(X, held, direction, k):
     return float(np.linalg.norm(moves[covered], axis=1).mean())
 
 
-def run(cloud, ks, held_out=True, out=print):
-    """Every ``K`` of ``ks`` on ``cloud``; the ``K`` each selection picks."""
+def run(cloud, ks, held_out=True, out=print, tps_ks=()):
+    """Every ``K`` of ``ks`` on ``cloud``; the ``K`` each selection picks.
+
+    ``tps_ks``: also the held-out error of ``LocalTPSSmoother(blend=True)``
+    at these sizes (the same held-out points and reference directions), and
+    the candidate of either kind with the smallest held-out error.
+    """
     X = cloud.noisy
     held = held_out_split(X.shape[0], HELD_OUT_FRACTION, 0)
-    direction = reference_directions(X[~held], X[held], max(ks)) if held_out else None
+    ref_k = max([*ks, *tps_ks])
+    direction = reference_directions(X[~held], X[held], ref_k) if held_out else None
     rows = []
     for k in ks:
         t0 = time.perf_counter()
@@ -166,6 +177,24 @@ def run(cloud, ks, held_out=True, out=print):
     if held_out:
         by_held = min(rows, key=lambda r: r[2])
         out(f"{cloud.name:<24} held-out picks K={by_held[0]}: {by_held[3]:.3f}", flush=True)
+    if held_out and tps_ks:
+        tps = []
+        for k in tps_ks:
+            kk = max(4, round(k * (1 - HELD_OUT_FRACTION)))
+            t0 = time.perf_counter()
+            sm = LocalTPSSmoother(n_neighbors=kk, blend=True, random_state=0).fit(X[~held])
+            err = held_out_error(sm, X[held], direction)
+            tps.append((k, err))
+            out(
+                f"{cloud.name:<24} tps{k:<13} held {err:.6g} (directions of {ref_k}; "
+                f"{time.perf_counter() - t0:.0f} s)",
+                flush=True,
+            )
+        best = min(
+            [(f"jets {r[0]}", r[2]) for r in rows] + [(f"tps {k}", e) for k, e in tps],
+            key=lambda t: t[1],
+        )
+        out(f"{cloud.name:<24} held-out of both kinds picks {best[0]} ({best[1]:.6g})", flush=True)
     return rows
 
 
@@ -175,6 +204,9 @@ def main(argv=None):
     parser.add_argument("--ks", default="50,100,200,400")
     parser.add_argument("--shape-points", type=int, default=20000)
     parser.add_argument("--no-held-out", action="store_true")
+    parser.add_argument(
+        "--tps-ks", default="", help="also LocalTPSSmoother(blend=True) held-out at these sizes"
+    )
     args = parser.parse_args(argv)
     ks = [int(k) for k in args.ks.split(",")]
     print(f"{'cloud':<24} {'variant':<16} {'surface':>7} {'rms/h':>7} {'vertex':>7} {'time s':>8}")
@@ -185,7 +217,8 @@ def main(argv=None):
             (cloud,) = clouds([level], ["bunny"], [], args.shape_points)
         else:
             (cloud,) = clouds([], [shape], [level], args.shape_points)
-        run(cloud, ks, held_out=not args.no_held_out)
+        tps_ks = [int(k) for k in args.tps_ks.split(",")] if args.tps_ks else []
+        run(cloud, ks, held_out=not args.no_held_out, tps_ks=tps_ks)
     print("(surface: mean distance to the clean surface, smoothed / noisy; rms/h in units of h;")
     print(" vertex: mean distance to each point's clean position, smoothed / noisy)")
 

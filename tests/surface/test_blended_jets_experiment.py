@@ -62,3 +62,26 @@ def test_run_prints_every_size_and_both_choices():
     assert f"held-out picks K={(20, 40)[int(np.argmin(held))]}" in lines[3]
     for r in rows:  # smoothing helps on this cloud
         assert r[3] < 1.0
+
+
+def test_run_compares_both_kinds_on_the_same_held_out_points():
+    from skrbf.surface._held_out import (
+        HELD_OUT_FRACTION,
+        held_out_error,
+        held_out_split,
+        reference_directions,
+    )
+
+    (cloud,) = sp.clouds([], ["torus"], [1.0], 800)
+    lines = []
+    rows = bj.run(cloud, [20, 40], out=lambda s, **_: lines.append(s), tps_ks=[20])
+    assert len(lines) == 6
+    assert "tps20" in lines[4] and "directions of 40" in lines[4]
+    tps_err = float(lines[4].split("held ")[1].split()[0])
+    X = cloud.noisy
+    held = held_out_split(X.shape[0], HELD_OUT_FRACTION, 0)
+    direction = reference_directions(X[~held], X[held], 40)
+    sm = LocalTPSSmoother(n_neighbors=18, blend=True, random_state=0).fit(X[~held])
+    assert tps_err == pytest.approx(held_out_error(sm, X[held], direction), rel=1e-5)
+    errors = {f"jets {r[0]}": r[2] for r in rows} | {"tps 20": tps_err}
+    assert f"picks {min(errors, key=errors.get)} (" in lines[5]
