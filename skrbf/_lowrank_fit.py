@@ -143,6 +143,7 @@ class BinnedDesign(NamedTuple):
     grid: lr.Grid
     bins: int
     n_cells: int
+    keys: np.ndarray  # the occupied cells' ids, sorted (the rows of the source)
 
 
 def prepare_lowrank(X, y, w, *, degree, n_basis, centers, random_state, hold=None):
@@ -186,11 +187,13 @@ DISCRETIZE_NEEDS_N_BASIS = (
     "basis function per point and is not discretized."
 )
 DISCRETIZE_ONE_PASS = (
-    "criterion={criterion!r} needs the rows themselves (exact leave-one-out, the "
-    "training error and the bootstrap sets are per sample), which a discretized fit "
-    "(discretize={discretize!r}) replaces by per-cell sums. Use criterion='gcv' or "
-    "criterion='reml', or discretize=None."
+    "criterion={criterion!r} needs the rows themselves ({what}), which a "
+    "discretized fit (discretize={discretize!r}) replaces by per-cell sums{where}. "
+    "Use criterion='gcv' or criterion='reml'{loo}, or discretize=None."
 )
+#: The criteria of a discretized fit in memory (exact leave-one-out leaves a
+#: cell out with all its rows) and on dask arrays (one pass).
+DISCRETIZE_CRITERIA = ("gcv", "reml", "loo")
 DISCRETIZE_STREAM = (
     "partial_fit does not support discretize={discretize!r}: the grid and the cell "
     "sites (weighted centroids) are defined by all the data, which partial_fit never "
@@ -199,14 +202,30 @@ DISCRETIZE_STREAM = (
 )
 
 
-def check_discretize(discretize, n_basis, centers, criterion=None):
-    """``ValueError`` when ``discretize`` cannot serve this fit; returns it."""
+def check_discretize(discretize, n_basis, centers, criterion=None, *, dask=False):
+    """``ValueError`` when ``discretize`` cannot serve this fit; returns it.
+
+    In memory the criteria :data:`DISCRETIZE_CRITERIA`; on dask arrays
+    (``dask=True``) the one-pass ones.
+    """
     if discretize is None:
         return None
     if n_basis is None and centers is None:
         raise ValueError(DISCRETIZE_NEEDS_N_BASIS.format(discretize=discretize))
-    if criterion is not None and criterion not in ONE_PASS_CRITERIA:
-        raise ValueError(DISCRETIZE_ONE_PASS.format(criterion=criterion, discretize=discretize))
+    allowed = ONE_PASS_CRITERIA if dask else DISCRETIZE_CRITERIA
+    if criterion is not None and criterion not in allowed:
+        boot = criterion not in ("loo", "training")
+        raise ValueError(
+            DISCRETIZE_ONE_PASS.format(
+                criterion=criterion,
+                discretize=discretize,
+                what="the bootstrap sets are sets of samples"
+                if boot
+                else "exact leave-one-out and the training error per sample",
+                where="" if boot else " on dask arrays",
+                loo="" if dask else " (or 'loo', which leaves a cell out)",
+            )
+        )
     return discretize
 
 
@@ -293,7 +312,7 @@ def binned_problem(grid, bins, cells, *, degree, n_basis, centers, random_state)
         r0=factor.r0 + cells.m2.sum(axis=0), n=int(cells.count.sum()), tri=None
     )
     pc = lr.pencil(factor, basis)
-    info = BinnedDesign(grid, int(bins), int(sites.shape[0]))
+    info = BinnedDesign(grid, int(bins), int(sites.shape[0]), cells.key)
     return LowRankProblem(
         basis, source, pc, norm, powers, C_orig, basis.n_basis, factor, cells=info
     )
@@ -573,11 +592,10 @@ class LowRankRhoPath:
         # O(N k R): made when the criterion needs it, or for small N; never
         # for streamed data (X is None: the rows are gone) or a discretized
         # fit (its rows are cells).
-        self.rows = (
-            X is not None
-            and discretize is None
-            and (criterion not in ONE_PASS_CRITERIA or X.shape[0] <= ROW_PASS_MAX)
+        self.rows = X is not None and (
+            criterion not in ONE_PASS_CRITERIA or X.shape[0] <= ROW_PASS_MAX
         )
+        self.y, self.w = y, w  # the rows (a discretized fit's source holds cells)
         if prob is None and discretize is not None:
             prob = prepare_binned(
                 X, y, w, degree=degree, n_basis=n_basis, centers=centers,
@@ -595,6 +613,7 @@ class LowRankRhoPath:
         self.n_basis = n_basis
         self.centers = centers
         self._group_of = None
+        self._cell_of = None
 
     @classmethod
     def streamed(
@@ -627,6 +646,35 @@ class LowRankRhoPath:
             self._group_of = _unique_rows(self.X)[1]
         return self._group_of
 
+    def _cells(self):
+        """Each row's cell among the occupied ones (``-1``: none), and a source of the rest."""
+        if self._cell_of is None:
+            info = self.prob.cells
+            keys = lr.cell_keys(info.grid, self.X)
+            j = np.minimum(np.searchsorted(info.keys, keys), info.keys.size - 1)
+            cell_of = np.where(info.keys[j] == keys, j, -1)
+            out = cell_of < 0
+            others = None
+            if out.any():
+                Xo = self.prob.norm.apply(self.X[out])
+                others = lr.RowSource(self.prob.basis, Xo, self.y[out], self.w[out])
+            self._cell_of = (cell_of, others)
+        return self._cell_of
+
+    def _row_criteria(self, pf, rhos_n, loss):
+        prob = self.prob
+        if prob.cells is None:
+            return lr.path_criteria(
+                prob.source, prob.pencil, pf, rhos_n, loss,
+                self._groups() if self.rows else None, rows=self.rows,
+            )  # fmt: skip
+        if not self.rows:
+            return lr.path_criteria(prob.source, prob.pencil, pf, rhos_n, loss, rows=False)
+        cell_of, others = self._cells()
+        return lr.binned_path_criteria(
+            prob.source, prob.pencil, pf, rhos_n, loss, self.y, self.w, cell_of, others
+        )
+
     def evaluate(self, rhos, *, loss="absolute", splits=None, size_scaling=False, n_jobs=None):
         """Every criterion along ``rhos`` (units of ``X``); see ``RhoPath.evaluate``."""
         from ._core._rho_cv import CRITERIA, FullPathFit, path_result
@@ -635,20 +683,19 @@ class LowRankRhoPath:
         rhos = np.asarray(rhos, dtype=float).reshape(-1)
         rhos_n = rho_to_normalized(rhos, self.scale)
         pf = lr.path(prob.pencil, rhos_n)
-        res = lr.path_criteria(
-            prob.source, prob.pencil, pf, rhos_n, loss,
-            self._groups() if self.rows else None, rows=self.rows,
-        )  # fmt: skip
+        res = self._row_criteria(pf, rhos_n, loss)
         if self.row_pass is not None:
             res["training_error"], res["loo_error"] = self.row_pass(prob.pencil, pf, loss)
         errors = {}
         nan = np.full(rhos.size, np.nan)
         fitted = res["fitted_values"]
         if fitted is not None:
+            y_rows, w_rows = (self.y, self.w) if prob.cells is not None else (None, None)
             src = prob.source
             fit = FullPathFit(
-                src.y, src.w, fitted, res["loo_values"], pf.dof, rhos_n, None, None, None
-            )
+                src.y if y_rows is None else y_rows, src.w if w_rows is None else w_rows,
+                fitted, res["loo_values"], pf.dof, rhos_n, None, None, None,
+            )  # fmt: skip
         for c in CRITERIA.values():
             if c.compute is None:
                 continue

@@ -254,9 +254,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         design once per occupied cell (see
         :class:`ThinPlateSplineRegressor` and :ref:`large_n`): the search
         equals the one on the points replaced by their cells' sites
-        (weighted centroids). Criteria ``"gcv"`` and ``"reml"`` only (the
-        row-based columns of ``cv_results_`` are NaN); not with
-        ``partial_fit``.
+        (weighted centroids). Criteria ``"gcv"``, ``"reml"`` and, in
+        memory, ``"loo"`` (a cell left out with all its points); not the
+        bootstrap criteria, nor ``partial_fit``.
 
     Attributes
     ----------
@@ -411,8 +411,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         """
         self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
         self._check_selection()
-        check_discretize(self.discretize, self.n_basis, self.centers, self.criterion)
-        if any_dask(X, y, sample_weight):
+        dask = any_dask(X, y, sample_weight)
+        check_discretize(self.discretize, self.n_basis, self.centers, self.criterion, dask=dask)
+        if dask:
             return self._fit_dask(X, y, sample_weight)
         lowrank = self.n_basis is not None or self.centers is not None
         if lowrank:  # the rank-reduced path (issue 9): same interface

@@ -393,7 +393,12 @@ def test_discretize_equals_the_fit_on_replaced_points(degree, t):
     y = np.concatenate([y, y[:30] + 0.05])
     w = np.random.default_rng(5).uniform(0.5, 2.0, X.shape[0])
     w[::23] = 0.0
+    # a cell with zero-weight points only (they keep their positions)
+    lo, width = X.min(axis=0), (X.max(axis=0) - X.min(axis=0)).max() / 12
+    mid = np.floor((X - lo) / width).astype(int)
+    w[np.all(mid == mid[np.argmin(((X - 0.5) ** 2).sum(axis=1))], axis=1)] = 0.0
     Xr, n_cells = replaced_by_sites(X, w, 12)
+    assert n_cells < len({tuple(i) for i in mid})
     Q = np.random.default_rng(2).uniform(size=(40, 2))
     for rho in (1e-5, 1e-3):
         binned = ThinPlateSplineRegressor(
@@ -411,7 +416,7 @@ def test_discretize_equals_the_fit_on_replaced_points(degree, t):
         np.testing.assert_allclose(binned.effective_dof_, ref.effective_dof_, rtol=1e-8)
         np.testing.assert_allclose(binned.noise_std_, ref.noise_std_, rtol=1e-8)
     rhos = np.geomspace(1e-6, 1e-1, 6)
-    for criterion in ("gcv", "reml"):
+    for criterion in ("gcv", "reml", "loo"):
         cv = ThinPlateSplineCV(
             rhos, degree=degree, criterion=criterion, n_basis=30, discretize=12, random_state=0
         ).fit(X, y, sample_weight=w)
@@ -419,11 +424,16 @@ def test_discretize_equals_the_fit_on_replaced_points(degree, t):
             rhos, degree=degree, criterion=criterion, centers=cv.best_estimator_.centers_,
             n_basis=30,
         ).fit(Xr, y, sample_weight=w)  # fmt: skip
-        for col in ("gcv", "reml", "effective_dof"):
+        # exact LOO leaves a cell out with all its rows: the replaced rows
+        # share the cell's site, a location the ordinary fit leaves out whole
+        for col in (
+            "gcv", "reml", "effective_dof", "loo_error", "training_error",
+            "no_information_error",
+        ):  # fmt: skip
             np.testing.assert_allclose(cv.cv_results_[col], cref.cv_results_[col], rtol=1e-8)
+        assert np.isfinite(cv.cv_results_["loo_error"]).all()
         assert cv.rho_ == cref.rho_ and cv.n_cells_ == n_cells
         assert_rel(cv.predict(Q), cref.predict(Q), 1e-8)
-        assert np.isnan(cv.cv_results_["loo_error"]).all()  # the rows are cells
 
 
 def test_discretize_ignores_row_order_and_is_deterministic():
@@ -475,7 +485,7 @@ def test_discretize_bad_input():
         ThinPlateSplineRegressor(discretize=10).fit(X, y)
     with pytest.raises(ValueError, match="set n_basis=k"):
         ThinPlateSplineCV(criterion="gcv", discretize=10).fit(X, y)
-    for criterion in ("loo", "bootstrap_loo", "632plus"):
+    for criterion in ("bootstrap_loo", "632plus", "split_mean"):
         with pytest.raises(ValueError, match="needs the rows themselves"):
             ThinPlateSplineCV(criterion=criterion, n_basis=20, discretize=10).fit(X, y)
     with pytest.raises(ValueError, match="partial_fit does not support discretize"):

@@ -84,6 +84,7 @@ __all__ = [
     "Pencil",
     "RowSource",
     "accumulate",
+    "binned_path_criteria",
     "cell_keys",
     "cell_means",
     "cell_sites",
@@ -1064,3 +1065,47 @@ def cell_sites(grid, cells):
 def cell_means(cells):
     """Each cell's weighted mean target ``wy / w``."""
     return cells.wy / cells.w[:, None]
+
+
+def binned_path_criteria(source, pc, pf, rhos_n, loss, y, w, cell_of, others=None):
+    """:func:`path_criteria` of a discretized fit, for its rows.
+
+    ``source`` is the :class:`RowSource` of the cells (sites, mean targets
+    ``ybar_c``, summed weights ``W_c``); ``y (N, t)``, ``w (N,)`` the rows,
+    ``cell_of (N,)`` each row's cell (``-1`` for a zero-weight row in a cell
+    without positive weight, which keeps its own position: ``others``, the
+    :class:`RowSource` of those rows in order). The fit and the hat factor
+    are computed once per cell; a cell is left out with all its rows
+    (``ybar_c - (ybar_c - s_c) / (1 - W_c q_c)``, the leave-location-out
+    of the replaced rows), and each row takes its cell's values. Equal to
+    :func:`path_criteria` of the replaced rows.
+    """
+    from ._bootstrap import losses_per_column, no_information_error
+
+    out = {
+        "gcv": gcv_from_path(pf, pc.n),
+        "reml": reml_from_path(pc, rhos_n),
+        "effective_dof": pf.dof.copy(),
+    }
+    fitted_c, q_c = row_path(source, pc, pf)
+    loo_c = loo_from_locations(source.w, source.y, fitted_c, q_c)
+    _, R, t = pf.u.shape
+    N = y.shape[0]
+    fitted = np.empty((N, R, t))
+    loo = np.empty((N, R, t))
+    inside = cell_of >= 0
+    fitted[inside] = fitted_c[cell_of[inside]]
+    loo[inside] = loo_c[cell_of[inside]]
+    if others is not None and others.n:
+        f_o, _ = row_path(others, pc, pf, want_hat=False)
+        fitted[~inside] = f_o
+        loo[~inside] = f_o  # zero weight: predicted by the fit
+    gamma = no_information_error(loss, y, np.transpose(fitted, (0, 2, 1)))
+    out.update(
+        training_error=losses_per_column(loss, y, fitted).mean(axis=0),
+        no_information_error=np.atleast_1d(gamma),
+        loo_error=losses_per_column(loss, y, loo).mean(axis=0),
+        fitted_values=fitted,
+        loo_values=loo,
+    )
+    return out
