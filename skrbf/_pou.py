@@ -761,7 +761,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         blended criterion of the per-patch fit.
     n_select : int or None, default=2500
         Evaluate the criteria on at least this many training points (all
-        when fewer, or ``None``): runs of 32 neighbouring k-d tree cells
+        when fewer, or ``None``): runs of 8 neighbouring k-d tree cells
         spread evenly over the data (the fewest that hold ``n_select``
         points), with every patch that weighs them, so the blended
         criteria there are exact; only those patches are decomposed, and the

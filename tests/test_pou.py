@@ -19,7 +19,13 @@ from skrbf import (
 )
 from skrbf._core._blend import normalize_weights, patch_weight
 from skrbf._core._kernel import default_n_threads
-from skrbf._core._patches import COVER_Q2, build_cover, evaluation_subset, query_weights
+from skrbf._core._patches import (
+    COVER_Q2,
+    EVAL_RUN_CELLS,
+    build_cover,
+    evaluation_subset,
+    query_weights,
+)
 
 # The check fits 15 samples with 30 features: a degree-1 spline needs 31
 # affinely independent points (see tests/test_common.py), so fit raises.
@@ -208,6 +214,25 @@ def test_subset_criteria_cover_their_points_completely():
     assert sub.patches.size < 0.5 * cover.members.shape[0]
     cv = PartitionOfUnityTPSCV(patch_size=40, overlap=3.0, n_select=500).fit(X, np.sin(X[:, 0]))
     assert cv.n_select_ == sub.locations.size
+
+
+def test_subset_is_many_short_runs_spread_over_the_tree_order():
+    X, _ = _surface(20_000, seed=12)
+    cover = build_cover(X, 100, 2.5)
+    W, _ = normalize_weights(cover.members, cover.weights, X.shape[0])
+    sub = evaluation_subset(cover, W, 2500)
+    cell_of = np.empty(X.shape[0], dtype=int)
+    for j, c in enumerate(cover.cells):
+        cell_of[c] = j
+    chosen = np.unique(cell_of[sub.locations])
+    runs, counts = np.unique(chosen // EVAL_RUN_CELLS, return_counts=True)
+    assert np.all(counts == EVAL_RUN_CELLS)  # whole runs of cells
+    assert np.all(np.isin(np.flatnonzero(np.isin(cell_of, chosen)), sub.locations))
+    per_run = X.shape[0] * EVAL_RUN_CELLS / len(cover.cells)
+    assert runs.size == int(np.ceil(2500 / per_run))  # the fewest runs that hold 2500
+    n_runs = len(cover.cells) // EVAL_RUN_CELLS
+    gaps = np.diff(np.concatenate([[-1], runs, [n_runs]]))
+    assert gaps.max() <= 2 * n_runs / runs.size  # spread over the whole order
 
 
 # --------------------------------------------------------------- geometry

@@ -623,7 +623,14 @@ class Subset(NamedTuple):
     patches: np.ndarray
 
 
-def evaluation_subset(cover, W, n_select, group=32):
+#: Cells per run of :func:`evaluation_subset`: short runs, so that a subset of
+#: a given size samples many places of the data (runs of 32 cells chose a
+#: rho one grid step off, and up to 24% higher error, on surfaces whose
+#: detail varies over the domain; ``benchmarks/bench_pou_select.py``).
+EVAL_RUN_CELLS = 8
+
+
+def evaluation_subset(cover, W, n_select, group=EVAL_RUN_CELLS):
     """About ``n_select`` locations, in compact groups spread over the data.
 
     The k-d tree's cells, in tree order, are taken in runs of ``group``
