@@ -17,11 +17,14 @@ Data (unit square, noise sd 0.05 unless said):
 - ``cluster``: the bumps of seed 7 at sites drawn 70% from 40 Gaussian
   clusters (sd 0.03) and 30% uniform (nonuniform density).
 
-Variants: ``None`` (every point), ``2500`` (the default), and
-``name=n_select:group`` with ``group`` the cells per run.
+Variants: ``None`` (every point), ``2500`` (the default: runs of
+``EVAL_RUN_CELLS`` cells), and ``n_select:group`` with ``group`` the cells
+per run, ``n_select:group:m`` with the runs at the middles of the
+segments of the tree order (``2500:32:m``: the previous default; without
+``:m`` at offsets varying by the golden ratio, the library's rule).
 
 Run: ``python benchmarks/bench_pou_select.py --sizes 20000 50000 100000 200000``
-(``--data bumps3 fbm5 ...``, ``--variants 2500 2500:8``).
+(``--data bumps3 fbm5 ...``, ``--variants 2500:32 2500``).
 """
 
 import argparse
@@ -33,7 +36,7 @@ import numpy as np
 
 import skrbf._pou as pou_mod
 from skrbf import PartitionOfUnityTPSCV
-from skrbf._core._patches import evaluation_subset
+from skrbf._core._patches import EVAL_RUN_CELLS, evaluation_subset
 
 try:  # as bench_pou.py
     from bench_pou import bumps_surface, fbm_surface
@@ -89,14 +92,17 @@ def make(name, n, seed=11):
 
 
 def fit(variant, X, y, Xt, ft):
+    spread = "golden"
     if variant == "None":
-        n_select, group = None, 32
+        n_select, group = None, EVAL_RUN_CELLS
     elif ":" in variant:
-        a, b = variant.split(":")
-        n_select, group = (None if a == "auto" else int(a)), int(b)
+        parts = variant.split(":")
+        n_select, group = int(parts[0]), int(parts[1])
+        if len(parts) > 2:
+            spread = {"m": "middle", "g": "golden"}[parts[2]]
     else:
-        n_select, group = int(variant), 32
-    pou_mod.evaluation_subset = functools.partial(evaluation_subset, group=group)
+        n_select, group = int(variant), EVAL_RUN_CELLS
+    pou_mod.evaluation_subset = functools.partial(evaluation_subset, group=group, spread=spread)
     try:
         c0 = time.process_time()
         est = PartitionOfUnityTPSCV(n_select=n_select).fit(X, y)
@@ -115,7 +121,8 @@ def main(argv=None):
         nargs="+",
         default=["bumps3", "bumps4", "fbm5", "fbm6", "franke0.02", "franke0.1", "chirp", "cluster"],
     )
-    p.add_argument("--variants", nargs="+", default=["2500"])
+    p.add_argument("--variants", nargs="+", default=["2500:32:m", "2500"])
+    p.add_argument("--seeds", type=int, nargs="+", default=[11], help="seeds of sites, noise")
     args = p.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
     print(
@@ -124,8 +131,8 @@ def main(argv=None):
     )
     summary = {v: [] for v in args.variants}
     for n in args.sizes:
-        for name in args.data:
-            X, y, Xt, ft = make(name, n)
+        for name, seed in ((d, s) for d in args.data for s in args.seeds):
+            X, y, Xt, ft = make(name, n, seed)
             res = {}
             for v in ["None", *args.variants]:  # alternate: None first, then each variant
                 res[v] = fit(v, X, y, Xt, ft)

@@ -761,8 +761,9 @@ class PartitionOfUnityTPSCV(_PoUBase):
         blended criterion of the per-patch fit.
     n_select : int or None, default=2500
         Evaluate the criteria on at least this many training points (all
-        when fewer, or ``None``): runs of 8 neighbouring k-d tree cells
-        spread evenly over the data (the fewest that hold ``n_select``
+        when fewer, or ``None``): runs of 16 neighbouring k-d tree cells,
+        one in each of equal segments of the tree order at offsets that vary
+        from segment to segment (the fewest runs that hold ``n_select``
         points), with every patch that weighs them, so the blended
         criteria there are exact; only those patches are decomposed, and the
         final fit solves every patch once at the chosen rho. It bounds the

@@ -623,21 +623,25 @@ class Subset(NamedTuple):
     patches: np.ndarray
 
 
-#: Cells per run of :func:`evaluation_subset`: short runs, so that a subset of
-#: a given size samples many places of the data (runs of 32 cells chose a
-#: rho one grid step off, and up to 24% higher error, on surfaces whose
-#: detail varies over the domain; ``benchmarks/bench_pou_select.py``).
-EVAL_RUN_CELLS = 8
+#: Cells per run of :func:`evaluation_subset`: runs of 16 cells at offsets
+#: varying along the tree order, so that a subset of a given size samples
+#: many places of the data (runs of 32 at the segments' middles chose a rho
+#: one grid step off, and up to 24% higher error, on surfaces whose detail
+#: varies over the domain; ``benchmarks/bench_pou_select.py``).
+EVAL_RUN_CELLS = 16
+_GOLDEN = (5**0.5 - 1) / 2
 
 
-def evaluation_subset(cover, W, n_select, group=EVAL_RUN_CELLS):
+def evaluation_subset(cover, W, n_select, group=EVAL_RUN_CELLS, spread="golden"):
     """About ``n_select`` locations, in compact groups spread over the data.
 
     The k-d tree's cells, in tree order, are taken in runs of ``group``
     consecutive cells (spatially compact sub-boxes; a shorter last run is
-    never chosen, so each run holds about ``group`` cells); the runs in the
-    middles of ``k`` equal segments of the tree order are chosen, ``k`` the
-    fewest that hold at least ``n_select`` locations. Returns
+    never chosen, so each run holds about ``group`` cells); one run in each
+    of ``k`` equal segments of the tree order is chosen, ``k`` the fewest
+    that hold at least ``n_select`` locations, at the fraction
+    ``(0.5 + i * 0.618...) mod 1`` of segment ``i`` (``spread="golden"``;
+    ``"middle"``: at every segment's middle). Returns
     ``None`` when that would be every location. ``W`` ``(P, n)`` are the
     normalised blend weights at the members: the patches returned are those
     with a positive weight at some chosen location, so the blend there is
@@ -652,7 +656,12 @@ def evaluation_subset(cover, W, n_select, group=EVAL_RUN_CELLS):
     k = max(1, ceil(n_select / per_group))
     if k >= n_groups:
         return None
-    take = np.unique(((np.arange(k) + 0.5) * (n_groups / k)).astype(int))  # segment middles
+    # One run in each of k equal segments of the tree order, at an offset
+    # that varies from segment to segment (the fractional parts of i times
+    # the golden ratio) so the runs do not all sit at the same place of
+    # their sub-trees ("middle": the segments' middles, as before).
+    offset = 0.5 if spread == "middle" else (np.arange(k) * _GOLDEN + 0.5) % 1.0
+    take = np.unique(((np.arange(k) + offset) * (n_groups / k)).astype(int))
     locs = np.sort(np.concatenate([c for g in take for c in cells[g * group : (g + 1) * group]]))
     return Subset(locs, covering_patches(cover, W, locs))
 
