@@ -295,6 +295,7 @@ _SMOOTH_OPTIONS = {
     "criterion": "--criterion",
     "n_bootstraps": "--bootstraps",
     "n_passes": "--iterations",
+    "refine": "--refine",
     "outlier_threshold": "--outlier-threshold",
     "random_state": "--seed",
 }
@@ -326,6 +327,7 @@ def _smooth_command(args, progress):
         criterion=args.criterion,
         n_bootstraps=args.bootstraps,
         n_passes=args.iterations,
+        refine=args.refine,
         random_state=args.seed,
         verbose=args.verbose,
     )
@@ -549,6 +551,13 @@ def _build_parser():
         default="auto",
         metavar="{N,auto}",
         help="passes, at least 1, or auto: a second pass when the noise is large (default: auto)",
+    )
+    smooth.add_argument(
+        "--refine",
+        choices=["fit", "planes"],
+        default="fit",
+        help="how a pass that only gives the next pass its frames smooths: by its local "
+        "fits, or by blended PCA planes (cheaper; default: fit)",
     )
     smooth.add_argument(
         "--normals",

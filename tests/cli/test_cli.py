@@ -202,6 +202,25 @@ def test_smooth_options_and_normals(tmp_path, capsys):
     assert np.all(table[:, 5] > 0.5) or np.all(table[:, 5] < -0.5)
 
 
+def test_smooth_refine_planes_is_the_smoothers_option(tmp_path, capsys):
+    from skrbf.surface import LocalTPSSmoother
+
+    _, noisy = _noisy_height_field(200, seed=2)
+    src = tmp_path / "in.xyz"
+    write_point_cloud(src, noisy)
+    common = ["--neighbors", "15", "--iterations", "2", "--seed", "3"]
+    for refine in ("fit", "planes"):
+        dst = tmp_path / f"{refine}.xyz"
+        assert main(["smooth", str(src), str(dst), *common, "--refine", refine]) == 0
+        smoother = LocalTPSSmoother(n_neighbors=15, n_passes=2, refine=refine, random_state=3)
+        expected = smoother.fit_transform(read_point_cloud(src))
+        np.testing.assert_allclose(read_point_cloud(dst), expected, rtol=0, atol=1e-12)
+    # the first pass differs, so the two outputs do
+    assert not np.allclose(read_point_cloud(tmp_path / "fit.xyz"), expected, atol=1e-9)
+    assert main(["smooth", str(src), str(tmp_path / "x.xyz"), "--refine", "pca"]) == 2
+    assert "argument --refine: invalid choice: 'pca'" in capsys.readouterr().err
+
+
 def test_smooth_bad_file(tmp_path, capsys):
     src = tmp_path / "in.obj"
     src.write_text("v 0 0 0\n")
