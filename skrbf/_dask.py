@@ -500,15 +500,16 @@ def lowrank_problem(
     return prob, y_1d, RowPass(blocks, basis, norm, table, int(X.shape[0]))
 
 
-def predict(estimator, X, **kwargs):
-    """``estimator.predict`` of every chunk of the dask array ``X`` (``map_blocks``).
+def check_queries(estimator, X, attributes=None):
+    """The dask array ``X`` of queries checked against the fitted ``estimator``.
 
-    Returns a dask array with the row chunks of ``X`` (a tuple of two with
-    ``return_std=True``); nothing is computed until the caller asks.
+    Raises scikit-learn's ``NotFittedError``, or a ``ValueError`` for a
+    wrong number of dimensions or features or a non-numeric dtype; returns
+    ``X`` as float64 with all its columns in one chunk.
     """
     from sklearn.utils.validation import check_is_fitted
 
-    check_is_fitted(estimator)
+    check_is_fitted(estimator, attributes)
     if X.ndim != 2:
         raise ValueError(f"Expected a 2D array for X, got a {X.ndim}D dask array.")
     if X.shape[1] != estimator.n_features_in_:
@@ -516,7 +517,16 @@ def predict(estimator, X, **kwargs):
             f"X has {X.shape[1]} features, but {type(estimator).__name__} is expecting "
             f"{estimator.n_features_in_} features as input."
         )
-    X = _numeric(X, "X").rechunk({1: -1})
+    return _numeric(X, "X").rechunk({1: -1})
+
+
+def predict(estimator, X, **kwargs):
+    """``estimator.predict`` of every chunk of the dask array ``X`` (``map_blocks``).
+
+    Returns a dask array with the row chunks of ``X`` (a tuple of two with
+    ``return_std=True``); nothing is computed until the caller asks.
+    """
+    X = check_queries(estimator, X)
     y_1d = estimator._y_1d
     t = estimator._coef_n.shape[1]
     out_chunks = (X.chunks[0],) if y_1d else (X.chunks[0], (t,))

@@ -16,10 +16,7 @@ from sklearn.utils.validation import validate_data
 
 from ._core import _lowrank as lr
 from ._core._fit import (
-    Normalization,
     TPSFit,
-    check_scale,
-    check_span,
     check_unisolvent,
     normalize,
     poly_coef_in_original_coordinates,
@@ -241,27 +238,6 @@ def _bins(discretize, n_basis, centers):
     return default_bins(k)
 
 
-def normalize_repeated(sites, counts):
-    """:func:`~skrbf._core._fit.normalize` of ``sites`` repeated ``counts`` times.
-
-    The same centroid (of ``X / big``), largest offset and radius, without
-    forming the repeated rows (equal to rounding).
-    """
-    big = float(np.abs(sites).max()) if sites.size else 0.0
-    if big == 0.0 or not np.isfinite(big):
-        return Normalization(np.zeros(sites.shape[1]), 1.0)
-    c = counts.astype(float)
-    shift = (c @ (sites / big)) / c.sum() * big
-    with np.errstate(over="ignore", invalid="ignore"):
-        D = sites - shift
-        span = float(np.abs(D).max())
-    if not check_span(span):
-        return Normalization(shift, 1.0)
-    with np.errstate(over="ignore"):
-        scale = float(span * np.sqrt(((D / span) ** 2).sum(axis=1).max()))
-    return Normalization(shift, check_scale(scale))
-
-
 def prepare_binned(X, y, w, *, degree, n_basis, centers, random_state, discretize):
     """The problem of a discretized rank-reduced fit of in-memory ``(X, y, w)``.
 
@@ -296,7 +272,7 @@ def binned_problem(grid, bins, cells, *, degree, n_basis, centers, random_state)
     """
     sites = lr.cell_sites(grid, cells)
     ybar = lr.cell_means(cells)
-    norm = normalize_repeated(sites, cells.count)
+    norm = normalize(sites, counts=cells.count)
     d = sites.shape[1]
     basis, powers, C_orig = lowrank_basis(
         lambda idx: sites if idx is None else sites[idx], sites.shape[0], d, norm,

@@ -58,7 +58,7 @@ from ._core._patches import (
 from ._core._path import rho_grid_from_spectrum
 from ._core._rho_cv import CRITERIA, DEFAULT_N_RHOS, best_index, rank_errors
 from ._core._tolerances import RCOND_WARN
-from ._dask import is_dask_array
+from ._dask import check_queries, is_dask_array
 from ._input import LOSS_CONSTRAINT, NumberInterval, check_rhos, prepare_fit_input
 from .exceptions import ConditioningWarning
 
@@ -476,15 +476,7 @@ class _PoUBase(RegressorMixin, BaseEstimator):
     def _predict_dask(self, X):
         import dask
 
-        check_is_fitted(self, "_model")
-        if X.ndim != 2:
-            raise ValueError(f"Expected a 2D array for X, got a {X.ndim}D dask array.")
-        if X.shape[1] != self.n_features_in_:
-            raise ValueError(
-                f"X has {X.shape[1]} features, but {type(self).__name__} is expecting "
-                f"{self.n_features_in_} features as input."
-            )
-        X = X.rechunk({1: -1})
+        X = check_queries(self, X, "_model")
         t = self._model.coef.shape[-1]
         chunks = (X.chunks[0],) if self._y_1d else (X.chunks[0], (t,))
         # The fitted estimator is one node of the graph (shipped once per

@@ -90,8 +90,12 @@ def rho_to_user(rho_n, scale):
         return np.asarray(rho_n, dtype=float) * scale * scale
 
 
-def normalize(X):
+def normalize(X, counts=None):
     """Shift to the centroid and scale by the largest distance from it.
+
+    ``counts`` (optional, ``(n,)``): row ``i`` stands for ``counts[i]``
+    repeated rows (the centroid is their weighted mean; the largest
+    distance is over the distinct rows), without forming the repetitions.
 
     One scale for all axes keeps the kernel radial (a per-axis scale would
     change the model); the thin plate spline fit is exactly equivariant
@@ -114,7 +118,11 @@ def normalize(X):
     big = float(np.abs(X).max())
     if big == 0.0 or not np.isfinite(big):
         return Normalization(np.zeros(X.shape[1]), 1.0)
-    shift = (X / big).mean(axis=0) * big
+    if counts is None:
+        shift = (X / big).mean(axis=0) * big
+    else:
+        c = np.asarray(counts, dtype=float)
+        shift = (c @ (X / big)) / c.sum() * big
     with np.errstate(over="ignore", invalid="ignore"):
         D = X - shift
         span = float(np.abs(D).max())

@@ -828,6 +828,20 @@ def gcv_from_path(pf, n):
     return np.where(ok, out, np.nan)
 
 
+def _row_columns(loss, y, fitted, loo):
+    """The row pass's columns from fitted and leave-one-out values ``(N, R, t)``."""
+    from ._bootstrap import losses_per_column, no_information_error
+
+    gamma = no_information_error(loss, y, np.transpose(fitted, (0, 2, 1)))
+    return dict(
+        training_error=losses_per_column(loss, y, fitted).mean(axis=0),
+        no_information_error=np.atleast_1d(gamma),
+        loo_error=losses_per_column(loss, y, loo).mean(axis=0),
+        fitted_values=fitted,
+        loo_values=loo,
+    )
+
+
 def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_threads=None):
     """Every full-data criterion of the rank-reduced path.
 
@@ -855,7 +869,6 @@ def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_t
         ``effective_dof`` (each ``(R,)``), and ``fitted_values`` and
         ``loo_values`` ``(N, R, t)`` (``None`` without the row pass).
     """
-    from ._bootstrap import losses_per_column, no_information_error
 
     R = pf.dof.size
     out = {
@@ -878,14 +891,7 @@ def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_t
     if group_of is None:
         group_of = np.arange(source.n)
     loo = loo_predictions(y, source.w, group_of, fitted, q)
-    gamma = no_information_error(loss, y, np.transpose(fitted, (0, 2, 1)))
-    out.update(
-        training_error=losses_per_column(loss, y, fitted).mean(axis=0),
-        no_information_error=np.atleast_1d(gamma),
-        loo_error=losses_per_column(loss, y, loo).mean(axis=0),
-        fitted_values=fitted,
-        loo_values=loo,
-    )
+    out.update(_row_columns(loss, y, fitted, loo))
     return out
 
 
@@ -1080,7 +1086,6 @@ def binned_path_criteria(source, pc, pf, rhos_n, loss, y, w, cell_of, others=Non
     of the replaced rows), and each row takes its cell's values. Equal to
     :func:`path_criteria` of the replaced rows.
     """
-    from ._bootstrap import losses_per_column, no_information_error
 
     out = {
         "gcv": gcv_from_path(pf, pc.n),
@@ -1100,12 +1105,5 @@ def binned_path_criteria(source, pc, pf, rhos_n, loss, y, w, cell_of, others=Non
         f_o, _ = row_path(others, pc, pf, want_hat=False)
         fitted[~inside] = f_o
         loo[~inside] = f_o  # zero weight: predicted by the fit
-    gamma = no_information_error(loss, y, np.transpose(fitted, (0, 2, 1)))
-    out.update(
-        training_error=losses_per_column(loss, y, fitted).mean(axis=0),
-        no_information_error=np.atleast_1d(gamma),
-        loo_error=losses_per_column(loss, y, loo).mean(axis=0),
-        fitted_values=fitted,
-        loo_values=loo,
-    )
+    out.update(_row_columns(loss, y, fitted, loo))
     return out

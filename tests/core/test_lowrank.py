@@ -542,3 +542,17 @@ def test_make_grid():
     assert g.shape == (1, 1)
     with pytest.raises(ValueError, match="2\\*\\*62 cells"):
         lr.make_grid(np.zeros(8), np.ones(8), 300)
+
+
+def test_normalize_of_repeated_rows_without_forming_them():
+    from skrbf._core._fit import normalize
+
+    rng = np.random.default_rng(11)
+    sites = rng.normal(size=(40, 3)) * 1e3 + 5e6
+    counts = rng.integers(1, 6, size=40)
+    a = normalize(sites, counts=counts)
+    b = normalize(np.repeat(sites, counts, axis=0))
+    np.testing.assert_allclose(a.shift, b.shift, rtol=1e-14)
+    np.testing.assert_allclose(a.scale, b.scale, rtol=1e-12)
+    ones = normalize(sites, counts=np.ones(40))
+    np.testing.assert_allclose(ones.shift, normalize(sites).shift, rtol=1e-14)
