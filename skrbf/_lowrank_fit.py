@@ -18,8 +18,8 @@ from ._core import _lowrank as lr
 from ._core._fit import (
     TPSFit,
     check_unisolvent,
+    coefficients_in_original_units,
     normalize,
-    poly_coef_in_original_coordinates,
     rho_to_normalized,
     rho_to_user,
 )
@@ -387,7 +387,7 @@ def fit_at_rho(prob, rho_n):
     lam, a = lr.spline_coefficients(prob.basis, pf.theta[:, 0, :])
     fit = TPSFit(lam, a, float(pf.rcond[0]), "lowrank")
     norm = prob.norm
-    poly = poly_coef_in_original_coordinates(fit, prob.basis.centers, norm, prob.powers)
+    rbf, poly = coefficients_in_original_units(fit, prob.basis.centers, norm, prob.powers)
     return {
         "centers_n": prob.basis.centers,
         "coef_n": lam,
@@ -397,7 +397,7 @@ def fit_at_rho(prob, rho_n):
         "scale": norm.scale,
         "powers": prob.powers,
         "rcond": float(pf.rcond[0]),
-        "rbf_coef": lam / norm.scale**2,
+        "rbf_coef": rbf,
         "poly_coef": poly,
         "effective_dof": float(pf.dof[0]),
         "path": pf,

@@ -17,10 +17,10 @@ from ._core._derivatives import evaluate_gradient, evaluate_hessian, near_center
 from ._core._fit import (
     MAX_QUERY_RADIUS,
     check_unisolvent,
+    coefficients_in_original_units,
     dense_fit_bytes,
     fit_tps,
     normalize,
-    poly_coef_in_original_coordinates,
     rho_to_normalized,
 )
 from ._core._kernel import (
@@ -450,17 +450,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             warnings.warn(
                 conditioning_message(fit.rcond, self.rho), ConditioningWarning, stacklevel=3
             )
-        with np.errstate(over="ignore", under="ignore", invalid="ignore"):
-            rbf = fit.coef / scale / scale
-            poly = poly_coef_in_original_coordinates(fit, Xn, norm, powers)
-        if not (np.all(np.isfinite(rbf)) and np.all(np.isfinite(poly))):
-            raise ValueError(
-                f"The coordinates of X span {norm.scale:.3g} (largest distance from "
-                "their centroid): the spline's coefficients in the units of X (RBF "
-                "weights scale as 1 / span**2) overflow. Spans between about 1e-154 "
-                "and 1e154 are always representable; rescale X, and rho by the square "
-                "of the same factor."
-            )
+        rbf, poly = coefficients_in_original_units(fit, Xn, norm, powers)
         return _Fitted(
             Xn, fit.coef, fit.poly_coef, Xu, norm.shift, norm.scale, powers, fit.rcond, rbf, poly
         )

@@ -511,3 +511,19 @@ def test_discretize_with_given_centers_and_one_dimension():
     x1r, _ = replaced_by_sites(x1, np.ones(1200), 40)
     ref1 = ThinPlateSplineRegressor(1e-5, centers=one.centers_, n_basis=12).fit(x1r, y)
     assert_rel(one.predict(x1[:40]), ref1.predict(x1[:40]), 1e-8)
+
+
+@pytest.mark.parametrize("discretize", [None, 20])
+def test_huge_span_is_the_fit_of_the_rescaled_data(discretize):
+    # coordinates spanning 1e200: scale**2 overflows a Python float, and used
+    # to raise a bare OverflowError; the fit is scale-equivariant (rho = 0)
+    X, y = data(800, seed=9)
+    Q = np.random.default_rng(1).uniform(size=(20, 2))
+    kw = dict(n_basis=30, random_state=0, discretize=discretize)
+    big = ThinPlateSplineRegressor(0.0, **kw).fit(X * 1e200, y)
+    ref = ThinPlateSplineRegressor(0.0, **kw).fit(X, y)
+    assert_rel(big.predict(Q * 1e200), ref.predict(Q), 1e-8)
+    assert np.all(np.isfinite(big.rbf_coef_)) and np.all(np.isfinite(big.poly_coef_))
+    # a span whose coefficients overflow in the units of X: the exact path's clear error
+    with pytest.raises(ValueError, match="span .* rescale X"):
+        ThinPlateSplineRegressor(0.0, **kw).fit(X * 1e-160, y)

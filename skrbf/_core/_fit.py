@@ -435,3 +435,31 @@ def poly_coef_in_original_coordinates(fit, Xn, norm, powers):
     a = fit.poly_coef.copy()
     a[0] -= const
     return _change_of_variables(powers, norm.shift, norm.scale) @ a
+
+
+def coefficients_in_original_units(fit, Xn, norm, powers):
+    """``(rbf_coef, poly_coef)`` of ``fit`` in the units of ``X``.
+
+    The RBF weights are ``coef / scale**2`` and the polynomial's
+    coefficients :func:`poly_coef_in_original_coordinates`; ``Xn`` are the
+    (normalized) centres of ``fit``.
+
+    Raises
+    ------
+    ValueError
+        When they are not representable (the span of ``X`` far outside
+        about ``1e-154`` to ``1e154``), naming the span and the remedy.
+    """
+    scale = np.float64(norm.scale)
+    with np.errstate(over="ignore", under="ignore", invalid="ignore", divide="ignore"):
+        rbf = fit.coef / scale / scale
+        poly = poly_coef_in_original_coordinates(fit, Xn, norm, powers)
+    if not (np.all(np.isfinite(rbf)) and np.all(np.isfinite(poly))):
+        raise ValueError(
+            f"The coordinates of X span {norm.scale:.3g} (largest distance from "
+            "their centroid): the spline's coefficients in the units of X (RBF "
+            "weights scale as 1 / span**2) overflow. Spans between about 1e-154 "
+            "and 1e154 are always representable; rescale X, and rho by the square "
+            "of the same factor."
+        )
+    return rbf, poly
