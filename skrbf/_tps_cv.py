@@ -600,6 +600,13 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         criterion = CRITERIA[self.criterion]
         if rhos is None:
             rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
+            if not (np.all(np.isfinite(rhos)) and np.all(rhos[1:] > 0)):
+                raise ValueError(
+                    f"The coordinates of X span {path.scale:.3g} (largest distance from "
+                    "their centroid): the default rho grid (rho scales as span**2) is not "
+                    "representable in the units of X. Spans between about 1e-154 and "
+                    "1e154 always work; rescale X, or pass rhos."
+                )
         evaluate = partial(
             path.evaluate,
             loss=self.loss,

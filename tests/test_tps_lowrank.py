@@ -527,3 +527,13 @@ def test_huge_span_is_the_fit_of_the_rescaled_data(discretize):
     # a span whose coefficients overflow in the units of X: the exact path's clear error
     with pytest.raises(ValueError, match="span .* rescale X"):
         ThinPlateSplineRegressor(0.0, **kw).fit(X * 1e-160, y)
+
+
+@pytest.mark.parametrize("n_basis", [None, 30])
+@pytest.mark.parametrize("span", [1e200, 1e-200])
+def test_cv_default_grid_not_representable_is_a_clear_error(n_basis, span):
+    # rho scales as span**2: at such spans the default grid overflows (every
+    # rho inf: the refit was the bare polynomial) or underflows to 0
+    X, y = data(300, seed=2)
+    with pytest.raises(ValueError, match="default rho grid .* rescale X, or pass rhos"):
+        ThinPlateSplineCV(criterion="gcv", n_basis=n_basis).fit(X * span, y)
