@@ -600,7 +600,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         criterion = CRITERIA[self.criterion]
         if rhos is None:
             rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
-            if not (np.all(np.isfinite(rhos)) and np.all(rhos[1:] > 0)):
+            inner = rhos[1:]
+            if not np.any(np.isfinite(inner) & (inner > 0)):  # all inf, or all 0
                 raise ValueError(
                     f"The coordinates of X span {path.scale:.3g} (largest distance from "
                     "their centroid): the default rho grid (rho scales as span**2) is not "
