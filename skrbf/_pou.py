@@ -33,6 +33,7 @@ from ._core._fit import (
     normalize,
     rho_to_normalized,
     rho_to_user,
+    unrepresentable_grid_error,
 )
 from ._core._kernel import (
     default_n_threads,
@@ -866,6 +867,8 @@ class PartitionOfUnityTPSCV(_PoUBase):
         top = ev_user.max()
         positive = ev_user[ev_user > top * 1e-12]
         low = positive.min() if positive.size else top * 1e-12
+        if not (np.isfinite(top) and low > 0):
+            raise unrepresentable_grid_error(prep.norm.scale)
         # rho_grid_from_spectrum's span for the pooled spectrum of the patches.
         return rho_grid_from_spectrum(np.array([low, top]), n_rhos)
 

@@ -14,6 +14,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ._core._bootstrap import check_splits, draw_bootstrap, warn_never_out_of_bag
 from ._core._criteria import effective_dof, noise_variance, pure_error, weighted_rss
+from ._core._fit import unrepresentable_grid_error
 from ._core._path import polynomial_accept
 from ._core._rho_cv import (
     CRITERIA,
@@ -602,12 +603,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             rhos = path.default_grid(DEFAULT_N_RHOS if self.rhos is None else int(self.rhos))
             inner = rhos[1:]
             if not np.any(np.isfinite(inner) & (inner > 0)):  # all inf, or all 0
-                raise ValueError(
-                    f"The coordinates of X span {path.scale:.3g} (largest distance from "
-                    "their centroid): the default rho grid (rho scales as span**2) is not "
-                    "representable in the units of X. Spans between about 1e-154 and "
-                    "1e154 always work; rescale X, or pass rhos."
-                )
+                raise unrepresentable_grid_error(path.scale)
         evaluate = partial(
             path.evaluate,
             loss=self.loss,

@@ -512,3 +512,12 @@ def test_auto_growth_and_budget():
     assert _grown_size(621, 0.08, 2000, 4) == []  # the cap is < 25% larger
     assert _grown_size(300, 0.05, 500, 2) == [500]  # every location: the exact spline
     assert _grown_size(300, 0.05, 5000, AUTO_STEPS) == []
+
+
+@pytest.mark.parametrize("span", [1e200, 1e-200])
+def test_cv_default_grid_not_representable_is_a_clear_error(span):
+    # the pooled patch spectra in the units of X overflow (or underflow):
+    # the error names the span, as ThinPlateSplineCV's does
+    X, y = _surface(600, seed=4)
+    with pytest.raises(ValueError, match="default rho grid .* rescale X, or pass rhos"):
+        PartitionOfUnityTPSCV(patch_size=30).fit(X * span, y)

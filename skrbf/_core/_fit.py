@@ -463,3 +463,18 @@ def coefficients_in_original_units(fit, Xn, norm, powers):
             "of the same factor."
         )
     return rbf, poly
+
+
+def unrepresentable_grid_error(scale):
+    """The ``ValueError`` for a default rho grid that over- or underflows in the units of ``X``.
+
+    A scale-free grid of normalized rhos is ``rho_n * scale**2`` in the
+    units of ``X``; for spans far outside ``1e-154`` to ``1e154`` it is all
+    ``inf`` or all 0.
+    """
+    return ValueError(
+        f"The coordinates of X span {float(scale):.3g} (largest distance from "
+        "their centroid): the default rho grid (rho scales as span**2) is not "
+        "representable in the units of X. Spans between about 1e-154 and "
+        "1e154 always work; rescale X, or pass rhos."
+    )
