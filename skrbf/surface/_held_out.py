@@ -32,6 +32,7 @@ from sklearn.base import clone
 from sklearn.utils import check_random_state
 
 from .._core._blend import patch_weight
+from .._core._fit import normalize
 from ._frames import local_frames, to_local
 
 __all__ = [
@@ -246,7 +247,10 @@ def held_out_scores(smoother, X, sizes, fraction=0.1):
 
     Xd = _distinct_points(X)[0]
     held = held_out_split(Xd.shape[0], fraction, smoother.random_state)
-    direction = reference_directions(Xd[~held], Xd[held], max(sizes))
+    # PCA normals do not change under a shift and an isotropic scale; in
+    # normalized coordinates the k-d tree's distances cannot overflow
+    Xn = normalize(Xd).apply(Xd)
+    direction = reference_directions(Xn[~held], Xn[held], max(sizes))
     scores = []
     for k in sizes:
         kk = max(4, round(k * (1.0 - fraction)))

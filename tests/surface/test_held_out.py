@@ -201,3 +201,18 @@ def test_moves_do_not_depend_on_the_query_chunks(monkeypatch, given):
     chunked = blended_moves_at(*args)
     np.testing.assert_array_equal(whole[1], chunked[1])
     np.testing.assert_allclose(whole[0], chunked[0], rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("scale", [1e200, 1e-200])
+def test_held_out_selection_is_scale_equivariant_at_extreme_spans(scale):
+    # the reference directions' k-d tree ran in world units: at a span of
+    # 1e200 its distances overflowed and it returned missing neighbours (an
+    # IndexError); in normalized coordinates the choice and the output scale
+    rng = np.random.default_rng(0)
+    t = rng.uniform(size=(800, 2))
+    P = np.c_[t, 0.2 * np.sin(4 * t[:, 0]) + 0.01 * rng.normal(size=800)]
+    kw = dict(n_neighbors=20, random_state=0, neighbor_selection="held_out")
+    ref = LocalTPSSmoother(neighbor_sizes=(20, 40), **kw).fit(P)
+    big = LocalTPSSmoother(neighbor_sizes=(20, 40), **kw).fit(P * scale)
+    assert big.n_neighbors_ == ref.n_neighbors_
+    np.testing.assert_allclose(big.transform(P * scale) / scale, ref.transform(P), atol=1e-12)
