@@ -520,24 +520,32 @@ def check_queries(estimator, X, attributes=None):
     return _numeric(X, "X").rechunk({1: -1})
 
 
-def predict(estimator, X, **kwargs):
-    """``estimator.predict`` of every chunk of the dask array ``X`` (``map_blocks``).
+def predict(estimator, X, n_targets, *, attributes=None, **kwargs):
+    """``estimator.predict(block, **kwargs)`` of every chunk of the dask array ``X``.
 
-    Returns a dask array with the row chunks of ``X`` (a tuple of two with
-    ``return_std=True``); nothing is computed until the caller asks.
+    ``n_targets(estimator)`` (called once ``estimator`` is known to be
+    fitted, see :func:`check_queries` for ``attributes``): the number of
+    output columns, or ``None`` for 1-D output. Returns a dask array with
+    the row chunks of ``X`` (a tuple of two with ``return_std=True``); the
+    fitted estimator is one node of the graph (shipped once per worker, not
+    once per chunk), and nothing is computed until the caller asks.
     """
-    X = check_queries(estimator, X)
-    y_1d = estimator._y_1d
-    t = estimator._coef_n.shape[1]
-    out_chunks = (X.chunks[0],) if y_1d else (X.chunks[0], (t,))
-    drop = [1] if y_1d else []
+    import dask
 
-    def one(block, which=None):
-        res = estimator.predict(block, **kwargs)
-        return res if which is None else res[which]
-
-    if not kwargs.get("return_std"):
-        return X.map_blocks(one, dtype=np.float64, chunks=out_chunks, drop_axis=drop)
-    return tuple(
-        X.map_blocks(one, j, dtype=np.float64, chunks=out_chunks, drop_axis=drop) for j in (0, 1)
+    X = check_queries(estimator, X, attributes)
+    t = n_targets(estimator)
+    out = dict(
+        dtype=np.float64,
+        chunks=(X.chunks[0],) if t is None else (X.chunks[0], (t,)),
+        drop_axis=[1] if t is None else [],
+        meta=np.empty((0,) if t is None else (0, t)),
     )
+    est = dask.delayed(estimator, pure=False, traverse=False)
+    if not kwargs.get("return_std"):
+        return X.map_blocks(_predict_block, est, None, kwargs, **out)
+    return tuple(X.map_blocks(_predict_block, est, j, kwargs, **out) for j in (0, 1))
+
+
+def _predict_block(block, estimator, which, kwargs):
+    res = estimator.predict(block, **kwargs)
+    return res if which is None else res[which]

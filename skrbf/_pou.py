@@ -59,7 +59,8 @@ from ._core._patches import (
 from ._core._path import rho_grid_from_spectrum
 from ._core._rho_cv import CRITERIA, DEFAULT_N_RHOS, best_index, rank_errors
 from ._core._tolerances import RCOND_WARN
-from ._dask import check_queries, is_dask_array
+from ._dask import is_dask_array
+from ._dask import predict as predict_dask
 from ._input import LOSS_CONSTRAINT, NumberInterval, check_rhos, prepare_fit_input
 from .exceptions import ConditioningWarning
 
@@ -411,8 +412,8 @@ def _predict(model, Xg):
     return out
 
 
-def _predict_block(block, est):
-    return est.predict(block)
+def _n_targets(est):
+    return None if est._y_1d else est._model.coef.shape[-1]
 
 
 class _PoUBase(RegressorMixin, BaseEstimator):
@@ -460,7 +461,7 @@ class _PoUBase(RegressorMixin, BaseEstimator):
             computed until asked).
         """
         if is_dask_array(X):
-            return self._predict_dask(X)
+            return predict_dask(self, X, _n_targets, attributes="_model")
         Xg = self._queries(X)
         with np.errstate(over="ignore", invalid="ignore"):
             out = _predict(self._model, Xg)
@@ -473,24 +474,6 @@ class _PoUBase(RegressorMixin, BaseEstimator):
                 "overflows a double."
             )
         return out[:, 0] if self._y_1d else out
-
-    def _predict_dask(self, X):
-        import dask
-
-        X = check_queries(self, X, "_model")
-        t = self._model.coef.shape[-1]
-        chunks = (X.chunks[0],) if self._y_1d else (X.chunks[0], (t,))
-        # The fitted estimator is one node of the graph (shipped once per
-        # worker, not once per chunk).
-        est = dask.delayed(self, pure=False, traverse=False)
-        return X.map_blocks(
-            _predict_block,
-            est,
-            dtype=np.float64,
-            chunks=chunks,
-            drop_axis=[1] if self._y_1d else [],
-            meta=np.empty((0,) * (1 if self._y_1d else 2)),
-        )
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()

@@ -99,6 +99,11 @@ def _uq_data(inp, rho_n):
     return _UQData(inp.w_centers, inp.y_centers, n_samples, r0, float(rho_n))
 
 
+def _n_targets(est):
+    """Output columns of the fitted ``est`` (``None``: 1-D output), for :func:`_dask.predict`."""
+    return None if est._y_1d else est._coef_n.shape[1]
+
+
 def _is_rank_reduced(est):
     """``partial_fit`` exists only on the rank-reduced path."""
     if est.n_basis is None and est.centers is None:
@@ -603,7 +608,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             exists).
         """
         if _dask.is_dask_array(X):  # issue 9: a dask array of the same row chunks
-            return _dask.predict(self, X, return_std=return_std, noise_std=noise_std)
+            return _dask.predict(self, X, _n_targets, return_std=return_std, noise_std=noise_std)
         Xn, radius = self._normalized_queries(X, return_radius=True)
         out = evaluate_tps(
             Xn,
