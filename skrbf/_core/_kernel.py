@@ -72,15 +72,16 @@ def polynomial_matrix(X, powers):
     return out
 
 
-def tps_from_sqdist(d2, out=None):
+def tps_from_sqdist(d2, out=None, *, overwrite_d2=False):
     """``phi(r) = r^2 log r`` from squared distances, ``phi(0) = 0``.
 
     Computed as ``0.5 * t * log(t)`` with ``t = max(d2, 1e-300)``, so zero
     and slightly negative (rounded) squared distances give 0 to within
     1e-297. ``out`` may be ``d2`` itself (one temporary of the same size is
-    used).
+    used); with ``overwrite_d2`` the clipped ``t`` is written into ``d2``
+    instead of a temporary (then ``out`` must be another array).
     """
-    t = np.maximum(d2, TINY_SQDIST)
+    t = np.maximum(d2, TINY_SQDIST, out=d2 if overwrite_d2 else None)
     out = np.log(t, out=out)
     out *= t
     out *= 0.5
@@ -384,9 +385,8 @@ def _evaluate_chunk(Xq, centers, sq_centers, coef, poly_coef, powers):
     # Squared distances by expansion (one BLAS call); rounding can only
     # perturb them by ~1e-16 in the normalized coordinates used here.
     # Cache-blocked: each block of rows is taken from the distances to the
-    # kernel (tps_from_sqdist's arithmetic: 0.5 * (log t * t), t clipped at
-    # TINY_SQDIST) and its weighted sum while its two scratch arrays are in
-    # cache, instead of five passes over a chunk-sized array in memory.
+    # kernel and its weighted sum while its two scratch arrays are in cache,
+    # instead of five passes over a chunk-sized array in memory.
     rows, n_c = Xq.shape[0], centers.shape[0]
     out = polynomial_matrix(Xq, powers) @ poly_coef
     b = max(16, min(rows, _EVAL_BLOCK_BYTES // (8 * max(n_c, 1))))
@@ -400,11 +400,7 @@ def _evaluate_chunk(Xq, centers, sq_centers, coef, poly_coef, powers):
         dd *= -2.0
         dd += sq_q[s:e, None]
         dd += sq_centers[None, :]
-        np.maximum(dd, TINY_SQDIST, out=dd)
-        np.log(dd, out=ll)
-        ll *= dd
-        ll *= 0.5
-        out[s:e] += ll @ coef
+        out[s:e] += tps_from_sqdist(dd, out=ll, overwrite_d2=True) @ coef
     return out
 
 
