@@ -828,6 +828,15 @@ def gcv_from_path(pf, n):
     return np.where(ok, out, np.nan)
 
 
+def _one_pass_columns(pc, pf, rhos_n):
+    """The criteria of the pencil alone: GCV, REML and the effective dof ``(R,)``."""
+    return {
+        "gcv": gcv_from_path(pf, pc.n),
+        "reml": reml_from_path(pc, rhos_n),
+        "effective_dof": pf.dof.copy(),
+    }
+
+
 def _row_columns(loss, y, fitted, loo):
     """The row pass's columns from fitted and leave-one-out values ``(N, R, t)``."""
     from ._bootstrap import losses_per_column, no_information_error
@@ -869,13 +878,8 @@ def path_criteria(source, pc, pf, rhos_n, loss, group_of=None, *, rows=True, n_t
         ``effective_dof`` (each ``(R,)``), and ``fitted_values`` and
         ``loo_values`` ``(N, R, t)`` (``None`` without the row pass).
     """
-
     R = pf.dof.size
-    out = {
-        "gcv": gcv_from_path(pf, pc.n),
-        "reml": reml_from_path(pc, rhos_n),
-        "effective_dof": pf.dof.copy(),
-    }
+    out = _one_pass_columns(pc, pf, rhos_n)
     nan = np.full(R, np.nan)
     if not rows:
         out.update(
@@ -1086,12 +1090,7 @@ def binned_path_criteria(source, pc, pf, rhos_n, loss, y, w, cell_of, others=Non
     of the replaced rows), and each row takes its cell's values. Equal to
     :func:`path_criteria` of the replaced rows.
     """
-
-    out = {
-        "gcv": gcv_from_path(pf, pc.n),
-        "reml": reml_from_path(pc, rhos_n),
-        "effective_dof": pf.dof.copy(),
-    }
+    out = _one_pass_columns(pc, pf, rhos_n)
     fitted_c, q_c = row_path(source, pc, pf)
     loo_c = loo_from_locations(source.w, source.y, fitted_c, q_c)
     _, R, t = pf.u.shape
