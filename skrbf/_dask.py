@@ -456,12 +456,11 @@ def lowrank_problem(
         raise ValueError(ZERO_WEIGHT_MESSAGE)
     d = X.shape[1]
     if discretize is not None:
-        from ._lowrank_fit import _bins, binned_problem
+        from ._lowrank_fit import binned_problem, discretize_grid
 
-        bins = _bins(discretize, n_basis, centers)
         lo = np.min([s["lo"] for s in stats], axis=0)
         hi = np.max([s["hi"] for s in stats], axis=0)
-        grid = lr.make_grid(lo, hi, bins)
+        grid, bins = discretize_grid(lo, hi, discretize, n_basis, centers)
         parts = [delayed(_chunk_cells)(x, yy, ww, grid) for x, yy, ww in blocks]
         cells = dask.compute(_merge_tree(parts, lr.merge_cells))[0]
         prob = binned_problem(

@@ -42,6 +42,7 @@ __all__ = [
     "check_discretize",
     "check_one_pass",
     "default_bins",
+    "discretize_grid",
     "fit_at_rho",
     "k_check",
     "k_check_rows",
@@ -231,11 +232,19 @@ def default_bins(k):
     return int(np.ceil(BINS_PER_SQRT_K * np.sqrt(k)))
 
 
-def _bins(discretize, n_basis, centers):
-    if discretize != "auto":
-        return int(discretize)
-    k = n_basis if n_basis is not None else len(centers)
-    return default_bins(k)
+def discretize_grid(lo, hi, discretize, n_basis, centers):
+    """``(grid, bins)``: the grid of ``discretize`` on the box ``[lo, hi]``.
+
+    ``bins`` along the widest axis (:func:`default_bins` of ``n_basis``, or
+    of the number of ``centers``, for ``"auto"``;
+    :func:`~skrbf._core._lowrank.make_grid`); the same in memory and on dask
+    arrays.
+    """
+    if discretize == "auto":
+        bins = default_bins(n_basis if n_basis is not None else len(centers))
+    else:
+        bins = int(discretize)
+    return lr.make_grid(lo, hi, bins), bins
 
 
 def prepare_binned(X, y, w, *, degree, n_basis, centers, random_state, discretize):
@@ -246,8 +255,7 @@ def prepare_binned(X, y, w, *, degree, n_basis, centers, random_state, discretiz
     """
     pos = w > 0
     Xp = X if pos.all() else X[pos]
-    bins = _bins(discretize, n_basis, centers)
-    grid = lr.make_grid(*lr.column_range(Xp), bins)
+    grid, bins = discretize_grid(*lr.column_range(Xp), discretize, n_basis, centers)
     cells = lr.cell_stats(grid, X, y, w)
     return binned_problem(
         grid, bins, cells, degree=degree, n_basis=n_basis, centers=centers,
