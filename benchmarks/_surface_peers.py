@@ -306,6 +306,17 @@ def clouds(levels, shapes, shape_levels, n_shape_points, seed=0):
             yield Cloud(f"{label} {lv:g} h", shape.points, noisy, shape.distance, h)
 
 
+def cloud_from_spec(spec, n_shape_points, seed=0):
+    """The one :class:`Cloud` of a ``"shape:level"`` spec (``"bunny:2"``, ``"torus:1"``)."""
+    shape, level = spec.split(":")
+    level = float(level)
+    if shape == "bunny":
+        (cloud,) = clouds([level], ["bunny"], [], n_shape_points, seed)
+    else:
+        (cloud,) = clouds([], [shape], [level], n_shape_points, seed)
+    return cloud
+
+
 # ------------------------------------------------------------------ running
 def _timed(fn, *args, **kwargs):
     t0 = time.perf_counter()

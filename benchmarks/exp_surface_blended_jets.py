@@ -40,7 +40,7 @@ import time
 from types import SimpleNamespace
 
 import numpy as np
-from _surface_peers import clouds
+from _surface_peers import cloud_from_spec
 
 from skrbf._core._kernel import polynomial_matrix, polynomial_powers
 from skrbf._core._spacing import mean_nn_distance
@@ -211,12 +211,7 @@ def main(argv=None):
     ks = [int(k) for k in args.ks.split(",")]
     print(f"{'cloud':<24} {'variant':<16} {'surface':>7} {'rms/h':>7} {'vertex':>7} {'time s':>8}")
     for spec in args.clouds.split(","):
-        shape, level = spec.split(":")
-        level = float(level)
-        if shape == "bunny":
-            (cloud,) = clouds([level], ["bunny"], [], args.shape_points)
-        else:
-            (cloud,) = clouds([], [shape], [level], args.shape_points)
+        cloud = cloud_from_spec(spec, args.shape_points)
         tps_ks = [int(k) for k in args.tps_ks.split(",")] if args.tps_ks else []
         run(cloud, ks, held_out=not args.no_held_out, tps_ks=tps_ks)
     print("(surface: mean distance to the clean surface, smoothed / noisy; rms/h in units of h;")

@@ -55,7 +55,7 @@ import contextlib
 import time
 
 import numpy as np
-from _surface_peers import clouds
+from _surface_peers import cloud_from_spec
 from scipy.spatial import cKDTree
 
 from skrbf._core._fit import group_sums
@@ -291,12 +291,7 @@ def main(argv=None):
         f"{'time s':>8}  chosen"
     )
     for spec in args.clouds.split(","):
-        shape, level = spec.split(":")
-        level = float(level)
-        if shape == "bunny":
-            (cloud,) = clouds([level], ["bunny"], [], args.shape_points)
-        else:
-            (cloud,) = clouds([], [shape], [level], args.shape_points)
+        cloud = cloud_from_spec(spec, args.shape_points)
         for variant in args.variants.split(","):
             run_variant(cloud, variant, ks, extra)
     print("(surface: mean distance to the clean surface, smoothed / noisy; rms/h in units of h;")
