@@ -88,19 +88,28 @@ def test_patch_kernels_public_fallback(monkeypatch):
     assert_array_equal(patch_kernels(Xl), fast)
 
 
-@pytest.mark.parametrize("t", [1, 2])
-def test_evaluate_patches_by_patch_equals_by_pair(monkeypatch, t):
-    from skrbf._core import _patches
-    from skrbf._core._patches import evaluate_patches, local_frames
+def _patch_queries(seed, P, n, t, E, n_used):
+    """Random degree-1 patch splines in 2-D and ``E`` pairs on the first ``n_used`` patches."""
+    from skrbf._core._patches import local_frames
 
-    rng = np.random.default_rng(4)
-    P, n = 6, 15
+    rng = np.random.default_rng(seed)
     Xm = rng.uniform(size=(P, n, 2))
     frames = local_frames(Xm)
     Xl = (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
     coef, poly = rng.standard_normal((P, n, t)), rng.standard_normal((P, 3, t))
-    patch = rng.integers(0, P - 1, size=400)  # the last patch has no pair
-    Xq = rng.uniform(size=(400, 2))
+    patch = rng.integers(0, n_used, size=E)
+    Xq = rng.uniform(size=(E, 2))
+    return Xl, frames, coef, poly, patch, Xq
+
+
+@pytest.mark.parametrize("t", [1, 2])
+def test_evaluate_patches_by_patch_equals_by_pair(monkeypatch, t):
+    from skrbf._core import _patches
+    from skrbf._core._patches import evaluate_patches
+
+    P, n = 6, 15
+    # the last patch has no pair
+    Xl, frames, coef, poly, patch, Xq = _patch_queries(4, P, n, t, 400, P - 1)
     monkeypatch.setattr(_patches, "BY_PATCH_PAIRS", 10**9)
     by_pair = evaluate_patches(Xl, coef, poly, 1, frames, patch, Xq, chunk=7 * n)
     monkeypatch.setattr(_patches, "BY_PATCH_PAIRS", 1)
@@ -114,16 +123,10 @@ def test_evaluate_patches_same_bits_on_any_threads(monkeypatch, by_patch):
     import threadpoolctl
 
     from skrbf._core import _kernel, _patches
-    from skrbf._core._patches import evaluate_patches, local_frames
+    from skrbf._core._patches import evaluate_patches
 
-    rng = np.random.default_rng(5)
     P, n = 9, 15
-    Xm = rng.uniform(size=(P, n, 2))
-    frames = local_frames(Xm)
-    Xl = (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
-    coef, poly = rng.standard_normal((P, n, 2)), rng.standard_normal((P, 3, 2))
-    patch = rng.integers(0, P, size=700)
-    Xq = rng.uniform(size=(700, 2))
+    Xl, frames, coef, poly, patch, Xq = _patch_queries(5, P, n, 2, 700, P)
     monkeypatch.setattr(_patches, "BY_PATCH_PAIRS", 1 if by_patch else 10**9)
     monkeypatch.setattr(_patches, "BY_PATCH_GROUP", 2)
     calls = []
