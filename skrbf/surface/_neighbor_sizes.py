@@ -40,19 +40,25 @@ def check_neighbor_sizes(sizes, n_points):
     return out
 
 
-def fit_neighbor_sizes(smoother, X, sizes):
+def fit_neighbor_sizes(smoother, X, sizes, *, keep_all=False):
     """Fit a clone of ``smoother`` per size; the best and every size's score.
 
     Returns ``(best, scores)``: the fitted clone with the smallest last
     pass score (``pass_scores_[-1]``; ties go to the smaller size) and
-    ``scores`` ``(len(sizes),)``, in the order of ``sizes``.
+    ``scores`` ``(len(sizes),)``, in the order of ``sizes``; with
+    ``keep_all``, ``(best, scores, fits)``, ``fits`` every size's fitted
+    clone in the order of ``sizes`` (otherwise only the best is kept).
     """
-    best, scores = None, []
+    best, scores, fits = None, [], []
     for k in sizes:
         fitted = clone(smoother).set_params(n_neighbors=k, neighbor_sizes=None).fit(X)
         score = float(fitted.pass_scores_[-1])
         scores.append(score)
         smoother._log(f"n_neighbors={k}: criterion {score:.6g}")
+        if keep_all:
+            fits.append(fitted)
         if best is None or score < best[0]:
             best = (score, fitted)
+    if keep_all:
+        return best[1], np.asarray(scores), fits
     return best[1], np.asarray(scores)

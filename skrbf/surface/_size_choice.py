@@ -26,6 +26,7 @@ import numpy as np
 
 from .._core._spacing import mean_nn_distance
 from ._held_out import held_out_scores
+from ._neighbor_sizes import fit_neighbor_sizes
 
 __all__ = ["fit_neighbor_sizes_auto"]
 
@@ -38,19 +39,13 @@ def fit_neighbor_sizes_auto(smoother, X, sizes, fraction):
     world units, or the held-out errors when those decided) and ``how``,
     ``"criterion"`` or ``"held_out"``. Ties go to the smaller size.
     """
-    from sklearn.base import clone
-
     from ._local import _AUTO_NOISE_TO_SPACING, _distinct_points
 
-    fitted = [clone(smoother).set_params(n_neighbors=k, neighbor_sizes=None).fit(X) for k in sizes]
-    crit = np.array([float(f.pass_scores_[-1]) for f in fitted])
-    for k, c in zip(sizes, crit, strict=True):
-        smoother._log(f"n_neighbors={k}: criterion {c:.6g}")
-    best = int(np.argmin(crit))
-    noise = fitted[best].noise_estimate_
+    chosen, crit, fitted = fit_neighbor_sizes(smoother, X, sizes, keep_all=True)
+    noise = chosen.noise_estimate_
     spacing = mean_nn_distance(_distinct_points(X)[0])
     if noise <= _AUTO_NOISE_TO_SPACING * spacing:
-        return fitted[best], crit, "criterion"
+        return chosen, crit, "criterion"
     smoother._log(
         f"noise estimate {noise:.4g} > {_AUTO_NOISE_TO_SPACING} x spacing {spacing:.4g}: "
         "sizes compared by held-out points"
