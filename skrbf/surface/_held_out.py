@@ -125,8 +125,10 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at, di
         keep = w > 0
         pi, r, j, loc, w = pi[keep], r[keep], j[keep], loc[keep], w[keep]
         s = heights_at(local[r], coef[r], poly[r], selection.degree[j], loc[:, None, :2])[:, 0]
+        block = moves[start : start + m]  # a view: the uncovered rows stay 0
         if direction is not None:
-            d = np.einsum("pc,pac->pa", direction[start : start + m][pi], frames.basis[j])
+            dirs = direction[start : start + m]
+            d = np.einsum("pc,pac->pa", dirs[pi], frames.basis[j])
             ok = np.abs(d[:, 2]) > 0.1  # the line is not near-parallel to the fit's plane
             pi, r, j, loc, w, s, d = (a[ok] for a in (pi, r, j, loc, w, s, d))
             deg = selection.degree[j]
@@ -135,9 +137,7 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at, di
             tot = np.bincount(pi, weights=w, minlength=m)
             cov = tot > 0
             tt = np.bincount(pi, weights=w * t, minlength=m)
-            out = np.zeros((m, 3))
-            out[cov] = (tt[cov] / tot[cov])[:, None] * direction[start : start + m][cov]
-            moves[start : start + m] = out
+            block[cov] = (tt[cov] / tot[cov])[:, None] * dirs[cov]
             covered[start : start + m] = cov
             continue
         normal = frames.basis[j, 2]
@@ -155,9 +155,7 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at, di
         ).reshape(m, 3, 3)
         cov = np.bincount(pi, minlength=m) > 0
         t, common = _common_direction(b[cov], M[cov])
-        out = np.zeros((m, 3))
-        out[cov] = t[:, None] * common
-        moves[start : start + m] = out
+        block[cov] = t[:, None] * common
         covered[start : start + m] = cov
     return moves, covered
 
