@@ -38,6 +38,9 @@ Variants (``--variants``, comma-separated):
   neighbors, the point projected onto it: how the accuracy of a local
   fit grows with the neighborhood size on a smooth shape (a quadric costs
   ``O(K)`` per point, a local thin plate spline ``O(K**3)``);
+- ``--blend-power P`` (or ``P1,P2,...``): passed on as ``blend_power``, the
+  power of the blending weights ``(1 - q**2)**P`` (several: the blended
+  criterion chooses among them; ``w<P>`` in the printed choice);
 - a suffix ``_w`` on a ``blend`` variant (``blend_w``, ``blend_k100_w``,
   ``blend_autok_w``): distance weights in every local fit,
   ``exp(-(q / --width)**2)`` with ``q`` a member's tangent-plane distance
@@ -162,8 +165,9 @@ def _describe(smoother):
     deg = "/".join(map(str, np.unique(smoother.degree_)))
     own = np.mean(np.abs(smoother._pass.heights.loo)) * smoother._unit
     k = getattr(smoother, "n_neighbors_", smoother.n_neighbors)
+    power = f"w{smoother.blend_power_:g} " if smoother.blend else ""
     return (
-        f"k{k} d{deg} p{smoother.n_passes_} "
+        f"k{k} d{deg} p{smoother.n_passes_} {power}"
         f"r{np.median(smoother.rho_):.3g} score {smoother.pass_scores_[-1]:.4g} own LOO {own:.4g}"
         f" pass scores {' '.join(f'{v:.4g}' for v in smoother.pass_scores_)}"
     )
@@ -276,6 +280,9 @@ def main(argv=None):
     parser.add_argument("--ks", default="30,50,100,200")
     parser.add_argument("--shape-points", type=int, default=20000)
     parser.add_argument("--width", type=float, default=0.6, help="of the _w distance weights")
+    parser.add_argument(
+        "--blend-power", default=None, help="passed on (blend_power; comma-separated: candidates)"
+    )
     parser.add_argument("--degree", default=None, help="passed on (1, 2, auto)")
     parser.add_argument("--n-passes", default=None, help="passed on (1, 2, auto)")
     args = parser.parse_args(argv)
@@ -284,6 +291,9 @@ def main(argv=None):
     extra = {}
     if args.degree is not None:
         extra["degree"] = args.degree if args.degree == "auto" else int(args.degree)
+    if args.blend_power is not None:
+        powers = tuple(float(p) for p in args.blend_power.split(","))
+        extra["blend_power"] = powers[0] if len(powers) == 1 else powers
     if args.n_passes is not None:
         extra["n_passes"] = args.n_passes if args.n_passes == "auto" else int(args.n_passes)
     print(

@@ -33,6 +33,7 @@ from sklearn.utils import check_random_state
 
 from .._core._blend import patch_weight
 from .._core._fit import normalize
+from ._blend_power import blend_power_weights
 from ._frames import local_frames, to_local
 
 __all__ = [
@@ -70,7 +71,9 @@ def _common_direction(b, M):
     return t, n
 
 
-def blended_moves_at(frames, selection, data_points, query, fits, heights_at, direction=None):
+def blended_moves_at(
+    frames, selection, data_points, query, fits, heights_at, direction=None, blend_power=2.0
+):
     """Moves of ``query`` points onto the blended surface of the fits, along one direction.
 
     Parameters
@@ -93,6 +96,9 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at, di
         (:func:`_crossings`): each fit's crossing of the line ``x + t r``,
         blended with the weights. ``None``: the common direction of the
         fits' normals.
+    blend_power : float, default=2.0
+        The weights are ``(1 - q**2)**blend_power``
+        (:func:`~._blend_power.blend_power_weights`), as the smoother's.
 
     Returns
     -------
@@ -121,7 +127,7 @@ def blended_moves_at(frames, selection, data_points, query, fits, heights_at, di
         j = rows[r]
         loc = to_local(q, pi[:, None], frames.origin[j], frames.basis[j], frames.radius[j])[:, 0]
         q2 = ((loc[:, :2] - center[r]) ** 2).sum(axis=-1) / np.maximum(reach2[r], 1e-300)
-        w = patch_weight(q2)
+        w = blend_power_weights(patch_weight(q2), blend_power)
         keep = w > 0
         pi, r, j, loc, w = pi[keep], r[keep], j[keep], loc[keep], w[keep]
         s = heights_at(local[r], coef[r], poly[r], selection.degree[j], loc[:, None, :2])[:, 0]
@@ -225,6 +231,7 @@ def held_out_error(fitted, points, direction=None):
         fitted._fits,
         _heights_at,
         direction,
+        fitted.blend_power_,
     )
     if not covered.any():
         raise ValueError("no held-out point lies within a fitted patch.")

@@ -15,6 +15,7 @@ its fitted attributes from the kept pass at the end of ``fit``.
 """
 
 import time
+from functools import partial
 from numbers import Integral, Real
 from typing import NamedTuple
 
@@ -42,6 +43,7 @@ from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteri
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
+from ._blend_power import blend_power_weights, check_blend_powers, with_blend_totals
 from ._frames import FRAME_CHUNK, Frames, build_frames, local_rows, to_local, to_world
 from ._held_out import HELD_OUT_FRACTION, fit_neighbor_sizes_held_out
 from ._neighbor_sizes import check_neighbor_sizes, fit_neighbor_sizes
@@ -112,6 +114,7 @@ class _Settings(NamedTuple):
     chunk_size: int
     n_jobs: int
     log: object  # callable(str)
+    blend_powers: tuple = (2.0,)
 
 
 class _Selection(NamedTuple):
@@ -122,7 +125,8 @@ class _Selection(NamedTuple):
     ``training_curves``: ``{degree: (R,)}`` mean criterion and training
     error over the neighborhoods that were scored; ``point_curves``: ``(n,
     n_degrees, R)`` per-point criterion curves (local selection) or
-    ``None`` (pooled).
+    ``None`` (pooled); ``blend_power``: the power of the blending weights
+    chosen with the blended criterion (otherwise 2, unused).
     """
 
     rho: np.ndarray
@@ -131,6 +135,7 @@ class _Selection(NamedTuple):
     curves: dict
     training_curves: dict
     point_curves: np.ndarray | None
+    blend_power: float = 2.0
 
 
 class _Heights(NamedTuple):
@@ -304,14 +309,23 @@ def _fit_chunks(selection, chunk_size):
 
 
 def _fit_heights(
-    frames, selection, data_points, chunk_size, *, blend=False, full=True, n_threads=None
+    frames,
+    selection,
+    data_points,
+    chunk_size,
+    *,
+    blend=False,
+    full=True,
+    n_threads=None,
+    blend_power=2.0,
 ):
     """Every point's height field at its ``(degree, rho)``; the smoothed points.
 
     Each point is projected onto its own height field, or, with ``blend``,
     the estimates of every fit at its members are blended (the moves along
     the fit's frame normal, with partition-of-unity weights
-    :func:`_blend_weights` normalized by ``frames.blend_total``). The fits
+    :func:`_blend_weights` of ``blend_power``, normalized by
+    ``frames.blend_total``). The fits
     go ``chunk_size`` neighborhoods at a time and only their per-point
     results are kept. ``full=False`` computes only what the next pass
     needs, the smoothed points. The chunks run on ``n_threads`` threads
@@ -343,7 +357,7 @@ def _fit_heights(
         fitted = out[0]
         moves = normals = None
         if blend:
-            W = _blend_weights(L) / frames.blend_total[idx]
+            W = _blend_weights(L, blend_power) / frames.blend_total[idx]
             move = (fitted - L[:, :, 2]) * frames.radius[part, None]  # (c, k)
             moves = (idx, W, move[:, :, None] * frames.basis[part, None, 2, :])
         else:
@@ -450,15 +464,16 @@ def _gradient_normals(basis, grad):
 
 
 # ----------------------------------------------------------------- blending
-def _blend_weights(local):
+def _blend_weights(local, power=2.0):
     """Partition-of-unity weights ``(n, k)`` of each fit at its members.
 
     :func:`~skrbf._core._blend.member_weights` (``(1 - q**2)**2``) of the
     members' tangent-plane positions, ``q`` a member's distance from the
     neighborhood's own point over the largest such distance: 1 at the point
-    itself, 0 at the farthest member, smooth in between.
+    itself, 0 at the farthest member, smooth in between; raised to ``power
+    / 2`` (``power > 0``; ``blend_power``), ``(1 - q**2)**power``.
     """
-    return member_weights(local[:, :, :2], local[:, 0, :2])
+    return blend_power_weights(member_weights(local[:, :, :2], local[:, 0, :2]), power)
 
 
 def _path_fits(local, degree, rhos):
@@ -522,14 +537,22 @@ def _select_blended(frames, data_points, rhos, rng, settings):
     fits, fit_idx = np.concatenate(fits), np.concatenate(fit_idx)
     hits = evaluated[fit_idx]  # (fits, k): member is an evaluation point
     local = local_rows(frames, data_points, fits)[1]
-    w = _blend_weights(local)
+    # the weights of every candidate power (blend_power): the path fits below
+    # are made once and blended with each
+    powers = settings.blend_powers
+    quartic = _blend_weights(local)
+    w = {p: blend_power_weights(quartic, p) for p in powers}
     eval_ids, slot = np.unique(fit_idx[hits], return_inverse=True)
-    total = np.bincount(slot, weights=w[hits], minlength=eval_ids.size)
+    total = {p: np.bincount(slot, weights=w[p][hits], minlength=eval_ids.size) for p in powers}
     offsets = np.concatenate([[0], np.cumsum(hits.sum(axis=1))])
     curves, training = {}, {}
-    best = (np.inf, None, None)
+    best = (np.inf, None, None, None)
     for deg in settings.degrees:
-        moves = {key: BlendAccumulator(eval_ids.size, (3, rhos.size)) for key in ("fit", "loo")}
+        moves = {
+            (p, key): BlendAccumulator(eval_ids.size, (3, rhos.size))
+            for p in powers
+            for key in ("fit", "loo")
+        }
         for start in range(0, fits.size, settings.chunk_size):
             stop = min(start + settings.chunk_size, fits.size)
             f = fits[start:stop]
@@ -537,20 +560,30 @@ def _select_blended(frames, data_points, rhos, rng, settings):
             L = local[start:stop]
             slots = slot[offsets[start] : offsets[stop]]
             normals = np.broadcast_to(frames.basis[f, None, 2, :], (f.size, k, 3))[h]
-            scale = (frames.radius[f, None] * w[start:stop])[h]
             for key, heights in zip(("fit", "loo"), _path_fits(L, deg, rhos), strict=True):
                 move = (heights - L[:, :, 2:3])[h]  # (hits, R)
-                moves[key].add(slots, scale, move[:, None, :] * normals[:, :, None])
+                along = move[:, None, :] * normals[:, :, None]
+                for p in powers:
+                    scale = (frames.radius[f, None] * w[p][start:stop])[h]
+                    moves[p, key].add(slots, scale, along)
             settings.log(f"blended LOO: {stop}/{fits.size} neighborhoods")
-        err = {
-            key: np.linalg.norm(v.out / total[:, None, None], axis=1) for key, v in moves.items()
-        }
-        curves[deg] = mean = err["loo"].mean(axis=0)
-        training[deg] = err["fit"].mean(axis=0)
-        j = best_index(mean, "blended loo")
-        if mean[j] < best[0]:
-            best = (float(mean[j]), deg, float(rhos[j]))
-    return _pooled_selection(best, n, curves, training, settings, "blended pooled choice")
+        for p in powers:
+            err = {
+                key: np.linalg.norm(moves[p, key].out / total[p][:, None, None], axis=1)
+                for key in ("fit", "loo")
+            }
+            curves[deg, p] = mean = err["loo"].mean(axis=0)
+            training[deg, p] = err["fit"].mean(axis=0)
+            j = best_index(mean, "blended loo")
+            if mean[j] < best[0]:
+                best = (float(mean[j]), deg, float(rhos[j]), p)
+    power = best[3]
+    if len(powers) > 1:
+        settings.log(f"blended pooled choice: blend_power {power:g}")
+    curves = {d: curves[d, power] for d in settings.degrees}
+    training = {d: training[d, power] for d in settings.degrees}
+    sel = _pooled_selection(best[:3], n, curves, training, settings, "blended pooled choice")
+    return sel._replace(blend_power=power)
 
 
 def _noise_estimate(score, criterion):
@@ -747,6 +780,15 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         the *blended* output (pooled over about ``n_select`` points in
         clusters). Needs ``selection="pooled"`` and ``criterion="loo"``.
         :meth:`transform` still projects onto single fits.
+    blend_power : float or array-like of float, default=2.0
+        With ``blend``, the partition-of-unity weights are ``(1 -
+        q**2)**p`` (``p`` positive): smaller powers weigh the fits that hold
+        a point more evenly, larger ones favor those centred near it. With
+        several candidates the blended leave-one-out criterion chooses
+        ``p`` together with rho and the degree, from the same local fits
+        (each blended with every candidate's weights: a few more sums, no
+        more fits); ``blend_power_`` holds the choice. Measured in
+        :ref:`surface_benchmark`.
     neighbor_sizes : array-like of int or None, default=None
         Candidate neighborhood sizes: one smoother is fitted per size and
         the one with the smallest criterion (its kept pass's score, the
@@ -850,6 +892,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         The noise standard deviation along the normals estimated from the
         first pass's score, which ``n_passes="auto"`` compares with the
         point spacing (``"average"``: the mean of the two smoothers').
+    blend_power_ : float
+        The power of the blending weights of the kept pass: with ``blend``
+        the chosen candidate of ``blend_power``, otherwise its first
+        (unused by the smoothing; ``neighbor_selection="held_out"``
+        blends with it). ``degree="average"``: a tuple, the
+        degree-1 and degree-2 smoothers'.
     estimators_ : list of LocalTPSSmoother
         The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
         empty otherwise.
@@ -898,6 +946,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "blend": ["boolean"],
+        "blend_power": [Interval(Real, 0, None, closed="neither"), "array-like"],
         "neighbor_sizes": [None, "array-like"],
         "neighbor_selection": [StrOptions({"criterion", "held_out", "auto"})],
         "outlier_threshold": [Interval(Real, 0, None, closed="left")],
@@ -922,6 +971,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         scale_rho_by_size=True,
         store_curves=False,
         blend=False,
+        blend_power=2.0,
         neighbor_sizes=None,
         neighbor_selection="criterion",
         outlier_threshold=4.0,
@@ -942,6 +992,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.scale_rho_by_size = scale_rho_by_size
         self.store_curves = store_curves
         self.blend = blend
+        self.blend_power = blend_power
         self.neighbor_sizes = neighbor_sizes
         self.neighbor_selection = neighbor_selection
         self.outlier_threshold = outlier_threshold
@@ -993,6 +1044,9 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             )
         return rhos
 
+    def _blend_powers(self):
+        return check_blend_powers(self.blend_power)
+
     def _settings(self):
         return _Settings(
             degrees=self._degrees(),
@@ -1003,6 +1057,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             chunk_size=self.chunk_size,
             n_jobs=effective_n_jobs(self.n_jobs),
             log=self._log,
+            blend_powers=self._blend_powers(),
         )
 
     def _log(self, msg):
@@ -1049,6 +1104,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             return self._fit_average(X)
         rhos = self._grid()
         settings = self._settings()
+        powers = settings.blend_powers
         if self.blend and (self.selection != "pooled" or self.criterion != "loo"):
             raise ValueError(
                 "blend=True chooses rho by the blended output's exact leave-one-out error: it "
@@ -1069,9 +1125,13 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 frame_points,
                 Xs,
                 self.n_neighbors,
-                member_weights=_blend_weights if self.blend else None,
+                member_weights=partial(_blend_weights, power=powers[0]) if self.blend else None,
             )
             sel = self._select(frames, Xs, rhos, rng, settings)
+            if self.blend and sel.blend_power != powers[0]:
+                frames = with_blend_totals(
+                    frames, Xs, partial(_blend_weights, power=sel.blend_power)
+                )
             scores.append(sel.score)
             if it == 0:
                 noise = _noise_estimate(sel.score, self.criterion)
@@ -1085,7 +1145,13 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 # a pass that only feeds the next pass's frames needs only the
                 # smoothed points (no gradients, LOO residuals or normals)
                 heights = _fit_heights(
-                    frames, sel, Xs, self.chunk_size, blend=self.blend, full=final
+                    frames,
+                    sel,
+                    Xs,
+                    self.chunk_size,
+                    blend=self.blend,
+                    full=final,
+                    blend_power=sel.blend_power,
                 )
             self._log(
                 f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
@@ -1130,6 +1196,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.pass_scores_ = world(scores)
         self.n_passes_ = len(scores)
         self.noise_estimate_ = noise * unit
+        self.blend_power_ = sel.blend_power if self.blend else powers[0]
         self.estimators_ = []
         self.n_features_in_ = 3
         # the per-point criterion curves (local selection) are only kept in curves_
@@ -1211,6 +1278,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.pass_scores_ = 0.5 * (in_use[0] + in_use[1])
         self.n_passes_ = n_passes
         self.noise_estimate_ = 0.5 * (subs[0].noise_estimate_ + subs[1].noise_estimate_)
+        self.blend_power_ = tuple(s.blend_power_ for s in subs)
         self.estimators_ = subs
         self.n_features_in_ = 3
         return self

@@ -1,0 +1,131 @@
+"""``blend_power``: the power of the blending weights ``(1 - q**2)**p`` of
+``LocalTPSSmoother(blend=True)``, one candidate or several chosen by the
+blended leave-one-out criterion from the same local fits (issue 12)."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from skrbf import ThinPlateSplineRegressor
+from skrbf.exceptions import ConditioningWarning
+from skrbf.surface import LocalTPSSmoother
+from skrbf.surface._blend_power import (
+    blend_power_weights,
+    check_blend_powers,
+    with_blend_totals,
+)
+from skrbf.surface._frames import build_frames, local_rows
+from skrbf.surface._local import _blend_weights
+
+
+def _height_field(n, *, noise, seed):
+    rng = np.random.default_rng(seed)
+    uv = rng.uniform(-1, 1, size=(n, 2))
+    clean = np.column_stack([uv, 0.3 * np.sin(2 * uv[:, 0])])
+    return clean + rng.normal(scale=noise, size=clean.shape)
+
+
+@pytest.fixture(scope="module")
+def noisy():
+    return _height_field(300, noise=0.03, seed=3)
+
+
+def test_weights_are_the_quartic_raised_to_half_the_power():
+    q2 = np.array([0.0, 0.2, 0.5, 0.9, 1.0, 3.0])
+    quartic = np.clip(1 - q2, 0, 1) ** 2
+    for p in (0.5, 1.0, 3.0):
+        np.testing.assert_allclose(blend_power_weights(quartic, p), np.clip(1 - q2, 0, 1) ** p)
+    assert blend_power_weights(quartic, 2.0) is quartic
+
+
+@pytest.mark.parametrize("power", [0.5, 1.0])
+def test_blend_is_the_mean_of_independent_fits_with_the_power_weights(noisy, power):
+    X = noisy[:150]
+    rho, k = 0.3, 12
+    sm = LocalTPSSmoother(
+        n_neighbors=k,
+        rhos=[rho],
+        degree=1,
+        blend=True,
+        blend_power=power,
+        n_passes=1,
+        random_state=0,
+    ).fit(X)
+    assert sm.blend_power_ == power
+    frames = sm._pass.frames
+    idx, local = local_rows(frames, sm._data_scaled, np.arange(150))
+    sums = np.zeros((150, 3))
+    weights = np.zeros(150)
+    for i in range(150):
+        L = local[i]
+        reg = ThinPlateSplineRegressor(rho=rho, degree=1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConditioningWarning)
+            reg.fit(L[:, :2], L[:, 2])
+        d2 = ((L[:, :2] - L[0, :2]) ** 2).sum(axis=1)
+        w = (1 - d2 / d2.max()) ** power
+        move = (reg.predict(L[:, :2]) - L[:, 2]) * frames.radius[i]
+        for m, j in enumerate(idx[i]):
+            sums[j] += w[m] * move[m] * frames.basis[i, 2]
+            weights[j] += w[m]
+    np.testing.assert_allclose(sm.smoothed_points_, X + sums / weights[:, None], atol=1e-9)
+
+
+def test_several_powers_choose_the_smallest_blended_criterion(noisy):
+    params = dict(n_neighbors=20, blend=True, n_select=150, random_state=0)
+    powers = (0.5, 1.0, 2.0)
+    single = [LocalTPSSmoother(blend_power=p, **params).fit(noisy) for p in powers]
+    both = LocalTPSSmoother(blend_power=powers, **params).fit(noisy)
+    # every candidate is scored on the same evaluation points from the same fits
+    scores = [s.pass_scores_[-1] for s in single]
+    best = int(np.argmin(scores))
+    assert both.blend_power_ == powers[best]
+    ref = single[best]
+    np.testing.assert_allclose(both.pass_scores_, ref.pass_scores_, rtol=1e-12)
+    np.testing.assert_array_equal(both.rho_, ref.rho_)
+    np.testing.assert_array_equal(both.degree_, ref.degree_)
+    np.testing.assert_allclose(both.smoothed_points_, ref.smoothed_points_, atol=1e-12)
+    for d in ref.selection_curves_:
+        np.testing.assert_allclose(both.selection_curves_[d], ref.selection_curves_[d], rtol=1e-12)
+
+
+def test_totals_after_the_choice_are_those_of_build_frames(noisy):
+    def weights(local):
+        return _blend_weights(local, 0.7)
+
+    frames = build_frames(noisy, noisy, 15, member_weights=_blend_weights)
+    again = with_blend_totals(frames, noisy, weights)
+    ref = build_frames(noisy, noisy, 15, member_weights=weights)
+    np.testing.assert_allclose(again.blend_total, ref.blend_total, rtol=1e-13)
+    assert not np.allclose(again.blend_total, frames.blend_total)
+
+
+def test_without_blend_the_power_is_unused(noisy):
+    params = dict(n_neighbors=15, n_select=100, random_state=0)
+    a = LocalTPSSmoother(**params).fit(noisy)
+    b = LocalTPSSmoother(blend_power=(1.0, 3.0), **params).fit(noisy)
+    np.testing.assert_array_equal(a.smoothed_points_, b.smoothed_points_)
+    assert a.blend_power_ == 2.0 and b.blend_power_ == 1.0
+
+
+@pytest.mark.parametrize(
+    "value, error, match",
+    [
+        (0.0, ValueError, "blend_power"),
+        (-1.0, ValueError, "blend_power"),
+        ([], ValueError, "at least one power"),
+        ([1.0, 0.0], ValueError, "positive finite"),
+        ([1.0, np.inf], ValueError, "positive finite"),
+        (["a"], TypeError, "numbers"),
+        ([True], TypeError, "numbers"),
+    ],
+)
+def test_bad_powers_are_named(noisy, value, error, match):
+    with pytest.raises(error, match=match):
+        LocalTPSSmoother(n_neighbors=15, blend=True, blend_power=value).fit(noisy)
+
+
+def test_check_keeps_order_and_drops_repeats():
+    assert check_blend_powers(2) == (2.0,)
+    assert check_blend_powers([1, 0.5, 1.0]) == (1.0, 0.5)
