@@ -379,28 +379,35 @@ def tps_kernel_upper(X, *, weights=None, n_threads=None):
 #: Scratch bytes of one block of :func:`_evaluate_chunk` (two such arrays:
 #: they stay in cache, where the whole chunk's kernel would not).
 _EVAL_BLOCK_BYTES = 2**20
+#: :func:`evaluate_tps` splits the queries into at least this many chunks
+#: (fixed by the number of queries, never by the threads) so that the
+#: threads share even a small evaluation ...
+_EVAL_MIN_CHUNKS = 4
+#: ... but no chunk has fewer rows than this (below it a thread costs more
+#: than it saves).
+_EVAL_MIN_ROWS = 1024
 
 
-def _evaluate_chunk(Xq, centers, sq_centers, coef, poly_coef, powers):
-    # Squared distances by expansion (one BLAS call); rounding can only
-    # perturb them by ~1e-16 in the normalized coordinates used here.
-    # Cache-blocked: each block of rows is taken from the distances to the
-    # kernel and its weighted sum while its two scratch arrays are in cache,
-    # instead of five passes over a chunk-sized array in memory.
+def _evaluate_chunk(Xq, centers, coef_half, poly_coef, powers):
+    # Cache-blocked: each block of rows is taken from the squared distances
+    # (scipy's cdist, exact coordinate differences) to the kernel and its
+    # weighted sum while its two scratch arrays are in cache, instead of
+    # several passes over a chunk-sized array in memory. ``coef_half`` is
+    # ``0.5 * coef``: phi = 0.5 t log t, and the factor 0.5 (a power of two,
+    # exact) is applied to the coefficients once instead of to every entry.
     rows, n_c = Xq.shape[0], centers.shape[0]
     out = polynomial_matrix(Xq, powers) @ poly_coef
     b = max(16, min(rows, _EVAL_BLOCK_BYTES // (8 * max(n_c, 1))))
     d2 = np.empty((b, n_c))
     lg = np.empty((b, n_c))
-    sq_q = np.einsum("ij,ij->i", Xq, Xq)
     for s in range(0, rows, b):
         e = min(s + b, rows)
         dd, ll = d2[: e - s], lg[: e - s]
-        np.matmul(Xq[s:e], centers.T, out=dd)
-        dd *= -2.0
-        dd += sq_q[s:e, None]
-        dd += sq_centers[None, :]
-        out[s:e] += tps_from_sqdist(dd, out=ll, overwrite_d2=True) @ coef
+        cdist(Xq[s:e], centers, "sqeuclidean", out=dd)
+        np.maximum(dd, TINY_SQDIST, out=dd)
+        np.log(dd, out=ll)
+        ll *= dd
+        out[s:e] += ll @ coef_half
     return out
 
 
@@ -440,15 +447,19 @@ def evaluate_tps(
     out = np.empty((n_q, coef.shape[1]))
     if n_q == 0:
         return out
+    Xq = np.ascontiguousarray(Xq, dtype=float)
+    centers = np.ascontiguousarray(centers, dtype=float)
     rows = max(1, int(chunk_bytes // (8 * max(n_c, 1))))
+    # at least _EVAL_MIN_CHUNKS chunks of at least _EVAL_MIN_ROWS rows: the
+    # layout depends on the queries only, so the result does not depend on
+    # the number of threads
+    rows = min(rows, max(_EVAL_MIN_ROWS, -(-n_q // _EVAL_MIN_CHUNKS)))
     starts = list(range(0, n_q, rows))
-    sq_centers = np.einsum("ij,ij->i", centers, centers)
+    coef_half = 0.5 * np.asarray(coef, dtype=float)
 
     def work(start):
         stop = min(start + rows, n_q)
-        out[start:stop] = _evaluate_chunk(
-            Xq[start:stop], centers, sq_centers, coef, poly_coef, powers
-        )
+        out[start:stop] = _evaluate_chunk(Xq[start:stop], centers, coef_half, poly_coef, powers)
 
     run_chunks(work, starts, n_threads)
     return out

@@ -127,6 +127,9 @@ _BLOCK_BYTES = 2 * 2**20
 #: Number of independent TSQR accumulators (fixed, so the result does not
 #: depend on the number of threads).
 _N_GROUPS = 4
+#: A chunk of the design has at least this many rows (unless the data have
+#: fewer): below it a thread costs more than it saves.
+_MIN_CHUNK_ROWS = 1024
 
 
 # --------------------------------------------------------------------------
@@ -346,7 +349,11 @@ class RowSource:
         self.Xn = Xn
         self.y = y
         self.w = w
-        self.rows = chunk_rows(basis, y.shape[1], chunk_bytes)
+        # at least _N_GROUPS chunks (of at least _MIN_CHUNK_ROWS rows), so that
+        # the accumulators' threads share even a small fit; fixed by the
+        # number of rows, never by the threads
+        rows = chunk_rows(basis, y.shape[1], chunk_bytes)
+        self.rows = min(rows, max(_MIN_CHUNK_ROWS, -(-Xn.shape[0] // _N_GROUPS)))
         self.Z = None
         if hold:
             Z = np.empty((Xn.shape[0], basis.n_basis))

@@ -24,3 +24,25 @@ def test_evaluate_tps_equals_the_formula(n_q, monkeypatch):
     np.testing.assert_allclose(
         K.evaluate_tps(Q, C, coef, poly, powers), got, rtol=1e-13, atol=1e-13 * np.abs(ref).max()
     )
+
+
+def test_evaluate_tps_same_bits_for_every_thread_count():
+    # 6000 queries: split into _EVAL_MIN_CHUNKS chunks by the queries alone,
+    # so every thread count gives the same bits
+    rng = np.random.default_rng(5)
+    C = rng.uniform(-1, 1, (120, 2))
+    coef = rng.normal(size=(120, 1))
+    powers = K.polynomial_powers(2, 1)
+    poly = rng.normal(size=(3, 1))
+    Q = rng.uniform(-1, 1, (6000, 2))
+    ref = K.evaluate_tps(Q, C, coef, poly, powers, n_threads=1)
+    for n_threads in (2, 3, 4):
+        np.testing.assert_array_equal(
+            K.evaluate_tps(Q, C, coef, poly, powers, n_threads=n_threads), ref
+        )
+    formula = K.tps_from_sqdist(cdist(Q, C, "sqeuclidean")) @ coef
+    formula += K.polynomial_matrix(Q, powers) @ poly
+    np.testing.assert_allclose(ref, formula, rtol=1e-12, atol=1e-12 * np.abs(formula).max())
+    # a non-contiguous query array gives the same values
+    Qf = np.asfortranarray(Q)
+    np.testing.assert_array_equal(K.evaluate_tps(Qf, C, coef, poly, powers, n_threads=2), ref)

@@ -250,7 +250,10 @@ def test_singular_gram_bootstrap_set():
 # --------------------------------------------------------------------------
 # Streaming
 # --------------------------------------------------------------------------
-def test_chunked_equals_unchunked():
+def test_chunked_equals_unchunked(monkeypatch):
+    # the reference in one chunk (the default splits even small data into
+    # _N_GROUPS chunks, for the threads)
+    monkeypatch.setattr(lr, "_MIN_CHUNK_ROWS", 10**9)
     X, y = points(3000, seed=8)
     w = np.random.default_rng(2).uniform(0.5, 2.0, 3000)
     rng = np.random.RandomState(0)
@@ -264,8 +267,33 @@ def test_chunked_equals_unchunked():
         if ref is None:
             ref = got
             assert len(src.index_chunks()) == 1
+            monkeypatch.undo()
         else:
             assert_rel(got, ref, 1e-10)
+
+
+def test_small_data_split_for_threads_same_result_for_every_thread_count():
+    # 5000 rows: at least _N_GROUPS chunks (the accumulators run on threads
+    # even for a small fit), fixed by the rows, so the factor and the fit are
+    # bit-identical for every number of threads.
+    X, y = points(5000, seed=21)
+    w = np.random.default_rng(4).uniform(0.5, 2.0, 5000)
+    idx = lr.select_centers(X, 100, np.random.RandomState(0))
+    basis = lr.make_basis(X[idx], polynomial_powers(2, 1), 50)
+    src = lr.RowSource(basis, X, y, w)
+    chunks = src.index_chunks()
+    assert len(chunks) >= lr._N_GROUPS
+    assert min(c.stop - c.start for c in chunks[:-1]) >= lr._MIN_CHUNK_ROWS
+    assert len(lr.RowSource(basis, X[:1500], y[:1500], w[:1500]).index_chunks()) == 2
+    ref = lr.accumulate(src, n_threads=1)
+    for n_threads in (2, 3, 4):
+        got = lr.accumulate(src, n_threads=n_threads)
+        np.testing.assert_array_equal(got.R, ref.R)
+        np.testing.assert_array_equal(got.f, ref.f)
+        np.testing.assert_array_equal(got.r0, ref.r0)
+    held = lr.RowSource(basis, X, y, w, hold=True)
+    assert_rel(held.Z, lr.design_rows(basis, X), 1e-13)  # other blocks: rounding only
+    assert_rel(lr.accumulate(held).R, ref.R, 1e-12)
 
 
 def _gram_and_qr(X, y, w, centers, n_basis):
