@@ -463,18 +463,22 @@ def parts_table(n, k):
     from skrbf._core import _lowrank as lr
     from skrbf._core._bootstrap import no_information_error
     from skrbf._core._fit import normalize, unique_rows
+    from skrbf._core._kernel import evaluate_tps
 
     X, y = franke_data(n)
     y2, w = y[:, None], np.ones(n)
 
-    def timed(label, fn, rep=3):
-        c0 = time.process_time()
+    def timed(label, fn, rep=5):
+        # the median of rep runs (a shared machine: single runs are erratic)
+        times = []
         for _ in range(rep):
+            c0 = time.process_time()
             out = fn()
-        print(f"# {label:<34} {(time.process_time() - c0) / rep:7.3f}", flush=True)
+            times.append(time.process_time() - c0)
+        print(f"# {label:<34} {np.median(times):7.3f}", flush=True)
         return out
 
-    print(f"# steps of a GCV fit at N={n}, k={k}: CPU s, one thread")
+    print(f"# steps of a GCV fit at N={n}, k={k}: CPU s (median of 5), one thread")
     with threadpool_limits(1):
         norm = normalize(X)
         basis, powers, C = timed("centres and basis", lambda: lf.lowrank_basis(
@@ -496,9 +500,25 @@ def parts_table(n, k):
             "absolute", y2, np.transpose(fitted, (0, 2, 1))))  # fmt: skip
         prob = lf.LowRankProblem(basis, src, pc, norm, powers, C, k, fac)
         timed("k-check (on first read)", lambda: lf.k_check(prob, pf, 6, 0))
+        G, _ = grid()
+        lam, a = lr.spline_coefficients(basis, pf.theta[:, 6])
+        Gn = norm.apply(G)
+        timed(
+            "prediction (100 x 100 grid)", lambda: evaluate_tps(Gn, basis.centers, lam, a, powers)
+        )
+        # the floor: what no implementation of this basis avoids, in numpy
+        n_c, r = basis.centers.shape[0], basis.M.shape[1]
+        d2 = np.random.default_rng(0).uniform(0.01, 4.0, (n + G.shape[0]) * n_c)
+        print(f"# floor: {n + G.shape[0]} rows x {n_c} candidates = {d2.size} kernel values")
+        timed("  their logarithms (np.log)", lambda: np.log(d2, out=np.empty_like(d2)))
+        Phi, Mh = d2[: n * n_c].reshape(n, n_c), basis.M
+        timed(f"  projection onto {r} functions", lambda: Phi @ Mh)
     ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=0).fit(X[:2000], y[:2000])
     timed("whole fit (threads allowed)", lambda: ThinPlateSplineCV(
         n_basis=k, criterion="gcv", random_state=0).fit(X, y))  # fmt: skip
+    cv = ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=0).fit(X, y)
+    timed("prediction (threads allowed)", lambda: cv.predict(G))
+    print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
 
 
 def bins_table(n, ks, bins_list, criteria, n_seeds=3):
@@ -560,13 +580,14 @@ def _peer_fit(kind, X, y, G, param, forces=None):
         return sp.predict((G[:, 0], G[:, 1]))
 
 
-def versus_table(n, peer, k, bins, criteria, repeats):
+def versus_table(n, peer, k, bins, criteria, repeats, states=0):
     """skrbf against scipy or verde in ONE process, runs alternating.
 
     The peer's parameter is chosen with the truth first (not timed); then
     ``repeats`` rounds of [peer, skrbf per criterion], each timed as fit +
     prediction on the 100 x 100 grid (CPU seconds of all threads, and wall).
-    Medians are printed at the end.
+    Medians are printed at the end; with ``states``, then the true RMSE over
+    that many ``random_state`` (:func:`_versus_states`).
     """
     from skrbf import ThinPlateSplineCV
 
@@ -614,6 +635,36 @@ def versus_table(n, peer, k, bins, criteria, repeats):
         cpu = np.median([v[1] for v in vals])
         print(f"{name:<28} {wall:9.2f} {cpu:12.2f} {cpu / base:9.2f} {vals[0][2]:10.5f}")
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    if states:
+        _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states)
+
+
+def _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states):
+    """True RMSE over ``random_state`` 0 .. states-1 (not timed).
+
+    skrbf's centres and the peer's random choices (verde's force locations,
+    its damping chosen with the truth for each) change with the seed, and
+    so does the error: one seed's RMSE is one draw of it.
+    """
+    from skrbf import ThinPlateSplineCV
+
+    def spread(errs):
+        return f"mean {np.mean(errs):.5f} [{min(errs):.5f}, {max(errs):.5f}]"
+
+    print(f"# true RMSE over random_state 0..{states - 1} (the same data; not timed)")
+    if peer == "verde":
+        errs = []
+        for seed in range(states):
+            rng = np.random.RandomState(seed)
+            f = X[rng.choice(X.shape[0], 200, replace=False)]
+            errs.append(min(rmse(_peer_fit(peer, X, y, G, p, (f[:, 0], f[:, 1])), truth)
+                            for p in params))  # fmt: skip
+        print(f"#   verde Spline 200 forces (oracle damping per seed): {spread(errs)}")
+    for c in criteria:
+        errs = [rmse(ThinPlateSplineCV(n_basis=k, criterion=c, random_state=seed,
+                                       discretize=bins).fit(X, y).predict(G), truth)
+                for seed in range(states)]  # fmt: skip
+        print(f"#   skrbf {c.upper()}: {spread(errs)}", flush=True)
 
 
 def main(argv=None):
@@ -679,6 +730,10 @@ def main(argv=None):
         "--versus-bins", default="auto", help="discretize of --versus ('none' for the rows)"
     )
     parser.add_argument("--repeats", type=int, default=5, help="rounds of --versus")
+    parser.add_argument(
+        "--versus-states", type=int, default=0,
+        help="then the true RMSE over this many random_state (centres, verde's forces)",
+    )  # fmt: skip
     parser.add_argument("--parts-k", type=int, help="n_basis of --parts (default: the rule)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -694,7 +749,8 @@ def main(argv=None):
         vb = args.versus_bins
         vb = None if vb == "none" else (vb if vb == "auto" else int(vb))
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
-        versus_table(n, peer, args.versus_k or recommended_k(n), vb, args.criteria, args.repeats)
+        versus_table(n, peer, args.versus_k or recommended_k(n), vb, args.criteria, args.repeats,
+                     args.versus_states)  # fmt: skip
         return
     if args.parts:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
