@@ -38,7 +38,7 @@ Variants (``--variants``, comma-separated):
   neighbors, the point projected onto it: how the accuracy of a local
   fit grows with the neighborhood size on a smooth shape (a quadric costs
   ``O(K)`` per point, a local thin plate spline ``O(K**3)``);
-- ``--blend-power P`` (or ``P1,P2,...``): passed on as ``blend_power``, the
+- ``--blend-power P`` (or ``P1,P2,...``, or ``auto``): passed on as ``blend_power``, the
   power of the blending weights ``(1 - q**2)**P`` (several: the blended
   criterion chooses among them; ``w<P>`` in the printed choice);
 - a suffix ``_w`` on a ``blend`` variant (``blend_w``, ``blend_k100_w``,
@@ -292,8 +292,11 @@ def main(argv=None):
     if args.degree is not None:
         extra["degree"] = args.degree if args.degree == "auto" else int(args.degree)
     if args.blend_power is not None:
-        powers = tuple(float(p) for p in args.blend_power.split(","))
-        extra["blend_power"] = powers[0] if len(powers) == 1 else powers
+        if args.blend_power == "auto":
+            extra["blend_power"] = "auto"
+        else:
+            powers = tuple(float(p) for p in args.blend_power.split(","))
+            extra["blend_power"] = powers[0] if len(powers) == 1 else powers
     if args.n_passes is not None:
         extra["n_passes"] = args.n_passes if args.n_passes == "auto" else int(args.n_passes)
     print(

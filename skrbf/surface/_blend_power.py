@@ -20,6 +20,9 @@ __all__ = ["blend_power_weights"]
 #: The power of the core's quartic weight ``(1 - q**2)**2``.
 QUARTIC_POWER = 2.0
 
+#: The candidates of ``blend_power="auto"`` (the reference power first).
+AUTO_POWERS = (QUARTIC_POWER, 1.0, 0.5)
+
 
 def blend_power_weights(quartic, power):
     """``quartic ** (power / 2)``: the weights ``(1 - q**2)**power``.
@@ -53,9 +56,13 @@ def blend_power_weights(quartic, power):
 def check_blend_powers(blend_power):
     """``blend_power`` as a tuple of distinct positive floats, in the given order.
 
+    ``"auto"``: :data:`AUTO_POWERS`.
+
     Raises ``TypeError`` for a non-numeric entry and ``ValueError`` for an
     empty list or a power that is not positive and finite.
     """
+    if isinstance(blend_power, str) and blend_power == "auto":
+        return AUTO_POWERS
     values = list(np.atleast_1d(np.asarray(blend_power, dtype=object)).ravel())
     if not values:
         raise ValueError("blend_power must hold at least one power; got none.")
@@ -89,3 +96,30 @@ def with_blend_totals(frames, data_points, weights):
         idx, local = local_rows(frames, data_points, rows)
         total += np.bincount(idx.reshape(-1), weights=weights(local).reshape(-1), minlength=n)
     return frames._replace(blend_total=total)
+
+
+def auto_blend_power(selection, settings, data_points):
+    """``blend_power="auto"``: the first pass's choice among :data:`AUTO_POWERS`, or 2.
+
+    ``selection``: the first pass's blended selection over the candidates
+    (with its ``blend_alternatives``). The noise standard deviation is
+    estimated from the best score at the reference power 2 (so that the
+    passes are decided as for ``blend_power=2``); at most
+    ``_AUTO_NOISE_TO_SPACING`` mean nearest-neighbor distances (one pass,
+    reliable frames) the criterion's choice is kept; above, where the
+    criterion favors the smaller powers wrongly, the power-2 choice is
+    kept and the later passes blend with power 2 only. Returns
+    ``(selection, settings)``.
+    """
+    from .._core._spacing import mean_nn_distance
+    from ._local import _AUTO_NOISE_TO_SPACING, _noise_estimate, _pooled_selection
+
+    best, curves, training = selection.blend_alternatives[QUARTIC_POWER]
+    noise = _noise_estimate(best[0], settings.criterion)
+    if noise <= _AUTO_NOISE_TO_SPACING * mean_nn_distance(data_points):
+        return selection, settings
+    settings.log(f"noise estimate {noise:.4g} above the threshold: blend_power 2")
+    n = selection.rho.size
+    ref = _pooled_selection(best, n, curves, training, settings, "blended pooled choice")
+    ref = ref._replace(blend_power=QUARTIC_POWER, blend_alternatives=selection.blend_alternatives)
+    return ref, settings._replace(blend_powers=(QUARTIC_POWER,))

@@ -43,7 +43,12 @@ from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteri
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
-from ._blend_power import blend_power_weights, check_blend_powers, with_blend_totals
+from ._blend_power import (
+    auto_blend_power,
+    blend_power_weights,
+    check_blend_powers,
+    with_blend_totals,
+)
 from ._frames import FRAME_CHUNK, Frames, build_frames, local_rows, to_local, to_world
 from ._held_out import HELD_OUT_FRACTION, fit_neighbor_sizes_held_out
 from ._neighbor_sizes import check_neighbor_sizes, fit_neighbor_sizes
@@ -126,7 +131,10 @@ class _Selection(NamedTuple):
     error over the neighborhoods that were scored; ``point_curves``: ``(n,
     n_degrees, R)`` per-point criterion curves (local selection) or
     ``None`` (pooled); ``blend_power``: the power of the blending weights
-    chosen with the blended criterion (otherwise 2, unused).
+    chosen with the blended criterion (otherwise 2, unused);
+    ``blend_alternatives``: ``{power: ((score, degree, rho), curves,
+    training_curves)}``, the best of each candidate power (blended
+    selection only).
     """
 
     rho: np.ndarray
@@ -136,6 +144,7 @@ class _Selection(NamedTuple):
     training_curves: dict
     point_curves: np.ndarray | None
     blend_power: float = 2.0
+    blend_alternatives: dict | None = None
 
 
 class _Heights(NamedTuple):
@@ -547,6 +556,7 @@ def _select_blended(frames, data_points, rhos, rng, settings):
     offsets = np.concatenate([[0], np.cumsum(hits.sum(axis=1))])
     curves, training = {}, {}
     best = (np.inf, None, None, None)
+    best_of = dict.fromkeys(powers, (np.inf, None, None))  # each power's (score, degree, rho)
     for deg in settings.degrees:
         moves = {
             (p, key): BlendAccumulator(eval_ids.size, (3, rhos.size))
@@ -575,15 +585,25 @@ def _select_blended(frames, data_points, rhos, rng, settings):
             curves[deg, p] = mean = err["loo"].mean(axis=0)
             training[deg, p] = err["fit"].mean(axis=0)
             j = best_index(mean, "blended loo")
+            if mean[j] < best_of[p][0]:
+                best_of[p] = (float(mean[j]), deg, float(rhos[j]))
             if mean[j] < best[0]:
                 best = (float(mean[j]), deg, float(rhos[j]), p)
     power = best[3]
+    alternatives = {
+        p: (
+            best_of[p],
+            {d: curves[d, p] for d in settings.degrees},
+            {d: training[d, p] for d in settings.degrees},
+        )
+        for p in powers
+    }
     if len(powers) > 1:
         settings.log(f"blended pooled choice: blend_power {power:g}")
     curves = {d: curves[d, power] for d in settings.degrees}
     training = {d: training[d, power] for d in settings.degrees}
     sel = _pooled_selection(best[:3], n, curves, training, settings, "blended pooled choice")
-    return sel._replace(blend_power=power)
+    return sel._replace(blend_power=power, blend_alternatives=alternatives)
 
 
 def _noise_estimate(score, criterion):
@@ -780,15 +800,20 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         the *blended* output (pooled over about ``n_select`` points in
         clusters). Needs ``selection="pooled"`` and ``criterion="loo"``.
         :meth:`transform` still projects onto single fits.
-    blend_power : float or array-like of float, default=2.0
+    blend_power : float, array-like of float or "auto", default=2.0
         With ``blend``, the partition-of-unity weights are ``(1 -
         q**2)**p`` (``p`` positive): smaller powers weigh the fits that hold
         a point more evenly, larger ones favor those centred near it. With
         several candidates the blended leave-one-out criterion chooses
         ``p`` together with rho and the degree, from the same local fits
         (each blended with every candidate's weights: a few more sums, no
-        more fits); ``blend_power_`` holds the choice. Measured in
-        :ref:`surface_benchmark`.
+        more fits); ``blend_power_`` holds the choice. ``"auto"``: the
+        candidates 2, 1 and 0.5 when the noise standard deviation
+        estimated from the first pass's best score at ``p = 2`` is at most
+        0.75 mean nearest-neighbor distances (where ``n_passes="auto"``
+        makes one pass), and 2 above, where the
+        criterion's bias (see ``neighbor_sizes``) favors the smaller
+        powers wrongly (measured in :ref:`surface_benchmark`).
     neighbor_sizes : array-like of int or None, default=None
         Candidate neighborhood sizes: one smoother is fitted per size and
         the one with the smallest criterion (its kept pass's score, the
@@ -946,7 +971,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "blend": ["boolean"],
-        "blend_power": [Interval(Real, 0, None, closed="neither"), "array-like"],
+        "blend_power": [
+            StrOptions({"auto"}),
+            Interval(Real, 0, None, closed="neither"),
+            "array-like",
+        ],
         "neighbor_sizes": [None, "array-like"],
         "neighbor_selection": [StrOptions({"criterion", "held_out", "auto"})],
         "outlier_threshold": [Interval(Real, 0, None, closed="left")],
@@ -1128,6 +1157,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 member_weights=partial(_blend_weights, power=powers[0]) if self.blend else None,
             )
             sel = self._select(frames, Xs, rhos, rng, settings)
+            if it == 0 and self.blend and isinstance(self.blend_power, str):
+                sel, settings = auto_blend_power(sel, settings, Xs)
             if self.blend and sel.blend_power != powers[0]:
                 frames = with_blend_totals(
                     frames, Xs, partial(_blend_weights, power=sel.blend_power)

@@ -129,3 +129,38 @@ def test_bad_powers_are_named(noisy, value, error, match):
 def test_check_keeps_order_and_drops_repeats():
     assert check_blend_powers(2) == (2.0,)
     assert check_blend_powers([1, 0.5, 1.0]) == (1.0, 0.5)
+
+
+def test_auto_at_low_noise_is_the_choice_among_its_candidates(noisy):
+    params = dict(n_neighbors=20, blend=True, n_select=150, random_state=0)
+    auto = LocalTPSSmoother(blend_power="auto", **params).fit(noisy)
+    assert auto.n_passes_ == 1  # low noise: one pass
+    ref = LocalTPSSmoother(blend_power=(2.0, 1.0, 0.5), **params).fit(noisy)
+    assert auto.blend_power_ == ref.blend_power_
+    np.testing.assert_array_equal(auto.smoothed_points_, ref.smoothed_points_)
+    np.testing.assert_array_equal(auto.pass_scores_, ref.pass_scores_)
+
+
+def test_auto_at_high_noise_blends_with_power_two(monkeypatch):
+    from skrbf.surface import _blend_power
+
+    X = _height_field(300, noise=0.15, seed=4)  # noise above the point spacing
+    params = dict(n_neighbors=20, blend=True, n_select=150, random_state=0)
+    seen = []
+    original = _blend_power.auto_blend_power
+
+    def spy(selection, settings, data_points):
+        out = original(selection, settings, data_points)
+        seen.append((selection.blend_power, out[0].blend_power, out[1].blend_powers))
+        return out
+
+    monkeypatch.setattr("skrbf.surface._local.auto_blend_power", spy)
+    auto = LocalTPSSmoother(blend_power="auto", **params).fit(X)
+    ref = LocalTPSSmoother(blend_power=2.0, **params).fit(X)
+    assert ref.n_passes_ == 2
+    # the first pass restricted to power 2, whatever the criterion preferred
+    assert len(seen) == 1 and seen[0][1:] == (2.0, (2.0,))
+    assert auto.blend_power_ == 2.0
+    np.testing.assert_array_equal(auto.pass_scores_, ref.pass_scores_)
+    np.testing.assert_allclose(auto.smoothed_points_, ref.smoothed_points_, atol=1e-12)
+    np.testing.assert_array_equal(auto.rho_, ref.rho_)
