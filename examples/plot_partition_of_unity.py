@@ -78,6 +78,6 @@ for size in np.unique(sizes):
 on = (sizes == cv.patch_size_) & (rhos > 0)
 ax.semilogx(rhos[on], res["training_error"][on], "s-", ms=3, label="training (chosen size)")
 ax.axvline(cv.rho_, color="k", lw=0.8, ls="--")
-ax.set(xlabel="rho", ylabel="mean absolute error")
+ax.set(xlabel="rho", ylabel="mean squared error")
 ax.legend()
 plt.show()

@@ -725,9 +725,10 @@ class PartitionOfUnityTPSCV(_PoUBase):
         + """
     criterion : {"loo", "gcv"}, default="loo"
         The criterion of the blended surface that chooses rho.
-    loss : {"absolute", "squared"} or callable, default="absolute"
+    loss : {"absolute", "squared"} or callable, default="squared"
         Per-sample loss of the leave-one-out and training errors (GCV is
-        squared by definition).
+        squared by definition); the default is :class:`ThinPlateSplineCV`'s,
+        and matches a choice for the smallest mean squared error.
     rho_selection : {"global", "per_patch"}, default="global"
         ``"global"``: one rho for the data, by the blended criterion.
         ``"per_patch"``: each patch takes the grid rho minimising its own
@@ -820,7 +821,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         degree=1,
         weight="quartic",
         criterion="loo",
-        loss="absolute",
+        loss="squared",
         rho_selection="global",
         n_select=2500,
         n_jobs=None,

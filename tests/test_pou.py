@@ -158,9 +158,12 @@ def test_blended_criteria_equal_naive_refits(weighted):
     N = X.shape[0]
     w = np.random.default_rng(7).uniform(0.5, 2.0, N) if weighted else np.ones(N)
     rhos = np.array([1e-4, 1e-1])
-    cv = PartitionOfUnityTPSCV(rhos, patch_size=12, overlap=2.0, n_select=None)
+    cv = PartitionOfUnityTPSCV(rhos, patch_size=12, overlap=2.0, n_select=None, loss="absolute")
     cv.fit(X, y, sample_weight=w)
     assert cv.n_patches_ > 5
+    # The default loss is squared (as ThinPlateSplineCV's).
+    sq = PartitionOfUnityTPSCV(rhos, patch_size=12, overlap=2.0, n_select=None)
+    sq.fit(X, y, sample_weight=w)
     patches = _patches_of(cv, X)
     sites = np.unique(X, axis=0, return_inverse=True)[1].reshape(-1)
     Xu, inv = np.unique(X, axis=0, return_inverse=True)
@@ -177,6 +180,8 @@ def test_blended_criteria_equal_naive_refits(weighted):
         )
         assert_allclose(cv.cv_results_["training_error"][r], np.abs(y - fit).mean(), rtol=1e-7)
         assert_allclose(cv.cv_results_["loo_error"][r], np.abs(y - loo).mean(), rtol=1e-7)
+        assert_allclose(sq.cv_results_["training_error"][r], np.mean((y - fit) ** 2), rtol=1e-7)
+        assert_allclose(sq.cv_results_["loo_error"][r], np.mean((y - loo) ** 2), rtol=1e-7)
         # The hat matrix of the blended smoother on the distinct sites.
         H = np.column_stack([_naive_blend(Xu, e, wu, pu, rho)[0] for e in np.eye(G)])
         assert_allclose(cv.cv_results_["effective_dof"][r], np.trace(H), rtol=1e-7)
@@ -427,7 +432,7 @@ def test_patch_size_candidates():
     rhos = np.geomspace(1e-5, 1e-1, 6)
     both = PartitionOfUnityTPSCV(rhos, patch_size=[1000, 25], n_select=None).fit(X, y)
     small = PartitionOfUnityTPSCV(rhos, patch_size=25).fit(X, y)
-    exact = ThinPlateSplineCV(rhos, criterion="loo", loss="absolute").fit(X, y)  # PoU's loss
+    exact = ThinPlateSplineCV(rhos, criterion="loo").fit(X, y)  # the same (default) loss
     res = both.cv_results_
     assert list(res["param_patch_size"]) == [25] * 6 + [1000] * 6
     assert_allclose(res["loo_error"][:6], small.cv_results_["loo_error"], rtol=1e-12)
@@ -493,7 +498,7 @@ def test_auto_patch_size_follows_the_dof_rule(monkeypatch):
     # Fewer distinct points than the first size: one patch, the exact spline.
     Xs, ys = _surface(25, seed=32)
     one = PartitionOfUnityTPSCV(rhos=[0.0, 1e-3, 1e-1]).fit(Xs, ys)
-    tps = ThinPlateSplineCV(rhos=[0.0, 1e-3, 1e-1], criterion="loo", loss="absolute").fit(Xs, ys)
+    tps = ThinPlateSplineCV(rhos=[0.0, 1e-3, 1e-1], criterion="loo").fit(Xs, ys)
     assert one.n_patches_ == 1 and one.rho_ == tps.rho_
 
 
