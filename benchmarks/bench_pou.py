@@ -21,7 +21,8 @@ scipy's local mode costs per query, the patch fits per training point:
 
 - ``pou``: ``PartitionOfUnityTPSCV()`` with its defaults, patch size and rho
   chosen from the data (blended exact leave-one-out); ``pou size=s``: the
-  same with ``patch_size=s`` fixed (``--fixed 100``);
+  same with ``patch_size=s`` fixed (``--fixed 100``); ``pou <variant>``:
+  with the parameters of ``--variants "loss='absolute'" degree=2,overlap=3``;
 - ``scipy``: ``RBFInterpolator(kernel="thin_plate_spline", neighbors=50,
   smoothing=s)`` at its best ``s`` of a grid **chosen with the truth** (an
   oracle choice skrbf does not get); the time is one fit + predict at that s;
@@ -228,6 +229,17 @@ def table(rows):
         )
 
 
+def parse_variant(text):
+    """``"a=1,b='x'"`` -> ``{"a": 1, "b": "x"}`` (values Python literals)."""
+    import ast
+
+    out = {}
+    for item in text.split(","):
+        key, _, value = item.partition("=")
+        out[key.strip()] = ast.literal_eval(value.strip())
+    return out
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 30_000, 100_000])
@@ -243,8 +255,23 @@ def main(argv=None):
     parser.add_argument(
         "--franke", nargs="+", default=["2000:0.05:0"], help="franke rows as N:noise:seed"
     )
+    parser.add_argument(
+        "--variants",
+        nargs="*",
+        default=[],
+        help="extra pou rows, each 'key=value,key=value' of PartitionOfUnityTPSCV "
+        "parameters (values Python literals), e.g. loss='absolute' degree=2,overlap=3",
+    )
     args = parser.parse_args(argv)
     rows = []
+    variants = [(v, parse_variant(v)) for v in args.variants]
+
+    def variant_rows(data, X, y, Xt, ft, ref):
+        out = []
+        for name, kw in variants:
+            t, e, extra = run_pou(X, y, Xt, ft, **kw)
+            out.append((data, X.shape[0], f"pou {name}", t, MAP["last"], e, ref, extra))
+        return out
 
     def block(data, X, y, Xt, ft, span2, *, lowrank=True):
         n = X.shape[0]
@@ -253,6 +280,7 @@ def main(argv=None):
         for size in args.fixed:
             t, e, extra = run_pou(X, y, Xt, ft, patch_size=size)
             out.append((data, n, f"pou size={size}", t, MAP["last"], e, ref, extra))
+        out.extend(variant_rows(data, X, y, Xt, ft, ref))
         t, e, extra = run_scipy(X, y, Xt, ft, span2)
         out.append((data, n, "scipy neighbors=50", t, MAP["last"], e, ref, extra))
         if args.repeats > 1:
@@ -294,6 +322,7 @@ def main(argv=None):
             for size in args.fixed:
                 t, e, extra = run_pou(X, y, G, fg, patch_size=size)
                 out.append((label, n, f"pou size={size}", t, MAP["last"], e, ref, extra))
+            out.extend(variant_rows(label, X, y, G, fg, ref))
             t, e, extra = run_exact(X, y, G, fg)
             out.append((label, n, "exact ThinPlateSplineCV", t, MAP["last"], e, ref, extra))
             t, e, extra = run_scipy(X, y, G, fg, 1.0)
