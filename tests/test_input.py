@@ -93,3 +93,17 @@ def test_unique_rows_matches_numpy(X):
     np.testing.assert_array_equal(Xu[inverse], X)
     if Xu.shape[0] == X.shape[0]:
         assert Xu is X  # distinct rows keep the caller's order
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"n_basis": 20}, {"n_basis": 20, "discretize": "auto"}],
+    ids=["exact", "rank-reduced", "discretized"],
+)
+def test_rows_equal_after_offset_count_once(kwargs):
+    # 300 rows whose spread (1e-200) is lost under the offset: one distinct point
+    rng = np.random.default_rng(0)
+    X = rng.random((300, 2)) * 1e-200 + 1e3
+    assert np.unique(X, axis=0).shape[0] == 1
+    with pytest.raises(ValueError, match=r"needs at least 3 distinct points .*; got 1 \(rows"):
+        ThinPlateSplineRegressor(1e-3, **kwargs).fit(X, rng.random(300))

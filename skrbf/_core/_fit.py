@@ -231,7 +231,8 @@ def check_unisolvent(Xn, degree, *, what="points", P=None):
     if n < m:
         raise ValueError(
             f"A thin plate spline with degree={degree} in {d} dimension(s) needs at "
-            f"least {m} distinct {what} with positive weight; got n_samples = {n}."
+            f"least {m} distinct {what} with positive weight; got {n} (rows that are "
+            "equal in floating point, e.g. after a large offset, count once)."
         )
     if P is None:
         P = polynomial_matrix(Xn, polynomial_powers(d, degree))
