@@ -36,7 +36,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from ._core import _lowrank as lr
-from ._core._fit import Normalization, check_scale, check_span
+from ._core._fit import Normalization, check_scale, check_span, check_target_magnitude
 from ._core._kernel import single_blas_thread
 from ._input import ZERO_WEIGHT_MESSAGE
 
@@ -153,6 +153,8 @@ def _chunk_stats(x, y, w):
     out["n_pos"] = int(xp.shape[0])
     big = float(np.abs(xp).max()) if xp.size and out["finite_x"] else 0.0
     out["big"] = big
+    yp = y[pos]
+    out["big_y"] = float(np.abs(yp).max()) if yp.size and out["finite_y"] else 0.0
     # the column sums in units of this chunk's largest coordinate (no overflow)
     out["sum"] = (xp / big).sum(axis=0) if big > 0 else np.zeros(x.shape[1])
     # the box of the rows with positive weight (the grid of discretize)
@@ -402,7 +404,7 @@ def _repeated_table(parts):
 
 def lowrank_problem(
     estimator, X, y, sample_weight, *, degree, n_basis, centers, random_state, rows=False,
-    discretize=None,
+    discretize=None, check_target=False,
 ):  # fmt: skip
     """The :class:`~skrbf._lowrank_fit.LowRankProblem` of dask inputs.
 
@@ -423,6 +425,9 @@ def lowrank_problem(
     in a fixed tree (:func:`~._core._lowrank.merge_cells`); only those sums
     travel, and the problem is built from them on the client as in memory
     (``rows`` must then be False).
+
+    With ``check_target`` the largest ``|y|`` is checked as the criteria
+    need it (:func:`~._core._fit.check_target_magnitude`).
 
     Raises
     ------
@@ -454,6 +459,8 @@ def lowrank_problem(
     n_pos = int(counts.sum())
     if n_pos == 0:
         raise ValueError(ZERO_WEIGHT_MESSAGE)
+    if check_target:
+        check_target_magnitude(max(s["big_y"] for s in stats))
     d = X.shape[1]
     if discretize is not None:
         from ._lowrank_fit import binned_problem, discretize_grid

@@ -14,7 +14,7 @@ from sklearn.utils.validation import check_is_fitted
 
 from ._core._bootstrap import check_splits, draw_bootstrap, warn_never_out_of_bag
 from ._core._criteria import effective_dof, noise_variance, pure_error, weighted_rss
-from ._core._fit import unrepresentable_grid_error
+from ._core._fit import check_target_magnitude, unrepresentable_grid_error
 from ._core._path import polynomial_accept
 from ._core._rho_cv import (
     CRITERIA,
@@ -425,6 +425,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         else:
             inp = prepare_fit_input(self, X, y, sample_weight, keep_zero_weight=True)
             Xv, yv, wv, y_1d = inp.X, inp.y, inp.w, inp.y_1d
+        check_target_magnitude(np.abs(yv).max())
         rhos = self._given_rhos()
         criterion = CRITERIA[self.criterion]
         if lowrank:
@@ -521,6 +522,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             raise ValueError(DISCRETIZE_STREAM.format(discretize=self.discretize))
         check_one_pass(self.criterion)
         X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight, reset=first)
+        check_target_magnitude(np.abs(y2).max())
         if not first and (y2.shape[1] != prob.factor.f.shape[1] or y_1d != self._y_1d):
             raise ValueError(
                 f"y has {y2.shape[1]} target(s) but earlier batches had "
@@ -556,7 +558,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         prob, y_1d, *row_pass = lowrank_problem(
             self, X, y, sample_weight, degree=self.degree, n_basis=self.n_basis,
             centers=self.centers, random_state=self.random_state, rows=rows,
-            discretize=self.discretize,
+            discretize=self.discretize, check_target=True,
         )  # fmt: skip
         path = LowRankRhoPath.streamed(
             prob, self.degree, n_basis=self.n_basis, centers=self.centers,

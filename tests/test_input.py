@@ -105,5 +105,70 @@ def test_rows_equal_after_offset_count_once(kwargs):
     rng = np.random.default_rng(0)
     X = rng.random((300, 2)) * 1e-200 + 1e3
     assert np.unique(X, axis=0).shape[0] == 1
-    with pytest.raises(ValueError, match=r"needs at least 3 distinct points .*; got 1 \(rows"):
+    with pytest.raises(
+        ValueError,
+        match=r"at least 3 distinct points .*; got one sample location\. Rows that are equal",
+    ):
         ThinPlateSplineRegressor(1e-3, **kwargs).fit(X, rng.random(300))
+
+
+_LIMIT_CASES = [1e-200, 1e-160, 1e160, 1e300]
+
+
+def _wavy(n=400, seed=0):
+    rng = np.random.default_rng(seed)
+    X = rng.random((n, 2))
+    return X, np.sin(6 * X[:, 0]) + X[:, 1] + 0.05 * rng.standard_normal(n)
+
+
+@pytest.mark.parametrize("factor", _LIMIT_CASES)
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"criterion": "gcv"}, {"criterion": "reml"}, {"n_basis": 40, "criterion": "loo"}],
+    ids=["exact-gcv", "exact-reml", "rank-reduced-loo"],
+)
+def test_cv_rejects_targets_whose_squares_over_or_underflow(kwargs, factor):
+    # such targets used to choose a wrong rho silently (the criteria were 0,
+    # subnormal or inf along the whole grid)
+    from skrbf import ThinPlateSplineCV
+
+    X, y = _wavy()
+    with pytest.raises(ValueError, match=r"The largest \|y\| is .*rescale y"):
+        ThinPlateSplineCV(random_state=0, **kwargs).fit(X, y * factor)
+
+
+def test_cv_target_limit_partial_fit_and_dask():
+    from skrbf import ThinPlateSplineCV
+
+    X, y = _wavy()
+    cv = ThinPlateSplineCV(criterion="gcv", n_basis=40, random_state=0)
+    cv.partial_fit(X[:200], y[:200])
+    with pytest.raises(ValueError, match=r"The largest \|y\| is 2.05e\+160"):
+        cv.partial_fit(X[200:], y[200:] * 1e160)
+    da = pytest.importorskip("dask.array")
+    with pytest.raises(ValueError, match=r"The largest \|y\| is 1e-160"):
+        ThinPlateSplineCV(criterion="gcv", n_basis=40).fit(
+            da.from_array(X, chunks=100), da.from_array(np.full(400, 1e-160), chunks=100)
+        )
+
+
+@pytest.mark.parametrize("factor", [1e-140, 1e140])
+def test_cv_inside_target_limit_scales_with_y(factor):
+    # inside the limit the choice is scale-free: the same rho, predictions scaled
+    from skrbf import ThinPlateSplineCV
+
+    X, y = _wavy()
+    for kwargs in ({"criterion": "gcv"}, {"n_basis": 40, "criterion": "loo"}):
+        a = ThinPlateSplineCV(random_state=0, **kwargs).fit(X, y)
+        b = ThinPlateSplineCV(random_state=0, **kwargs).fit(X, y * factor)
+        assert b.rho_ == pytest.approx(a.rho_, rel=1e-12)
+        np.testing.assert_allclose(b.predict(X[:20]) / factor, a.predict(X[:20]), rtol=1e-9)
+
+
+@pytest.mark.parametrize("factor", _LIMIT_CASES)
+def test_fixed_rho_regressor_has_no_target_limit(factor):
+    # a fit at a fixed rho solves a linear system: it scales with y at any size
+    X, y = _wavy()
+    a = ThinPlateSplineRegressor(1e-3).fit(X, y)
+    b = ThinPlateSplineRegressor(1e-3).fit(X, y * factor)
+    np.testing.assert_allclose(b.predict(X[:20]) / factor, a.predict(X[:20]), rtol=1e-9)

@@ -229,10 +229,11 @@ def check_unisolvent(Xn, degree, *, what="points", P=None):
     n, d = Xn.shape
     m = n_polynomial_terms(d, degree)
     if n < m:
+        got = "one sample location" if n == 1 else f"{n} distinct {what}"
         raise ValueError(
             f"A thin plate spline with degree={degree} in {d} dimension(s) needs at "
-            f"least {m} distinct {what} with positive weight; got {n} (rows that are "
-            "equal in floating point, e.g. after a large offset, count once)."
+            f"least {m} distinct {what} with positive weight; got {got}. Rows that are "
+            "equal in floating point (e.g. after a large offset) count once."
         )
     if P is None:
         P = polynomial_matrix(Xn, polynomial_powers(d, degree))
@@ -464,6 +465,39 @@ def coefficients_in_original_units(fit, Xn, norm, powers):
             "of the same factor."
         )
     return rbf, poly
+
+
+#: The criteria of ``ThinPlateSplineCV`` square residuals of the size of ``y``:
+#: a largest ``|y|`` between ``1 / TARGET_MAGNITUDE_LIMIT`` and this keeps them
+#: (and their sums over 10^7 rows) away from float64's overflow and underflow.
+TARGET_MAGNITUDE_LIMIT = 1e150
+
+
+def check_target_magnitude(largest):
+    """Raise ``ValueError`` unless the largest ``|y|`` keeps the criteria representable.
+
+    ``largest`` is ``max |y|`` over the rows (0, all targets zero, is fine).
+    The criteria square residuals, so beyond about ``1e150`` they overflow
+    and below about ``1e-150`` they underflow to zero or lose their digits,
+    and the rho they choose would be wrong without a sign.
+
+    Examples
+    --------
+    >>> check_target_magnitude(3.0)
+    >>> check_target_magnitude(1e-200)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: The largest |y| is 1e-200: ...
+    """
+    largest = float(largest)
+    if largest == 0.0 or 1 / TARGET_MAGNITUDE_LIMIT <= largest <= TARGET_MAGNITUDE_LIMIT:
+        return
+    raise ValueError(
+        f"The largest |y| is {largest:.3g}: the criteria that choose rho square "
+        "residuals of that size, which over- or underflow in float64. Targets up to "
+        "about 1e150 and down to about 1e-150 always work; rescale y (the fitted "
+        "spline scales with it), or fit ThinPlateSplineRegressor at a fixed rho."
+    )
 
 
 def unrepresentable_grid_error(scale):
