@@ -20,8 +20,16 @@ the first variant's.
 and skrbf's own work); ``--profile`` prints the cProfile (CPU-time timer)
 top functions of each variant's first fit.
 
+``--shapes torus,cap,uneven`` runs those clouds of
+``benchmarks/_surface_peers.py`` (20,000 points, their exact surface
+distances) at the same levels instead of the bunny. Each line also prints
+``noise_estimate_`` in mean nearest-neighbor distances of the noisy cloud
+(what ``n_passes="auto"`` and ``refine="auto"`` compare with 0.75 and 1.1)
+and the ``refine_`` used.
+
 Run: ``python benchmarks/bench_surface_speed.py [--levels 0.5,2]
-[--variants default,refine=planes] [--repeats 2] [--threads 1] [--profile]``
+[--variants default,refine=planes] [--repeats 2] [--threads 1] [--profile]
+[--shapes torus,cap,uneven]``
 """
 
 import argparse
@@ -32,10 +40,11 @@ import pstats
 import time
 
 import numpy as np
+from _surface_peers import clouds
 from threadpoolctl import threadpool_limits
 
-from skrbf.datasets import add_noise, load_bunny
-from skrbf.surface import LocalTPSSmoother, _local, distance_to_mesh
+from skrbf._core._spacing import mean_nn_distance
+from skrbf.surface import LocalTPSSmoother, _local
 
 #: Phase name -> the functions of ``skrbf.surface._local`` it times.
 PHASES = {
@@ -116,31 +125,37 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--threads", type=int, default=None, help="threadpool_limits(N)")
     parser.add_argument("--profile", action="store_true", help="cProfile of the first fits")
+    parser.add_argument("--shapes", default=None, help="e.g. torus,cap,uneven instead of the bunny")
     args = parser.parse_args(argv)
-    bunny = load_bunny()
-    V, F = bunny.vertices, bunny.faces
+    levels = [float(v) for v in args.levels.split(",")]
+    if args.shapes:
+        todo = clouds([], args.shapes.split(","), levels, 20000)
+    else:
+        todo = clouds(levels, ["bunny"], [], 0)
     variants = args.variants.split(",")
     limit = threadpool_limits(args.threads) if args.threads else contextlib.nullcontext()
     cpu_of = {v: [] for v in variants}
     with limit:
-        for lv in (float(v) for v in args.levels.split(",")):
-            noisy = add_noise(V, lv, random_state=0)
-            base = distance_to_mesh(noisy, V, F).mean()
+        for cloud in todo:
+            noisy = cloud.noisy
+            spacing = mean_nn_distance(noisy)
             for r in range(args.repeats):
                 for spec in variants:
                     sm, wall, cpu, phases, prof = one_fit(
                         noisy, parse_variant(spec), args.profile and r == 0
                     )
-                    ratio = distance_to_mesh(sm.smoothed_points_, V, F).mean() / base
+                    ratio = cloud.surface_distance(sm.smoothed_points_).mean() / cloud.base_surface
                     cpu_of[spec].append(cpu)
                     parts = " ".join(
                         f"{k} {w:.2f}/{c:.2f}" for k, (w, c) in phases.items() if w or c
                     )
                     deg = "avg" if sm.estimators_ else "/".join(map(str, np.unique(sm.degree_)))
+                    refine = "/".join(np.atleast_1d(sm.refine_))
                     print(
-                        f"level {lv:g} h  {spec:<24} ratio {ratio:.4f}  wall {wall:6.2f} s  "
+                        f"{cloud.name}  {spec:<24} ratio {ratio:.4f}  wall {wall:6.2f} s  "
                         f"CPU {cpu:6.2f} s  [{parts}]  d{deg} p{sm.n_passes_} "
-                        f"r{np.median(sm.rho_):.3g}  load {os.getloadavg()[0]:.1f}",
+                        f"r{np.median(sm.rho_):.3g}  noise {sm.noise_estimate_ / spacing:.3f} h "
+                        f"{refine}  load {os.getloadavg()[0]:.1f}",
                         flush=True,
                     )
                     if prof is not None:

@@ -59,6 +59,10 @@ __all__ = ["LocalTPSSmoother"]
 #: ``n_passes="auto"`` refines the frames once when the estimated noise
 #: standard deviation exceeds this many mean nearest-neighbor distances.
 _AUTO_NOISE_TO_SPACING = 0.75
+#: ``refine="auto"`` smooths the passes before the last by blended PCA planes
+#: (``"planes"``) when the estimated noise standard deviation exceeds this
+#: many mean nearest-neighbor distances, and by the pass's fits below.
+_PLANES_NOISE_TO_SPACING = 1.1
 
 #: Default rho grid, in units of the neighborhood radius squared.
 DEFAULT_RHOS = np.concatenate([[0.0], np.geomspace(1e-3, 1e4, 22)])
@@ -606,6 +610,20 @@ def _select_blended(frames, data_points, rhos, rng, settings):
     return sel._replace(blend_power=power, blend_alternatives=alternatives)
 
 
+def _refine_mode(refine, noise, spacing):
+    """``"fit"`` or ``"planes"``: ``refine``, with ``"auto"`` decided by the noise.
+
+    ``noise``: the first pass's noise estimate (:func:`_noise_estimate`),
+    ``spacing``: the cloud's mean nearest-neighbor distance, in the same
+    units. The blended planes smooth the next pass's frames more than the
+    fits do, which pays at high noise and costs a little near the
+    two-pass threshold (measured in the user guide).
+    """
+    if refine != "auto":
+        return refine
+    return "planes" if noise > _PLANES_NOISE_TO_SPACING * spacing else "fit"
+
+
 def _noise_estimate(score, criterion):
     """Noise standard deviation along the normals implied by a pass score.
 
@@ -774,7 +792,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         deviation estimated from the first pass's criterion exceeds 0.75
         mean nearest-neighbor distances: PCA normals degrade when the
         noise is comparable to the point spacing.
-    refine : {"fit", "planes"}, default="fit"
+    refine : {"auto", "fit", "planes"}, default="auto"
         How a pass that is not the last smooths the cloud whose
         neighborhoods and frames the next pass uses: ``"fit"`` with its local
         fits (at its chosen rho and degree; blended with ``blend=True``);
@@ -782,9 +800,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         mean of its projections onto the PCA planes of the neighborhoods it
         belongs to (the weights of ``blend``). ``"planes"`` saves the first
         pass's fits when two passes are made (most of that pass's time);
-        its cost and accuracy is measured in the :ref:`User Guide <surface>` (better at
-        high noise, slightly worse near the two-pass threshold). The last
-        pass always fits.
+        it is more accurate at high noise and slightly less near the
+        two-pass threshold (measured in the :ref:`User Guide <surface>`).
+        ``"auto"``: ``"planes"`` when the noise standard deviation
+        estimated from the first pass's criterion (``noise_estimate_``)
+        exceeds 1.1 mean nearest-neighbor distances, ``"fit"`` below;
+        ``refine_`` holds the one used. The last pass always fits.
     scale_rho_by_size : bool, default=True
         Fit bootstrap sets with ``rho * n_b / k`` (see
         :class:`~skrbf.ThinPlateSplineCV`).
@@ -923,6 +944,10 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         (unused by the smoothing; ``neighbor_selection="held_out"``
         blends with it). ``degree="average"``: a tuple, the
         degree-1 and degree-2 smoothers'.
+    refine_ : str
+        How the passes before the last smoothed the cloud, ``"fit"`` or
+        ``"planes"`` (``refine="auto"``: decided by ``noise_estimate_``;
+        ``"average"``: a tuple, the degree-1 and degree-2 smoothers').
     estimators_ : list of LocalTPSSmoother
         The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
         empty otherwise.
@@ -967,7 +992,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
         "n_select": [None, Interval(Integral, 1, None, closed="left")],
         "n_passes": [StrOptions({"auto"}), Interval(Integral, 1, None, closed="left")],
-        "refine": [StrOptions({"fit", "planes"})],
+        "refine": [StrOptions({"auto", "fit", "planes"})],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "blend": ["boolean"],
@@ -996,7 +1021,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         n_bootstraps=50,
         n_select=1000,
         n_passes="auto",
-        refine="fit",
+        refine="auto",
         scale_rho_by_size=True,
         store_curves=False,
         blend=False,
@@ -1166,11 +1191,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             scores.append(sel.score)
             if it == 0:
                 noise = _noise_estimate(sel.score, self.criterion)
+                spacing = mean_nn_distance(Xs)
+                refine = _refine_mode(self.refine, noise, spacing)
             # PCA frames are reliable at low noise: then one pass
-            final = it == max_passes - 1 or (
-                auto and noise <= _AUTO_NOISE_TO_SPACING * mean_nn_distance(Xs)
-            )
-            if not final and self.refine == "planes":
+            final = it == max_passes - 1 or (auto and noise <= _AUTO_NOISE_TO_SPACING * spacing)
+            if not final and refine == "planes":
                 heights = _plane_heights(frames, Xs, self.chunk_size)
             else:
                 # a pass that only feeds the next pass's frames needs only the
@@ -1228,6 +1253,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.n_passes_ = len(scores)
         self.noise_estimate_ = noise * unit
         self.blend_power_ = sel.blend_power if self.blend else powers[0]
+        self.refine_ = refine
         self.estimators_ = []
         self.n_features_in_ = 3
         # the per-point criterion curves (local selection) are only kept in curves_
@@ -1310,6 +1336,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.n_passes_ = n_passes
         self.noise_estimate_ = 0.5 * (subs[0].noise_estimate_ + subs[1].noise_estimate_)
         self.blend_power_ = tuple(s.blend_power_ for s in subs)
+        self.refine_ = tuple(s.refine_ for s in subs)
         self.estimators_ = subs
         self.n_features_in_ = 3
         return self

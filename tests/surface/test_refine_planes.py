@@ -108,3 +108,38 @@ def test_planes_do_not_depend_on_blend_or_degree(noisy):
         other = LocalTPSSmoother(n_passes=2, refine="planes", **KW, **extra).fit(noisy)
         np.testing.assert_array_equal(other.neighbors_, base.neighbors_)
         np.testing.assert_array_equal(other.frame_normals_, base.frame_normals_)
+
+
+def _spacing(points):
+    return cKDTree(points).query(points, k=2)[0][:, 1].mean()
+
+
+@pytest.mark.parametrize("noise, mode", [(0.01, "fit"), (0.15, "fit"), (0.3, "planes")])
+def test_auto_refine_follows_the_noise_estimate(noise, mode):
+    # the default: blended planes where the noise is large against the spacing
+    kw = {**KW, "n_neighbors": 40}
+    noisy = _sphere(600, noise=noise, seed=2)
+    auto = LocalTPSSmoother(n_passes=2, **kw).fit(noisy)
+    high = auto.noise_estimate_ > _local._PLANES_NOISE_TO_SPACING * _spacing(noisy)
+    assert auto.refine_ == ("planes" if high else "fit") == mode
+    fixed = LocalTPSSmoother(n_passes=2, refine=mode, **kw).fit(noisy)
+    np.testing.assert_array_equal(auto.smoothed_points_, fixed.smoothed_points_)
+    np.testing.assert_array_equal(auto.pass_scores_, fixed.pass_scores_)
+    # a given mode is kept whatever the noise
+    for mode in ("fit", "planes"):
+        assert LocalTPSSmoother(n_passes=1, refine=mode, **KW).fit(noisy).refine_ == mode
+
+
+@pytest.mark.parametrize("threshold, mode", [(0.0, "planes"), (np.inf, "fit")])
+def test_auto_refine_takes_either_mode(noisy, monkeypatch, threshold, mode):
+    monkeypatch.setattr(_local, "_PLANES_NOISE_TO_SPACING", threshold)
+    auto = LocalTPSSmoother(n_passes=2, **KW).fit(noisy)
+    assert auto.refine_ == mode
+    fixed = LocalTPSSmoother(n_passes=2, refine=mode, **KW).fit(noisy)
+    np.testing.assert_array_equal(auto.smoothed_points_, fixed.smoothed_points_)
+    np.testing.assert_array_equal(auto.normals_, fixed.normals_)
+
+
+def test_average_reports_each_smoothers_refine(noisy):
+    sm = LocalTPSSmoother(n_passes=1, degree="average", **KW).fit(noisy)
+    assert sm.refine_ == tuple(s.refine_ for s in sm.estimators_)
