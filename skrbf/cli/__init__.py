@@ -395,7 +395,7 @@ def _smooth_command(args, progress):
     except OSError as exc:
         left = f"{args.output!r} is unchanged" if existed else "nothing was written"
         raise UserError(f"cannot write {args.output!r}: {exc.strerror or exc}; {left}") from None
-    moved = np.sqrt(((out - points) ** 2).sum(axis=1))
+    moved = np.hypot.reduce(out - points, axis=1)  # no overflow of the squares at 1e200
     progress.message(
         f"Smoothed {n_points} points from {args.input} with k = {args.neighbors}, "
         f"{args.selection} {args.criterion} selection: degree "

@@ -171,6 +171,19 @@ def test_smooth_xyz_to_ply(tmp_path, capsys):
     assert err(smoothed) < err(noisy)
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")
+def test_smooth_huge_coordinates_report_their_displacement(tmp_path, capsys):
+    # at 1e200 the squared displacements overflow: the summary must not warn or say inf
+    _, noisy = _noisy_height_field(200, seed=3)
+    src, dst = tmp_path / "in.xyz", tmp_path / "out.xyz"
+    write_point_cloud(src, noisy * 1e200)
+    assert main(["smooth", str(src), str(dst), "--neighbors", "15", "-q"]) == 0
+    out = capsys.readouterr().out
+    moved = np.hypot.reduce(read_point_cloud(dst) - read_point_cloud(src), axis=1)
+    assert np.isfinite(moved).all() and moved.max() > 0
+    assert f"mean displacement {moved.mean():.4g} (max {moved.max():.4g})" in out
+
+
 def test_smooth_options_and_normals(tmp_path, capsys):
     _, noisy = _noisy_height_field(200, seed=1)
     src, dst = tmp_path / "in.txt", tmp_path / "out.xyz"
