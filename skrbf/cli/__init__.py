@@ -554,10 +554,11 @@ def _build_parser():
     )
     smooth.add_argument(
         "--refine",
-        choices=["fit", "planes"],
-        default="fit",
+        choices=["auto", "fit", "planes"],
+        default="auto",
         help="how a pass that only gives the next pass its frames smooths: by its local "
-        "fits, or by blended PCA planes (cheaper; default: fit)",
+        "fits, or by blended PCA planes (cheaper); auto: planes when the estimated noise "
+        "is large, as LocalTPSSmoother's refine='auto' (default: auto)",
     )
     smooth.add_argument(
         "--normals",

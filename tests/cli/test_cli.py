@@ -222,14 +222,18 @@ def test_smooth_refine_planes_is_the_smoothers_option(tmp_path, capsys):
     src = tmp_path / "in.xyz"
     write_point_cloud(src, noisy)
     common = ["--neighbors", "15", "--iterations", "2", "--seed", "3"]
-    for refine in ("fit", "planes"):
+    for refine in ("fit", "planes", "auto"):
         dst = tmp_path / f"{refine}.xyz"
         assert main(["smooth", str(src), str(dst), *common, "--refine", refine]) == 0
         smoother = LocalTPSSmoother(n_neighbors=15, n_passes=2, refine=refine, random_state=3)
         expected = smoother.fit_transform(read_point_cloud(src))
         np.testing.assert_allclose(read_point_cloud(dst), expected, rtol=0, atol=1e-12)
-    # the first pass differs, so the two outputs do
-    assert not np.allclose(read_point_cloud(tmp_path / "fit.xyz"), expected, atol=1e-9)
+    # the first pass differs, so the outputs do
+    planes = read_point_cloud(tmp_path / "planes.xyz")
+    assert not np.allclose(read_point_cloud(tmp_path / "fit.xyz"), planes, atol=1e-9)
+    # no --refine is the smoother's default
+    assert main(["smooth", str(src), str(tmp_path / "d.xyz"), *common]) == 0
+    np.testing.assert_array_equal(read_point_cloud(tmp_path / "d.xyz"), expected)
     assert main(["smooth", str(src), str(tmp_path / "x.xyz"), "--refine", "pca"]) == 2
     assert "argument --refine: invalid choice: 'pca'" in capsys.readouterr().err
 
