@@ -174,8 +174,11 @@ def select_centers(Xn, n_centers, rng, *, oversample=8):
     diff = np.empty_like(d2)
 
     def sqdist(i, out):
-        out[...] = 0.0
-        for c in cols:
+        # the first coordinate's square straight into ``out`` (0 + a == a:
+        # the same bits as summing from zero, two passes fewer)
+        np.subtract(cols[0], cols[0][i], out=diff)
+        np.multiply(diff, diff, out=out)
+        for c in cols[1:]:
             np.subtract(c, c[i], out=diff)
             np.multiply(diff, diff, out=diff)
             np.add(out, diff, out=out)
