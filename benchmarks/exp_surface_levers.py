@@ -28,6 +28,9 @@ Variants (``--variants``, comma-separated):
   error, the same along the fits' common direction, and the kept points'
   ratio (ground truth, for reference); then the chosen size's fit to all
   points;
+- ``blend_heldout_powers``: for each of ``--ks``, ``blend=True`` fitted to
+  the kept points as in ``blend_heldout``, and its held-out error with the
+  blending weights of each power of ``--heldout-powers`` (the same fits);
 - ``blend_auto``: ``LocalTPSSmoother(blend=True, neighbor_sizes=ks,
   neighbor_selection="auto")``: the sizes compared by the criterion, and
   by held-out points when the chosen fit's noise estimate exceeds 0.75
@@ -206,6 +209,40 @@ def run_held_out(cloud, ks, extra, out=print):
     out(_line(cloud.name, "blend_heldout", cloud.metrics(pts), dt, _describe(smoother)), flush=True)
 
 
+def run_held_out_powers(cloud, ks, extra, out=print):
+    """``blend_heldout_powers``: one fit per size, its held-out error blended with each power.
+
+    The smoother (``blend_power`` from ``extra``, default 2) is fitted to
+    the kept points with ``0.9 k`` neighbors; its held-out error is then
+    computed with the blending weights of each power of ``POWERS`` (the
+    same fits, rho and frames: only the weights at the held-out points
+    change).
+    """
+    X = cloud.noisy
+    held = held_out_split(X.shape[0], HELD_OUT_FRACTION, 0)
+    ref = reference_directions(X[~held], X[held], max(ks))
+    for k in ks:
+        kk = max(4, round(k * (1 - HELD_OUT_FRACTION)))
+        t0 = time.perf_counter()
+        sm = LocalTPSSmoother(n_neighbors=kk, blend=True, random_state=0, **extra).fit(X[~held])
+        fitted_power = sm.blend_power_
+        scores = []
+        for p in POWERS:
+            sm.blend_power_ = p  # held_out_error blends with the fitted smoother's power
+            scores.append(f"{p:g}: {held_out_error(sm, X[held], ref):.6g}")
+        sm.blend_power_ = fitted_power
+        out(
+            f"{cloud.name:<24}   (blend_heldout_powers k={k}: {kk} of the kept points, fitted "
+            f"with power {fitted_power:g}) held-out by power {', '.join(scores)} "
+            f"({time.perf_counter() - t0:.0f} s) {_describe(sm)}",
+            flush=True,
+        )
+
+
+#: The powers compared by ``blend_heldout_powers`` (``--heldout-powers``).
+POWERS = [2.0, 1.0, 0.5]
+
+
 def run_auto(cloud, ks, extra, out=print):
     """``blend_auto``: ``neighbor_selection="auto"`` over ``ks``; what decided, the scores."""
     smoother = LocalTPSSmoother(
@@ -251,6 +288,9 @@ def run_variant(cloud, variant, ks, extra, out=print):
     if variant == "blend_heldout":
         run_held_out(cloud, ks, extra, out)
         return
+    if variant == "blend_heldout_powers":
+        run_held_out_powers(cloud, ks, extra, out)
+        return
     if variant == "blend_auto":
         run_auto(cloud, ks, extra, out)
         return
@@ -283,11 +323,15 @@ def main(argv=None):
     parser.add_argument(
         "--blend-power", default=None, help="passed on (blend_power; comma-separated: candidates)"
     )
+    parser.add_argument(
+        "--heldout-powers", default="2,1,0.5", help="of the blend_heldout_powers variant"
+    )
     parser.add_argument("--degree", default=None, help="passed on (1, 2, auto)")
     parser.add_argument("--n-passes", default=None, help="passed on (1, 2, auto)")
     args = parser.parse_args(argv)
     ks = [int(k) for k in args.ks.split(",")]
     WIDTH[0] = args.width
+    POWERS[:] = [float(p) for p in args.heldout_powers.split(",")]
     extra = {}
     if args.degree is not None:
         extra["degree"] = args.degree if args.degree == "auto" else int(args.degree)
