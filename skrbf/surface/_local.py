@@ -255,7 +255,19 @@ def _mean_defined(values):
         return np.where(defined, values, 0.0).sum(axis=0) / defined.sum(axis=0)
 
 
-def _select_pooled(frames, data_points, rhos, rng, settings):
+#: A pass's pooled choice whose only use is its score (the noise estimate of
+#: a first pass that blended planes follow) is first made on every
+#: ``_EARLY_STEP``-th neighborhood of its sample (when that subset has at
+#: least ``_EARLY_MIN``), and the rest are scored only when it is needed.
+_EARLY_STEP = 4
+_EARLY_MIN = 200
+#: ... needed unless the subset's noise estimate exceeds the thresholds that
+#: make the choice unused by this factor (the mean over 250 neighborhoods is
+#: a few percent from that over 1,000).
+_EARLY_MARGIN = 1.15
+
+
+def _select_pooled(frames, data_points, rhos, rng, settings, stop=None):
     """One ``(degree, rho)`` for the cloud: the smallest mean criterion.
 
     The curves of ``n_select`` randomly chosen neighborhoods are averaged.
@@ -263,6 +275,14 @@ def _select_pooled(frames, data_points, rhos, rng, settings):
     (computed in radius-scaled coordinates) is multiplied by its radius
     (squared for GCV), so that neighborhoods count by their physical error
     and passes with different frames are comparable.
+
+    ``stop(score) -> bool`` (or ``None``): the curves of every
+    ``_EARLY_STEP``-th sampled neighborhood are computed first, and if
+    ``stop`` holds for their choice's score that choice is returned; else
+    the other neighborhoods are scored too, which gives the same choice as
+    without ``stop`` (each neighborhood's curve is computed on its own).
+    Not with ``criterion="bootstrap_loo"`` (its draws follow the order) nor
+    for a subset of fewer than ``_EARLY_MIN`` neighborhoods.
     """
     radius = frames.radius
     n = radius.size
@@ -270,15 +290,31 @@ def _select_pooled(frames, data_points, rhos, rng, settings):
     sample = np.sort(rng.choice(n, size=size, replace=False))
     scale = radius[sample, None] ** _world_power(settings.criterion)
     source = _local_source(frames, data_points)
-    curves, training = {}, {}
-    best = (np.inf, None, None)
-    for deg in settings.degrees:
-        crit, train = _criterion_curves(source, sample, deg, rhos, rng, settings)
-        curves[deg] = mean = _mean_defined(crit * scale)
-        training[deg] = (train * radius[sample, None]).mean(axis=0)
-        j = best_index(mean, settings.criterion)
-        if mean[j] < best[0]:
-            best = (float(mean[j]), deg, float(rhos[j]))
+    parts = [np.arange(size)]
+    early = stop is not None and settings.criterion != "bootstrap_loo"
+    if early and size >= _EARLY_STEP * _EARLY_MIN:
+        first = np.zeros(size, dtype=bool)
+        first[::_EARLY_STEP] = True
+        parts = [np.flatnonzero(first), np.flatnonzero(~first)]
+    crit = {d: np.empty((size, rhos.size)) for d in settings.degrees}
+    train = {d: np.empty((size, rhos.size)) for d in settings.degrees}
+    for i, part in enumerate(parts):
+        for deg in settings.degrees:
+            crit[deg][part], train[deg][part] = _criterion_curves(
+                source, sample[part], deg, rhos, rng, settings
+            )
+        done = part if i == 0 else np.arange(size)
+        curves, training = {}, {}
+        best = (np.inf, None, None)
+        for deg in settings.degrees:
+            curves[deg] = mean = _mean_defined(crit[deg][done] * scale[done])
+            training[deg] = (train[deg][done] * radius[sample[done], None]).mean(axis=0)
+            j = best_index(mean, settings.criterion)
+            if mean[j] < best[0]:
+                best = (float(mean[j]), deg, float(rhos[j]))
+        if i + 1 < len(parts) and stop(best[0]):
+            label = f"pooled choice of {part.size} neighborhoods (enough)"
+            return _pooled_selection(best, n, curves, training, settings, label)
     return _pooled_selection(best, n, curves, training, settings, "pooled choice")
 
 
@@ -931,7 +967,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     pass_scores_ : ndarray of shape (n_passes_,)
         The criterion of each pass (world units; lower is better). With
         ``degree="average"``: the mean of the two smoothers' scores of the
-        smoothing each uses after that pass.
+        smoothing each uses after that pass. A pooled pass whose choice
+        is not used (blended planes follow it: ``refine_="planes"``) is
+        scored on every fourth of its ``n_select`` neighborhoods when
+        they show that (for the first pass: a noise estimate 15% above
+        the thresholds of ``n_passes`` and ``refine``) and there are at
+        least 800; not with ``criterion="bootstrap_loo"``.
     n_passes_ : int
         Number of passes made (``"average"``: the larger of the two).
     noise_estimate_ : float
@@ -1119,12 +1160,36 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             print(f"[LocalTPSSmoother] {msg}", flush=True)
 
     # ------------------------------------------------------------------ fit
-    def _select(self, frames, X, rhos, rng, settings):
-        """The ``(degree, rho)`` choice of one pass (:class:`_Selection`)."""
+    def _select(self, frames, X, rhos, rng, settings, stop=None):
+        """The ``(degree, rho)`` choice of one pass (:class:`_Selection`).
+
+        ``stop``: see :func:`_select_pooled` (only the pooled choice uses it).
+        """
         if self.blend:
             return _select_blended(frames, X, rhos, rng, settings)
-        select = _select_pooled if self.selection == "pooled" else _select_local
-        return select(frames, X, rhos, rng, settings)
+        if self.selection == "pooled":
+            return _select_pooled(frames, X, rhos, rng, settings, stop)
+        return _select_local(frames, X, rhos, rng, settings)
+
+    def _unused_choice(self, it, max_passes, refine, spacing):
+        """``stop`` for pass ``it``'s choice (:func:`_select_pooled`), or ``None``.
+
+        A pass that blended planes follow uses its choice only for its score
+        (and, the first, for the noise estimate): it may stop at the subset
+        when that says that the choice is not used. For the first pass that
+        is when its noise estimate exceeds the thresholds of a second pass
+        (``n_passes="auto"``) and of ``refine="auto"``'s planes, by
+        ``_EARLY_MARGIN``.
+        """
+        if it == max_passes - 1 or self.refine == "fit":
+            return None
+        if it > 0:  # the passes and the mode are known by now
+            return (lambda score: True) if refine == "planes" else None
+        need = _AUTO_NOISE_TO_SPACING if self.n_passes == "auto" else 0.0
+        if self.refine == "auto":
+            need = max(need, _PLANES_NOISE_TO_SPACING)
+        limit = _EARLY_MARGIN * need * spacing
+        return lambda score: _noise_estimate(score, self.criterion) > limit
 
     @_fit_context(prefer_skip_nested_validation=True)
     def fit(self, points, y=None):
@@ -1174,6 +1239,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         max_passes = 2 if auto else int(self.n_passes)
         frame_points = Xs
         scores = []
+        spacing = mean_nn_distance(Xs)
+        refine = None  # decided by the first pass
         for it in range(max_passes):
             frames = build_frames(
                 frame_points,
@@ -1181,7 +1248,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 self.n_neighbors,
                 member_weights=partial(_blend_weights, power=powers[0]) if self.blend else None,
             )
-            sel = self._select(frames, Xs, rhos, rng, settings)
+            stop = self._unused_choice(it, max_passes, refine, spacing)
+            sel = self._select(frames, Xs, rhos, rng, settings, stop)
             if it == 0 and self.blend and isinstance(self.blend_power, str):
                 sel, settings = auto_blend_power(sel, settings, Xs)
             if self.blend and sel.blend_power != powers[0]:
@@ -1191,7 +1259,6 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             scores.append(sel.score)
             if it == 0:
                 noise = _noise_estimate(sel.score, self.criterion)
-                spacing = mean_nn_distance(Xs)
                 refine = _refine_mode(self.refine, noise, spacing)
             # PCA frames are reliable at low noise: then one pass
             final = it == max_passes - 1 or (auto and noise <= _AUTO_NOISE_TO_SPACING * spacing)

@@ -143,3 +143,91 @@ def test_auto_refine_takes_either_mode(noisy, monkeypatch, threshold, mode):
 def test_average_reports_each_smoothers_refine(noisy):
     sm = LocalTPSSmoother(n_passes=1, degree="average", **KW).fit(noisy)
     assert sm.refine_ == tuple(s.refine_ for s in sm.estimators_)
+
+
+def _pooled(frames, data, seed, stop, criterion="loo"):
+    settings = LocalTPSSmoother(n_select=800, criterion=criterion, n_bootstraps=5)._settings()
+    rng = np.random.RandomState(seed)
+    return _local._select_pooled(frames, data, _local.DEFAULT_RHOS, rng, settings, stop)
+
+
+@pytest.fixture(scope="module")
+def big_frames():
+    data = _sphere(900, noise=0.1, seed=3)
+    return build_frames(data, data, 15), data
+
+
+def test_pooled_choice_that_does_not_stop_is_the_full_one(big_frames):
+    frames, data = big_frames
+    full = _pooled(frames, data, 0, None)
+    calls = []
+    went_on = _pooled(frames, data, 0, lambda score: calls.append(score) or False)
+    assert len(calls) == 1  # asked once, after the subset
+    assert went_on.score == full.score
+    np.testing.assert_array_equal(went_on.rho, full.rho)
+    np.testing.assert_array_equal(went_on.degree, full.degree)
+    for d in (1, 2):
+        np.testing.assert_array_equal(went_on.curves[d], full.curves[d])
+        np.testing.assert_array_equal(went_on.training_curves[d], full.training_curves[d])
+
+
+def test_pooled_choice_that_stops_is_that_of_every_fourth_neighborhood(big_frames):
+    frames, data = big_frames
+    got = _pooled(frames, data, 0, lambda score: True)
+    sample = np.sort(np.random.RandomState(0).choice(len(data), size=800, replace=False))
+    sub = sample[::4]
+    settings = LocalTPSSmoother(n_select=800)._settings()
+    source = _local._local_source(frames, data)
+    best = np.inf
+    for d in (1, 2):
+        crit, _ = _local._criterion_curves(source, sub, d, _local.DEFAULT_RHOS, None, settings)
+        mean = np.mean(crit * frames.radius[sub, None], axis=0)
+        np.testing.assert_allclose(got.curves[d], mean, rtol=1e-12)
+        best = min(best, np.nanmin(mean))
+    assert got.score == pytest.approx(best, rel=1e-12)
+
+
+def test_bootstrap_choice_does_not_stop(big_frames):
+    frames, data = big_frames
+    full = _pooled(frames, data, 0, None, "bootstrap_loo")
+    asked = _pooled(frames, data, 0, lambda score: True, "bootstrap_loo")
+    assert asked.score == full.score
+    np.testing.assert_array_equal(asked.curves[1], full.curves[1])
+
+
+@pytest.mark.parametrize("noise, k, expect", [(0.3, 30, False), (0.4, 40, True)])
+def test_first_pass_stops_early_only_where_its_choice_is_unused(noise, k, expect, monkeypatch):
+    # at high noise the first pass's choice is unused (blended planes follow):
+    # scored on a quarter of its sample, with the same smoothing; a little
+    # above the planes' threshold, on all of it
+    kw = dict(n_neighbors=k, n_select=800, random_state=7)
+    noisy = _sphere(900, noise=noise, seed=2)
+    sm = LocalTPSSmoother(**kw).fit(noisy)
+    monkeypatch.setattr(_local, "_EARLY_MARGIN", np.inf)  # never enough
+    full = LocalTPSSmoother(**kw).fit(noisy)
+    assert sm.refine_ == full.refine_ == "planes" and sm.n_passes_ == full.n_passes_ == 2
+    np.testing.assert_array_equal(sm.smoothed_points_, full.smoothed_points_)
+    np.testing.assert_array_equal(sm.normals_, full.normals_)
+    assert sm.pass_scores_[1] == full.pass_scores_[1]
+    limit = 1.15 * _local._PLANES_NOISE_TO_SPACING * _spacing(noisy)
+    stopped = sm.pass_scores_[0] != full.pass_scores_[0]
+    assert stopped == (sm.noise_estimate_ > limit) == expect
+    if not stopped:
+        assert sm.noise_estimate_ == full.noise_estimate_
+
+
+def test_fit_refinement_never_stops_early(monkeypatch):
+    calls = []
+    select = _local._select_pooled
+
+    def spy(*args, **kwargs):
+        calls.append(args[5] if len(args) > 5 else kwargs.get("stop"))
+        return select(*args, **kwargs)
+
+    monkeypatch.setattr(_local, "_select_pooled", spy)
+    noisy = _sphere(300, noise=0.3, seed=2)
+    LocalTPSSmoother(n_passes=2, refine="fit", **KW).fit(noisy)
+    assert calls == [None, None]
+    calls.clear()
+    LocalTPSSmoother(n_passes=3, refine="planes", **KW).fit(noisy)
+    assert calls[0] is not None and calls[1] is not None and calls[2] is None
