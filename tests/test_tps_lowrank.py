@@ -537,3 +537,25 @@ def test_cv_default_grid_not_representable_is_a_clear_error(n_basis, span):
     X, y = data(300, seed=2)
     with pytest.raises(ValueError, match="default rho grid .* rescale X, or pass rhos"):
         ThinPlateSplineCV(criterion="gcv", n_basis=n_basis).fit(X * span, y)
+
+
+@pytest.mark.parametrize("discretize", [None, "auto"])
+def test_cv_fit_and_predict_same_bits_for_every_thread_count(discretize):
+    # 8,000 rows and 6,000 queries: several design chunks and query chunks,
+    # fixed by the rows; one thread (BLAS limited to one) and the default
+    # threads give the same bits
+    from threadpoolctl import threadpool_limits
+
+    X, y = make_franke(8000, noise=0.05, random_state=3)
+    Q = np.random.default_rng(4).uniform(size=(6000, 2))
+
+    def run():
+        cv = ThinPlateSplineCV(
+            n_basis=40, criterion="gcv", random_state=0, discretize=discretize
+        ).fit(X, y)
+        return cv.cv_results_["gcv"], cv.predict(Q)
+
+    with threadpool_limits(limits=1):
+        ref = run()
+    for got, want in zip(run(), ref, strict=True):
+        np.testing.assert_array_equal(got, want)
