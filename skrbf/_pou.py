@@ -197,6 +197,7 @@ class _Evaluation(NamedTuple):
     poly_coef: object
     rcond: object
     patches: np.ndarray  # (Pe,) the patches decomposed (those of coef)
+    resolved: bool  # the choice is told apart from every rho far from it (see choice_resolved)
 
 
 #: ``patch_size="auto"``: the first size (at least 3 times the number of
@@ -253,6 +254,59 @@ def _grown_size(size, dof_fraction, n_locations, n_evaluated):
     if new >= n_locations:
         new = n_locations
     return [int(new)] if new >= 1.25 * size else []
+
+
+#: ``n_select="auto"``: the first number of evaluation points, the most
+#: (doubling in between, and at most half the distinct locations), how far
+#: (a factor in rho) a rival of the chosen rho must be for the choice to be
+#: unresolved, and the standard errors within which a rival's criterion
+#: counts as indistinguishable.
+SELECT_START = 2500
+SELECT_MAX = 10000
+SELECT_SPAN = 4.0
+SELECT_Z = 2.0
+
+
+def choice_resolved(terms, rhos, best):
+    """Whether the grid choice ``best`` is told apart from every rho far from it.
+
+    ``terms`` ``(n, R)``: per-sample terms whose mean is the criterion at
+    each rho (leave-one-out losses; for GCV the squared residuals scaled by
+    ``(1 - dof / n)**-2``). A rho more than :data:`SELECT_SPAN` times
+    larger or smaller than ``rhos[best]`` (every positive one when that is
+    0) is a rival when its mean paired difference to the choice,
+    ``mean(terms[:, j] - terms[:, best])``, is below :data:`SELECT_Z`
+    standard errors of that mean: then the evaluation points cannot tell
+    the two apart (a flat criterion, as on smooth data), and the choice is
+    unresolved. Non-finite columns (GCV at ``rho = 0``) are no rivals.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf._pou import choice_resolved
+    >>> rng = np.random.default_rng(0)
+    >>> rhos = np.array([1e-3, 1e-2, 1e-1, 1.0])
+    >>> base = rng.uniform(size=(400, 1))
+    >>> sharp = base + np.array([0.5, 0.2, 0.0, 0.4])
+    >>> flat = base + 0.01 * rng.standard_normal((400, 4))
+    >>> choice_resolved(sharp, rhos, 2), choice_resolved(flat, rhos, 2)
+    (True, False)
+    """
+    terms = np.asarray(terms, dtype=float)
+    rhos = np.asarray(rhos, dtype=float)
+    n = terms.shape[0]
+    if n < 2:
+        return True
+    rho = rhos[best]
+    far = (rhos > SELECT_SPAN * rho) | (rhos < rho / SELECT_SPAN) if rho > 0 else rhos > 0
+    finite = np.isfinite(terms).all(axis=0)
+    rivals = np.flatnonzero(far & finite)
+    if rivals.size == 0:
+        return True
+    diff = terms[:, rivals] - terms[:, [best]]
+    mean = diff.mean(axis=0)
+    se = diff.std(axis=0, ddof=1) / np.sqrt(n)
+    return bool(np.all(mean > SELECT_Z * se))
 
 
 def _chunks(patches, per_task):
@@ -736,7 +790,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         weights of its members; ``"gcv"``: its own GCV); ``cv_results_``
         then still holds the global curves and ``best_error_`` is the
         blended criterion of the per-patch fit.
-    n_select : int or None, default=2500
+    n_select : "auto", int or None, default="auto"
         Evaluate the criteria on at least this many training points (all
         when fewer, or ``None``): runs of 16 neighbouring k-d tree cells,
         one in each of equal segments of the tree order at offsets that vary
@@ -745,6 +799,14 @@ class PartitionOfUnityTPSCV(_PoUBase):
         criteria there are exact; only those patches are decomposed, and the
         final fit solves every patch once at the chosen rho. It bounds the
         cost of the choice; ``"per_patch"`` always evaluates every patch.
+        ``"auto"``: start with 2500 points; while the chosen rho cannot be
+        told apart from a grid rho more than 4 times larger or smaller (its
+        mean paired difference of per-point leave-one-out losses, or GCV
+        terms, below 2 standard errors: a flat criterion, as on smooth
+        data), evaluate the chosen patch size again on twice as many
+        points, up to 10,000 and at most half the distinct locations.
+        ``cv_results_`` are those of the last evaluation (then of the
+        chosen patch size only).
 
     Attributes
     ----------
@@ -757,7 +819,8 @@ class PartitionOfUnityTPSCV(_PoUBase):
     patch_size_ : int
         The chosen patch size.
     cv_results_ : dict of ndarray
-        Per candidate ``(patch_size, rho)``: ``param_patch_size``,
+        Per candidate ``(patch_size, rho)`` of the last evaluation (see
+        ``n_select``): ``param_patch_size``,
         ``param_rho``, ``params``, ``loo_error``, ``gcv`` (NaN at
         ``rho = 0``), ``training_error``, ``effective_dof`` (trace of the
         blended hat matrix) and ``rank_<column>`` of the criteria.
@@ -768,7 +831,8 @@ class PartitionOfUnityTPSCV(_PoUBase):
     best_score_ : float
         ``-best_error_``.
     n_select_ : int
-        Number of distinct training points the criteria were evaluated on."""
+        Number of distinct training points the criteria were evaluated on
+        (in the last evaluation)."""
         + _SHARED_ATTRIBUTES
         + """
     See Also
@@ -809,7 +873,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         "criterion": [StrOptions({"loo", "gcv"})],
         "loss": LOSS_CONSTRAINT,
         "rho_selection": [StrOptions({"global", "per_patch"})],
-        "n_select": [None, NumberInterval(Integral, 1, None, closed="left")],
+        "n_select": [None, StrOptions({"auto"}), NumberInterval(Integral, 1, None, closed="left")],
     }
 
     def __init__(
@@ -823,7 +887,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         criterion="loo",
         loss="squared",
         rho_selection="global",
-        n_select=2500,
+        n_select="auto",
         n_jobs=None,
     ):
         self.rhos = rhos
@@ -886,29 +950,24 @@ class PartitionOfUnityTPSCV(_PoUBase):
         """
         sizes = self._patch_sizes()
         data = _validate(self, X, y, sample_weight, [] if sizes == "auto" else sizes)
-        inp = data.inp
-        G = inp.centers.shape[0]
         per_patch = self.rho_selection == "per_patch"
-        locs = everything = None  # evaluation locations: one set for every patch size
-        rows, best, offset = [], None, 0
-        if sizes == "auto":
-            m = n_polynomial_terms(inp.X.shape[1], self.degree)
-            sizes = [max(AUTO_START, 3 * m)]
-        while sizes:
-            size = sizes.pop(0)
-            prep = _prepare(self, data, size)
-            if locs is None:
-                sub = None if per_patch else evaluation_subset(prep.cover, prep.W, self.n_select)
-                locs = np.arange(G) if sub is None else sub.locations
-                everything = sub is None
-            ev = self._evaluate(prep, self._grid(prep), locs, everything)
-            rows.append((size, ev))
-            improved = best is None or ev.error < best[1].error
-            if improved:
-                best = (prep, ev, offset + ev.best, size)
-            offset += ev.rhos.size
-            if self.patch_size == "auto" and improved:
-                sizes = _grown_size(size, ev.dof[ev.best] / locs.size, G, len(rows))
+        auto_select = isinstance(self.n_select, str)  # "auto"
+        n_select = SELECT_START if auto_select else self.n_select
+        preps = {}  # the cover of each size, built once
+        grow = self.patch_size == "auto"
+        while True:
+            rows, best, locs, everything = self._search(data, sizes, n_select, preps, grow)
+            if (
+                not auto_select
+                or everything
+                or best[1].resolved
+                or 2 * n_select > min(SELECT_MAX, data.inp.centers.shape[0] / 2)
+            ):
+                break
+            # The subset cannot tell the chosen rho from one far from it: twice
+            # the points, for the chosen patch size only.
+            n_select *= 2
+            sizes, grow = [best[3]], False
         prep, ev, best_index_, best_size = best
         if ev.coef is not None and ev.patches.size == prep.Xl.shape[0]:
             _warn_conditioning(ev.rcond, stacklevel=4)
@@ -943,6 +1002,35 @@ class PartitionOfUnityTPSCV(_PoUBase):
         self.best_score_ = -float(ev.error)
         self.n_select_ = int(locs.size)
         return self
+
+    def _search(self, data, sizes, n_select, preps, grow):
+        """The criteria of every patch size on one set of evaluation points; the best."""
+        G = data.inp.centers.shape[0]
+        per_patch = self.rho_selection == "per_patch"
+        locs = everything = None  # evaluation locations: one set for every patch size
+        rows, best, offset = [], None, 0
+        if sizes == "auto":
+            m = n_polynomial_terms(data.inp.X.shape[1], self.degree)
+            sizes = [max(AUTO_START, 3 * m)]
+        sizes = list(sizes)
+        while sizes:
+            size = sizes.pop(0)
+            if size not in preps:
+                preps[size] = _prepare(self, data, size)
+            prep = preps[size]
+            if locs is None:
+                sub = None if per_patch else evaluation_subset(prep.cover, prep.W, n_select)
+                locs = np.arange(G) if sub is None else sub.locations
+                everything = sub is None
+            ev = self._evaluate(prep, self._grid(prep), locs, everything)
+            rows.append((size, ev))
+            improved = best is None or ev.error < best[1].error
+            if improved:
+                best = (prep, ev, offset + ev.best, size)
+            offset += ev.rhos.size
+            if grow and improved:
+                sizes = _grown_size(size, ev.dof[ev.best] / locs.size, G, len(rows))
+        return rows, best, locs, everything
 
     def _patch_sizes(self):
         sizes = self.patch_size
@@ -1013,6 +1101,18 @@ class PartitionOfUnityTPSCV(_PoUBase):
         errors = criteria(acc, rhos)
         column = CRITERIA[self.criterion].column
         best = best_index(errors[column], self.criterion)
+        resolved = True
+        if not everything and not per_patch:
+            y_s, fit_s, loo_s = inp.y[samples], acc[0].out[g], acc[1].out[g]
+            if self.criterion == "loo":
+                terms = losses_per_column(self.loss, y_s, loo_s)
+            else:  # GCV: squared residuals over (1 - dof / n)^2, whose mean is GCV / n
+                resid = np.square(y_s[:, None, :] - fit_s).mean(axis=2)
+                dof = acc[2].out[:S].sum(axis=0)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    factor = np.where(rhos > 0, (1.0 - dof / g.size) ** -2, np.nan)
+                terms = inp.w[samples][:, None] * resid * factor
+            resolved = choice_resolved(terms, rhos, best)
         if per_patch:
             j = np.concatenate(choice)
             # GCV's "rho > 0" test: the per-patch fit interpolates only if every patch does.
@@ -1040,6 +1140,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
             poly,
             rcond,
             patches,
+            resolved,
         )
 
     def _patch_choice(self, prep, sl, res, rhos):

@@ -221,6 +221,92 @@ def test_subset_criteria_cover_their_points_completely():
     assert cv.n_select_ == sub.locations.size
 
 
+def test_choice_resolved_paired_standard_errors():
+    from skrbf._pou import SELECT_SPAN, SELECT_Z, choice_resolved
+
+    rng = np.random.default_rng(40)
+    near = 1e-2 * SELECT_SPAN / 2  # within SELECT_SPAN of the choice 1e-2
+    rhos = np.array([0.0, 1e-3, 1e-2, near, 1.0])
+    base = rng.uniform(size=(500, 1))  # shared by every rho: the paired test removes it
+    terms = base + 0.05 * rng.standard_normal((500, 5)) + np.array([1.0, 1.0, 0.0, 0.0, 0.0])
+    d = terms[:, 4] - terms[:, 2]
+    se = d.std(ddof=1) / np.sqrt(d.size)
+    # The rival at rho = 1 (100 times away): its mean paired difference just
+    # above / below SELECT_Z standard errors; the one at `near` never counts.
+    for k, expected in ((1.2, True), (0.8, False)):
+        t = terms.copy()
+        t[:, 4] += k * SELECT_Z * se - d.mean()
+        t[:, 3] = t[:, 2]
+        assert choice_resolved(t, rhos, 2) is expected
+    # Non-finite columns (GCV at rho = 0) are no rivals; at rho = 0 every positive rho is far.
+    t = terms.copy()
+    t[:, 4] += 1.0
+    t[:, 0] = np.nan
+    assert choice_resolved(t, rhos, 2)
+    assert not choice_resolved(base + 0.05 * rng.standard_normal((500, 5)), rhos, 0)
+    assert choice_resolved(terms[:1], rhos, 2)  # one sample: no standard error
+
+
+def test_auto_n_select_doubles_while_unresolved(monkeypatch):
+    X, y = _surface(4000, seed=41, noise=0.1)
+    monkeypatch.setattr(_pou, "SELECT_START", 200)
+    monkeypatch.setattr(_pou, "SELECT_MAX", 800)
+    fits = {n: PartitionOfUnityTPSCV(patch_size=40, n_select=n).fit(X, y) for n in (200, 400, 800)}
+
+    def same(a, b):
+        assert a.n_select_ == b.n_select_ and a.rho_ == b.rho_
+        assert_array_equal(a.cv_results_["loo_error"], b.cv_results_["loo_error"])
+        assert_array_equal(a.predict(X[:50]), b.predict(X[:50]))
+
+    # Never resolved: doubled up to SELECT_MAX; always resolved: the first subset.
+    with mock.patch("skrbf._pou.choice_resolved", return_value=False) as never:
+        same(PartitionOfUnityTPSCV(patch_size=40).fit(X, y), fits[800])
+    assert never.call_count == 3
+    with mock.patch("skrbf._pou.choice_resolved", return_value=True) as always:
+        same(PartitionOfUnityTPSCV(patch_size=40).fit(X, y), fits[200])
+    assert always.call_count == 1
+    # As decided: the first subset (in the order 200, 400, 800) whose choice is resolved.
+    with mock.patch("skrbf._pou.choice_resolved", wraps=_pou.choice_resolved) as test:
+        auto = PartitionOfUnityTPSCV(patch_size=40).fit(X, y)
+    decisions = [c.args for c in test.call_args_list]
+    verdicts = [_pou.choice_resolved(*a) for a in decisions]
+    assert all(not v for v in verdicts[:-1])
+    same(auto, fits[[200, 400, 800][len(verdicts) - 1]])
+    # The terms are the blended leave-one-out losses at the evaluated samples.
+    first = decisions[0]
+    assert first[0].shape == (fits[200].n_select_, fits[200].rhos_.size)
+    assert_allclose(first[0].mean(axis=0), fits[200].cv_results_["loo_error"], rtol=1e-10)
+    # Every point (no subset): nothing to resolve.
+    with mock.patch("skrbf._pou.choice_resolved") as none:
+        PartitionOfUnityTPSCV(patch_size=40, n_select=None).fit(X, y)
+    assert none.call_count == 0
+
+
+def test_auto_n_select_grows_on_a_flat_criterion_only(monkeypatch):
+    # Smooth and noisy: the criterion is flat over many rhos, the subset grows;
+    # fine detail and little noise: a sharp minimum, the first subset stays.
+    monkeypatch.setattr(_pou, "SELECT_START", 300)
+    rng = np.random.default_rng(42)
+    X = rng.uniform(size=(6000, 2))
+    smooth = X[:, 0] + 0.5 * X[:, 1] ** 2 + 0.2 * rng.standard_normal(6000)
+    detail = np.sin(30 * X[:, 0]) * np.cos(30 * X[:, 1]) + 0.01 * rng.standard_normal(6000)
+    first = PartitionOfUnityTPSCV(patch_size=40, n_select=300)
+    assert PartitionOfUnityTPSCV(patch_size=40).fit(X, smooth).n_select_ > (
+        first.fit(X, smooth).n_select_
+    )
+    assert PartitionOfUnityTPSCV(patch_size=40).fit(X, detail).n_select_ == (
+        first.fit(X, detail).n_select_
+    )
+    # GCV has its own terms (squared residuals over (1 - dof / n)**2).
+    gcv = PartitionOfUnityTPSCV(patch_size=40, criterion="gcv", n_select=300).fit(X, detail)
+    with mock.patch("skrbf._pou.choice_resolved", wraps=_pou.choice_resolved) as test:
+        auto = PartitionOfUnityTPSCV(patch_size=40, criterion="gcv").fit(X, detail)
+    terms = test.call_args_list[0].args[0]
+    ratio = terms.mean(axis=0)[1:] / gcv.cv_results_["gcv"][1:]
+    assert_allclose(ratio, ratio[0], rtol=1e-10)  # the mean is GCV up to one factor
+    assert auto.n_select_ >= gcv.n_select_
+
+
 def test_subset_is_many_short_runs_spread_over_the_tree_order():
     X, _ = _surface(20_000, seed=12)
     cover = build_cover(X, 100, 2.5)
