@@ -17,7 +17,8 @@ Data (unit square, noise sd 0.05 unless said):
 - ``cluster``: the bumps of seed 7 at sites drawn 70% from 40 Gaussian
   clusters (sd 0.03) and 30% uniform (nonuniform density).
 
-Variants: ``None`` (every point), ``2500`` (the default: runs of
+Variants: ``None`` (every point), ``auto`` (the default: 2500 points,
+more while the choice is unresolved), ``2500`` (runs of
 ``EVAL_RUN_CELLS`` cells), and ``n_select:group`` with ``group`` the cells
 per run, ``n_select:group:m`` with the runs at the middles of the
 segments of the tree order (``2500:32:m``: the previous default; without
@@ -93,8 +94,8 @@ def make(name, n, seed=11):
 
 def fit(variant, X, y, Xt, ft):
     spread = "golden"
-    if variant == "None":
-        n_select, group = None, EVAL_RUN_CELLS
+    if variant in ("None", "auto"):
+        n_select, group = None if variant == "None" else "auto", EVAL_RUN_CELLS
     elif ":" in variant:
         parts = variant.split(":")
         n_select, group = int(parts[0]), int(parts[1])
@@ -121,7 +122,7 @@ def main(argv=None):
         nargs="+",
         default=["bumps3", "bumps4", "fbm5", "fbm6", "franke0.02", "franke0.1", "chirp", "cluster"],
     )
-    p.add_argument("--variants", nargs="+", default=["2500:32:m", "2500"])
+    p.add_argument("--variants", nargs="+", default=["2500", "auto"])
     p.add_argument("--seeds", type=int, nargs="+", default=[11], help="seeds of sites, noise")
     args = p.parse_args(argv)
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
