@@ -306,9 +306,12 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
             )
 
     # chunks on threads (numpy releases the GIL); the weight sums are added
-    # in chunk order, so the result does not depend on the threads
+    # in chunk order, so the result does not depend on the threads. The
+    # thread count is taken before the single-thread BLAS limit, which it
+    # follows (inside it, it would always be one)
+    n_threads = default_n_threads() if n_threads is None else n_threads
     with single_blas_thread():
-        run_chunks(work, starts, default_n_threads() if n_threads is None else n_threads)
+        run_chunks(work, starts, n_threads)
     if total is not None:
         for start in starts:
             total += partial.pop(start)

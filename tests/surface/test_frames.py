@@ -218,3 +218,22 @@ def test_orientation_does_not_jump_across_a_thin_part():
     flip = orient_normals(pts, normals, idx)
     oriented = np.where(flip[:, None], -normals, normals)
     assert (np.einsum("ij,ij->i", oriented, outward) < 0).mean() > 0.3
+
+
+def test_build_frames_takes_its_threads_outside_the_blas_limit(monkeypatch):
+    # the thread count follows the BLAS limit in force when build_frames is
+    # called, not the one-thread limit it sets around its own chunks
+    from skrbf._core._kernel import default_n_threads
+    from skrbf.surface import _frames
+
+    used = []
+    run = _frames.run_chunks
+    monkeypatch.setattr(
+        _frames, "run_chunks", lambda work, starts, n: used.append(n) or run(work, starts, n)
+    )
+    rng = np.random.default_rng(0)
+    pts = np.column_stack([rng.uniform(size=(300, 2)), rng.normal(scale=0.01, size=300)])
+    _frames.build_frames(pts, pts, 10)
+    assert used == [default_n_threads()]
+    _frames.build_frames(pts, pts, 10, n_threads=3)
+    assert used[-1] == 3
