@@ -8,7 +8,8 @@ alternately in this process, ``--repeats`` rounds, each one fit of
 ``LocalTPSSmoother(50, random_state=0, **variant)``. Printed per fit: the
 surface-distance ratio (mean distance of the smoothed points to the clean
 mesh over the noisy input's), the wall and CPU seconds (all threads,
-``time.process_time``) of the fit and of its phases -- ``frames``
+``time.process_time``; and of the calling thread alone, ``time.thread_time``:
+the work no other thread shared) of the fit and of its phases -- ``frames``
 (neighborhoods, PCA frames, orientation), ``select`` (the criterion curves
 and the choice of degree and rho), ``fits`` (the local fits at the chosen
 rho), ``planes`` (``refine="planes"``'s blended plane smoothing),
@@ -104,18 +105,23 @@ def phase_timers(totals):
 
 
 def one_fit(noisy, params, profile=False):
-    """One timed fit: ``(smoother, wall, cpu, phases, profiler or None)``."""
+    """One timed fit: ``(smoother, wall, cpu, main, phases, profiler or None)``.
+
+    ``main``: the CPU seconds of this (the calling) thread alone, i.e. the
+    work that the other threads did not share.
+    """
     smoother = LocalTPSSmoother(50, random_state=0, **params)
     prof = cProfile.Profile(time.process_time) if profile else None
     with phase_timers({}) as phases:
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
         if prof is not None:
             prof.enable()
         smoother.fit(noisy)
         if prof is not None:
             prof.disable()
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return smoother, wall, cpu, dict(phases), prof
+        main = time.thread_time() - m0
+    return smoother, wall, cpu, main, dict(phases), prof
 
 
 def main(argv=None):
@@ -141,7 +147,7 @@ def main(argv=None):
             spacing = mean_nn_distance(noisy)
             for r in range(args.repeats):
                 for spec in variants:
-                    sm, wall, cpu, phases, prof = one_fit(
+                    sm, wall, cpu, main, phases, prof = one_fit(
                         noisy, parse_variant(spec), args.profile and r == 0
                     )
                     ratio = cloud.surface_distance(sm.smoothed_points_).mean() / cloud.base_surface
@@ -150,10 +156,11 @@ def main(argv=None):
                         f"{k} {w:.2f}/{c:.2f}" for k, (w, c) in phases.items() if w or c
                     )
                     deg = "avg" if sm.estimators_ else "/".join(map(str, np.unique(sm.degree_)))
-                    refine = "/".join(np.atleast_1d(sm.refine_))
+                    refine = "/".join(np.atleast_1d(getattr(sm, "refine_", sm.refine)))
                     print(
                         f"{cloud.name}  {spec:<24} ratio {ratio:.4f}  wall {wall:6.2f} s  "
-                        f"CPU {cpu:6.2f} s  [{parts}]  d{deg} p{sm.n_passes_} "
+                        f"CPU {cpu:6.2f} s (main thread {main:5.2f})  [{parts}]  "
+                        f"d{deg} p{sm.n_passes_} "
                         f"r{np.median(sm.rho_):.3g}  noise {sm.noise_estimate_ / spacing:.3f} h "
                         f"{refine}  load {os.getloadavg()[0]:.1f}",
                         flush=True,
