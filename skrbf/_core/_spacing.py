@@ -16,7 +16,7 @@ def mean_nn_distance(points):
     (callers validate). A point with an exact duplicate has distance 0,
     which counts as 0 in the mean.
     """
-    dist, _ = cKDTree(points).query(points, k=2)
+    dist, _ = cKDTree(points).query(points, k=2, workers=-1)  # the same on any threads
     # Column 0 is a point at distance 0 (the point itself or a duplicate of
     # it), column 1 the nearest other point; for a duplicate both are 0.
     return float(dist[:, 1].mean())
