@@ -478,6 +478,18 @@ def _plane_heights(frames, data_points, chunk_size, *, n_threads=None):
     return _Heights(data_points + total[:, :3] / total[:, 3:], None, None, None)
 
 
+def _own_plane(frames, data_points):
+    """Every point projected onto its own neighborhood's PCA plane, ``(n, 3)``.
+
+    The plane through the frame's origin (the centroid) with normal ``e3``;
+    what ``refine="plane"`` uses for a pass that only feeds the next
+    pass's frames.
+    """
+    normal = frames.basis[:, 2]
+    height = np.einsum("ij,ij->i", data_points - frames.origin, normal)
+    return data_points - height[:, None] * normal
+
+
 def _refit(frames, selection, data_points, rows):
     """The fits of the neighborhoods ``rows`` again: ``(local, coef, poly)``.
 
@@ -828,20 +840,22 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         deviation estimated from the first pass's criterion exceeds 0.75
         mean nearest-neighbor distances: PCA normals degrade when the
         noise is comparable to the point spacing.
-    refine : {"auto", "fit", "planes"}, default="auto"
+    refine : {"auto", "fit", "planes", "plane"}, default="auto"
         How a pass that is not the last smooths the cloud whose
         neighborhoods and frames the next pass uses: ``"fit"`` with its local
         fits (at its chosen rho and degree; blended with ``blend=True``);
         ``"planes"`` with no fit, each point moved to the partition-of-unity
         mean of its projections onto the PCA planes of the neighborhoods it
-        belongs to (the weights of ``blend``). ``"planes"`` saves the first
-        pass's fits when two passes are made (most of that pass's time);
-        it is more accurate at high noise and slightly less near the
-        two-pass threshold (measured in the :ref:`User Guide <surface>`).
-        ``"auto"``: ``"planes"`` when the noise standard deviation
-        estimated from the first pass's criterion (``noise_estimate_``)
-        exceeds 1.1 mean nearest-neighbor distances, ``"fit"`` below;
-        ``refine_`` holds the one used. The last pass always fits.
+        belongs to (the weights of ``blend``); ``"plane"``, each point
+        projected onto its own neighborhood's PCA plane. ``"planes"`` and
+        ``"plane"`` save the first pass's fits when two passes are made
+        (most of that pass's time); ``"planes"`` is more accurate at high
+        noise and slightly less near the two-pass threshold (measured in
+        the :ref:`User Guide <surface>`). ``"auto"``: ``"planes"`` when the
+        noise standard deviation estimated from the first pass's criterion
+        (``noise_estimate_``) exceeds 1.1 mean nearest-neighbor distances,
+        ``"fit"`` below; ``refine_`` holds the one used. The last pass
+        always fits.
     scale_rho_by_size : bool, default=True
         Fit bootstrap sets with ``rho * n_b / k`` (see
         :class:`~skrbf.ThinPlateSplineCV`).
@@ -968,11 +982,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         The criterion of each pass (world units; lower is better). With
         ``degree="average"``: the mean of the two smoothers' scores of the
         smoothing each uses after that pass. A pooled pass whose choice
-        is not used (blended planes follow it: ``refine_="planes"``) is
-        scored on every fourth of its ``n_select`` neighborhoods when
-        they show that (for the first pass: a noise estimate 15% above
-        the thresholds of ``n_passes`` and ``refine``) and there are at
-        least 800; not with ``criterion="bootstrap_loo"``.
+        is not used (plane projections follow it: ``refine_="planes"`` or
+        ``"plane"``) is scored on every fourth of its ``n_select``
+        neighborhoods when they show that (for the first pass: a noise
+        estimate 15% above the thresholds of ``n_passes`` and ``refine``)
+        and there are at least 800; not with ``criterion="bootstrap_loo"``.
     n_passes_ : int
         Number of passes made (``"average"``: the larger of the two).
     noise_estimate_ : float
@@ -986,8 +1000,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         blends with it). ``degree="average"``: a tuple, the
         degree-1 and degree-2 smoothers'.
     refine_ : str
-        How the passes before the last smoothed the cloud, ``"fit"`` or
-        ``"planes"`` (``refine="auto"``: decided by ``noise_estimate_``;
+        How the passes before the last smoothed the cloud, ``"fit"``,
+        ``"planes"`` or ``"plane"`` (``refine="auto"``: decided by ``noise_estimate_``;
         ``"average"``: a tuple, the degree-1 and degree-2 smoothers').
     estimators_ : list of LocalTPSSmoother
         The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
@@ -1033,7 +1047,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
         "n_select": [None, Interval(Integral, 1, None, closed="left")],
         "n_passes": [StrOptions({"auto"}), Interval(Integral, 1, None, closed="left")],
-        "refine": [StrOptions({"auto", "fit", "planes"})],
+        "refine": [StrOptions({"auto", "fit", "plane", "planes"})],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "blend": ["boolean"],
@@ -1174,8 +1188,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     def _unused_choice(self, it, max_passes, refine, spacing):
         """``stop`` for pass ``it``'s choice (:func:`_select_pooled`), or ``None``.
 
-        A pass that blended planes follow uses its choice only for its score
-        (and, the first, for the noise estimate): it may stop at the subset
+        A pass that plane projections follow uses its choice only for its
+        score (and, the first, for the noise estimate): it may stop at the subset
         when that says that the choice is not used. For the first pass that
         is when its noise estimate exceeds the thresholds of a second pass
         (``n_passes="auto"``) and of ``refine="auto"``'s planes, by
@@ -1184,7 +1198,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         if it == max_passes - 1 or self.refine == "fit":
             return None
         if it > 0:  # the passes and the mode are known by now
-            return (lambda score: True) if refine == "planes" else None
+            return (lambda score: True) if refine in ("plane", "planes") else None
         need = _AUTO_NOISE_TO_SPACING if self.n_passes == "auto" else 0.0
         if self.refine == "auto":
             need = max(need, _PLANES_NOISE_TO_SPACING)
@@ -1264,6 +1278,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             final = it == max_passes - 1 or (auto and noise <= _AUTO_NOISE_TO_SPACING * spacing)
             if not final and refine == "planes":
                 heights = _plane_heights(frames, Xs, self.chunk_size)
+            elif not final and refine == "plane":
+                heights = _Heights(_own_plane(frames, Xs), None, None, None)
             else:
                 # a pass that only feeds the next pass's frames needs only the
                 # smoothed points (no gradients, LOO residuals or normals)

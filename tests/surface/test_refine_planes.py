@@ -97,7 +97,7 @@ def test_auto_passes_with_planes_equal_two_fixed_passes():
 
 def test_bad_refine_is_rejected(noisy):
     with pytest.raises(ValueError, match="refine"):
-        LocalTPSSmoother(refine="plane").fit(noisy)
+        LocalTPSSmoother(refine="planar").fit(noisy)
 
 
 def test_planes_do_not_depend_on_blend_or_degree(noisy):
@@ -231,3 +231,38 @@ def test_fit_refinement_never_stops_early(monkeypatch):
     calls.clear()
     LocalTPSSmoother(n_passes=3, refine="planes", **KW).fit(noisy)
     assert calls[0] is not None and calls[1] is not None and calls[2] is None
+
+
+def test_own_plane_projects_each_point_onto_its_neighborhoods_plane(noisy):
+    frames = build_frames(noisy, noisy, 15)
+    got = _local._own_plane(frames, noisy)
+    for i in (0, 17, 399):
+        members = noisy[frames.neighborhoods.rows(np.array([i]))[0]]
+        centroid = members.mean(axis=0)
+        normal = np.linalg.svd(members - centroid)[2][2]  # least-variance direction
+        expect = noisy[i] - ((noisy[i] - centroid) @ normal) * normal
+        np.testing.assert_allclose(got[i], expect, rtol=0, atol=1e-12)
+
+
+def test_second_pass_uses_the_own_plane_cloud(noisy):
+    sm = LocalTPSSmoother(n_passes=2, refine="plane", **KW).fit(noisy)
+    assert sm.n_passes_ == 2 and sm.refine_ == "plane"
+    first = _local._own_plane(build_frames(noisy, noisy, 20), noisy)
+    expect = cKDTree(first).query(first, k=20)[1]
+    np.testing.assert_array_equal(np.sort(sm.neighbors_, 1), np.sort(expect, 1))
+    np.testing.assert_array_equal(sm.local_surface(10)["points"], noisy[sm.neighbors_[10]])
+
+
+def test_own_plane_first_pass_stops_early_above_the_pass_threshold(monkeypatch):
+    # refine="plane" leaves the first pass's choice unused as soon as a
+    # second pass is made: the smoothing is that of the full first choice
+    kw = dict(n_neighbors=30, n_select=800, random_state=7, refine="plane")
+    noisy = _sphere(900, noise=0.3, seed=2)
+    sm = LocalTPSSmoother(**kw).fit(noisy)
+    monkeypatch.setattr(_local, "_EARLY_MARGIN", np.inf)
+    full = LocalTPSSmoother(**kw).fit(noisy)
+    assert sm.n_passes_ == full.n_passes_ == 2
+    np.testing.assert_array_equal(sm.smoothed_points_, full.smoothed_points_)
+    limit = 1.15 * _local._AUTO_NOISE_TO_SPACING * _spacing(noisy)
+    assert sm.noise_estimate_ > limit  # so the subset was enough
+    assert sm.pass_scores_[0] != full.pass_scores_[0]
