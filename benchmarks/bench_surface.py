@@ -14,6 +14,11 @@ input's (lower is better), and the wall time, for
 - ``blend=True``: every local fit evaluated at all of its members, the
   estimates combined with partition-of-unity weights, rho chosen by the
   blended output's exact leave-one-out error.
+- (not run by default) ``blend30_auto``: ``blend=True, n_neighbors=30,
+  blend_power="auto"``; ``blend_sizes_auto``: ``blend=True,
+  blend_power="auto", neighbor_sizes=(30, 50, 100),
+  neighbor_selection="auto"`` (one fit per size, and at high noise one more
+  per size on held-out points).
 
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
 [--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
@@ -122,6 +127,18 @@ def main(argv=None):
     if "blend" in chosen:
         methods["skrbf blend=True (loo)"] = lambda P: LocalTPSSmoother(
             50, blend=True, random_state=0
+        )
+    if "blend30_auto" in chosen:
+        methods["skrbf blend k30 power auto"] = lambda P: LocalTPSSmoother(
+            30, blend=True, blend_power="auto", random_state=0
+        )
+    if "blend_sizes_auto" in chosen:
+        methods["skrbf blend sizes+power auto"] = lambda P: LocalTPSSmoother(
+            blend=True,
+            blend_power="auto",
+            neighbor_sizes=(30, 50, 100),
+            neighbor_selection="auto",
+            random_state=0,
         )
     ref_normals = vertex_normals(V, F)
     in_mesh = np.linalg.norm(ref_normals, axis=1) > 0  # vertices of some face
