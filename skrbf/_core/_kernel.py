@@ -72,19 +72,23 @@ def polynomial_matrix(X, powers):
     return out
 
 
-def tps_from_sqdist(d2, out=None, *, overwrite_d2=False):
+def tps_from_sqdist(d2, out=None, *, overwrite_d2=False, half=True):
     """``phi(r) = r^2 log r`` from squared distances, ``phi(0) = 0``.
 
     Computed as ``0.5 * t * log(t)`` with ``t = max(d2, 1e-300)``, so zero
     and slightly negative (rounded) squared distances give 0 to within
     1e-297. ``out`` may be ``d2`` itself (one temporary of the same size is
     used); with ``overwrite_d2`` the clipped ``t`` is written into ``d2``
-    instead of a temporary (then ``out`` must be another array).
+    instead of a temporary (then ``out`` must be another array). With
+    ``half=False`` the factor 0.5 is left out: the result is
+    ``t log t = 2 phi`` (exactly, 0.5 being a power of two), for callers that
+    fold the 0.5 into coefficients applied afterwards (one pass fewer).
     """
     t = np.maximum(d2, TINY_SQDIST, out=d2 if overwrite_d2 else None)
     out = np.log(t, out=out)
     out *= t
-    out *= 0.5
+    if half:
+        out *= 0.5
     return out
 
 
@@ -404,10 +408,7 @@ def _evaluate_chunk(Xq, centers, coef_half, poly_coef, powers):
         e = min(s + b, rows)
         dd, ll = d2[: e - s], lg[: e - s]
         cdist(Xq[s:e], centers, "sqeuclidean", out=dd)
-        np.maximum(dd, TINY_SQDIST, out=dd)
-        np.log(dd, out=ll)
-        ll *= dd
-        out[s:e] += ll @ coef_half
+        out[s:e] += tps_from_sqdist(dd, out=ll, overwrite_d2=True, half=False) @ coef_half
     return out
 
 

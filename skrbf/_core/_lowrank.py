@@ -70,9 +70,10 @@ from ._kernel import (
     polynomial_matrix,
     run_chunks,
     single_blas_thread,
+    tps_from_sqdist,
     tps_kernel,
 )
-from ._tolerances import TINY, TINY_SQDIST, singular_tolerance
+from ._tolerances import TINY, singular_tolerance
 
 __all__ = [
     "GRAM_TOL",
@@ -261,9 +262,9 @@ def design_rows(basis, Xc, out=None):
     ``_BLOCK_BYTES`` of squared distances and logarithms, so both scratch
     arrays stay in cache) is evaluated and projected onto the basis
     (``phi @ M``) before the next block, instead of materialising the
-    ``rows x n_c`` kernel. ``phi = 0.5 t log t`` with ``t = max(d2,
-    TINY_SQDIST)`` as :func:`._kernel.tps_from_sqdist`; the factor 0.5 is
-    folded into ``M`` (exact: a power of two). ``out`` may be any
+    ``rows x n_c`` kernel. The kernel is :func:`._kernel.tps_from_sqdist`
+    with ``half=False`` (``t log t = 2 phi``): the factor 0.5 is folded into
+    ``M`` (exact: a power of two). ``out`` may be any
     ``(rows, k)`` view (e.g. the left columns of a Fortran-ordered chunk).
     """
     rows = Xc.shape[0]
@@ -284,9 +285,7 @@ def design_rows(basis, Xc, out=None):
         nb = e - s
         dd, ll = d2[:nb], lg[:nb]
         cdist(Xc[s:e], C, "sqeuclidean", out=dd)
-        np.maximum(dd, TINY_SQDIST, out=dd)
-        np.log(dd, out=ll)
-        ll *= dd
+        tps_from_sqdist(dd, out=ll, overwrite_d2=True, half=False)  # 2 phi: Mh = M / 2
         np.matmul(ll, Mh, out=out[s:e, :r])
     return out
 

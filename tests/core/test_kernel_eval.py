@@ -46,3 +46,14 @@ def test_evaluate_tps_same_bits_for_every_thread_count():
     # a non-contiguous query array gives the same values
     Qf = np.asfortranarray(Q)
     np.testing.assert_array_equal(K.evaluate_tps(Qf, C, coef, poly, powers, n_threads=2), ref)
+
+
+def test_tps_from_sqdist_half_false_is_exactly_twice_phi():
+    d2 = np.concatenate([[0.0, -1e-18, 1e-300], np.random.default_rng(6).uniform(0, 9, 500)])
+    phi = K.tps_from_sqdist(d2)
+    np.testing.assert_array_equal(K.tps_from_sqdist(d2, half=False), 2.0 * phi)
+    out, scratch = np.empty_like(d2), d2.copy()
+    got = K.tps_from_sqdist(scratch, out=out, overwrite_d2=True, half=False)
+    assert got is out
+    np.testing.assert_array_equal(got, 2.0 * phi)
+    assert phi[0] == 0.0 and abs(phi[1]) < 1e-296 and np.isfinite(phi).all()
