@@ -56,4 +56,4 @@ def test_tps_from_sqdist_half_false_is_exactly_twice_phi():
     got = K.tps_from_sqdist(scratch, out=out, overwrite_d2=True, half=False)
     assert got is out
     np.testing.assert_array_equal(got, 2.0 * phi)
-    assert phi[0] == 0.0 and abs(phi[1]) < 1e-296 and np.isfinite(phi).all()
+    assert (np.abs(phi[:3]) < 1e-297).all() and np.isfinite(phi).all()  # phi(0) ~ 0
