@@ -349,12 +349,90 @@ def _select_local(frames, data_points, rhos, rng, settings):
     return _Selection(rhos[rho_idx], degree, score, curves, training, point_curves)
 
 
-def _fit_chunks(selection, chunk_size):
-    """The chunks of rows fitted together: ``chunk_size`` rows of one degree each."""
-    for deg in np.unique(selection.degree):
-        sel = np.flatnonzero(selection.degree == deg)
+def _fit_chunks(selection, chunk_size, rows=None):
+    """The chunks of rows fitted together: ``chunk_size`` rows of one degree each.
+
+    ``rows``: only these (sorted) rows; ``None``: all.
+    """
+    degree = selection.degree if rows is None else selection.degree[rows]
+    for deg in np.unique(degree):
+        sel = np.flatnonzero(degree == deg)
+        if rows is not None:
+            sel = rows[sel]
         for start in range(0, sel.size, chunk_size):
             yield int(deg), sel[start : start + chunk_size]
+
+
+#: ``refine="subset"`` fits a subset of the neighborhoods such that every
+#: point is among the ``_COVER_MEMBERS`` nearest of a fitted one.
+_COVER_MEMBERS = 4
+
+
+def _covering_subset(neighborhoods, m):
+    """``(fitted, cover)``: points whose fits cover all, and who covers each.
+
+    Greedy in index order: a point not yet among the ``m`` nearest members
+    (itself first) of a fitted neighborhood is fitted. ``fitted``: sorted
+    rows; ``cover`` ``(n,)``: the fitted point among whose ``m`` nearest
+    each other point is (the first such), ``-1`` for the fitted ones.
+    """
+    n = len(neighborhoods)
+    cover = np.full(n, -1, dtype=np.intp)
+    covered = np.zeros(n, dtype=bool)
+    fitted = []
+    for start in range(0, n, FRAME_CHUNK):
+        near = neighborhoods.rows(np.arange(start, min(start + FRAME_CHUNK, n)))[:, :m]
+        for i, members in zip(range(start, start + near.shape[0]), near.tolist(), strict=True):
+            if covered[i]:
+                continue
+            fitted.append(i)
+            for j in members:
+                if not covered[j]:
+                    covered[j] = True
+                    cover[j] = i
+    fitted = np.asarray(fitted, dtype=np.intp)
+    cover[fitted] = -1
+    return fitted, cover
+
+
+def _subset_heights(frames, selection, data_points, chunk_size, *, n_threads=None):
+    """The cloud smoothed by the fits of a covering subset, for the next pass's frames.
+
+    :func:`_covering_subset` (``_COVER_MEMBERS``) chooses the fitted
+    neighborhoods; each of them projects its own point as in
+    :func:`_fit_heights`, every other point is projected along the normal
+    of the fitted neighborhood that covers it onto that fit (its height
+    over it, :func:`_neighbor_residuals`). What ``refine="subset"`` uses for
+    a pass that only feeds the next pass's frames; chunks on threads, each
+    point written by one chunk, so the result does not depend on them.
+    Returns :class:`_Heights` with only ``smoothed``.
+    """
+    n = frames.radius.size
+    fitted, cover = _covering_subset(frames.neighborhoods, _COVER_MEMBERS)
+    smoothed = np.empty((n, 3))
+    height = np.zeros(n)
+    by_cover = _rows_by_nearest(cover)
+
+    def work(task):
+        deg, part = task
+        _, L = local_rows(frames, data_points, part)
+        fitted_h, lam, a = stacked_fits(
+            L[:, :, :2], L[:, :, 2], selection.rho[part], deg, n_threads=1
+        )
+        center = L[:, 0, :].copy()
+        center[:, 2] = fitted_h[:, 0]
+        smoothed[part] = to_world(
+            center[:, None, :], frames.origin[part], frames.basis[part], frames.radius[part]
+        )[:, 0, :]
+        # the points each fit covers: their heights over it, in its frame
+        _neighbor_residuals(frames, data_points, part, L, lam, a, deg, by_cover, height)
+
+    n_threads = default_n_threads() if n_threads is None else n_threads
+    with single_blas_thread():
+        run_chunks(work, list(_fit_chunks(selection, chunk_size, fitted)), n_threads)
+    other = np.flatnonzero(cover >= 0)
+    smoothed[other] = data_points[other] - height[other, None] * frames.basis[cover[other], 2]
+    return _Heights(smoothed, None, None, None)
 
 
 def _fit_heights(
@@ -840,11 +918,14 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         deviation estimated from the first pass's criterion exceeds 0.75
         mean nearest-neighbor distances: PCA normals degrade when the
         noise is comparable to the point spacing.
-    refine : {"auto", "fit", "planes", "plane"}, default="auto"
+    refine : {"auto", "fit", "planes", "plane", "subset"}, default="auto"
         How a pass that is not the last smooths the cloud whose
         neighborhoods and frames the next pass uses: ``"fit"`` with its local
         fits (at its chosen rho and degree; blended with ``blend=True``);
-        ``"planes"`` with no fit, each point moved to the partition-of-unity
+        ``"subset"`` with the fits of a subset of the neighborhoods (each
+        point is among the 4 nearest of a fitted one, and the others are
+        projected onto that fit; not blended); ``"planes"`` with no fit,
+        each point moved to the partition-of-unity
         mean of its projections onto the PCA planes of the neighborhoods it
         belongs to (the weights of ``blend``); ``"plane"``, each point
         projected onto its own neighborhood's PCA plane. ``"planes"`` and
@@ -1001,7 +1082,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         degree-1 and degree-2 smoothers'.
     refine_ : str
         How the passes before the last smoothed the cloud, ``"fit"``,
-        ``"planes"`` or ``"plane"`` (``refine="auto"``: decided by ``noise_estimate_``;
+        ``"subset"``, ``"planes"`` or ``"plane"`` (``refine="auto"``: decided by ``noise_estimate_``;
         ``"average"``: a tuple, the degree-1 and degree-2 smoothers').
     estimators_ : list of LocalTPSSmoother
         The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
@@ -1047,7 +1128,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "n_bootstraps": [Interval(Integral, 1, None, closed="left")],
         "n_select": [None, Interval(Integral, 1, None, closed="left")],
         "n_passes": [StrOptions({"auto"}), Interval(Integral, 1, None, closed="left")],
-        "refine": [StrOptions({"auto", "fit", "plane", "planes"})],
+        "refine": [StrOptions({"auto", "fit", "plane", "planes", "subset"})],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
         "blend": ["boolean"],
@@ -1195,7 +1276,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         (``n_passes="auto"``) and of ``refine="auto"``'s planes, by
         ``_EARLY_MARGIN``.
         """
-        if it == max_passes - 1 or self.refine == "fit":
+        if it == max_passes - 1 or self.refine in ("fit", "subset"):  # the choice is fitted
             return None
         if it > 0:  # the passes and the mode are known by now
             return (lambda score: True) if refine in ("plane", "planes") else None
@@ -1280,6 +1361,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 heights = _plane_heights(frames, Xs, self.chunk_size)
             elif not final and refine == "plane":
                 heights = _Heights(_own_plane(frames, Xs), None, None, None)
+            elif not final and refine == "subset":
+                heights = _subset_heights(frames, sel, Xs, self.chunk_size)
             else:
                 # a pass that only feeds the next pass's frames needs only the
                 # smoothed points (no gradients, LOO residuals or normals)

@@ -229,6 +229,9 @@ def test_fit_refinement_never_stops_early(monkeypatch):
     LocalTPSSmoother(n_passes=2, refine="fit", **KW).fit(noisy)
     assert calls == [None, None]
     calls.clear()
+    LocalTPSSmoother(n_passes=2, refine="subset", **KW).fit(noisy)  # its choice is fitted
+    assert calls == [None, None]
+    calls.clear()
     LocalTPSSmoother(n_passes=3, refine="planes", **KW).fit(noisy)
     assert calls[0] is not None and calls[1] is not None and calls[2] is None
 
@@ -266,3 +269,51 @@ def test_own_plane_first_pass_stops_early_above_the_pass_threshold(monkeypatch):
     limit = 1.15 * _local._AUTO_NOISE_TO_SPACING * _spacing(noisy)
     assert sm.noise_estimate_ > limit  # so the subset was enough
     assert sm.pass_scores_[0] != full.pass_scores_[0]
+
+
+def test_covering_subset_covers_every_point(noisy):
+    frames = build_frames(noisy, noisy, 15)
+    m = _local._COVER_MEMBERS
+    fitted, cover = _local._covering_subset(frames.neighborhoods, m)
+    near = frames.neighborhoods.rows(np.arange(len(noisy)))[:, :m]
+    assert np.all(np.diff(fitted) > 0) and np.all(cover[fitted] == -1)
+    others = np.flatnonzero(cover >= 0)
+    assert others.size + fitted.size == len(noisy)
+    assert np.isin(cover[others], fitted).all()
+    assert all(j in near[cover[j]] for j in others)
+    # greedy in index order: a fitted point is not among the nearest of an earlier fitted one
+    for k, i in enumerate(fitted):
+        assert not np.isin(i, near[fitted[:k]]).any()
+    assert fitted.size < 0.6 * len(noisy)
+
+
+def test_subset_heights_project_onto_the_covering_fits(noisy):
+    frames = build_frames(noisy, noisy, 15)
+    n = len(noisy)
+    sel = _local._Selection(np.full(n, 0.1), np.full(n, 1), 0.0, {}, {}, None)
+    got = _local._subset_heights(frames, sel, noisy, 37)
+    fitted, cover = _local._covering_subset(frames.neighborhoods, _local._COVER_MEMBERS)
+    full = _local._fit_heights(frames, sel, noisy, 37, full=False)
+    np.testing.assert_allclose(got.smoothed[fitted], full.smoothed[fitted], rtol=0, atol=1e-14)
+    for j in np.flatnonzero(cover >= 0)[:25]:
+        c = cover[j]
+        local, coef, poly = _local._refit(frames, sel, noisy, np.array([c]))
+        o, b, r = frames.origin[c], frames.basis[c], frames.radius[c]
+        u, v, _ = (noisy[j] - o) @ b.T / r
+        w = _local._heights_at(local, coef, poly, np.array([1]), np.array([[[u, v]]]))[0, 0]
+        expect = o + r * (u * b[0] + v * b[1] + w * b[2])
+        np.testing.assert_allclose(got.smoothed[j], expect, rtol=0, atol=1e-12)
+    assert got.normals is None and got.loo is None
+    three = _local._subset_heights(frames, sel, noisy, 37, n_threads=3)
+    np.testing.assert_array_equal(three.smoothed, got.smoothed)
+
+
+def test_subset_refinement_in_the_smoother(noisy):
+    sm = LocalTPSSmoother(n_passes=2, refine="subset", **KW).fit(noisy)
+    assert sm.refine_ == "subset" and sm.n_passes_ == 2
+    frames = build_frames(noisy, noisy, 20)
+    one = LocalTPSSmoother(n_passes=1, **KW).fit(noisy)
+    sel = _local._Selection(one.rho_, one.degree_, 0.0, {}, {}, None)
+    first = _local._subset_heights(frames, sel, noisy, 2000).smoothed
+    expect = cKDTree(first).query(first, k=20)[1]
+    np.testing.assert_array_equal(np.sort(sm.neighbors_, 1), np.sort(expect, 1))
