@@ -12,7 +12,8 @@ mesh over the noisy input's), the wall and CPU seconds (all threads,
 the work no other thread shared) of the fit and of its phases -- ``frames``
 (neighborhoods, PCA frames, orientation), ``select`` (the criterion curves
 and the choice of degree and rho), ``fits`` (the local fits at the chosen
-rho), ``planes`` (``refine="planes"``'s blended plane smoothing),
+rho), ``planes`` (the smoothing of a pass before the last by
+``refine="planes"``'s blended planes or ``"subset"``'s covering fits),
 ``outliers`` (the outlier scores) -- what was chosen, and the 1-minute load
 average after the fit. Then each variant's mean CPU time and its ratio to
 the first variant's.
@@ -52,7 +53,7 @@ PHASES = {
     "frames": ("build_frames",),
     "select": ("_select_pooled", "_select_local", "_select_blended"),
     "fits": ("_fit_heights",),
-    "planes": ("_plane_heights",),
+    "planes": ("_plane_heights", "_subset_heights"),
     "outliers": ("_outlier_scores",),
 }
 

@@ -736,18 +736,22 @@ def _select_blended(frames, data_points, rhos, rng, settings):
     return sel._replace(blend_power=power, blend_alternatives=alternatives)
 
 
-def _refine_mode(refine, noise, spacing):
-    """``"fit"`` or ``"planes"``: ``refine``, with ``"auto"`` decided by the noise.
+def _refine_mode(refine, noise, spacing, blend=False):
+    """``refine``, with ``"auto"`` decided by the noise: ``"planes"`` or ``"subset"``.
 
     ``noise``: the first pass's noise estimate (:func:`_noise_estimate`),
     ``spacing``: the cloud's mean nearest-neighbor distance, in the same
     units. The blended planes smooth the next pass's frames more than the
     fits do, which pays at high noise and costs a little near the
-    two-pass threshold (measured in the user guide).
+    two-pass threshold; below it the covering subset's fits were at least
+    as accurate as all fits (measured in the user guide). With ``blend``
+    (whose first pass blends its fits) ``"fit"`` below the threshold.
     """
     if refine != "auto":
         return refine
-    return "planes" if noise > _PLANES_NOISE_TO_SPACING * spacing else "fit"
+    if noise > _PLANES_NOISE_TO_SPACING * spacing:
+        return "planes"
+    return "fit" if blend else "subset"
 
 
 def _noise_estimate(score, criterion):
@@ -932,11 +936,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         ``"plane"`` save the first pass's fits when two passes are made
         (most of that pass's time); ``"planes"`` is more accurate at high
         noise and slightly less near the two-pass threshold (measured in
-        the :ref:`User Guide <surface>`). ``"auto"``: ``"planes"`` when the
+        the :ref:`User Guide <surface>`, as is ``"subset"``, at least as
+        accurate as ``"fit"`` below that). ``"auto"``: ``"planes"`` when the
         noise standard deviation estimated from the first pass's criterion
         (``noise_estimate_``) exceeds 1.1 mean nearest-neighbor distances,
-        ``"fit"`` below; ``refine_`` holds the one used. The last pass
-        always fits.
+        ``"subset"`` below (``"fit"`` with ``blend``); ``refine_`` holds the
+        one used. The last pass always fits.
     scale_rho_by_size : bool, default=True
         Fit bootstrap sets with ``rho * n_b / k`` (see
         :class:`~skrbf.ThinPlateSplineCV`).
@@ -1082,8 +1087,9 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         degree-1 and degree-2 smoothers'.
     refine_ : str
         How the passes before the last smoothed the cloud, ``"fit"``,
-        ``"subset"``, ``"planes"`` or ``"plane"`` (``refine="auto"``: decided by ``noise_estimate_``;
-        ``"average"``: a tuple, the degree-1 and degree-2 smoothers').
+        ``"subset"``, ``"planes"`` or ``"plane"`` (``refine="auto"``:
+        decided by ``noise_estimate_``; ``"average"``: a tuple, the
+        degree-1 and degree-2 smoothers').
     estimators_ : list of LocalTPSSmoother
         The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
         empty otherwise.
@@ -1354,7 +1360,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             scores.append(sel.score)
             if it == 0:
                 noise = _noise_estimate(sel.score, self.criterion)
-                refine = _refine_mode(self.refine, noise, spacing)
+                refine = _refine_mode(self.refine, noise, spacing, self.blend)
             # PCA frames are reliable at low noise: then one pass
             final = it == max_passes - 1 or (auto and noise <= _AUTO_NOISE_TO_SPACING * spacing)
             if not final and refine == "planes":

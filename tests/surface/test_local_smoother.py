@@ -288,7 +288,7 @@ def test_second_pass_fits_original_points(sphere_noisy):
     _, noisy = sphere_noisy
     kw = dict(n_neighbors=20, n_bootstraps=5, n_select=100, random_state=0)
     first = LocalTPSSmoother(n_passes=1, **kw).fit(noisy)
-    sm = LocalTPSSmoother(n_passes=2, **kw).fit(noisy)
+    sm = LocalTPSSmoother(n_passes=2, refine="fit", **kw).fit(noisy)
     # the kept neighborhoods are those of the first pass's smoothed cloud ...
     expect = cKDTree(first.smoothed_points_).query(first.smoothed_points_, k=20)[1]
     np.testing.assert_array_equal(np.sort(sm.neighbors_, 1), np.sort(expect, 1))

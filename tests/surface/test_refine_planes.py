@@ -114,23 +114,26 @@ def _spacing(points):
     return cKDTree(points).query(points, k=2)[0][:, 1].mean()
 
 
-@pytest.mark.parametrize("noise, mode", [(0.01, "fit"), (0.15, "fit"), (0.3, "planes")])
+@pytest.mark.parametrize("noise, mode", [(0.01, "subset"), (0.15, "subset"), (0.3, "planes")])
 def test_auto_refine_follows_the_noise_estimate(noise, mode):
     # the default: blended planes where the noise is large against the spacing
     kw = {**KW, "n_neighbors": 40}
     noisy = _sphere(600, noise=noise, seed=2)
     auto = LocalTPSSmoother(n_passes=2, **kw).fit(noisy)
     high = auto.noise_estimate_ > _local._PLANES_NOISE_TO_SPACING * _spacing(noisy)
-    assert auto.refine_ == ("planes" if high else "fit") == mode
+    assert auto.refine_ == ("planes" if high else "subset") == mode
     fixed = LocalTPSSmoother(n_passes=2, refine=mode, **kw).fit(noisy)
     np.testing.assert_array_equal(auto.smoothed_points_, fixed.smoothed_points_)
     np.testing.assert_array_equal(auto.pass_scores_, fixed.pass_scores_)
     # a given mode is kept whatever the noise
-    for mode in ("fit", "planes"):
-        assert LocalTPSSmoother(n_passes=1, refine=mode, **KW).fit(noisy).refine_ == mode
+    for given in ("fit", "planes", "plane", "subset"):
+        assert LocalTPSSmoother(n_passes=1, refine=given, **KW).fit(noisy).refine_ == given
+    # blending keeps its blended fits below the threshold
+    blended = LocalTPSSmoother(n_passes=2, blend=True, **kw).fit(noisy)
+    assert blended.refine_ == ("planes" if mode == "planes" else "fit")
 
 
-@pytest.mark.parametrize("threshold, mode", [(0.0, "planes"), (np.inf, "fit")])
+@pytest.mark.parametrize("threshold, mode", [(0.0, "planes"), (np.inf, "subset")])
 def test_auto_refine_takes_either_mode(noisy, monkeypatch, threshold, mode):
     monkeypatch.setattr(_local, "_PLANES_NOISE_TO_SPACING", threshold)
     auto = LocalTPSSmoother(n_passes=2, **KW).fit(noisy)
