@@ -378,19 +378,22 @@ def _covering_subset(neighborhoods, m):
     """
     n = len(neighborhoods)
     cover = np.full(n, -1, dtype=np.intp)
-    covered = np.zeros(n, dtype=bool)
-    fitted = []
+    covered = bytearray(n)  # one byte per point (a Python loop: fast indexing)
+    is_fitted = bytearray(n)
     for start in range(0, n, FRAME_CHUNK):
         near = neighborhoods.rows(np.arange(start, min(start + FRAME_CHUNK, n)))[:, :m]
-        for i, members in zip(range(start, start + near.shape[0]), near.tolist(), strict=True):
-            if covered[i]:
+        by = np.full(near.shape, -1, dtype=np.intp)  # the chunk's assignments
+        for r, members in enumerate(near.tolist()):
+            if covered[start + r]:
                 continue
-            fitted.append(i)
-            for j in members:
+            is_fitted[start + r] = 1
+            for c, j in enumerate(members):
                 if not covered[j]:
-                    covered[j] = True
-                    cover[j] = i
-    fitted = np.asarray(fitted, dtype=np.intp)
+                    covered[j] = 1
+                    by[r, c] = j
+        rows, cols = np.nonzero(by >= 0)
+        cover[by[rows, cols]] = start + rows
+    fitted = np.flatnonzero(np.frombuffer(is_fitted, dtype=np.uint8))
     cover[fitted] = -1
     return fitted, cover
 

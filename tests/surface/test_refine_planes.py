@@ -128,9 +128,10 @@ def test_auto_refine_follows_the_noise_estimate(noise, mode):
     # a given mode is kept whatever the noise
     for given in ("fit", "planes", "plane", "subset"):
         assert LocalTPSSmoother(n_passes=1, refine=given, **KW).fit(noisy).refine_ == given
-    # blending keeps its blended fits below the threshold
+    # blending keeps its blended fits below the threshold (its own noise estimate)
     blended = LocalTPSSmoother(n_passes=2, blend=True, **kw).fit(noisy)
-    assert blended.refine_ == ("planes" if mode == "planes" else "fit")
+    high = blended.noise_estimate_ > _local._PLANES_NOISE_TO_SPACING * _spacing(noisy)
+    assert blended.refine_ == ("planes" if high else "fit")
 
 
 @pytest.mark.parametrize("threshold, mode", [(0.0, "planes"), (np.inf, "subset")])
