@@ -40,9 +40,21 @@ def _fit(monkeypatch, points, n_threads, **params):
         {"blend": True},
         {"n_passes": 2},
         {"n_passes": 2, "refine": "planes"},
+        {"n_passes": 2, "refine": "fit"},
+        {"n_passes": 2, "refine": "subset"},
+        {"n_passes": 2, "refine": "subset", "selection": "local"},
         {"criterion": "gcv", "selection": "local"},
     ],
-    ids=["default", "blend", "two passes", "two passes, planes", "local gcv"],
+    ids=[
+        "default",
+        "blend",
+        "two passes",
+        "two passes, planes",
+        "two passes, fit",
+        "two passes, subset",
+        "two passes, subset, local",
+        "local gcv",
+    ],
 )
 def test_same_results_on_one_and_three_threads(monkeypatch, cloud, params):
     one = _fit(monkeypatch, cloud, 1, **params)
