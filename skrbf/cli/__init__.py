@@ -554,11 +554,12 @@ def _build_parser():
     )
     smooth.add_argument(
         "--refine",
-        choices=["auto", "fit", "planes"],
         default="auto",
-        help="how a pass that only gives the next pass its frames smooths: by its local "
-        "fits, or by blended PCA planes (cheaper); auto: planes when the estimated noise "
-        "is large, as LocalTPSSmoother's refine='auto' (default: auto)",
+        metavar="MODE",
+        help="how a pass that only gives the next pass its frames smooths: one of "
+        "LocalTPSSmoother's refine modes (its own fits, blended PCA planes, ...; checked "
+        "by the smoother, so the CLI offers every mode it has); auto chooses by the "
+        "estimated noise (default: auto)",
     )
     smooth.add_argument(
         "--normals",

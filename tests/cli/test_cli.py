@@ -222,7 +222,7 @@ def test_smooth_refine_planes_is_the_smoothers_option(tmp_path, capsys):
     src = tmp_path / "in.xyz"
     write_point_cloud(src, noisy)
     common = ["--neighbors", "15", "--iterations", "2", "--seed", "3"]
-    for refine in ("fit", "planes", "auto"):
+    for refine in ("fit", "planes", "plane", "auto"):
         dst = tmp_path / f"{refine}.xyz"
         assert main(["smooth", str(src), str(dst), *common, "--refine", refine]) == 0
         smoother = LocalTPSSmoother(n_neighbors=15, n_passes=2, refine=refine, random_state=3)
@@ -235,7 +235,24 @@ def test_smooth_refine_planes_is_the_smoothers_option(tmp_path, capsys):
     assert main(["smooth", str(src), str(tmp_path / "d.xyz"), *common]) == 0
     np.testing.assert_array_equal(read_point_cloud(tmp_path / "d.xyz"), expected)
     assert main(["smooth", str(src), str(tmp_path / "x.xyz"), "--refine", "pca"]) == 2
-    assert "argument --refine: invalid choice: 'pca'" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "skrbf: error: argument --refine: must be a str among" in err
+    assert "Got 'pca'" in err or "got 'pca'" in err
+
+
+def test_smooth_refine_offers_every_mode_of_the_smoother(tmp_path, capsys):
+    from skrbf.surface import LocalTPSSmoother
+
+    _, noisy = _noisy_height_field(120, seed=4)
+    src = tmp_path / "in.xyz"
+    write_point_cloud(src, noisy)
+    modes = LocalTPSSmoother._parameter_constraints["refine"][0].options
+    assert {"auto", "fit", "planes"} <= modes
+    for mode in sorted(modes):
+        dst = tmp_path / f"{mode}.xyz"
+        args = ["smooth", str(src), str(dst), "--neighbors", "12", "--iterations", "2"]
+        assert main([*args, "--refine", mode, "-q"]) == 0, mode
+        assert read_point_cloud(dst).shape == (120, 3)
 
 
 def test_smooth_bad_file(tmp_path, capsys):
