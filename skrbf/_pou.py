@@ -257,7 +257,7 @@ def _grown_size(size, dof_fraction, n_locations, n_evaluated):
 
 
 #: ``n_select="auto"``: the first number of evaluation points, the most
-#: (doubling in between, and at most half the distinct locations), how far
+#: (doubling in between, and at most a quarter of the distinct locations), how far
 #: (a factor in rho) a rival of the chosen rho must be for the choice to be
 #: unresolved, and the standard errors within which a rival's criterion
 #: counts as indistinguishable.
@@ -804,7 +804,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         mean paired difference of per-point leave-one-out losses, or GCV
         terms, below 2 standard errors: a flat criterion, as on smooth
         data), evaluate the chosen patch size again on twice as many
-        points, up to 10,000 and at most half the distinct locations.
+        points, up to 10,000 and at most a quarter of the distinct locations.
         ``cv_results_`` are those of the last evaluation (then of the
         chosen patch size only).
 
@@ -961,7 +961,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 not auto_select
                 or everything
                 or best[1].resolved
-                or 2 * n_select > min(SELECT_MAX, data.inp.centers.shape[0] / 2)
+                or 2 * n_select > min(SELECT_MAX, data.inp.centers.shape[0] / 4)
             ):
                 break
             # The subset cannot tell the chosen rho from one far from it: twice
