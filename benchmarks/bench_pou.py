@@ -233,11 +233,8 @@ def parse_variant(text):
     """``"a=1,b='x'"`` -> ``{"a": 1, "b": "x"}`` (values Python literals)."""
     import ast
 
-    out = {}
-    for item in text.split(","):
-        key, _, value = item.partition("=")
-        out[key.strip()] = ast.literal_eval(value.strip())
-    return out
+    call = ast.parse(f"f({text})", mode="eval").body
+    return {k.arg: ast.literal_eval(k.value) for k in call.keywords}
 
 
 def main(argv=None):
