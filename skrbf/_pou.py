@@ -29,6 +29,7 @@ from ._core._bootstrap import losses_per_column
 from ._core._fit import (
     MAX_QUERY_RADIUS,
     Normalization,
+    check_target_magnitude,
     check_unisolvent,
     normalize,
     rho_to_normalized,
@@ -945,11 +946,18 @@ class PartitionOfUnityTPSCV(_PoUBase):
         ValueError
             For bad input, a bad grid, a ``patch_size`` not above the number
             of polynomial terms, a patch whose points do not determine the
-            polynomial, or a criterion undefined on every grid rho (GCV on
-            the grid ``[0]``).
+            polynomial, a criterion undefined on every grid rho (GCV on
+            the grid ``[0]``), or, for the criteria that square residuals
+            (``"gcv"``, ``loss="squared"``), a largest ``|y|`` above about
+            ``1e150`` or below about ``1e-150`` (they would over- or
+            underflow; ``loss="absolute"`` works at any scale).
         """
         sizes = self._patch_sizes()
         data = _validate(self, X, y, sample_weight, [] if sizes == "auto" else sizes)
+        if self.criterion == "gcv" or (isinstance(self.loss, str) and self.loss == "squared"):
+            # These criteria square residuals of the size of y (the absolute
+            # leave-one-out error works at any scale).
+            check_target_magnitude(np.abs(data.inp.y).max(initial=0.0))
         per_patch = self.rho_selection == "per_patch"
         auto_select = isinstance(self.n_select, str)  # "auto"
         n_select = SELECT_START if auto_select else self.n_select
@@ -1088,15 +1096,19 @@ class PartitionOfUnityTPSCV(_PoUBase):
         g = slot[inp.group_of[samples]]
 
         def criteria(accs, grid):
-            return blended_criteria(
-                inp.y[samples],
-                inp.w[samples],
-                accs[0].out[g],
-                accs[1].out[g],
-                accs[2].out[:S].sum(axis=0),
-                grid,
-                self.loss,
-            )
+            # fit checked the magnitude of y for the criteria that square
+            # residuals; with the absolute loss at |y| beyond ~1e150 only the
+            # reported (unchosen) GCV column over- or underflows.
+            with np.errstate(over="ignore", under="ignore"):
+                return blended_criteria(
+                    inp.y[samples],
+                    inp.w[samples],
+                    accs[0].out[g],
+                    accs[1].out[g],
+                    accs[2].out[:S].sum(axis=0),
+                    grid,
+                    self.loss,
+                )
 
         errors = criteria(acc, rhos)
         column = CRITERIA[self.criterion].column

@@ -500,6 +500,21 @@ def test_bad_input_messages():
     assert np.all(np.isfinite(reg.predict([[1e100, -1e100]])))
 
 
+@pytest.mark.parametrize("factor", [1e200, 1e-200])
+def test_target_magnitude_for_the_squaring_criteria(factor):
+    X, y = _surface(600, seed=43)
+    kw = {"patch_size": 60, "rhos": np.geomspace(1e-5, 1e-1, 5)}
+    for extra in ({}, {"criterion": "gcv"}, {"criterion": "gcv", "loss": "absolute"}):
+        with pytest.raises(ValueError, match=r"The largest \|y\| is"):
+            PartitionOfUnityTPSCV(**kw, **extra).fit(X, y * factor)
+    # The absolute leave-one-out error is scale-free: the same choice at any scale.
+    ref = PartitionOfUnityTPSCV(**kw, loss="absolute").fit(X, y)
+    big = PartitionOfUnityTPSCV(**kw, loss="absolute").fit(X, y * factor)
+    assert big.rho_ == ref.rho_
+    assert_allclose(big.predict(X[:20]), factor * ref.predict(X[:20]), rtol=1e-9)
+    assert_allclose(big.cv_results_["loo_error"], factor * ref.cv_results_["loo_error"], rtol=1e-9)
+
+
 def test_near_duplicates_warn_not_nan():
     X, y = _surface(300, seed=24)
     X = np.vstack([X, X[:20] + 1e-13])
