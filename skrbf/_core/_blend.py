@@ -205,15 +205,44 @@ class BlendAccumulator:
         self.out = np.zeros((self.n_points,) + self.shape)
 
     def add(self, rows, W, values):
-        """Add ``W[e] * values[e]`` into ``out[rows[e]]`` for every entry ``e``."""
+        """Add ``W[e] * values[e]`` into ``out[rows[e]]`` for every entry ``e``.
+
+        The same as ``add_partial(partial(rows, W, values))``, bit for bit.
+        """
+        self.add_partial(self.partial(rows, W, values))
+
+    @staticmethod
+    def partial(rows, W, values):
+        """One chunk's sums, ``(u, sums)``: ``sums[k] = sum of W * values over rows == u[k]``.
+
+        Pure (reads nothing of an accumulator), so workers may compute the
+        chunks' sums on threads and the owner add them with
+        :meth:`add_partial`, in chunk order for the bits of :meth:`add`.
+        ``None`` for an empty chunk.
+
+        Examples
+        --------
+        >>> import numpy as np
+        >>> from skrbf._core._blend import BlendAccumulator
+        >>> part = BlendAccumulator.partial(np.array([1, 0, 1]), np.ones(3), np.arange(3.0))
+        >>> part[0].tolist(), part[1].ravel().tolist()
+        ([0, 1], [1.0, 2.0])
+        """
         rows = np.asarray(rows).reshape(-1)
         if rows.size == 0:
-            return
+            return None
         W = np.asarray(W, dtype=float).reshape(-1)
         values = np.asarray(values, dtype=float).reshape((rows.size, -1))
         u, inv = np.unique(rows, return_inverse=True)
         S = sp.csr_matrix((W, (inv.reshape(-1), np.arange(rows.size))), shape=(u.size, rows.size))
-        self.out.reshape(self.n_points, -1)[u] += S @ values
+        return u, S @ values
+
+    def add_partial(self, part):
+        """Add the sums of :meth:`partial` (``None``: nothing) into ``out``."""
+        if part is None:
+            return
+        u, sums = part
+        self.out.reshape(self.n_points, -1)[u] += sums
 
 
 def blend(rows, weights, values, n_points, *, normalized=False):

@@ -83,6 +83,26 @@ def test_blend_equals_dense_sum_and_chunking():
         sl = slice(start, start + 37)
         acc.add(rows[sl], W[sl], values[sl])
     assert_allclose(acc.out, dense, rtol=1e-13, atol=1e-15)
+    # The same chunks' partial sums computed on threads, added in chunk
+    # order: the bits of add().
+    from concurrent.futures import ThreadPoolExecutor
+
+    starts = list(range(0, rows.size, 37))
+    with ThreadPoolExecutor(3) as pool:
+        parts = list(
+            pool.map(
+                lambda a: B.BlendAccumulator.partial(
+                    rows[a : a + 37], W[a : a + 37], values[a : a + 37]
+                ),
+                starts,
+            )
+        )
+    split = B.BlendAccumulator(n, (4, 2))
+    for part in parts:
+        split.add_partial(part)
+    split.add_partial(B.BlendAccumulator.partial(rows[:0], W[:0], values[:0]))  # empty: None
+    np.testing.assert_array_equal(split.out, acc.out)
+    assert B.BlendAccumulator.partial(rows[:0], W[:0], values[:0]) is None
     assert_allclose(B.blend(rows, w, values, n), dense, rtol=1e-13, atol=1e-15)
     # Constant values blend to the constant.
     assert_allclose(B.blend(rows, w, np.full(rows.shape, 3.5), n), 3.5, rtol=1e-14)
