@@ -18,7 +18,9 @@ input's (lower is better), and the wall time, for
   blend_power="auto"``; ``blend_sizes_auto``: ``blend=True,
   blend_power="auto", neighbor_sizes=(30, 50, 100),
   neighbor_selection="auto"`` (one fit per size, and at high noise one more
-  per size on held-out points).
+  per size on held-out points); ``blend_gate``: ``blend="auto"`` (the
+  first pass's noise estimate chooses ``blend30_auto``'s setting at most
+  0.75 spacings, the default above).
 
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
 [--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
@@ -131,6 +133,10 @@ def main(argv=None):
     if "blend30_auto" in chosen:
         methods["skrbf blend k30 power auto"] = lambda P: LocalTPSSmoother(
             30, blend=True, blend_power="auto", random_state=0
+        )
+    if "blend_gate" in chosen:
+        methods["skrbf blend='auto' (gate)"] = lambda P: LocalTPSSmoother(
+            blend="auto", random_state=0
         )
     if "blend_sizes_auto" in chosen:
         methods["skrbf blend sizes+power auto"] = lambda P: LocalTPSSmoother(

@@ -31,6 +31,12 @@ Variants (``--variants``, comma-separated):
 - ``blend_heldout_powers``: for each of ``--ks``, ``blend=True`` fitted to
   the kept points as in ``blend_heldout``, and its held-out error with the
   blending weights of each power of ``--heldout-powers`` (the same fits);
+- ``gate``: ``LocalTPSSmoother(blend="auto")``: the first pass of
+  ``blend=False`` estimates the noise; at most 0.75 point spacings, the
+  cloud is smoothed by ``blend=True, blend_power="auto"`` with 30
+  neighbors, above by ``blend=False``; printed: the branch and the gate's
+  noise estimate over the spacing (``default`` and ``kK`` / ``blend_kK``
+  print their CPU seconds too, for the comparison in one process);
 - ``blend_auto``: ``LocalTPSSmoother(blend=True, neighbor_sizes=ks,
   neighbor_selection="auto")``: the sizes compared by the criterion, and
   by held-out points when the chosen fit's noise estimate exceeds 0.75
@@ -150,11 +156,14 @@ def _spec_unweighted(variant):
     raise ValueError(f"unknown variant {variant!r}")
 
 
-def _fit(cloud, blend, k, extra, weighted=False):
+def _fit(cloud, blend, k, extra, weighted=False, cpu=None):
+    """``(smoother, smoothed, wall s)``; the CPU seconds appended to ``cpu`` if given."""
     smoother = LocalTPSSmoother(n_neighbors=k, blend=blend, random_state=0, **extra)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     with _weighted_fits() if weighted else contextlib.nullcontext():
         out = smoother.fit_transform(cloud.noisy)
+    if cpu is not None:
+        cpu.append(time.process_time() - c0)
     return smoother, out, time.perf_counter() - t0
 
 
@@ -168,7 +177,7 @@ def _describe(smoother):
     deg = "/".join(map(str, np.unique(smoother.degree_)))
     own = np.mean(np.abs(smoother._pass.heights.loo)) * smoother._unit
     k = getattr(smoother, "n_neighbors_", smoother.n_neighbors)
-    power = f"w{smoother.blend_power_:g} " if smoother.blend else ""
+    power = f"w{smoother.blend_power_:g} " if smoother.blend_ else ""
     return (
         f"k{k} d{deg} p{smoother.n_passes_} {power}"
         f"r{np.median(smoother.rho_):.3g} score {smoother.pass_scores_[-1]:.4g} own LOO {own:.4g}"
@@ -294,10 +303,22 @@ def run_variant(cloud, variant, ks, extra, out=print):
     if variant == "blend_auto":
         run_auto(cloud, ks, extra, out)
         return
+    if variant == "gate":  # blend="auto": the first pass's noise estimate decides
+        cpu = []
+        smoother, pts, dt = _fit(cloud, "auto", 50, extra, cpu=cpu)
+        spacing = mean_nn_distance(cloud.noisy)
+        detail = (
+            f"cpu {cpu[0]:.1f}s blend_={smoother.blend_} gate noise "
+            f"{smoother.gate_noise_estimate_ / spacing:.3f} spacings {_describe(smoother)}"
+        )
+        out(_line(cloud.name, variant, cloud.metrics(pts), dt, detail), flush=True)
+        return
     blend, k, weighted = _spec(variant)
     if k != "auto":
-        smoother, pts, dt = _fit(cloud, blend, k, extra, weighted)
-        out(_line(cloud.name, variant, cloud.metrics(pts), dt, _describe(smoother)), flush=True)
+        cpu = []
+        smoother, pts, dt = _fit(cloud, blend, k, extra, weighted, cpu=cpu)
+        detail = f"cpu {cpu[0]:.1f}s {_describe(smoother)}"
+        out(_line(cloud.name, variant, cloud.metrics(pts), dt, detail), flush=True)
         return
     best, total = None, 0.0
     for kk in ks:

@@ -64,6 +64,19 @@ _AUTO_NOISE_TO_SPACING = 0.75
 #: many mean nearest-neighbor distances, and by the pass's fits below.
 _PLANES_NOISE_TO_SPACING = 1.1
 
+#: ``blend="auto"``'s blended branch (below ``_AUTO_NOISE_TO_SPACING``) fits
+#: this fraction of ``n_neighbors`` (30 of the default 50): each point's
+#: blended estimate combines fits reaching up to twice their radius from it.
+_AUTO_BLEND_NEIGHBOR_FRACTION = 0.6
+#: ... with the blending weights' power chosen by ``blend_power="auto"``.
+_AUTO_BLEND_POWER = "auto"
+
+
+def _auto_blend_neighbors(n_neighbors):
+    """The neighborhood size of ``blend="auto"``'s blended branch (at least 4)."""
+    return max(4, int(round(_AUTO_BLEND_NEIGHBOR_FRACTION * n_neighbors)))
+
+
 #: Default rho grid, in units of the neighborhood radius squared.
 DEFAULT_RHOS = np.concatenate([[0.0], np.geomspace(1e-3, 1e4, 22)])
 #: The criteria of the core table (:data:`skrbf._core._rho_cv.CRITERIA`) that
@@ -951,7 +964,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     store_curves : bool, default=False
         Keep the per-point criterion curves of ``"local"`` selection in
         ``curves_``.
-    blend : bool, default=False
+    blend : bool or "auto", default=False
         Instead of projecting each point onto its own fit, evaluate every
         local fit at all of its members and combine the estimates of each
         point with partition-of-unity weights (``(1 - q**2)**2``, ``q`` the
@@ -959,7 +972,18 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         rho and degree are then chosen by the exact leave-one-out error of
         the *blended* output (pooled over about ``n_select`` points in
         clusters). Needs ``selection="pooled"`` and ``criterion="loo"``.
-        :meth:`transform` still projects onto single fits.
+        :meth:`transform` still projects onto single fits. ``"auto"``
+        decides from the data: the first pass of ``blend=False`` is made
+        (neighborhoods, frames, the pooled choice) and when its noise
+        estimate is at most 0.75 mean nearest-neighbor distances (the
+        threshold of ``n_passes="auto"``) the cloud is smoothed as by
+        ``blend=True, blend_power="auto"`` with ``round(0.6 *
+        n_neighbors)`` neighbors (30 for the default 50; the ``blend_power``
+        parameter is then not used), otherwise as by ``blend=False`` (whose
+        first pass that was); ``blend_``, ``n_neighbors_`` and
+        ``gate_noise_estimate_`` say which. Not with ``neighbor_sizes`` nor
+        ``degree="average"``. Measured against ``blend=False`` in
+        :ref:`surface_benchmark`.
     blend_power : float, array-like of float or "auto", default=2.0
         With ``blend``, the partition-of-unity weights are ``(1 -
         q**2)**p`` (``p`` positive): smaller powers weigh the fits that hold
@@ -1097,7 +1121,17 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
         empty otherwise.
     n_neighbors_ : int
-        Only with ``neighbor_sizes``: the chosen neighborhood size.
+        The neighborhood size of the kept smoothing: ``n_neighbors``, the
+        chosen size with ``neighbor_sizes``, and ``round(0.6 *
+        n_neighbors)`` in ``blend="auto"``'s blended branch.
+    blend_ : bool
+        Whether the kept smoothing blends (``blend=True``, or ``"auto"``
+        below its threshold).
+    gate_noise_estimate_ : float or None
+        With ``blend="auto"``: the noise estimate of the first pass of
+        ``blend=False`` that decided ``blend_`` (world units; compared with
+        0.75 mean nearest-neighbor distances); ``None`` otherwise. In the
+        blended branch ``noise_estimate_`` is the blended smoother's own.
     neighbor_scores_ : dict of int to float
         Only with ``neighbor_sizes``: the criterion of each size (world
         units; the smallest was chosen), or, where held-out points chose
@@ -1140,7 +1174,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         "refine": [StrOptions({"auto", "fit", "plane", "planes", "subset"})],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
-        "blend": ["boolean"],
+        "blend": ["boolean", StrOptions({"auto"})],
         "blend_power": [
             StrOptions({"auto"}),
             Interval(Real, 0, None, closed="neither"),
@@ -1269,7 +1303,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
 
         ``stop``: see :func:`_select_pooled` (only the pooled choice uses it).
         """
-        if self.blend:
+        if self.blend is True:
             return _select_blended(frames, X, rhos, rng, settings)
         if self.selection == "pooled":
             return _select_pooled(frames, X, rhos, rng, settings, stop)
@@ -1320,6 +1354,18 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
             than 10 neighbors; for negative rhos, and for
             ``criterion="gcv"`` without a positive rho.
         """
+        gate = self.blend == "auto"
+        if gate and (self.neighbor_sizes is not None or self.degree == "average"):
+            raise ValueError(
+                "blend='auto' chooses between two settings of one smoother from its noise "
+                "estimate; it does not support neighbor_sizes or degree='average' (use "
+                "blend=True or False with them)."
+            )
+        if gate and self.degree == 2 and _auto_blend_neighbors(self.n_neighbors) < 10:
+            raise ValueError(
+                "blend='auto' with degree=2 blends fits of round(0.6 * n_neighbors) neighbors, "
+                f"which degree 2 needs to be at least 10: n_neighbors >= 16; got {self.n_neighbors}."
+            )
         if self.neighbor_sizes is not None:
             return self._fit_neighbor_sizes(self._check_points(points, fitting=False))
         X = self._check_points(points, fitting=True)
@@ -1330,10 +1376,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         powers = settings.blend_powers
         if self.blend and (self.selection != "pooled" or self.criterion != "loo"):
             raise ValueError(
-                "blend=True chooses rho by the blended output's exact leave-one-out error: it "
-                f"needs selection='pooled' and criterion='loo'; got selection={self.selection!r}, "
-                f"criterion={self.criterion!r}."
+                f"blend={self.blend!r} chooses rho by the blended output's exact leave-one-out "
+                "error: it needs selection='pooled' and criterion='loo'; got "
+                f"selection={self.selection!r}, criterion={self.criterion!r}."
             )
+        blend = self.blend is True  # blend="auto": the first pass is that of blend=False
         Xd, row_of, first = self._check_distinct(X)
         unit = _power_of_two_scale(Xd)  # 1.0 but for extreme extents
         Xs = Xd if unit == 1.0 else Xd / unit
@@ -1350,20 +1397,23 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 frame_points,
                 Xs,
                 self.n_neighbors,
-                member_weights=partial(_blend_weights, power=powers[0]) if self.blend else None,
+                member_weights=partial(_blend_weights, power=powers[0]) if blend else None,
             )
             stop = self._unused_choice(it, max_passes, refine, spacing)
             sel = self._select(frames, Xs, rhos, rng, settings, stop)
-            if it == 0 and self.blend and isinstance(self.blend_power, str):
+            if it == 0 and blend and isinstance(self.blend_power, str):
                 sel, settings = auto_blend_power(sel, settings, Xs)
-            if self.blend and sel.blend_power != powers[0]:
+            if blend and sel.blend_power != powers[0]:
                 frames = with_blend_totals(
                     frames, Xs, partial(_blend_weights, power=sel.blend_power)
                 )
             scores.append(sel.score)
             if it == 0:
                 noise = _noise_estimate(sel.score, self.criterion)
-                refine = _refine_mode(self.refine, noise, spacing, self.blend)
+                if gate and noise <= _AUTO_NOISE_TO_SPACING * spacing:
+                    frames = sel = None  # the blended branch starts afresh
+                    return self._fit_blended_branch(X, noise * unit)
+                refine = _refine_mode(self.refine, noise, spacing, blend)
             # PCA frames are reliable at low noise: then one pass
             final = it == max_passes - 1 or (auto and noise <= _AUTO_NOISE_TO_SPACING * spacing)
             if not final and refine == "planes":
@@ -1380,7 +1430,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                     sel,
                     Xs,
                     self.chunk_size,
-                    blend=self.blend,
+                    blend=blend,
                     full=final,
                     blend_power=sel.blend_power,
                 )
@@ -1427,8 +1477,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.pass_scores_ = world(scores)
         self.n_passes_ = len(scores)
         self.noise_estimate_ = noise * unit
-        self.blend_power_ = sel.blend_power if self.blend else powers[0]
+        self.blend_power_ = sel.blend_power if blend else powers[0]
         self.refine_ = refine
+        self.blend_ = blend
+        self.n_neighbors_ = self.n_neighbors
+        self.gate_noise_estimate_ = noise * unit if gate else None
         self.estimators_ = []
         self.n_features_in_ = 3
         # the per-point criterion curves (local selection) are only kept in curves_
@@ -1438,6 +1491,23 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self._data_scaled = Xs
         self._row_of = row_of
         self._first = first
+        return self
+
+    def _fit_blended_branch(self, X, gate_noise):
+        """``blend="auto"`` below the threshold: the fit of the blended setting.
+
+        A clone with ``blend=True``, :func:`_auto_blend_neighbors` neighbors
+        and ``blend_power=_AUTO_BLEND_POWER`` (the same ``random_state``, so
+        the same result as that smoother) fitted to ``X``; its fitted
+        attributes become this smoother's.
+        """
+        k = _auto_blend_neighbors(self.n_neighbors)
+        self._log(f"noise estimate {gate_noise:.4g} at most the threshold: blend with k={k}")
+        sub = clone(self).set_params(blend=True, n_neighbors=k, blend_power=_AUTO_BLEND_POWER)
+        sub.fit(X)
+        params = sub.get_params(deep=False)
+        self.__dict__.update({a: v for a, v in vars(sub).items() if a not in params})
+        self.gate_noise_estimate_ = gate_noise
         return self
 
     def _fit_neighbor_sizes(self, X):
@@ -1512,6 +1582,9 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.noise_estimate_ = 0.5 * (subs[0].noise_estimate_ + subs[1].noise_estimate_)
         self.blend_power_ = tuple(s.blend_power_ for s in subs)
         self.refine_ = tuple(s.refine_ for s in subs)
+        self.blend_ = bool(self.blend)
+        self.n_neighbors_ = self.n_neighbors
+        self.gate_noise_estimate_ = None
         self.estimators_ = subs
         self.n_features_in_ = 3
         return self

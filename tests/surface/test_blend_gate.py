@@ -1,0 +1,134 @@
+"""LocalTPSSmoother(blend="auto"): the first pass's noise estimate decides
+between the blended setting (``blend=True, blend_power="auto"``, 0.6 x
+``n_neighbors``) and ``blend=False`` (issue 12)."""
+
+import numpy as np
+import pytest
+
+from skrbf._core import _kernel, _multi
+from skrbf._core._spacing import mean_nn_distance
+from skrbf.datasets import add_noise, make_surface_cloud
+from skrbf.surface import LocalTPSSmoother, _frames, _local
+
+FITTED = (
+    "smoothed_points_",
+    "normals_",
+    "frame_normals_",
+    "outlier_score_",
+    "rho_",
+    "degree_",
+    "pass_scores_",
+    "noise_estimate_",
+    "blend_power_",
+    "n_passes_",
+    "refine_",
+)
+
+
+def _sphere(level, n=600):
+    clean = make_surface_cloud("sphere", n, random_state=0).points
+    return add_noise(clean, level, random_state=1)
+
+
+@pytest.fixture(scope="module")
+def low():
+    return _sphere(0.25)
+
+
+@pytest.fixture(scope="module")
+def high():
+    return _sphere(2.0)
+
+
+def _same(a, b):
+    for name in FITTED:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_array_equal(a.neighbors_, b.neighbors_)
+
+
+def test_low_noise_blends_as_the_explicit_setting(low):
+    gated = LocalTPSSmoother(blend="auto", n_select=300, random_state=0).fit(low)
+    assert gated.blend_ is True
+    assert gated.n_neighbors_ == 30
+    # the gate's estimate is that of blend=False's first pass, below the threshold
+    plain = LocalTPSSmoother(n_select=300, n_passes=1, random_state=0).fit(low)
+    assert gated.gate_noise_estimate_ == plain.noise_estimate_
+    assert gated.gate_noise_estimate_ <= _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(low)
+    explicit = LocalTPSSmoother(
+        30, blend=True, blend_power="auto", n_select=300, random_state=0
+    ).fit(low)
+    _same(gated, explicit)
+    np.testing.assert_array_equal(gated.transform(low[:40]), explicit.transform(low[:40]))
+
+
+def test_high_noise_is_blend_false(high):
+    gated = LocalTPSSmoother(blend="auto", n_select=300, random_state=0).fit(high)
+    assert gated.blend_ is False
+    assert gated.n_neighbors_ == 50
+    assert gated.gate_noise_estimate_ > _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(high)
+    assert gated.gate_noise_estimate_ == gated.noise_estimate_
+    plain = LocalTPSSmoother(n_select=300, random_state=0).fit(high)
+    assert plain.blend_ is False and plain.gate_noise_estimate_ is None
+    _same(gated, plain)
+    np.testing.assert_array_equal(gated.transform(high[:40]), plain.transform(high[:40]))
+
+
+def test_blended_branch_size_follows_n_neighbors(low):
+    gated = LocalTPSSmoother(40, blend="auto", n_select=300, random_state=0).fit(low)
+    assert gated.blend_ and gated.n_neighbors_ == 24
+    assert gated.neighbors_.shape == (low.shape[0], 24)
+    explicit = LocalTPSSmoother(
+        24, blend=True, blend_power="auto", n_select=300, random_state=0
+    ).fit(low)
+    _same(gated, explicit)
+
+
+def test_the_threshold_decides(monkeypatch, high):
+    # the same cloud on the other side of a moved threshold: the blended branch
+    monkeypatch.setattr(_local, "_AUTO_NOISE_TO_SPACING", 1e6)
+    gated = LocalTPSSmoother(blend="auto", n_select=300, random_state=0).fit(high)
+    assert gated.blend_ is True
+
+
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        ({"selection": "local"}, "needs selection='pooled'"),
+        ({"criterion": "gcv"}, "needs selection='pooled'"),
+        ({"degree": "average"}, "does not support"),
+        ({"neighbor_sizes": (20, 30)}, "does not support"),
+        ({"degree": 2, "n_neighbors": 15}, "n_neighbors >= 16"),
+    ],
+)
+def test_unsupported_settings_are_named(low, params, match):
+    with pytest.raises(ValueError, match=match):
+        LocalTPSSmoother(blend="auto", **params).fit(low)
+
+
+@pytest.mark.parametrize("value", ["yes", 1.5, None])
+def test_bad_blend_values_are_named(low, value):
+    with pytest.raises(ValueError, match="blend"):
+        LocalTPSSmoother(blend=value).fit(low)
+
+
+def _fit_on_threads(monkeypatch, points, n_threads):
+    with monkeypatch.context() as m:
+        for module in (_kernel, _multi, _local, _frames):
+            m.setattr(module, "default_n_threads", lambda: n_threads)
+        m.setattr(_multi, "FIT_BLOCK", 16)
+        m.setattr(_multi, "SELECT_BLOCK", 8)
+        m.setattr(_local, "SELECT_BLOCK", 8)
+        m.setattr(_frames, "FRAME_CHUNK", 128)
+        sm = LocalTPSSmoother(blend="auto", n_select=120, chunk_size=70, random_state=0)
+        return sm.fit(points)
+
+
+@pytest.mark.parametrize("which", ["low", "high"])
+def test_same_results_on_one_and_three_threads(monkeypatch, request, which):
+    points = request.getfixturevalue(which)
+    one = _fit_on_threads(monkeypatch, points, 1)
+    three = _fit_on_threads(monkeypatch, points, 3)
+    assert one.blend_ is three.blend_ is (which == "low")
+    _same(one, three)
+    assert one.gate_noise_estimate_ == three.gate_noise_estimate_
+    np.testing.assert_array_equal(three.transform(points[:50]), one.transform(points[:50]))
