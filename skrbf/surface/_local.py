@@ -74,7 +74,7 @@ _AUTO_BLEND_POWER = "auto"
 
 def _auto_blend_neighbors(n_neighbors):
     """The neighborhood size of ``blend="auto"``'s blended branch (at least 4)."""
-    return max(4, int(round(_AUTO_BLEND_NEIGHBOR_FRACTION * n_neighbors)))
+    return max(4, int(np.rint(_AUTO_BLEND_NEIGHBOR_FRACTION * n_neighbors)))
 
 
 #: Default rho grid, in units of the neighborhood radius squared.
@@ -1364,7 +1364,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         if gate and self.degree == 2 and _auto_blend_neighbors(self.n_neighbors) < 10:
             raise ValueError(
                 "blend='auto' with degree=2 blends fits of round(0.6 * n_neighbors) neighbors, "
-                f"which degree 2 needs to be at least 10: n_neighbors >= 16; got {self.n_neighbors}."
+                "which degree 2 needs to be at least 10: n_neighbors >= 16; got "
+                f"{self.n_neighbors}."
             )
         if self.neighbor_sizes is not None:
             return self._fit_neighbor_sizes(self._check_points(points, fitting=False))
