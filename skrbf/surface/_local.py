@@ -875,6 +875,23 @@ def _heights_at(local, coef, poly, degree, uv):
 
 
 # --------------------------------------------------------------- estimator
+def _gate_stop(stop, spacing, criterion):
+    """``blend="auto"``'s first-pass ``stop`` (:func:`_select_pooled`).
+
+    The choice of the first part of the sample is enough when its noise
+    estimate is below ``_AUTO_NOISE_TO_SPACING`` spacings by
+    ``_EARLY_MARGIN`` (the blended branch follows, and only that estimate
+    is used) or when ``stop`` (``None``, or that of ``blend=False``) says
+    so; otherwise the whole sample is scored, as by ``blend=False``.
+    """
+    low = _AUTO_NOISE_TO_SPACING * spacing / _EARLY_MARGIN
+
+    def gate_stop(score):
+        return _noise_estimate(score, criterion) <= low or (stop is not None and stop(score))
+
+    return gate_stop
+
+
 class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     """Smooth a 3-D point cloud with local thin plate spline height fields.
 
@@ -982,8 +999,11 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         parameter is then not used), otherwise as by ``blend=False`` (whose
         first pass that was); ``blend_``, ``n_neighbors_`` and
         ``gate_noise_estimate_`` say which. Not with ``neighbor_sizes`` nor
-        ``degree="average"``. Measured against ``blend=False`` in
-        :ref:`surface_benchmark`.
+        ``degree="average"``. That first pass's pooled choice stops at every
+        fourth of its sampled neighborhoods when they put the noise 15%
+        below the threshold (the blended branch follows; with at least 800
+        of them), else scores all of them as ``blend=False`` does. Measured
+        against ``blend=False`` in :ref:`surface_benchmark`.
     blend_power : float, array-like of float or "auto", default=2.0
         With ``blend``, the partition-of-unity weights are ``(1 -
         q**2)**p`` (``p`` positive): smaller powers weigh the fits that hold
@@ -1130,8 +1150,10 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     gate_noise_estimate_ : float or None
         With ``blend="auto"``: the noise estimate of the first pass of
         ``blend=False`` that decided ``blend_`` (world units; compared with
-        0.75 mean nearest-neighbor distances); ``None`` otherwise. In the
-        blended branch ``noise_estimate_`` is the blended smoother's own.
+        0.75 mean nearest-neighbor distances; in the blended branch possibly
+        from every fourth sampled neighborhood, see ``blend``); ``None``
+        otherwise. In the blended branch ``noise_estimate_`` is the blended
+        smoother's own.
     neighbor_scores_ : dict of int to float
         Only with ``neighbor_sizes``: the criterion of each size (world
         units; the smallest was chosen), or, where held-out points chose
@@ -1401,6 +1423,8 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 member_weights=partial(_blend_weights, power=powers[0]) if blend else None,
             )
             stop = self._unused_choice(it, max_passes, refine, spacing)
+            if gate and it == 0:
+                stop = _gate_stop(stop, spacing, self.criterion)
             sel = self._select(frames, Xs, rhos, rng, settings, stop)
             if it == 0 and blend and isinstance(self.blend_power, str):
                 sel, settings = auto_blend_power(sel, settings, Xs)
