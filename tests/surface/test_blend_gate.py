@@ -132,3 +132,21 @@ def test_same_results_on_one_and_three_threads(monkeypatch, request, which):
     _same(one, three)
     assert one.gate_noise_estimate_ == three.gate_noise_estimate_
     np.testing.assert_array_equal(three.transform(points[:50]), one.transform(points[:50]))
+
+
+@pytest.mark.parametrize("level, blended", [(0.25, True), (2.0, False)])
+def test_gate_on_a_quarter_of_the_sample(level, blended):
+    # 1,000 sampled neighborhoods: the gate's pooled choice may stop at a quarter
+    points = _sphere(level, n=1000)
+    gated = LocalTPSSmoother(blend="auto", n_select=None, random_state=0).fit(points)
+    assert gated.blend_ is blended
+    limit = _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(points)
+    if blended:
+        assert gated.gate_noise_estimate_ <= limit / _local._EARLY_MARGIN
+        explicit = LocalTPSSmoother(
+            30, blend=True, blend_power="auto", n_select=None, random_state=0
+        ).fit(points)
+    else:
+        assert gated.gate_noise_estimate_ > limit
+        explicit = LocalTPSSmoother(n_select=None, random_state=0).fit(points)
+    _same(gated, explicit)
