@@ -53,30 +53,14 @@ def test_blend_reduces_error(cloud):
     assert sm.degree_[0] == best[1]
 
 
-def test_blend_is_the_weighted_mean_of_independent_fits(cloud):
+def test_blend_is_the_weighted_mean_of_independent_fits(cloud, naive_blend):
     _, noisy = cloud
     noisy = noisy[:150]
     rho, k = 0.3, 12
     sm = LocalTPSSmoother(
         n_neighbors=k, rhos=[rho], degree=1, blend=True, n_passes=1, random_state=0
     ).fit(noisy)
-    frames = sm._pass.frames
-    local, idx = _frames_data(sm)
-    sums = np.zeros((150, 3))
-    weights = np.zeros(150)
-    for i in range(150):
-        L = local[i]
-        reg = ThinPlateSplineRegressor(rho=rho, degree=1)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConditioningWarning)
-            reg.fit(L[:, :2], L[:, 2])
-        d2 = ((L[:, :2] - L[0, :2]) ** 2).sum(axis=1)
-        w = (1 - d2 / d2.max()) ** 2
-        move = (reg.predict(L[:, :2]) - L[:, 2]) * frames.radius[i]
-        for m, j in enumerate(idx[i]):
-            sums[j] += w[m] * move[m] * frames.basis[i, 2]
-            weights[j] += w[m]
-    np.testing.assert_allclose(sm.smoothed_points_, noisy + sums / weights[:, None], atol=1e-9)
+    np.testing.assert_allclose(sm.smoothed_points_, naive_blend(sm, noisy, rho), atol=1e-9)
 
 
 def test_blend_with_duplicates(cloud):

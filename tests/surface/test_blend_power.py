@@ -2,20 +2,16 @@
 ``LocalTPSSmoother(blend=True)``, one candidate or several chosen by the
 blended leave-one-out criterion from the same local fits (issue 12)."""
 
-import warnings
-
 import numpy as np
 import pytest
 
-from skrbf import ThinPlateSplineRegressor
-from skrbf.exceptions import ConditioningWarning
 from skrbf.surface import LocalTPSSmoother
 from skrbf.surface._blend_power import (
     blend_power_weights,
     check_blend_powers,
     with_blend_totals,
 )
-from skrbf.surface._frames import build_frames, local_rows
+from skrbf.surface._frames import build_frames
 from skrbf.surface._local import _blend_weights
 
 
@@ -40,7 +36,7 @@ def test_weights_are_the_quartic_raised_to_half_the_power():
 
 
 @pytest.mark.parametrize("power", [0.5, 1.0])
-def test_blend_is_the_mean_of_independent_fits_with_the_power_weights(noisy, power):
+def test_blend_is_the_mean_of_independent_fits_with_the_power_weights(noisy, power, naive_blend):
     X = noisy[:150]
     rho, k = 0.3, 12
     sm = LocalTPSSmoother(
@@ -53,23 +49,7 @@ def test_blend_is_the_mean_of_independent_fits_with_the_power_weights(noisy, pow
         random_state=0,
     ).fit(X)
     assert sm.blend_power_ == power
-    frames = sm._pass.frames
-    idx, local = local_rows(frames, sm._data_scaled, np.arange(150))
-    sums = np.zeros((150, 3))
-    weights = np.zeros(150)
-    for i in range(150):
-        L = local[i]
-        reg = ThinPlateSplineRegressor(rho=rho, degree=1)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConditioningWarning)
-            reg.fit(L[:, :2], L[:, 2])
-        d2 = ((L[:, :2] - L[0, :2]) ** 2).sum(axis=1)
-        w = (1 - d2 / d2.max()) ** power
-        move = (reg.predict(L[:, :2]) - L[:, 2]) * frames.radius[i]
-        for m, j in enumerate(idx[i]):
-            sums[j] += w[m] * move[m] * frames.basis[i, 2]
-            weights[j] += w[m]
-    np.testing.assert_allclose(sm.smoothed_points_, X + sums / weights[:, None], atol=1e-9)
+    np.testing.assert_allclose(sm.smoothed_points_, naive_blend(sm, X, rho, power), atol=1e-9)
 
 
 def test_several_powers_choose_the_smallest_blended_criterion(noisy):

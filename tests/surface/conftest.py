@@ -1,0 +1,45 @@
+"""Shared references of the surface tests."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+from skrbf import ThinPlateSplineRegressor
+from skrbf.exceptions import ConditioningWarning
+from skrbf.surface._frames import local_rows
+
+
+def _naive_blend(sm, X, rho, power=2.0):
+    """``X`` smoothed by a one-pass ``blend=True`` smoother, computed naively.
+
+    Every kept neighbourhood of ``sm`` (fitted on ``X`` with ``degree=1``
+    and the one ``rho``) is fitted on its own by
+    :class:`~skrbf.ThinPlateSplineRegressor` in its frame and evaluated at
+    all of its members; each point moves by the mean of those estimates
+    with the weights ``(1 - q**2)**power`` along the frames' normals.
+    """
+    frames = sm._pass.frames
+    n = X.shape[0]
+    idx, local = local_rows(frames, sm._data_scaled, np.arange(n))
+    sums = np.zeros((n, 3))
+    weights = np.zeros(n)
+    for i in range(n):
+        L = local[i]
+        reg = ThinPlateSplineRegressor(rho=rho, degree=1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConditioningWarning)
+            reg.fit(L[:, :2], L[:, 2])
+        d2 = ((L[:, :2] - L[0, :2]) ** 2).sum(axis=1)
+        w = (1 - d2 / d2.max()) ** power
+        move = (reg.predict(L[:, :2]) - L[:, 2]) * frames.radius[i]
+        for m, j in enumerate(idx[i]):
+            sums[j] += w[m] * move[m] * frames.basis[i, 2]
+            weights[j] += w[m]
+    return X + sums / weights[:, None]
+
+
+@pytest.fixture
+def naive_blend():
+    """The naive reference of ``blend=True`` (see :func:`_naive_blend`)."""
+    return _naive_blend
