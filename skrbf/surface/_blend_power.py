@@ -59,11 +59,16 @@ def check_blend_powers(blend_power):
     ``"auto"``: :data:`AUTO_POWERS`.
 
     Raises ``TypeError`` for a non-numeric entry and ``ValueError`` for an
-    empty list or a power that is not positive and finite.
+    empty or nested list or a power that is not positive and finite.
     """
     if isinstance(blend_power, str) and blend_power == "auto":
         return AUTO_POWERS
-    values = list(np.atleast_1d(np.asarray(blend_power, dtype=object)).ravel())
+    array = np.asarray(blend_power, dtype=object)
+    if array.ndim > 1:
+        raise ValueError(
+            f"blend_power must be one number or a flat list of numbers; got {blend_power!r}."
+        )
+    values = list(np.atleast_1d(array))
     if not values:
         raise ValueError("blend_power must hold at least one power; got none.")
     out = []

@@ -99,6 +99,8 @@ def test_without_blend_the_power_is_unused(noisy):
         ([1.0, np.inf], ValueError, "positive finite"),
         (["a"], TypeError, "numbers"),
         ([True], TypeError, "numbers"),
+        ([[1.0, 2.0]], ValueError, "flat list"),
+        ([[1.0], [2.0, 3.0]], TypeError, "numbers"),
     ],
 )
 def test_bad_powers_are_named(noisy, value, error, match):
