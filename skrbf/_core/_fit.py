@@ -495,8 +495,9 @@ def check_target_magnitude(largest):
     raise ValueError(
         f"The largest |y| is {largest:.3g}: the criteria that choose rho square "
         "residuals of that size, which over- or underflow in float64. Targets up to "
-        "about 1e150 and down to about 1e-150 always work; rescale y (the fitted "
-        "spline scales with it), or fit ThinPlateSplineRegressor at a fixed rho."
+        f"about {TARGET_MAGNITUDE_LIMIT:g} and down to about {1 / TARGET_MAGNITUDE_LIMIT:g} "
+        "always work; rescale y (the fitted spline scales with it), or fit "
+        "ThinPlateSplineRegressor at a fixed rho."
     )
 
 
