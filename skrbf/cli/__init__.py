@@ -188,6 +188,26 @@ def _check_estimator_params(estimator, options):
         raise UserError(str(exc)) from None
 
 
+def _as_options(message, options):
+    """An estimator's message with ``name=value`` of its parameters as the CLI's options.
+
+    ``selection='local'`` reads ``--selection local``; ``blend=True`` reads
+    ``--blend yes`` (``_BLEND_VALUES``' words for booleans).
+    """
+    words = {v: k for k, v in _BLEND_VALUES.items() if isinstance(v, bool)}
+
+    def option(m):
+        name, value = m.group(1), m.group(2)
+        if value in ("True", "False"):
+            value = words[value == "True"]
+        return f"{options[name]} {value.strip(chr(39))}"
+
+    names = "|".join(re.escape(name) for name in options)
+    return re.sub(
+        rf"\b({names})=('[^']*'|True|False|-?\d+(?:\.\d+)?(?:e[+-]?\d+)?)", option, message
+    )
+
+
 # ------------------------------------------------------------------- commands
 _PAPER_OPTIONS = {
     "n_points": "--points",
@@ -288,6 +308,9 @@ def _print_summary(results, out):
     out("  (errors in units of h; * marks the chosen rho)")
 
 
+#: ``--blend``'s words for LocalTPSSmoother's ``blend`` values
+_BLEND_VALUES = {"yes": True, "no": False, "auto": "auto"}
+
 _SMOOTH_OPTIONS = {
     "n_neighbors": "--neighbors",
     "degree": "--degree",
@@ -296,6 +319,7 @@ _SMOOTH_OPTIONS = {
     "n_bootstraps": "--bootstraps",
     "n_passes": "--iterations",
     "refine": "--refine",
+    "blend": "--blend",
     "outlier_threshold": "--outlier-threshold",
     "random_state": "--seed",
 }
@@ -331,6 +355,8 @@ def _smooth_command(args, progress):
         random_state=args.seed,
         verbose=args.verbose,
     )
+    if args.blend is not None:
+        smoother.set_params(blend=_BLEND_VALUES[args.blend])
     if args.outlier_threshold is not None:
         if not args.remove_outliers:
             raise UserError("argument --outlier-threshold: only used with --remove-outliers")
@@ -370,8 +396,9 @@ def _smooth_command(args, progress):
     try:
         with contextlib.redirect_stdout(log) if log else contextlib.nullcontext():
             out = smoother.fit_transform(points)
-    except ValueError as exc:  # the smoother's message for data it cannot smooth
-        raise UserError(f"cannot smooth {args.input!r}: {_one_line(exc)}") from None
+    except ValueError as exc:  # the smoother's message for data or options it cannot smooth
+        message = _as_options(_one_line(exc), _SMOOTH_OPTIONS)
+        raise UserError(f"cannot smooth {args.input!r}: {message}") from None
     normals = smoother.normals_ if with_normals else None
     n_points, removed = points.shape[0], ""
     if args.remove_outliers:  # rows dropped from every column alike
@@ -560,6 +587,14 @@ def _build_parser():
         "LocalTPSSmoother's refine modes (its own fits, blended PCA planes, ...; checked "
         "by the smoother, so the CLI offers every mode it has); auto chooses by the "
         "estimated noise (default: auto)",
+    )
+    smooth.add_argument(
+        "--blend",
+        choices=sorted(_BLEND_VALUES),
+        default=None,
+        help="combine every local fit's estimates at all its points with partition-of-unity "
+        "weights (yes), project each point on its own fit (no), or decide from the estimated "
+        "noise (auto); LocalTPSSmoother's blend (default: the smoother's default)",
     )
     smooth.add_argument(
         "--normals",

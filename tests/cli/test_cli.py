@@ -255,6 +255,51 @@ def test_smooth_refine_offers_every_mode_of_the_smoother(tmp_path, capsys):
         assert read_point_cloud(dst).shape == (120, 3)
 
 
+def test_smooth_blend_is_the_smoothers_option(tmp_path, capsys):
+    from skrbf.surface import LocalTPSSmoother
+
+    _, noisy = _noisy_height_field(200, seed=5)
+    src = tmp_path / "in.xyz"
+    write_point_cloud(src, noisy)
+    common = ["--neighbors", "20", "--iterations", "1", "--seed", "1", "-q"]
+    outputs = {}
+    for word, blend in (("yes", True), ("no", False), ("auto", "auto")):
+        dst = tmp_path / f"{word}.xyz"
+        assert main(["smooth", str(src), str(dst), *common, "--blend", word]) == 0
+        smoother = LocalTPSSmoother(n_neighbors=20, n_passes=1, blend=blend, random_state=1)
+        expected = smoother.fit_transform(read_point_cloud(src))
+        outputs[word] = read_point_cloud(dst)
+        np.testing.assert_allclose(outputs[word], expected, rtol=0, atol=1e-12)
+    # blending smooths differently from projecting each point on its own fit
+    assert not np.allclose(outputs["yes"], outputs["no"], atol=1e-9)
+    # no --blend is the smoother's default
+    assert main(["smooth", str(src), str(tmp_path / "d.xyz"), *common]) == 0
+    default = LocalTPSSmoother(n_neighbors=20, n_passes=1, random_state=1)
+    np.testing.assert_allclose(
+        read_point_cloud(tmp_path / "d.xyz"),
+        default.fit_transform(read_point_cloud(src)),
+        rtol=0,
+        atol=1e-12,
+    )
+
+
+def test_smooth_blend_refusals_name_the_options(tmp_path, capsys):
+    _, noisy = _noisy_height_field(120, seed=6)
+    src, dst = tmp_path / "in.xyz", tmp_path / "out.xyz"
+    write_point_cloud(src, noisy)
+    args = ["smooth", str(src), str(dst), "--neighbors", "15", "-q"]
+    capsys.readouterr()
+    assert main([*args, "--blend", "yes", "--selection", "local"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("skrbf: error: cannot smooth")
+    assert "--blend yes" in err and "--selection pooled" in err and "got --selection local" in err
+    assert "blend=" not in err and "selection=" not in err
+    assert not dst.exists()
+    assert main([*args, "--blend", "maybe"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "argument --blend: invalid choice: 'maybe'" in err
+
+
 def test_smooth_bad_file(tmp_path, capsys):
     src = tmp_path / "in.obj"
     src.write_text("v 0 0 0\n")
