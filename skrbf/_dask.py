@@ -153,8 +153,9 @@ def _chunk_stats(x, y, w):
     out["n_pos"] = int(xp.shape[0])
     big = float(np.abs(xp).max()) if xp.size and out["finite_x"] else 0.0
     out["big"] = big
-    yp = y[pos]
-    out["big_y"] = float(np.abs(yp).max()) if yp.size and out["finite_y"] else 0.0
+    # every row, zero weights included: in memory they are kept and scored, so
+    # the criteria square their residuals too (check_target_magnitude)
+    out["big_y"] = float(np.abs(y).max()) if y.size and out["finite_y"] else 0.0
     # the column sums in units of this chunk's largest coordinate (no overflow)
     out["sum"] = (xp / big).sum(axis=0) if big > 0 else np.zeros(x.shape[1])
     # the box of the rows with positive weight (the grid of discretize)
@@ -426,8 +427,9 @@ def lowrank_problem(
     travel, and the problem is built from them on the client as in memory
     (``rows`` must then be False).
 
-    With ``check_target`` the largest ``|y|`` is checked as the criteria
-    need it (:func:`~._core._fit.check_target_magnitude`).
+    With ``check_target`` the largest ``|y|`` over all rows (zero weights
+    included, as in memory) is checked as the criteria need it
+    (:func:`~._core._fit.check_target_magnitude`).
 
     Raises
     ------

@@ -411,6 +411,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             rho in ``rhos``, or a ``cv`` with an empty test set.
         """
         self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
+        self.__dict__.pop("_largest_y", None)
         self._check_selection()
         dask = any_dask(X, y, sample_weight)
         check_discretize(self.discretize, self.n_basis, self.centers, self.criterion, dask=dask)
@@ -522,7 +523,10 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             raise ValueError(DISCRETIZE_STREAM.format(discretize=self.discretize))
         check_one_pass(self.criterion)
         X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight, reset=first)
-        check_target_magnitude(np.abs(y2).max())
+        # the largest |y| of every batch so far (all rows, zero weights included),
+        # as fit on their concatenation checks it
+        largest_y = max(0.0 if first else self._largest_y, float(np.abs(y2).max()))
+        check_target_magnitude(largest_y)
         if not first and (y2.shape[1] != prob.factor.f.shape[1] or y_1d != self._y_1d):
             raise ValueError(
                 f"y has {y2.shape[1]} target(s) but earlier batches had "
@@ -542,6 +546,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         self._search(path, self._given_rhos(), None, y_1d, True, None, stacklevel=3)
         self._stream = prob._replace(source=None)  # keep the factor, not the batch
         self._y_1d = y_1d
+        self._largest_y = largest_y
         return self
 
     def _fit_dask(self, X, y, sample_weight):

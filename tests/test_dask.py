@@ -456,3 +456,33 @@ def test_dask_discretize_equals_in_memory(client, t):
     assert _rel(got.predict(X[:200]), cref.predict(X[:200])) < 1e-10
     with pytest.raises(ValueError, match="needs the rows themselves"):
         ThinPlateSplineCV(criterion="loo", n_basis=50, discretize=30).fit(Xd, yd)
+
+
+@pytest.mark.parametrize(
+    "extreme, other",
+    [
+        pytest.param(1e200, 1.0, id="huge-on-zero-weight"),
+        pytest.param(1.0, 1e-200, id="only-zero-weight-row-is-not-tiny"),
+    ],
+)
+def test_dask_target_magnitude_over_all_rows_as_in_memory(client, extreme, other):
+    # In memory the zero-weight rows are kept (and scored), so the largest
+    # |y| is taken over all rows; Dask must refuse or accept the same data.
+    da = pytest.importorskip("dask.array")
+    X, y, w = _lowrank_data(600, seed=5)
+    y = other * y
+    w[7] = 0.0
+    y[7] = extreme  # the only row of this size has zero weight
+    cv = ThinPlateSplineCV(criterion="gcv", n_basis=30, random_state=0)
+    Xd, yd, wd = (da.from_array(a, chunks=200) for a in (X, y, w))
+    if extreme > 1.0:  # refused on both sides, with the same message
+        with pytest.raises(ValueError, match=r"largest \|y\|") as mem:
+            clone(cv).fit(X, y, sample_weight=w)
+        with pytest.raises(ValueError, match=r"largest \|y\|") as lazy:
+            _on_workers(client, lambda: clone(cv).fit(Xd, yd, sample_weight=wd))
+        assert str(lazy.value) == str(mem.value)
+    else:  # accepted on both sides: the largest |y| over all rows is 1
+        ref = clone(cv).fit(X, y, sample_weight=w)
+        got = _on_workers(client, lambda: clone(cv).fit(Xd, yd, sample_weight=wd))
+        assert got.best_index_ == ref.best_index_
+        assert _rel(got.predict(X[:50]), ref.predict(X[:50])) < 1e-10

@@ -308,6 +308,46 @@ def test_cv_partial_fit_bad_input():
         cv.partial_fit(X[:10], np.ones((10, 2)))
 
 
+def test_cv_partial_fit_checks_the_largest_target_of_all_batches_as_fit():
+    # partial_fit after batches 1..j refuses or accepts what fit on their
+    # concatenation does: the largest |y| over every row so far, zero
+    # weights included (a tiny later batch is fine after a unit-sized one)
+    X, y = data(600, seed=15)
+    rhos = np.logspace(-7, -1, 13)
+    params = dict(criterion="gcv", n_basis=30, random_state=0, rhos=rhos)
+    w = np.ones(600)
+    w[7] = 0.0
+    huge = y.copy()
+    huge[7] = 1e200  # on a zero-weight row
+    with pytest.raises(ValueError, match=r"largest \|y\|") as mem:
+        ThinPlateSplineCV(**params).fit(X, huge, sample_weight=w)
+    with pytest.raises(ValueError, match=r"largest \|y\|") as stream:
+        ThinPlateSplineCV(**params).partial_fit(X[:300], huge[:300], w[:300])
+    assert str(stream.value) == str(mem.value)
+    tiny = y.copy()
+    tiny[300:] *= 1e-200
+    ref = ThinPlateSplineCV(**params).fit(X[:300], tiny[:300])
+    C = ref.best_estimator_.centers_
+    # accepted: the largest |y| over all rows is about 1
+    ref = ThinPlateSplineCV(criterion="gcv", n_basis=30, centers=C, rhos=rhos).fit(X, tiny)
+    cv = ThinPlateSplineCV(**params).partial_fit(X[:300], tiny[:300])
+    cv.partial_fit(X[300:], tiny[300:])
+    assert cv.best_index_ == ref.best_index_
+    assert_rel(cv.predict(X[:20]), ref.predict(X[:20]), 1e-8)
+    # a tiny first batch alone is refused, as fit on it is
+    with pytest.raises(ValueError, match=r"largest \|y\|"):
+        ThinPlateSplineCV(**params).fit(X[300:], tiny[300:])
+    with pytest.raises(ValueError, match=r"largest \|y\|"):
+        ThinPlateSplineCV(**params).partial_fit(X[300:], tiny[300:])
+    # a refused batch leaves the stream as it was, and fit starts afresh
+    before = cv.predict(X[:20])
+    with pytest.raises(ValueError, match=r"largest \|y\|"):
+        cv.partial_fit(X[:10], np.full(10, 1e200))
+    np.testing.assert_array_equal(cv.predict(X[:20]), before)
+    cv.fit(X[300:], y[300:])
+    cv.partial_fit(X[300:], tiny[300:] * 0)  # all zero after a fresh start: fine
+
+
 def test_k_check_on_first_access_equals_the_eager_check():
     # k_check_ is computed when first read, from the rows drawn at fit time
     # and the generator's state after the draw: the same dict as the check
