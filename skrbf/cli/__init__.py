@@ -192,7 +192,8 @@ def _as_options(message, options):
     """An estimator's message with ``name=value`` of its parameters as the CLI's options.
 
     ``selection='local'`` reads ``--selection local``; ``blend=True`` reads
-    ``--blend yes`` (``_BLEND_VALUES``' words for booleans).
+    ``--blend yes`` (``_BLEND_VALUES``' words for booleans); ``n_neighbors >=
+    10`` reads ``--neighbors >= 10``.
     """
     words = {v: k for k, v in _BLEND_VALUES.items() if isinstance(v, bool)}
 
@@ -203,6 +204,7 @@ def _as_options(message, options):
         return f"{options[name]} {value.strip(chr(39))}"
 
     names = "|".join(re.escape(name) for name in options)
+    message = re.sub(rf"\b({names}) ?(>=|<=|>|<) ", lambda m: f"{options[m[1]]} {m[2]} ", message)
     return re.sub(
         rf"\b({names})=('[^']*'|True|False|-?\d+(?:\.\d+)?(?:e[+-]?\d+)?)", option, message
     )

@@ -185,7 +185,8 @@ def test_error_found_by_the_smoother_is_one_line(files, capsys):
     # degree=2 with k < 10 is the smoother's own rule (checked as its fit starts)
     argv = ["smooth", f"{files}/good.xyz", f"{files}/o.xyz", "--degree", "2", "--neighbors", "5"]
     assert main(argv) == 2
-    _check_one_line(capsys.readouterr().err, "degree=2 needs n_neighbors >= 10")
+    # ... reported with the options' names
+    _check_one_line(capsys.readouterr().err, "--degree 2 needs --neighbors >= 10")
     assert not (files / "o.xyz").exists()
 
 
