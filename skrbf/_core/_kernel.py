@@ -345,8 +345,9 @@ def tps_kernel_upper(X, *, weights=None, n_threads=None):
     evaluations of :func:`tps_kernel` and without a copy: it is the lower
     triangle of a C-ordered array, computed in row chunks of bounded size
     (squared distances by ``cdist``, exact differences) with reused scratch
-    buffers, threaded like :func:`tps_kernel` when large. With ``weights``
-    ``d`` the entries are ``d_i phi_ij d_j``.
+    buffers, threaded like :func:`tps_kernel` when large. The kernel is
+    :func:`tps_from_sqdist` (the one definition of ``phi``). With
+    ``weights`` ``d`` the entries are ``d_i phi_ij d_j``.
     """
     X = np.asarray(X, dtype=float)
     n = X.shape[0]
@@ -364,17 +365,17 @@ def tps_kernel_upper(X, *, weights=None, n_threads=None):
     def work(i):
         s, e = chunks[i]
         if not hasattr(scratch, "d2"):
-            scratch.d2, scratch.log = np.empty(size), np.empty(size)
+            scratch.d2, scratch.phi = np.empty(size), np.empty(size)
         d2 = scratch.d2[: (e - s) * e].reshape(e - s, e)
-        half_log = scratch.log[: (e - s) * e].reshape(e - s, e)
         cdist(X[s:e], X[:e], "sqeuclidean", out=d2)
-        np.maximum(d2, TINY_SQDIST, out=d2)
-        np.log(d2, out=half_log)
-        half_log *= 0.5
-        if weights is not None:
-            d2 *= weights[s:e, None]
-            d2 *= weights[None, :e]
-        np.multiply(d2, half_log, out=K[s:e, :e])
+        if weights is None:
+            tps_from_sqdist(d2, out=K[s:e, :e], overwrite_d2=True)
+            return
+        phi = tps_from_sqdist(
+            d2, out=scratch.phi[: (e - s) * e].reshape(e - s, e), overwrite_d2=True
+        )
+        phi *= weights[s:e, None]
+        np.multiply(phi, weights[None, :e], out=K[s:e, :e])
 
     run_chunks(work, list(range(len(chunks))), n_threads)
     return K.T
