@@ -22,10 +22,16 @@ from typing import NamedTuple
 import numpy as np
 from joblib import effective_n_jobs
 from scipy.spatial import cKDTree
-from sklearn.base import BaseEstimator, TransformerMixin, _fit_context, clone
+from sklearn.base import (
+    BaseEstimator,
+    OneToOneFeatureMixin,
+    TransformerMixin,
+    _fit_context,
+    clone,
+)
 from sklearn.utils import check_array, check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import _check_feature_names, check_is_fitted
 
 from .._core._blend import BlendAccumulator, member_weights
 from .._core._fit import group_sums
@@ -892,7 +898,7 @@ def _gate_stop(stop, spacing, criterion):
     return gate_stop
 
 
-class LocalTPSSmoother(TransformerMixin, BaseEstimator):
+class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     """Smooth a 3-D point cloud with local thin plate spline height fields.
 
     For every point: its ``n_neighbors`` nearest neighbors (scipy's
@@ -1135,8 +1141,10 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
     refine_ : str
         How the passes before the last smoothed the cloud, ``"fit"``,
         ``"subset"``, ``"planes"`` or ``"plane"`` (``refine="auto"``:
-        decided by ``noise_estimate_``; ``"average"``: a tuple, the
-        degree-1 and degree-2 smoothers').
+        decided by ``noise_estimate_``), or ``"none"`` when one pass was
+        made (``n_passes_ == 1``: no pass before the last, whatever
+        ``refine``); ``"average"``: a tuple, the degree-1 and degree-2
+        smoothers'.
     estimators_ : list of LocalTPSSmoother
         The fitted degree-1 and degree-2 smoothers of ``degree="average"``;
         empty otherwise.
@@ -1164,6 +1172,12 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         it depends on the noise estimate).
     n_features_in_ : int
         Always 3.
+    feature_names_in_ : ndarray of shape (3,)
+        The column names of the points when they were a DataFrame with
+        string column names; absent otherwise. :meth:`get_feature_names_out`
+        gives them (or ``x0, x1, x2``): the output columns are the input's,
+        so ``set_output(transform="pandas")`` makes :meth:`fit_transform` and
+        :meth:`transform` return DataFrames with the input's columns.
 
     See Also
     --------
@@ -1389,6 +1403,9 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
                 "which degree 2 needs to be at least 10: n_neighbors >= 16; got "
                 f"{self.n_neighbors}."
             )
+        # column names of a DataFrame (feature_names_in_, get_feature_names_out);
+        # removed when refitted to an array
+        _check_feature_names(self, points, reset=True)
         if self.neighbor_sizes is not None:
             return self._fit_neighbor_sizes(self._check_points(points, fitting=False))
         X = self._check_points(points, fitting=True)
@@ -1503,7 +1520,7 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         self.n_passes_ = len(scores)
         self.noise_estimate_ = noise * unit
         self.blend_power_ = sel.blend_power if blend else powers[0]
-        self.refine_ = refine
+        self.refine_ = refine if len(scores) > 1 else "none"  # no pass before the last
         self.blend_ = blend
         self.n_neighbors_ = self.n_neighbors
         self.gate_noise_estimate_ = noise * unit if gate else None
@@ -1627,7 +1644,9 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         Returns
         -------
         ndarray of shape (n_points, 3)
-            ``smoothed_points_``.
+            ``smoothed_points_`` (a copy in the container of :meth:`set_output`,
+            e.g. a DataFrame with the input's columns and index for
+            ``set_output(transform="pandas")``).
         """
         return self.fit(points).smoothed_points_
 
@@ -1660,11 +1679,16 @@ class LocalTPSSmoother(TransformerMixin, BaseEstimator):
         Returns
         -------
         ndarray of shape (n_queries, 3)
-            The projected points.
+            The projected points (in the container of :meth:`set_output`).
         """
         check_is_fitted(self, "smoothed_points_")
+        _check_feature_names(self, points, reset=False)  # warns if the columns differ
+        return self._transform(points)
+
+    def _transform(self, points):
+        """:meth:`transform` as an ndarray (the two smoothers' of ``"average"`` too)."""
         if self.estimators_:  # degree="average"
-            return 0.5 * sum(s.transform(points) for s in self.estimators_)
+            return 0.5 * sum(s._transform(points) for s in self.estimators_)
         X = self._check_points(points, fitting=False)
         frames, unit = self._pass.frames, self._unit
         _, nearest = cKDTree(self._data_points / unit).query(X / unit)

@@ -127,7 +127,7 @@ def test_auto_refine_follows_the_noise_estimate(noise, mode):
     np.testing.assert_array_equal(auto.pass_scores_, fixed.pass_scores_)
     # a given mode is kept whatever the noise
     for given in ("fit", "planes", "plane", "subset"):
-        assert LocalTPSSmoother(n_passes=1, refine=given, **KW).fit(noisy).refine_ == given
+        assert LocalTPSSmoother(n_passes=2, refine=given, **KW).fit(noisy).refine_ == given
     # blending keeps its blended fits below the threshold (its own noise estimate)
     blended = LocalTPSSmoother(n_passes=2, blend=True, **kw).fit(noisy)
     high = blended.noise_estimate_ > _local._PLANES_NOISE_TO_SPACING * _spacing(noisy)
