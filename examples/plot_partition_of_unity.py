@@ -8,7 +8,10 @@ overlapping patches, fits an exact thin plate spline on each, blends them
 with smooth weights and chooses the patch size and rho by the exact
 leave-one-out error of the *blended* surface (``patch_size="auto"``: 100
 points, then larger patches while a patch carries few effective degrees of
-freedom and the criterion improves). The figure shows the truth, the fit,
+freedom and the criterion improves beyond its noise; ``rho_selection="auto"``:
+one rho for the data, or each patch its own where that wins a cross-fitted
+leave-one-out comparison, as here, where the bumps' widths vary). The
+figure shows the truth, the fit,
 the patches' centres and supports, and the criterion along the rho path of
 every patch size tried.
 """
@@ -43,7 +46,8 @@ G = np.column_stack([a.ravel() for a in np.meshgrid(g, g)])
 truth = surface(G)
 fit = cv.predict(G)
 rmse = np.sqrt(np.mean((fit - truth) ** 2))
-print(f"{cv.n_patches_} patches of {cv.patch_size_} points, rho = {cv.rho_:.3g}")
+print(f"{cv.n_patches_} patches of {cv.patch_size_} points, rho chosen {cv.rho_selection_}")
+print(f"rho = {cv.rho_:.3g} (per patch: the median of cv.patch_rhos_)")
 print(f"fit in {seconds:.1f} s; RMSE against the truth on a 120 x 120 grid: {rmse:.4f}")
 
 # %%
@@ -67,7 +71,9 @@ for ax in axes:
 # The blended leave-one-out error along the rho path
 # --------------------------------------------------
 # One eigendecomposition per patch gives the whole path; the error is that
-# of the blended surface, exact for it (no refits).
+# of the blended surface with one rho for every patch, exact for it (no
+# refits). The dashed line is the chosen rho (with per-patch rhos, their
+# median).
 res = cv.cv_results_
 rhos = np.array(res["param_rho"], dtype=float)
 sizes = np.array(res["param_patch_size"], dtype=int)

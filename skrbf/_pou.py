@@ -199,6 +199,8 @@ class _Evaluation(NamedTuple):
     rcond: object
     patches: np.ndarray  # (Pe,) the patches decomposed (those of coef)
     resolved: bool  # the choice is told apart from every rho far from it (see choice_resolved)
+    terms: np.ndarray  # (n,) per-sample criterion terms of the chosen fit (see criterion_terms)
+    per_patch_wins: bool  # "auto": the cross-fitted per-patch rhos beat the global one
 
 
 #: ``patch_size="auto"``: the first size (at least 3 times the number of
@@ -304,10 +306,62 @@ def choice_resolved(terms, rhos, best):
     rivals = np.flatnonzero(far & finite)
     if rivals.size == 0:
         return True
-    diff = terms[:, rivals] - terms[:, [best]]
+    diff = _unit_scale(terms[:, rivals] - terms[:, [best]])
     mean = diff.mean(axis=0)
     se = diff.std(axis=0, ddof=1) / np.sqrt(n)
     return bool(np.all(mean > SELECT_Z * se))
+
+
+def criterion_terms(criterion, loss, y, w, fitted, loo, dof, rhos):
+    """Per-sample terms ``(n, R)`` whose mean over the samples is the criterion.
+
+    ``"loo"``: each sample's leave-one-out loss; ``"gcv"``: its weighted
+    squared residual over ``(1 - dof / n)**2`` (NaN at ``rho = 0``), whose
+    mean is the blended GCV. ``y`` ``(n, t)``, ``w`` ``(n,)``, ``fitted`` and
+    ``loo`` ``(n, R, t)``, ``dof`` and ``rhos`` ``(R,)``. Paired differences
+    of these terms between two fits on the same samples tell whether one
+    criterion is lower than the other by more than the samples' noise
+    (:func:`choice_resolved`, :func:`significantly_lower`).
+    """
+    if criterion == "loo":
+        return losses_per_column(loss, y, loo)
+    resid = np.square(y[:, None, :] - fitted).mean(axis=2)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        factor = np.where(rhos > 0, (1.0 - dof / y.shape[0]) ** -2, np.nan)
+    return w[:, None] * resid * factor
+
+
+def significantly_lower(terms, reference):
+    """Whether the criterion of ``terms`` is below that of ``reference`` beyond noise.
+
+    ``terms`` and ``reference`` ``(n,)``: per-sample criterion terms of two
+    fits on the same samples (:func:`criterion_terms`). True when their mean
+    paired difference ``mean(reference - terms)`` is more than
+    :data:`SELECT_Z` standard errors of that mean above zero (the test of
+    :func:`choice_resolved`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf._pou import significantly_lower
+    >>> rng = np.random.default_rng(0)
+    >>> ref = rng.uniform(size=500)
+    >>> noise = 0.05 * rng.standard_normal(500)
+    >>> significantly_lower(ref - 0.02 + noise, ref), significantly_lower(ref + noise, ref)
+    (True, False)
+    """
+    diff = np.asarray(reference, dtype=float) - np.asarray(terms, dtype=float)
+    diff = diff[np.isfinite(diff)]
+    if diff.size < 2:
+        return False
+    diff = _unit_scale(diff)
+    return bool(diff.mean() > SELECT_Z * diff.std(ddof=1) / np.sqrt(diff.size))
+
+
+def _unit_scale(a):
+    """``a`` over its largest magnitude (the z statistics are scale-free; no overflow)."""
+    top = np.abs(a).max(initial=0.0)
+    return a / top if top > 0 else a
 
 
 def _chunks(patches, per_task):
@@ -549,23 +603,27 @@ _PATCH_SIZE = """
 
 _PATCH_SIZES = """
     patch_size : "auto", int or list of int, default="auto"
-        Number of (distinct) training points each patch's exact spline is
-        fitted to (see :class:`PartitionOfUnityTPSRegressor`). A list gives
-        candidates: each is evaluated along its whole rho path on the same
-        evaluation points, and the pair ``(patch_size, rho)`` with the best
-        criterion is chosen. Larger patches approach the global spline on
-        smooth data (a size above the number of distinct points is the exact
-        spline); smaller ones follow finer detail at less cost.
-        ``"auto"``: start with 100 points (at least 3 times the polynomial's
-        terms); while the last size improved the criterion, try the size at
-        which a patch carries about 30 effective degrees of freedom (the
-        blended fit's per-point dof at its chosen rho, times the size), and
-        after a larger size improved it at least 1.6 times the last size;
-        only if at least 25% larger, at most ``sqrt(1e9 / G)`` points for
-        ``G`` distinct locations (a bounded cost: 100 at ``G >= 10**5``)
-        and 1000 (or every point: the exact spline), five sizes at most;
-        keep the best. Heavy smoothing (smooth data, much noise) so gets
-        larger patches where they are affordable, fine detail stays at 100.
+        Number of (distinct) training points each patch's exact spline is fitted
+        to (see :class:`PartitionOfUnityTPSRegressor`). A list gives candidates,
+        in increasing order: each is evaluated along its whole rho path on the
+        same evaluation points, and a larger size replaces the best so far only
+        if its criterion is lower beyond the noise of those points (the mean
+        paired difference of their per-point terms, leave-one-out losses or GCV
+        terms, more than 2 standard errors); the best so far is chosen.
+        Larger patches approach the global spline on smooth
+        data (a size above the number of distinct points is the exact spline);
+        smaller ones follow finer detail at less cost. ``"auto"``: start with
+        100 points (at least 3 times the polynomial's terms); while the last
+        size improved the criterion, try the size at which a patch carries about
+        30 effective degrees of freedom (the blended fit's per-point dof at its
+        chosen rho, times the size), and after a larger size improved it at
+        least 1.6 times the last size; only if at least 25% larger, at most
+        ``sqrt(1e9 / G)`` points for ``G`` distinct locations (a bounded cost:
+        100 at ``G >= 10**5``) and 1000 (or every point: the exact spline), five
+        sizes at most; "improved" as for a list (beyond the noise), so a gain
+        the evaluation points cannot tell from noise keeps the smaller size.
+        Heavy smoothing (smooth data, much noise) so gets larger patches where
+        they are affordable, fine detail stays at 100.
 """
 
 _SHARED_PARAMETERS = """
@@ -784,13 +842,25 @@ class PartitionOfUnityTPSCV(_PoUBase):
         Per-sample loss of the leave-one-out and training errors (GCV is
         squared by definition); the default is :class:`ThinPlateSplineCV`'s,
         and matches a choice for the smallest mean squared error.
-    rho_selection : {"global", "per_patch"}, default="global"
+    rho_selection : {"auto", "global", "per_patch"}, default="auto"
         ``"global"``: one rho for the data, by the blended criterion.
         ``"per_patch"``: each patch takes the grid rho minimising its own
         criterion (``"loo"``: its leave-one-out losses weighted by the blend
         weights of its members; ``"gcv"``: its own GCV); ``cv_results_``
         then still holds the global curves and ``best_error_`` is the
-        blended criterion of the per-patch fit.
+        blended criterion of the per-patch fit (biased low: the patches chose
+        on those losses). ``"auto"`` (``criterion="loo"``; with ``"gcv"`` it
+        is ``"global"``): ``"global"``, unless the per-patch choice wins an
+        honest comparison for the chosen patch size: each patch chooses
+        twice, on the leave-one-out losses of its members of either fold
+        (even or odd index of the distinct location), each point gets the
+        blended leave-one-out prediction at the rhos its own fold did not
+        choose, and these losses must be below the global choice's by more
+        than 2 standard errors of the mean paired difference, on the
+        evaluation points and then, when those are a subset, again on
+        every point (every patch decomposed, as ``"per_patch"``). Detail
+        or noise that varies over the domain so gets per-patch rhos, one
+        smooth surface keeps one rho.
     n_select : "auto", int or None, default="auto"
         Evaluate the criteria on at least this many training points (all
         when fewer, or ``None``): runs of 16 neighbouring k-d tree cells,
@@ -819,6 +889,8 @@ class PartitionOfUnityTPSCV(_PoUBase):
         The grid searched for the chosen patch size (units of ``X``).
     patch_size_ : int
         The chosen patch size.
+    rho_selection_ : {"global", "per_patch"}
+        How rho was chosen (``rho_selection="auto"`` decides from the data).
     cv_results_ : dict of ndarray
         Per candidate ``(patch_size, rho)`` of the last evaluation (see
         ``n_select``): ``param_patch_size``,
@@ -873,7 +945,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         ],
         "criterion": [StrOptions({"loo", "gcv"})],
         "loss": LOSS_CONSTRAINT,
-        "rho_selection": [StrOptions({"global", "per_patch"})],
+        "rho_selection": [StrOptions({"auto", "global", "per_patch"})],
         "n_select": [None, StrOptions({"auto"}), NumberInterval(Integral, 1, None, closed="left")],
     }
 
@@ -887,7 +959,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         weight="quartic",
         criterion="loo",
         loss="squared",
-        rho_selection="global",
+        rho_selection="auto",
         n_select="auto",
         n_jobs=None,
     ):
@@ -958,13 +1030,15 @@ class PartitionOfUnityTPSCV(_PoUBase):
             # These criteria square residuals of the size of y (the absolute
             # leave-one-out error works at any scale).
             check_target_magnitude(np.abs(data.inp.y).max(initial=0.0))
-        per_patch = self.rho_selection == "per_patch"
+        mode = self.rho_selection
+        if mode == "auto" and self.criterion != "loo":
+            mode = "global"  # the test compares leave-one-out losses
         auto_select = isinstance(self.n_select, str)  # "auto"
         n_select = SELECT_START if auto_select else self.n_select
         preps = {}  # the cover of each size, built once
         grow = self.patch_size == "auto"
         while True:
-            rows, best, locs, everything = self._search(data, sizes, n_select, preps, grow)
+            rows, best, locs, everything = self._search(data, sizes, n_select, preps, grow, mode)
             if (
                 not auto_select
                 or everything
@@ -977,6 +1051,16 @@ class PartitionOfUnityTPSCV(_PoUBase):
             n_select *= 2
             sizes, grow = [best[3]], False
         prep, ev, best_index_, best_size = best
+        per_patch = mode == "per_patch"
+        if mode == "auto" and ev.per_patch_wins:
+            # The cross-fitted per-patch choices beat the global rho on the
+            # evaluation points: every patch's own choice, on every point, where
+            # the test is made again (a subset's verdict is confirmed by all).
+            G = data.inp.centers.shape[0]
+            full = self._evaluate(prep, ev.rhos, np.arange(G), True, "per_patch", test=True)
+            if everything or full.per_patch_wins:
+                ev, rows, best_index_ = full, [(best_size, full)], full.best
+                locs, per_patch = np.arange(G), True
         if ev.coef is not None and ev.patches.size == prep.Xl.shape[0]:
             _warn_conditioning(ev.rcond, stacklevel=4)
             model = _model(self, prep, ev.coef, ev.poly_coef)
@@ -1006,15 +1090,16 @@ class PartitionOfUnityTPSCV(_PoUBase):
         self.patch_size_ = int(best_size)
         self.patch_rhos_ = ev.patch_rhos
         self.rho_ = float(np.median(ev.patch_rhos)) if per_patch else float(ev.rhos[ev.best])
+        self.rho_selection_ = "per_patch" if per_patch else "global"
         self.best_error_ = float(ev.error)
         self.best_score_ = -float(ev.error)
         self.n_select_ = int(locs.size)
         return self
 
-    def _search(self, data, sizes, n_select, preps, grow):
+    def _search(self, data, sizes, n_select, preps, grow, mode):
         """The criteria of every patch size on one set of evaluation points; the best."""
         G = data.inp.centers.shape[0]
-        per_patch = self.rho_selection == "per_patch"
+        per_patch = mode == "per_patch"
         locs = everything = None  # evaluation locations: one set for every patch size
         rows, best, offset = [], None, 0
         if sizes == "auto":
@@ -1030,9 +1115,11 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 sub = None if per_patch else evaluation_subset(prep.cover, prep.W, n_select)
                 locs = np.arange(G) if sub is None else sub.locations
                 everything = sub is None
-            ev = self._evaluate(prep, self._grid(prep), locs, everything)
+            ev = self._evaluate(prep, self._grid(prep), locs, everything, mode)
             rows.append((size, ev))
-            improved = best is None or ev.error < best[1].error
+            # A larger size must lower the criterion beyond the noise of the
+            # evaluation points (paired per-point terms), or the smaller stays.
+            improved = best is None or significantly_lower(ev.terms, best[1].terms)
             if improved:
                 best = (prep, ev, offset + ev.best, size)
             offset += ev.rhos.size
@@ -1056,14 +1143,20 @@ class PartitionOfUnityTPSCV(_PoUBase):
             )
         return sorted(set(int(p) for p in sizes))
 
-    def _evaluate(self, prep, rhos, locs, everything):
-        """The blended criteria of one cover along ``rhos`` at ``locs``; the choice."""
+    def _evaluate(self, prep, rhos, locs, everything, mode, test=None):
+        """The blended criteria of one cover along ``rhos`` at ``locs``; the choice.
+
+        ``mode``: ``"global"``, ``"per_patch"`` or ``"auto"`` (global). ``test``
+        (default: ``mode == "auto"``): also compare the cross-fitted per-patch
+        fit with the global choice (:func:`significantly_lower`).
+        """
         inp = prep.inp
         G = inp.centers.shape[0]
         R, t = rhos.size, inp.y.shape[1]
         P, n = prep.cover.members.shape
         m = n_polynomial_terms(prep.Xl.shape[2], self.degree)
-        per_patch = self.rho_selection == "per_patch"
+        per_patch = mode == "per_patch"
+        test = mode == "auto" if test is None else test
         patches = np.arange(P) if everything else covering_patches(prep.cover, prep.W, locs)
         # Keep the decomposed patches' splines at every rho when that fits the
         # budget (without a subset, no second pass is needed then).
@@ -1077,6 +1170,11 @@ class PartitionOfUnityTPSCV(_PoUBase):
         acc = [BlendAccumulator(S + 1, (R, t)) for _ in range(2)] + [BlendAccumulator(S + 1, (R,))]
         # The per-patch fit: each patch's values at its own rho.
         own = [BlendAccumulator(S + 1, (1, t)) for _ in range(2)] + [BlendAccumulator(S + 1, (1,))]
+        # The cross-fitted per-patch fit ("auto"): each patch's leave-one-out
+        # predictions at the rho its members of one fold choose, for the points
+        # of the other fold (fold: parity of the distinct location's index).
+        fold = np.arange(G + 1) % 2 == 1
+        cross = [BlendAccumulator(S + 1, (1, t)) for _ in range(2)]
         choice, coefs, polys, rconds = [], [], [], []
         for idx, res in _path_tasks(self, prep, patches, rhos_n, store):
             rows, W = slot[prep.cover.members[idx]], prep.W[idx]
@@ -1088,6 +1186,11 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 choice.append(j)
                 for a, v in zip(own, values, strict=True):
                     a.add(rows, W, np.take_along_axis(v, _index(j, v.ndim), axis=2))
+            if test:
+                odd = fold[prep.cover.members[idx]]
+                for a, members in zip(cross, (~odd, odd), strict=True):
+                    j = self._patch_choice(prep, idx, res, rhos, members)
+                    a.add(rows, W, np.take_along_axis(res.loo, _index(j, 4), axis=2))
             if store:
                 coefs.append(res.coef)
                 polys.append(res.poly_coef)
@@ -1113,25 +1216,42 @@ class PartitionOfUnityTPSCV(_PoUBase):
         errors = criteria(acc, rhos)
         column = CRITERIA[self.criterion].column
         best = best_index(errors[column], self.criterion)
+        y_s, w_s = inp.y[samples], inp.w[samples]
+
+        def terms(accs, grid):
+            # Per-sample terms whose mean is the criterion at each rho of grid.
+            return criterion_terms(
+                self.criterion,
+                self.loss,
+                y_s,
+                w_s,
+                accs[0].out[g],
+                accs[1].out[g],
+                accs[2].out[:S].sum(axis=0),
+                grid,
+            )
+
         resolved = True
-        if not everything and not per_patch:
-            y_s, fit_s, loo_s = inp.y[samples], acc[0].out[g], acc[1].out[g]
-            if self.criterion == "loo":
-                terms = losses_per_column(self.loss, y_s, loo_s)
-            else:  # GCV: squared residuals over (1 - dof / n)^2, whose mean is GCV / n
-                resid = np.square(y_s[:, None, :] - fit_s).mean(axis=2)
-                dof = acc[2].out[:S].sum(axis=0)
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    factor = np.where(rhos > 0, (1.0 - dof / g.size) ** -2, np.nan)
-                terms = inp.w[samples][:, None] * resid * factor
-            resolved = choice_resolved(terms, rhos, best)
+        all_terms = terms(acc, rhos) if test or not per_patch else None
         if per_patch:
             j = np.concatenate(choice)
             # GCV's "rho > 0" test: the per-patch fit interpolates only if every patch does.
-            error = float(criteria(own, np.array([rhos[j].max()]))[column][0])
+            own_grid = np.array([rhos[j].max()])
+            error = float(criteria(own, own_grid)[column][0])
+            chosen_terms = terms(own, own_grid)[:, 0]
         else:
             j = np.full(P, best)
             error = float(errors[column][best])
+            chosen_terms = all_terms[:, best]
+            if not everything:
+                resolved = choice_resolved(all_terms, rhos, best)
+        per_patch_wins = False
+        if test:
+            # Points of the odd fold see the even fold's choices and vice versa.
+            odd = fold[inp.group_of[samples]]
+            cross_loo = np.where(odd[:, None, None], cross[0].out[g], cross[1].out[g])
+            cross_terms = losses_per_column(self.loss, y_s, cross_loo)[:, 0]
+            per_patch_wins = significantly_lower(cross_terms, all_terms[:, best])
         coef = poly = rcond = None
         if store:
             jp = j[patches]
@@ -1153,16 +1273,25 @@ class PartitionOfUnityTPSCV(_PoUBase):
             rcond,
             patches,
             resolved,
+            chosen_terms,
+            per_patch_wins,
         )
 
-    def _patch_choice(self, prep, sl, res, rhos):
-        """Grid index per patch of ``sl`` by its own criterion."""
+    def _patch_choice(self, prep, sl, res, rhos, members=None):
+        """Grid index per patch of ``sl`` by its own criterion.
+
+        ``members`` ``(c, n)`` bool: the criterion of those members only
+        (leave-one-out; the cross-fitted test of ``rho_selection="auto"``).
+        """
         fitted, loo, hat = res.fitted, res.loo, res.hat
         yl = prep.yl[sl]  # (c, n, t)
         wl = np.ones(yl.shape[:2]) if prep.dl is None else prep.dl[sl] ** 2
         c, n = yl.shape[:2]
         if self.criterion == "loo":
             wt = prep.cover.weights[sl] * wl
+            if members is not None:
+                fold = wt * members
+                wt = np.where(fold.sum(axis=1, keepdims=True) > 0, fold, wt)
             L = losses_per_column(
                 self.loss, yl.reshape(c * n, -1), loo.reshape((c * n,) + loo.shape[2:])
             ).reshape(c, n, -1)

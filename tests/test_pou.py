@@ -251,7 +251,10 @@ def test_auto_n_select_doubles_while_unresolved(monkeypatch):
     X, y = _surface(4000, seed=41, noise=0.1)
     monkeypatch.setattr(_pou, "SELECT_START", 200)
     monkeypatch.setattr(_pou, "SELECT_MAX", 800)
-    fits = {n: PartitionOfUnityTPSCV(patch_size=40, n_select=n).fit(X, y) for n in (200, 400, 800)}
+    fits = {
+        n: PartitionOfUnityTPSCV(patch_size=40, n_select=n, rho_selection="global").fit(X, y)
+        for n in (200, 400, 800)
+    }
 
     def same(a, b):
         assert a.n_select_ == b.n_select_ and a.rho_ == b.rho_
@@ -627,3 +630,142 @@ def test_cv_default_grid_not_representable_is_a_clear_error(span):
     X, y = _surface(600, seed=4)
     with pytest.raises(ValueError, match="default rho grid .* rescale X, or pass rhos"):
         PartitionOfUnityTPSCV(patch_size=30).fit(X * span, y)
+
+
+# ------------------------------------- evidence-based choices (paired tests)
+def test_significantly_lower_is_a_paired_z_test():
+    from skrbf._pou import SELECT_Z, significantly_lower
+
+    rng = np.random.default_rng(50)
+    ref = rng.uniform(size=400)
+    diff = 0.01 + 0.1 * rng.standard_normal(400)
+    z = diff.mean() / (diff.std(ddof=1) / np.sqrt(400))
+    assert significantly_lower(ref - diff, ref) == (z > SELECT_Z)
+    assert significantly_lower(ref - 0.03, ref + 1e-3 * rng.standard_normal(400))
+    assert not significantly_lower(ref + 0.03, ref)  # higher, not lower
+    assert not significantly_lower(ref, ref)  # no difference at all
+    assert not significantly_lower(ref[:1] - 1.0, ref[:1])  # one sample: no evidence
+
+
+def _captured_tests(monkeypatch):
+    """The (terms, reference) pairs that fit hands to significantly_lower."""
+    calls = []
+    original = _pou.significantly_lower
+
+    def spy(terms, reference):
+        calls.append((np.array(terms), np.array(reference)))
+        return original(terms, reference)
+
+    monkeypatch.setattr(_pou, "significantly_lower", spy)
+    return calls
+
+
+def test_larger_patch_size_only_beyond_the_criterion_noise(monkeypatch):
+    rng = np.random.default_rng(40)
+    X = rng.uniform(size=(1500, 2))
+    sizes = [100, 250]
+    # Smooth data: 250-point patches lower the leave-one-out error a little, within
+    # the noise of the 1500 points' paired losses, so the smaller size stays.
+    smooth = np.sin(2 * X[:, 0]) + X[:, 1] ** 2 + 0.1 * rng.standard_normal(1500)
+    calls = _captured_tests(monkeypatch)
+    cv = PartitionOfUnityTPSCV(patch_size=sizes, rho_selection="global").fit(X, smooth)
+    loo = cv.cv_results_["loo_error"].reshape(2, -1)
+    assert loo[1].min() < loo[0].min()  # the plain minimum would take 250
+    assert cv.patch_size_ == 100 and cv.best_index_ == int(np.argmin(loo[0]))
+    ((terms, reference),) = calls  # one comparison: 250 against 100
+    assert_allclose([terms.mean(), reference.mean()], [loo[1].min(), loo[0].min()], rtol=1e-12)
+    diff = reference - terms
+    assert diff.mean() < _pou.SELECT_Z * diff.std(ddof=1) / np.sqrt(diff.size)
+    one = PartitionOfUnityTPSCV(patch_size=100, rho_selection="global").fit(X, smooth)
+    assert one.rho_ == cv.rho_
+    assert_array_equal(one.predict(X[:100]), cv.predict(X[:100]))
+    # Fine detail: the larger patches are better by far more than the noise.
+    detail = np.sin(25 * X[:, 0]) * np.cos(25 * X[:, 1]) + 0.02 * rng.standard_normal(1500)
+    cv = PartitionOfUnityTPSCV(patch_size=[30, 90], rho_selection="global").fit(X, detail)
+    loo = cv.cv_results_["loo_error"].reshape(2, -1)
+    assert cv.patch_size_ == 90 and cv.best_index_ == loo.shape[1] + int(np.argmin(loo[1]))
+    big = PartitionOfUnityTPSCV(patch_size=90, rho_selection="global").fit(X, detail)
+    assert_array_equal(big.predict(X[:100]), cv.predict(X[:100]))
+
+
+def test_auto_rho_selection_per_patch_where_the_detail_varies():
+    rng = np.random.default_rng(21)
+    X = rng.uniform(size=(2000, 2))
+
+    def f(X):  # fine detail on the left half, a plane on the right: one rho is a compromise
+        return np.where(X[:, 0] < 0.5, np.sin(30 * X[:, 0]) * np.cos(30 * X[:, 1]), X[:, 1])
+
+    y = f(X) + 0.05 * rng.standard_normal(2000)
+    auto = PartitionOfUnityTPSCV(patch_size=40).fit(X, y)
+    assert auto.rho_selection_ == "per_patch"
+    per = PartitionOfUnityTPSCV(patch_size=40, rho_selection="per_patch").fit(X, y)
+    assert_array_equal(auto.patch_rhos_, per.patch_rhos_)
+    assert auto.rho_ == per.rho_ and auto.best_error_ == per.best_error_
+    assert_array_equal(auto.cv_results_["loo_error"], per.cv_results_["loo_error"])
+    assert_array_equal(auto.predict(X[:200]), per.predict(X[:200]))
+    glob = PartitionOfUnityTPSCV(patch_size=40, rho_selection="global").fit(X, y)
+    Xt = rng.uniform(size=(2000, 2))
+    assert np.mean((auto.predict(Xt) - f(Xt)) ** 2) < np.mean((glob.predict(Xt) - f(Xt)) ** 2)
+    # One smooth surface, one noise level: one rho for the data.
+    Xs, ys = _surface(2000, seed=51, noise=0.1)
+    auto = PartitionOfUnityTPSCV(patch_size=40).fit(Xs, ys)
+    assert auto.rho_selection_ == "global"
+    glob = PartitionOfUnityTPSCV(patch_size=40, rho_selection="global").fit(Xs, ys)
+    assert auto.rho_ == glob.rho_ and np.all(auto.patch_rhos_ == glob.rho_)
+    assert_array_equal(auto.cv_results_["loo_error"], glob.cv_results_["loo_error"])
+    assert_array_equal(auto.predict(Xs[:200]), glob.predict(Xs[:200]))
+    # GCV has no leave-one-out losses to cross-fit: "auto" is "global" there.
+    gcv = PartitionOfUnityTPSCV(patch_size=40, criterion="gcv").fit(X, y)
+    assert gcv.rho_selection_ == "global"
+    assert (
+        gcv.rho_
+        == PartitionOfUnityTPSCV(patch_size=40, criterion="gcv", rho_selection="global")
+        .fit(X, y)
+        .rho_
+    )
+
+
+def test_auto_rho_selection_cross_fit_equals_naive_refits(monkeypatch):
+    X, y = _surface(45, seed=6, noise=0.2)
+    rhos = np.array([1e-4, 1e-2, 1.0])
+    calls = _captured_tests(monkeypatch)
+    cv = PartitionOfUnityTPSCV(rhos, patch_size=12, overlap=2.0, n_select=None).fit(X, y)
+    assert cv.n_patches_ > 5
+    ((cross_terms, global_terms),) = calls
+    patches = _patches_of(cv, X)
+    # fold: parity of each distinct location's index
+    fold = _pou._validate(cv, X, y, None, [12]).inp.group_of % 2 == 1
+    N, R = X.shape[0], rhos.size
+    loo_p = []  # loo_p[p][k, r]: patch p's prediction at its k-th member, left out, at rhos[r]
+    for m, _ in patches:
+        out = np.empty((m.size, R))
+        for r, rho in enumerate(rhos):
+            for k, i in enumerate(m):
+                keep = m[m != i]
+                out[k, r] = (
+                    ThinPlateSplineRegressor(rho).fit(X[keep], y[keep]).predict(X[i : i + 1])[0]
+                )
+        loo_p.append(out)
+    rows = np.concatenate([m for m, _ in patches])
+    W, _ = normalize_weights(rows, np.concatenate([v for _, v in patches]), N)
+    cross = np.zeros(N)
+    blended = np.zeros((N, R))
+    start = 0
+    for (m, v), out in zip(patches, loo_p, strict=True):
+        losses = (y[m, None] - out) ** 2
+        # each fold's choice: its members' losses weighted by the patch weights
+        choice = {
+            f: int(np.argmin((v[fold[m] == f, None] * losses[fold[m] == f]).sum(axis=0)))
+            for f in (False, True)
+        }
+        Wp = W[start : start + m.size]
+        start += m.size
+        # a point sees the choice of the other fold
+        cross[m] += Wp * out[np.arange(m.size), [choice[not fold[i]] for i in m]]
+        blended[m] += Wp[:, None] * out
+    assert_allclose(cross_terms, (y - cross) ** 2, rtol=1e-7, atol=1e-12)
+    best = int(np.argmin(((y[:, None] - blended) ** 2).mean(axis=0)))
+    assert rhos[best] == cv.rho_
+    assert_allclose(global_terms, (y - blended[:, best]) ** 2, rtol=1e-7, atol=1e-12)
+    expected = _pou.significantly_lower(cross_terms, global_terms)
+    assert cv.rho_selection_ == ("per_patch" if expected else "global")
