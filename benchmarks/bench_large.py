@@ -563,31 +563,71 @@ def bins_table(n, ks, bins_list, criteria, n_seeds=3):
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
 
 
-def _peer_fit(kind, X, y, G, param, forces=None):
-    """One timed fit + grid prediction of a peer at its oracle parameter."""
+def _peer_model(kind, X, y, param, forces=None):
+    """A peer fitted at its oracle parameter: an object with ``predict(G)``."""
     if kind == "scipy":
         from scipy.interpolate import RBFInterpolator
 
         f = RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=param)
-        return f(G)
+        return _Predictor(f)
     import warnings
 
     import verde as vd
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", FutureWarning)
-        sp = vd.Spline(damping=param, force_coords=forces).fit((X[:, 0], X[:, 1]), y)
-        return sp.predict((G[:, 0], G[:, 1]))
+        return _VerdePredictor(
+            vd.Spline(damping=param, force_coords=forces).fit((X[:, 0], X[:, 1]), y)
+        )
 
 
-def versus_table(n, peer, k, bins, criteria, repeats, states=0):
+def _verde_cv_model(X, y, forces):
+    """verde's ``SplineCV`` on ``VERDE_DAMPINGS`` (its 5-fold CV chooses the damping)."""
+    import warnings
+
+    import verde as vd
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", FutureWarning)
+        sp = vd.SplineCV(dampings=VERDE_DAMPINGS, force_coords=forces)
+        return _VerdePredictor(sp.fit((X[:, 0], X[:, 1]), y))
+
+
+class _Predictor:
+    def __init__(self, f):
+        self.f = f
+
+    def predict(self, G):
+        return self.f(G)
+
+
+class _VerdePredictor:
+    def __init__(self, sp):
+        self.sp = sp
+
+    def predict(self, G):
+        return self.sp.predict((G[:, 0], G[:, 1]))
+
+
+def _peer_fit(kind, X, y, G, param, forces=None):
+    """One fit + grid prediction of a peer at its oracle parameter."""
+    return _peer_model(kind, X, y, param, forces).predict(G)
+
+
+def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3):
     """skrbf against scipy or verde in ONE process, runs alternating.
 
     The peer's parameter is chosen with the truth first (not timed); then
-    ``repeats`` rounds of [peer, skrbf per criterion], each timed as fit +
-    prediction on the 100 x 100 grid (CPU seconds of all threads, and wall).
-    Medians are printed at the end; with ``states``, then the true RMSE over
-    that many ``random_state`` (:func:`_versus_states`).
+    ``repeats`` rounds of [peer, skrbf per criterion] (and, for verde, its
+    ``SplineCV`` in the first ``cv_repeats`` rounds: it makes 36 fits). Each
+    run is timed twice over: the issue's protocol, ``fit`` start to a fitted
+    model with rho chosen (for the peer at its oracle parameter, known to it
+    in advance; ``SplineCV`` chooses verde's damping from the data), and
+    then the prediction on the 100 x 100 grid, so that fit + predict is the
+    sum of the two (CPU seconds of all threads, and wall). The minima and
+    medians over the rounds and the peer's time over skrbf's (the speed-up)
+    are printed at the end; with ``states``, then the true RMSE over that
+    many ``random_state`` (:func:`_versus_states`).
     """
     from skrbf import ThinPlateSplineCV
 
@@ -609,31 +649,56 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0):
     ThinPlateSplineCV(n_basis=min(k, 100), criterion="gcv", discretize=bins).fit(Xw, yw)
 
     def skrbf(c):
-        cv = ThinPlateSplineCV(n_basis=k, criterion=c, random_state=SEED, discretize=bins)
-        return cv.fit(X, y).predict(G)
+        return ThinPlateSplineCV(n_basis=k, criterion=c, random_state=SEED, discretize=bins).fit(
+            X, y
+        )
 
-    runs = {label: [], **{f"skrbf {c.upper()}": [] for c in criteria}}
-    jobs = [(label, lambda: _peer_fit(peer, X, y, G, best, forces))]
-    jobs += [(f"skrbf {c.upper()}", lambda c=c: skrbf(c)) for c in criteria]
-    print(f"# N={n}: {label} at its oracle parameter {best:g} (chosen with the truth) vs")
+    jobs = [(label, lambda: _peer_model(peer, X, y, best, forces), repeats)]
+    if peer == "verde" and cv_repeats:
+        jobs.append(("verde SplineCV 200 forces", lambda: _verde_cv_model(X, y, forces),
+                     min(cv_repeats, repeats)))  # fmt: skip
+    jobs += [(f"skrbf {c.upper()}", lambda c=c: skrbf(c), repeats) for c in criteria]
+    runs = {name: [] for name, _, _ in jobs}
+    print(f"# N={n}: {label} at its oracle parameter {best:g} (chosen with the truth, so known")
+    print("#   to it in advance) vs")
     print(f"#   skrbf ThinPlateSplineCV(n_basis={k}, discretize={bins}), rho by the criterion")
-    print("# each run: fit + prediction on the 100 x 100 grid, in this one process, alternating")
+    if peer == "verde" and cv_repeats:
+        print(f"#   (verde SplineCV: damping by its 5-fold CV over {len(VERDE_DAMPINGS)} values,"
+              f" in the first {min(cv_repeats, repeats)} rounds)")  # fmt: skip
+    print("# each run, in this one process, alternating: fit (start to fitted model with rho")
+    print("#   chosen), then prediction on the 100 x 100 grid; cpu s = all threads")
     print(f"# load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     for r in range(repeats):
         line = []
-        for name, fn in jobs:
+        for name, fit, rounds in jobs:
+            if r >= rounds:
+                continue
             t0, c0 = time.perf_counter(), time.process_time()
-            pred = fn()
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-            runs[name].append((wall, cpu, rmse(pred, truth)))
-            line.append(f"{name}: {cpu:.2f} cpu s / {wall:.2f} s")
+            model = fit()
+            t1, c1 = time.perf_counter(), time.process_time()
+            pred = model.predict(G)
+            t2, c2 = time.perf_counter(), time.process_time()
+            runs[name].append((c1 - c0, t1 - t0, c2 - c0, t2 - t0, rmse(pred, truth)))
+            line.append(f"{name}: fit {c1 - c0:.3f} cpu s / {t1 - t0:.3f} s, "
+                        f"+predict {c2 - c0:.3f} / {t2 - t0:.3f}")  # fmt: skip
         print(f"# run {r + 1}: " + "; ".join(line) + f"; load {os.getloadavg()[0]:.1f}", flush=True)
-    print(f"{'method':<28} {'median s':>9} {'median cpu s':>12} {'cpu ratio':>9} {'true RMSE':>10}")
-    base = np.median([c for _, c, _ in runs[label]])
+    base = np.array(runs[label])
+    print(f"# {'':<27} {'-------------- fit (issue protocol) --------------':>50}"
+          f"  {'------------------ fit + predict ------------------':>51}")  # fmt: skip
+    head = f"{'min cpu':>8} {'med cpu':>8} {'med s':>7} {'x cpu':>6} {'x min':>6} {'x s':>6}"
+    print(f"{'method':<29} {head}   {head}  {'true RMSE':>10}")
     for name, vals in runs.items():
-        wall = np.median([v[0] for v in vals])
-        cpu = np.median([v[1] for v in vals])
-        print(f"{name:<28} {wall:9.2f} {cpu:12.2f} {cpu / base:9.2f} {vals[0][2]:10.5f}")
+        v = np.array(vals)
+        cols = []
+        for c, w in ((0, 1), (2, 3)):
+            med_c, med_w, min_c = np.median(v[:, c]), np.median(v[:, w]), v[:, c].min()
+            cols.append(
+                f"{min_c:8.3f} {med_c:8.3f} {med_w:7.3f} {np.median(base[:, c]) / med_c:6.2f} "
+                f"{base[:, c].min() / min_c:6.2f} {np.median(base[:, w]) / med_w:6.2f}"
+            )
+        print(f"{name:<29} {cols[0]}   {cols[1]}  {v[0, 4]:10.5f}")
+    print(f"# x cpu / x min / x s: {label}'s median CPU / minimum CPU / median wall seconds")
+    print("#   over this row's (above 1: this row is faster)")
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     if states:
         _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states)
@@ -734,6 +799,10 @@ def main(argv=None):
         "--versus-states", type=int, default=0,
         help="then the true RMSE over this many random_state (centres, verde's forces)",
     )  # fmt: skip
+    parser.add_argument(
+        "--versus-cv-repeats", type=int, default=3,
+        help="rounds of --versus with verde's SplineCV (36 fits each; 0: none)",
+    )  # fmt: skip
     parser.add_argument("--parts-k", type=int, help="n_basis of --parts (default: the rule)")
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -750,7 +819,7 @@ def main(argv=None):
         vb = None if vb == "none" else (vb if vb == "auto" else int(vb))
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
         versus_table(n, peer, args.versus_k or recommended_k(n), vb, args.criteria, args.repeats,
-                     args.versus_states)  # fmt: skip
+                     args.versus_states, args.versus_cv_repeats)  # fmt: skip
         return
     if args.parts:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")

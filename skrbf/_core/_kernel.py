@@ -383,7 +383,7 @@ def tps_kernel_upper(X, *, weights=None, n_threads=None):
 
 #: Scratch bytes of one block of :func:`_evaluate_chunk` (two such arrays:
 #: they stay in cache, where the whole chunk's kernel would not).
-_EVAL_BLOCK_BYTES = 2**20
+_EVAL_BLOCK_BYTES = 2**19
 #: :func:`evaluate_tps` splits the queries into at least this many chunks
 #: (fixed by the number of queries, never by the threads) so that the
 #: threads share even a small evaluation ...

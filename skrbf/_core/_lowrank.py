@@ -123,8 +123,10 @@ __all__ = [
 #: largest is a near-duplicate-centre artefact, not a smooth direction.
 _EIG_DROP = 1e-13
 #: Scratch bytes of one block of the fused kernel evaluation in
-#: :func:`design_rows` (two such arrays per thread: they stay in cache).
-_BLOCK_BYTES = 2 * 2**20
+#: :func:`design_rows` (two such arrays per thread: they stay in the core's
+#: L2 cache; 512 KiB made the design of 200 candidates 14% faster than 2 MiB,
+#: of 300 9%, with the same rounding to 1e-15).
+_BLOCK_BYTES = 2**19
 #: Number of independent TSQR accumulators (fixed, so the result does not
 #: depend on the number of threads).
 _N_GROUPS = 4
@@ -231,10 +233,16 @@ def make_basis(Cn, powers, n_basis=None):
 def _make_basis(Cn, powers, n_basis):
     n_c = Cn.shape[0]
     m = powers.shape[0]
-    P = polynomial_matrix(Cn, powers)
-    Q, _ = linalg.qr(P, mode="full", check_finite=False)
-    Q2 = Q[:, m:]
-    G = Q2.T @ tps_kernel(Cn) @ Q2
+    # Q = [Q1, Q2] of the QR factorisation of P, kept as its m Householder
+    # reflectors: Q^T K Q (and Q2 U below) by applying them, O(m n_c^2),
+    # instead of forming Q2 and two GEMMs with it (O(n_c^3), 9x the time
+    # at n_c = 200); the same matrices to rounding
+    reflectors, tau, _, info = lapack.dgeqrf(polynomial_matrix(Cn, powers))
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise RuntimeError(f"LAPACK dgeqrf failed (info={info}).")
+    # tps_kernel is exactly symmetric: its transpose is the F-ordered kernel
+    G = _apply_q(reflectors, tau, _apply_q(reflectors, tau, tps_kernel(Cn).T, "L", "T"), "R", "N")
+    G = G[m:, m:]
     G = 0.5 * (G + G.T)
     e, U = linalg.eigh(G, driver="evd", check_finite=False)  # divide and conquer: fastest
     e, U = e[::-1], U[:, ::-1]
@@ -252,7 +260,18 @@ def _make_basis(Cn, powers, n_basis):
             stacklevel=4,
         )
         e, U = e[keep], U[:, keep]
-    return Basis(np.ascontiguousarray(Cn), Q2 @ U, e, powers)
+    QU = np.zeros((n_c, U.shape[1]), order="F")
+    QU[m:] = U
+    return Basis(np.ascontiguousarray(Cn), _apply_q(reflectors, tau, QU, "L", "N"), e, powers)
+
+
+def _apply_q(reflectors, tau, C, side, trans):
+    """``Q^T C``, ``Q C``, ``C Q`` ... of ``dgeqrf``'s reflectors, overwriting F-ordered ``C``."""
+    n = C.shape[1] if side == "L" else C.shape[0]
+    out, _, info = lapack.dormqr(side, trans, reflectors, tau, C, max(1, 64 * n), overwrite_c=1)
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise RuntimeError(f"LAPACK dormqr failed (info={info}).")
+    return out
 
 
 def design_rows(basis, Xc, out=None):
