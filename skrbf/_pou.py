@@ -1182,14 +1182,14 @@ class PartitionOfUnityTPSCV(_PoUBase):
             for a, v in zip(acc, values, strict=True):
                 a.add(rows, W, v)
             if per_patch:
-                j = self._patch_choice(prep, idx, res, rhos)
+                (j,) = self._patch_choice(prep, idx, res, rhos)
                 choice.append(j)
                 for a, v in zip(own, values, strict=True):
                     a.add(rows, W, np.take_along_axis(v, _index(j, v.ndim), axis=2))
             if test:
                 odd = fold[prep.cover.members[idx]]
-                for a, members in zip(cross, (~odd, odd), strict=True):
-                    j = self._patch_choice(prep, idx, res, rhos, members)
+                folds = self._patch_choice(prep, idx, res, rhos, (~odd, odd))
+                for a, j in zip(cross, folds, strict=True):
                     a.add(rows, W, np.take_along_axis(res.loo, _index(j, 4), axis=2))
             if store:
                 coefs.append(res.coef)
@@ -1277,11 +1277,13 @@ class PartitionOfUnityTPSCV(_PoUBase):
             per_patch_wins,
         )
 
-    def _patch_choice(self, prep, sl, res, rhos, members=None):
-        """Grid index per patch of ``sl`` by its own criterion.
+    def _patch_choice(self, prep, sl, res, rhos, folds=(None,)):
+        """Grid index per patch of ``sl`` by its own criterion, one per fold.
 
-        ``members`` ``(c, n)`` bool: the criterion of those members only
-        (leave-one-out; the cross-fitted test of ``rho_selection="auto"``).
+        ``folds``: ``None`` (every member) or ``(c, n)`` bool masks, the
+        criterion of those members only (leave-one-out; the cross-fitted test
+        of ``rho_selection="auto"``; a patch with no member in the fold uses
+        every member).
         """
         fitted, loo, hat = res.fitted, res.loo, res.hat
         yl = prep.yl[sl]  # (c, n, t)
@@ -1289,18 +1291,22 @@ class PartitionOfUnityTPSCV(_PoUBase):
         c, n = yl.shape[:2]
         if self.criterion == "loo":
             wt = prep.cover.weights[sl] * wl
-            if members is not None:
-                fold = wt * members
-                wt = np.where(fold.sum(axis=1, keepdims=True) > 0, fold, wt)
             L = losses_per_column(
                 self.loss, yl.reshape(c * n, -1), loo.reshape((c * n,) + loo.shape[2:])
             ).reshape(c, n, -1)
-            score = np.einsum("cn,cnr->cr", wt, L) / wt.sum(axis=1, keepdims=True)
+            out = []
+            for members in folds:
+                wf = wt
+                if members is not None:
+                    fold = wt * members
+                    wf = np.where(fold.sum(axis=1, keepdims=True) > 0, fold, wt)
+                score = np.einsum("cn,cnr->cr", wf, L) / wf.sum(axis=1, keepdims=True)
+                out.append(np.argmin(np.where(np.isnan(score), np.inf, score), axis=1))
+            return out
         else:
             resid = yl[:, :, None, :] - fitted
             rss = np.einsum("cn,cnrt->cr", wl, resid * resid) / yl.shape[2]
             trace = hat.sum(axis=1)
             with np.errstate(divide="ignore", invalid="ignore"):
                 score = np.where(rhos[None, :] > 0, n * rss / (n - trace) ** 2, np.nan)
-        score = np.where(np.isnan(score), np.inf, score)
-        return np.argmin(score, axis=1)
+        return [np.argmin(np.where(np.isnan(score), np.inf, score), axis=1)]
