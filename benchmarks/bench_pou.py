@@ -20,7 +20,9 @@ Methods; ``time`` is ``fit`` + ``predict`` of the 10,000 held-out points,
 scipy's local mode costs per query, the patch fits per training point:
 
 - ``pou``: ``PartitionOfUnityTPSCV()`` with its defaults, patch size and rho
-  chosen from the data (blended exact leave-one-out); ``pou size=s``: the
+  chosen from the data (blended exact leave-one-out; one rho, or per-patch
+  rhos where ``rho_selection="auto"`` takes them: the notes then give their
+  median); ``pou size=s``: the
   same with ``patch_size=s`` fixed (``--fixed 100``); ``pou <variant>``:
   with the parameters of ``--variants "loss='absolute'" degree=2,overlap=3``;
 - ``scipy``: ``RBFInterpolator(kernel="thin_plate_spline", neighbors=50,
@@ -152,6 +154,8 @@ def run_pou(X, y, Xt, ft, **kw):
 
     t, pred, est = timed(lambda: PartitionOfUnityTPSCV(**kw), X, y, Xt)
     extra = f"P={est.n_patches_}, patch={est.patch_size_}, rho={est.rho_:.3g}"
+    if est.rho_selection_ == "per_patch":
+        extra += " (per-patch median)"
     return t, rmse(pred, ft), extra
 
 

@@ -199,7 +199,6 @@ class _Evaluation(NamedTuple):
     rcond: object
     patches: np.ndarray  # (Pe,) the patches decomposed (those of coef)
     resolved: bool  # the choice is told apart from every rho far from it (see choice_resolved)
-    terms: np.ndarray  # (n,) per-sample criterion terms of the chosen fit (see criterion_terms)
     per_patch_wins: bool  # "auto": the cross-fitted per-patch rhos beat the global one
 
 
@@ -606,10 +605,8 @@ _PATCH_SIZES = """
         Number of (distinct) training points each patch's exact spline is fitted
         to (see :class:`PartitionOfUnityTPSRegressor`). A list gives candidates,
         in increasing order: each is evaluated along its whole rho path on the
-        same evaluation points, and a larger size replaces the best so far only
-        if its criterion is lower beyond the noise of those points (the mean
-        paired difference of their per-point terms, leave-one-out losses or GCV
-        terms, more than 2 standard errors); the best so far is chosen.
+        same evaluation points, and the pair ``(patch_size, rho)`` with the
+        best criterion is chosen.
         Larger patches approach the global spline on smooth
         data (a size above the number of distinct points is the exact spline);
         smaller ones follow finer detail at less cost. ``"auto"``: start with
@@ -620,8 +617,7 @@ _PATCH_SIZES = """
         least 1.6 times the last size; only if at least 25% larger, at most
         ``sqrt(1e9 / G)`` points for ``G`` distinct locations (a bounded cost:
         100 at ``G >= 10**5``) and 1000 (or every point: the exact spline), five
-        sizes at most; "improved" as for a list (beyond the noise), so a gain
-        the evaluation points cannot tell from noise keeps the smaller size.
+        sizes at most; keep the best.
         Heavy smoothing (smooth data, much noise) so gets larger patches where
         they are affordable, fine detail stays at 100.
 """
@@ -1117,9 +1113,9 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 everything = sub is None
             ev = self._evaluate(prep, self._grid(prep), locs, everything, mode)
             rows.append((size, ev))
-            # A larger size must lower the criterion beyond the noise of the
-            # evaluation points (paired per-point terms), or the smaller stays.
-            improved = best is None or significantly_lower(ev.terms, best[1].terms)
+            # The lower criterion wins (a larger size whose gain is within the
+            # noise of a subset is often right on smooth data: see local_n).
+            improved = best is None or ev.error < best[1].error
             if improved:
                 best = (prep, ev, offset + ev.best, size)
             offset += ev.rhos.size
@@ -1232,17 +1228,15 @@ class PartitionOfUnityTPSCV(_PoUBase):
             )
 
         resolved = True
-        all_terms = terms(acc, rhos) if test or not per_patch else None
+        all_terms = terms(acc, rhos) if test or not (per_patch or everything) else None
         if per_patch:
             j = np.concatenate(choice)
             # GCV's "rho > 0" test: the per-patch fit interpolates only if every patch does.
             own_grid = np.array([rhos[j].max()])
             error = float(criteria(own, own_grid)[column][0])
-            chosen_terms = terms(own, own_grid)[:, 0]
         else:
             j = np.full(P, best)
             error = float(errors[column][best])
-            chosen_terms = all_terms[:, best]
             if not everything:
                 resolved = choice_resolved(all_terms, rhos, best)
         per_patch_wins = False
@@ -1273,7 +1267,6 @@ class PartitionOfUnityTPSCV(_PoUBase):
             rcond,
             patches,
             resolved,
-            chosen_terms,
             per_patch_wins,
         )
 

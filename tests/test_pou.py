@@ -660,34 +660,6 @@ def _captured_tests(monkeypatch):
     return calls
 
 
-def test_larger_patch_size_only_beyond_the_criterion_noise(monkeypatch):
-    rng = np.random.default_rng(40)
-    X = rng.uniform(size=(1500, 2))
-    sizes = [100, 250]
-    # Smooth data: 250-point patches lower the leave-one-out error a little, within
-    # the noise of the 1500 points' paired losses, so the smaller size stays.
-    smooth = np.sin(2 * X[:, 0]) + X[:, 1] ** 2 + 0.1 * rng.standard_normal(1500)
-    calls = _captured_tests(monkeypatch)
-    cv = PartitionOfUnityTPSCV(patch_size=sizes, rho_selection="global").fit(X, smooth)
-    loo = cv.cv_results_["loo_error"].reshape(2, -1)
-    assert loo[1].min() < loo[0].min()  # the plain minimum would take 250
-    assert cv.patch_size_ == 100 and cv.best_index_ == int(np.argmin(loo[0]))
-    ((terms, reference),) = calls  # one comparison: 250 against 100
-    assert_allclose([terms.mean(), reference.mean()], [loo[1].min(), loo[0].min()], rtol=1e-12)
-    diff = reference - terms
-    assert diff.mean() < _pou.SELECT_Z * diff.std(ddof=1) / np.sqrt(diff.size)
-    one = PartitionOfUnityTPSCV(patch_size=100, rho_selection="global").fit(X, smooth)
-    assert one.rho_ == cv.rho_
-    assert_array_equal(one.predict(X[:100]), cv.predict(X[:100]))
-    # Fine detail: the larger patches are better by far more than the noise.
-    detail = np.sin(25 * X[:, 0]) * np.cos(25 * X[:, 1]) + 0.02 * rng.standard_normal(1500)
-    cv = PartitionOfUnityTPSCV(patch_size=[30, 90], rho_selection="global").fit(X, detail)
-    loo = cv.cv_results_["loo_error"].reshape(2, -1)
-    assert cv.patch_size_ == 90 and cv.best_index_ == loo.shape[1] + int(np.argmin(loo[1]))
-    big = PartitionOfUnityTPSCV(patch_size=90, rho_selection="global").fit(X, detail)
-    assert_array_equal(big.predict(X[:100]), cv.predict(X[:100]))
-
-
 def test_auto_rho_selection_per_patch_where_the_detail_varies():
     rng = np.random.default_rng(21)
     X = rng.uniform(size=(2000, 2))
