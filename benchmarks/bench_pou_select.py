@@ -22,7 +22,9 @@ more while the choice is unresolved), ``2500`` (runs of
 ``EVAL_RUN_CELLS`` cells), and ``n_select:group`` with ``group`` the cells
 per run, ``n_select:group:m`` with the runs at the middles of the
 segments of the tree order (``2500:32:m``: the previous default; without
-``:m`` at offsets varying by the golden ratio, the library's rule).
+``:m`` at offsets varying by the golden ratio, the library's rule);
+``global`` or ``global:<variant>``: that variant with
+``rho_selection="global"`` (the default ``"auto"`` may take per-patch rhos).
 
 Run: ``python benchmarks/bench_pou_select.py --sizes 20000 50000 100000 200000``
 (``--data bumps3 fbm5 ...``, ``--variants 2500:32 2500``).
@@ -94,6 +96,10 @@ def make(name, n, seed=11):
 
 def fit(variant, X, y, Xt, ft):
     spread = "golden"
+    kw = {}
+    if variant.startswith("global"):  # "global" or "global:<variant>": one rho for the data
+        kw["rho_selection"] = "global"
+        variant = variant.partition(":")[2] or "auto"
     if variant in ("None", "auto"):
         n_select, group = None if variant == "None" else "auto", EVAL_RUN_CELLS
     elif ":" in variant:
@@ -106,12 +112,12 @@ def fit(variant, X, y, Xt, ft):
     pou_mod.evaluation_subset = functools.partial(evaluation_subset, group=group, spread=spread)
     try:
         c0 = time.process_time()
-        est = PartitionOfUnityTPSCV(n_select=n_select).fit(X, y)
+        est = PartitionOfUnityTPSCV(n_select=n_select, **kw).fit(X, y)
         cpu = time.process_time() - c0
     finally:
         pou_mod.evaluation_subset = evaluation_subset
     e = float(np.sqrt(np.mean((est.predict(Xt) - ft) ** 2)))
-    return est.patch_size_, est.rho_, e, cpu, est.n_select_
+    return est.patch_size_, est.rho_, e, cpu, est.n_select_, est.rho_selection_
 
 
 def main(argv=None):
@@ -128,7 +134,7 @@ def main(argv=None):
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
     print(
         f"{'data':11s} {'N':>7s} {'variant':9s} {'size':>5s} {'rho':>9s} {'RMSE':>9s} "
-        f"{'/None':>6s} {'CPU s':>6s} {'/None':>6s} {'n_eval':>7s}"
+        f"{'/None':>6s} {'CPU s':>6s} {'/None':>6s} {'n_eval':>7s} {'rho':6s}"
     )
     summary = {v: [] for v in args.variants}
     for n in args.sizes:
@@ -139,11 +145,11 @@ def main(argv=None):
                 res[v] = fit(v, X, y, Xt, ft)
             ref = res["None"]
             for v in ["None", *args.variants]:
-                s, r, e, c, k = res[v]
+                s, r, e, c, k, how = res[v]
                 same = "" if v == "None" or (s, r) == ref[:2] else " *"
                 print(
                     f"{name:11s} {n:7d} {v:9s} {s:5d} {r:9.3g} {e:9.5f} {e / ref[2]:6.3f} "
-                    f"{c:6.2f} {c / ref[3]:6.2f} {k:7d}{same}",
+                    f"{c:6.2f} {c / ref[3]:6.2f} {k:7d} {how[:6]:6s}{same}",
                     flush=True,
                 )
                 if v != "None":
