@@ -269,6 +269,77 @@ def run_auto(cloud, ks, extra, out=print):
     out(_line(cloud.name, "blend_auto", cloud.metrics(pts), dt, detail), flush=True)
 
 
+def _along(moves_fn, X, held, ref):
+    """Mean ``|(f(x) - x) . r|`` of the held-out points: the move along the reference."""
+    return float(np.abs(np.einsum("ij,ij->i", moves_fn(X[held]) - X[held], ref)).mean())
+
+
+def run_evidence(cloud, extra, out=print):
+    """``evidence``: the unblended default and the blended candidate, judged without truth.
+
+    Both candidates (``LocalTPSSmoother()`` and ``blend=True, blend_power="auto",
+    n_neighbors=30``) are fitted to all points (their truth ratio, for reference, and
+    their own criteria: the unblended own-fit LOO and pass score, the blended LOO) and to
+    the kept 90% (held-out errors: along the reference directions on the blended surface
+    of the fits, and for the unblended one also through ``transform``).
+    """
+    X = cloud.noisy
+    spacing = mean_nn_distance(X)
+    held = held_out_split(X.shape[0], HELD_OUT_FRACTION, 0)
+    ref = reference_directions(X[~held], X[held], 50)
+    cands = {
+        "plain": dict(n_neighbors=50),
+        "blend30": dict(n_neighbors=30, blend=True, blend_power="auto"),
+    }
+    cells = []
+    for name, params in cands.items():
+        t0, c0 = time.perf_counter(), time.process_time()
+        sm = LocalTPSSmoother(random_state=0, **params, **extra).fit(X)
+        cpu = time.process_time() - c0
+        m = cloud.metrics(sm.smoothed_points_)
+        own = np.mean(np.abs(sm._pass.heights.loo)) * sm._unit
+        kk = max(4, round(params["n_neighbors"] * (1 - HELD_OUT_FRACTION)))
+        c1 = time.process_time()
+        sub = LocalTPSSmoother(random_state=0, **{**params, "n_neighbors": kk}, **extra)
+        sub.fit(X[~held])
+        ho = held_out_error(sub, X[held], ref)
+        ho_common = held_out_error(sub, X[held])
+        ho_tr = _along(sub.transform, X, held, ref)
+        cpu_ho = time.process_time() - c1
+        cells.append(
+            f"{name}: ratio {m['surface']:.3f} cpu {cpu:.1f}+{cpu_ho:.1f}s score "
+            f"{sm.pass_scores_[-1]:.5g} ownLOO {own:.5g} noise/sp "
+            f"{sm.noise_estimate_ / spacing:.3f} p{sm.n_passes_} held {ho:.5g} "
+            f"common {ho_common:.5g} transform {ho_tr:.5g}"
+        )
+        print(f"  {cloud.name} {cells[-1]} ({time.perf_counter() - t0:.0f} s)", flush=True)
+    out(f"{cloud.name:<24} evidence  " + " | ".join(cells), flush=True)
+
+
+def run_evidence_held(cloud, extra, out=print):
+    """``evidence_held``: the held-out distances of ``blend="held_out"``'s two candidates.
+
+    The same fits as ``LocalTPSSmoother(blend="held_out")`` makes to the kept points
+    (:func:`skrbf.surface._blend_choice.blend_held_out_lengths`); printed: each
+    candidate's mean and root-mean-square distance over the points both cover, and the
+    paired mean of the squared differences (unblended minus blended) over its standard
+    error.
+    """
+    from skrbf.surface._blend_choice import blend_held_out_lengths
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    lengths, both = blend_held_out_lengths(LocalTPSSmoother(random_state=0, **extra), cloud.noisy)
+    a, b = lengths[False][both], lengths[True][both]
+    diff = a**2 - b**2
+    z = diff.mean() / (diff.std(ddof=1) / np.sqrt(diff.size))
+    detail = (
+        f"mean {a.mean():.6g} / {b.mean():.6g}, rms {np.sqrt(np.mean(a**2)):.6g} / "
+        f"{np.sqrt(np.mean(b**2)):.6g} (unblended / blended), paired z {z:.2f}, "
+        f"{both.sum()} points, cpu {time.process_time() - c0:.1f}s"
+    )
+    out(f"{cloud.name:<24} evidence_held {time.perf_counter() - t0:6.1f}s  {detail}", flush=True)
+
+
 def jet_smooth(points, k, chunk=2000):
     """Each point projected onto the least-squares quadric of its ``k`` nearest (PCA frame)."""
     _, idx_all = cKDTree(points).query(points, k=k)
@@ -302,6 +373,12 @@ def run_variant(cloud, variant, ks, extra, out=print):
         return
     if variant == "blend_auto":
         run_auto(cloud, ks, extra, out)
+        return
+    if variant == "evidence_held":
+        run_evidence_held(cloud, extra, out)
+        return
+    if variant == "evidence":
+        run_evidence(cloud, extra, out)
         return
     if variant == "gate":  # blend="auto": the first pass's noise estimate decides
         cpu = []

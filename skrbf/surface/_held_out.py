@@ -41,6 +41,7 @@ __all__ = [
     "blended_moves_at",
     "fit_neighbor_sizes_held_out",
     "held_out_error",
+    "held_out_lengths",
     "held_out_scores",
     "held_out_split",
     "reference_directions",
@@ -212,12 +213,15 @@ def held_out_split(n_points, fraction, random_state):
     return mask
 
 
-def held_out_error(fitted, points, direction=None):
-    """Mean ``|t|`` (world units) of ``points`` over the blended surface of ``fitted``.
+def held_out_lengths(fitted, points, direction=None):
+    """``(lengths, covered)``: each point's distance ``|t|`` to the blended surface of ``fitted``.
 
     ``fitted``: a fitted :class:`~._local.LocalTPSSmoother` (one smoother,
-    not ``degree="average"``) that did not see ``points``. Raises
-    ``ValueError`` if no point is covered by a patch.
+    not ``degree="average"``) that did not see ``points``; the rest as
+    :func:`blended_moves_at` (blended with ``fitted.blend_power_``).
+    ``lengths`` ``(m,)`` in world units (0 where no patch covers the point;
+    computed in the smoother's scaling, then multiplied back, so they stay
+    finite for extreme extents); ``covered`` ``(m,)`` bool.
     """
     from ._local import _heights_at
 
@@ -233,9 +237,20 @@ def held_out_error(fitted, points, direction=None):
         direction,
         fitted.blend_power_,
     )
+    return np.linalg.norm(moves, axis=1) * unit, covered
+
+
+def held_out_error(fitted, points, direction=None):
+    """Mean ``|t|`` (world units) of ``points`` over the blended surface of ``fitted``.
+
+    ``fitted``: a fitted :class:`~._local.LocalTPSSmoother` (one smoother,
+    not ``degree="average"``) that did not see ``points``. Raises
+    ``ValueError`` if no point is covered by a patch.
+    """
+    lengths, covered = held_out_lengths(fitted, points, direction)
     if not covered.any():
         raise ValueError("no held-out point lies within a fitted patch.")
-    return float(np.linalg.norm(moves[covered], axis=1).mean() * unit)
+    return float(lengths[covered].mean())
 
 
 def held_out_scores(smoother, X, sizes, fraction=0.1):

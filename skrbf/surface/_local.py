@@ -49,6 +49,7 @@ from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteri
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
+from ._blend_choice import fit_blend_held_out
 from ._blend_power import (
     auto_blend_power,
     blend_power_weights,
@@ -1010,6 +1011,17 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         below the threshold (the blended branch follows; with at least 800
         of them), else scores all of them as ``blend=False`` does. Measured
         against ``blend=False`` in :ref:`surface_benchmark`.
+        ``"held_out"`` decides by evidence instead of a threshold: the same
+        two settings (``blend=False`` with ``n_neighbors``, ``blend=True,
+        blend_power="auto"`` with ``round(0.6 * n_neighbors)``) are each
+        fitted, with 0.9 times their neighbors, to 90% of the distinct
+        points (10% held out of everything, drawn from ``random_state``),
+        and the one whose blended surface is nearer the held-out points
+        (root-mean-square distance along the PCA normal of each held-out
+        point's ``n_neighbors`` nearest kept points) is fitted to all
+        points; ``blend_``, ``n_neighbors_`` and ``blend_scores_`` say which
+        and why. Costs the two fits to 90% and the chosen one. Not with
+        ``neighbor_sizes`` nor ``degree="average"``.
     blend_power : float, array-like of float or "auto", default=2.0
         With ``blend``, the partition-of-unity weights are ``(1 -
         q**2)**p`` (``p`` positive): smaller powers weigh the fits that hold
@@ -1162,6 +1174,10 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         from every fourth sampled neighborhood, see ``blend``); ``None``
         otherwise. In the blended branch ``noise_estimate_`` is the blended
         smoother's own.
+    blend_scores_ : dict of bool to float
+        Only with ``blend="held_out"``: the held-out error of the
+        unblended (``False``) and the blended (``True``) candidate (world
+        units; the smaller was kept, a tie keeps ``False``).
     neighbor_scores_ : dict of int to float
         Only with ``neighbor_sizes``: the criterion of each size (world
         units; the smallest was chosen), or, where held-out points chose
@@ -1210,7 +1226,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         "refine": [StrOptions({"auto", "fit", "plane", "planes", "subset"})],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
-        "blend": ["boolean", StrOptions({"auto"})],
+        "blend": ["boolean", StrOptions({"auto", "held_out"})],
         "blend_power": [
             StrOptions({"auto"}),
             Interval(Real, 0, None, closed="neither"),
@@ -1406,6 +1422,8 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         # column names of a DataFrame (feature_names_in_, get_feature_names_out);
         # removed when refitted to an array
         _check_feature_names(self, points, reset=True)
+        if self.blend == "held_out":
+            return self._fit_blend_held_out(self._check_points(points, fitting=True))
         if self.neighbor_sizes is not None:
             return self._fit_neighbor_sizes(self._check_points(points, fitting=False))
         X = self._check_points(points, fitting=True)
@@ -1550,6 +1568,33 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         params = sub.get_params(deep=False)
         self.__dict__.update({a: v for a, v in vars(sub).items() if a not in params})
         self.gate_noise_estimate_ = gate_noise
+        return self
+
+    def _fit_blend_held_out(self, X):
+        """``blend="held_out"``: the candidate nearer the held-out points, fitted to ``X``."""
+        if self.neighbor_sizes is not None or self.degree == "average":
+            raise ValueError(
+                "blend='held_out' compares two settings of one smoother on held-out points; "
+                "it does not support neighbor_sizes or degree='average' (use blend=True or "
+                "False with them)."
+            )
+        if self.selection != "pooled" or self.criterion != "loo":
+            raise ValueError(
+                "blend='held_out' compares blend=True, which chooses rho by the blended "
+                "output's exact leave-one-out error: it needs selection='pooled' and "
+                f"criterion='loo'; got selection={self.selection!r}, "
+                f"criterion={self.criterion!r}."
+            )
+        if self.degree == 2 and _auto_blend_neighbors(self.n_neighbors) < 10:
+            raise ValueError(
+                "blend='held_out' with degree=2 blends fits of round(0.6 * n_neighbors) "
+                "neighbors, which degree 2 needs to be at least 10: n_neighbors >= 16; got "
+                f"{self.n_neighbors}."
+            )
+        best, scores = fit_blend_held_out(self, X)
+        params = best.get_params(deep=False)
+        self.__dict__.update({a: v for a, v in vars(best).items() if a not in params})
+        self.blend_scores_ = scores
         return self
 
     def _fit_neighbor_sizes(self, X):

@@ -1,0 +1,113 @@
+"""``blend="held_out"``: blend or not, chosen by the error of held-out points.
+
+:class:`~._local.LocalTPSSmoother` has two candidate smoothings of one
+cloud: the unblended one (``blend=False`` with ``n_neighbors``: each point
+projected onto its own fit) and the blended one (``blend=True,
+blend_power="auto"`` with ``round(0.6 * n_neighbors)`` neighbors: every fit
+evaluated at all of its members, the estimates combined with
+partition-of-unity weights). Which is better depends on the cloud (measured
+in :ref:`surface_benchmark`), and their own criteria cannot decide it: the
+blended leave-one-out error leaves a point out of the fits but not out of
+the neighborhoods and frames, so it favors the smaller blended
+neighborhoods at every noise level, rightly or not.
+
+Held-out points decide instead (:mod:`._held_out`): a random part of the
+distinct points (``HELD_OUT_FRACTION``, drawn from ``random_state``) is left
+out of everything; each candidate, with ``0.9`` times its neighbors (the
+same extent at the kept density), is fitted to the others, and each
+held-out point's distance to the blended surface of those fits is measured
+along one reference direction per point (the PCA normal of its
+``n_neighbors`` nearest kept points, the same for both candidates). The
+candidate with the smaller root-mean-square distance over the points that
+both cover is fitted to all points and kept. No ground truth enters; the
+cost is the two fits to the kept points and the chosen one to all.
+"""
+
+import numpy as np
+from sklearn.base import clone
+
+from .._core._fit import normalize
+from ._held_out import (
+    HELD_OUT_FRACTION,
+    held_out_lengths,
+    held_out_split,
+    reference_directions,
+)
+
+__all__ = ["blend_candidates", "blend_held_out_lengths", "fit_blend_held_out"]
+
+
+def blend_candidates(smoother):
+    """``{False: params, True: params}``: the two settings ``blend="held_out"`` compares.
+
+    The parameters to set on a clone of ``smoother``: ``blend=False``
+    (``n_neighbors`` as given) and ``blend=True, blend_power="auto"`` with
+    ``round(0.6 * n_neighbors)`` neighbors (as ``blend="auto"``'s blended
+    branch).
+    """
+    from ._local import _AUTO_BLEND_POWER, _auto_blend_neighbors
+
+    return {
+        False: {"blend": False},
+        True: {
+            "blend": True,
+            "blend_power": _AUTO_BLEND_POWER,
+            "n_neighbors": _auto_blend_neighbors(smoother.n_neighbors),
+        },
+    }
+
+
+def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION):
+    """Each candidate's held-out distances: ``({False: lengths, True: lengths}, both)``.
+
+    ``round(fraction * n)`` distinct points of ``X`` are held out (drawn
+    from ``smoother.random_state``); each candidate of
+    :func:`blend_candidates`, with ``round(0.9 k)`` neighbors, is fitted to
+    the others, and ``lengths`` ``(m,)`` are the held-out points' distances
+    to the blended surface of its fits along the reference directions
+    (:func:`~._held_out.held_out_lengths`, world units); ``both`` ``(m,)``:
+    the points that both candidates' patches cover.
+    """
+    from ._local import _distinct_points
+
+    Xd = _distinct_points(X)[0]
+    held = held_out_split(Xd.shape[0], fraction, smoother.random_state)
+    # PCA normals do not change under a shift and an isotropic scale; in
+    # normalized coordinates the k-d tree's distances cannot overflow
+    Xn = normalize(Xd).apply(Xd)
+    direction = reference_directions(Xn[~held], Xn[held], smoother.n_neighbors)
+    lengths, both = {}, np.ones(int(held.sum()), dtype=bool)
+    for blend, params in blend_candidates(smoother).items():
+        k = params.get("n_neighbors", smoother.n_neighbors)
+        kk = max(4, round(k * (1.0 - fraction)))
+        sub = clone(smoother).set_params(**{**params, "n_neighbors": kk})
+        lengths[blend], covered = held_out_lengths(sub.fit(Xd[~held]), Xd[held], direction)
+        both &= covered
+    if not both.any():
+        raise ValueError("no held-out point lies within a fitted patch of both candidates.")
+    return lengths, both
+
+
+def _rms(lengths):
+    """Root-mean-square of ``lengths``, computed in units of their largest (no overflow)."""
+    top = lengths.max()
+    if top == 0.0:
+        return 0.0
+    return float(top * np.sqrt(np.mean(np.square(lengths / top))))
+
+
+def fit_blend_held_out(smoother, X, fraction=HELD_OUT_FRACTION):
+    """The candidate with the smaller held-out error, fitted to all of ``X``.
+
+    Returns ``(fitted, scores)``: the fitted clone and ``{False: rms,
+    True: rms}``, each candidate's root-mean-square held-out distance over
+    the points both cover (world units). A tie keeps ``blend=False``.
+    """
+    lengths, both = blend_held_out_lengths(smoother, X, fraction)
+    scores = {blend: _rms(v[both]) for blend, v in lengths.items()}
+    blend = scores[True] < scores[False]
+    smoother._log(
+        f"held-out error: {scores[False]:.6g} unblended, {scores[True]:.6g} blended: blend={blend}"
+    )
+    params = blend_candidates(smoother)[blend]
+    return clone(smoother).set_params(**params).fit(X), scores

@@ -1,0 +1,140 @@
+"""LocalTPSSmoother(blend="held_out"): blend or not, chosen by held-out points
+(skrbf/surface/_blend_choice.py, issue 12)."""
+
+import numpy as np
+import pytest
+from sklearn.base import clone
+
+from skrbf._core._fit import normalize
+from skrbf.datasets import add_noise, make_surface_cloud
+from skrbf.surface import LocalTPSSmoother
+from skrbf.surface._blend_choice import blend_candidates, blend_held_out_lengths
+from skrbf.surface._held_out import held_out_lengths, held_out_split, reference_directions
+
+FITTED = (
+    "smoothed_points_",
+    "normals_",
+    "frame_normals_",
+    "outlier_score_",
+    "outlier_mask_",
+    "rho_",
+    "degree_",
+    "pass_scores_",
+    "noise_estimate_",
+    "blend_power_",
+    "n_passes_",
+    "refine_",
+    "blend_",
+    "n_neighbors_",
+)
+
+
+def _cloud(kind, level=0.25, n=600):
+    shape = make_surface_cloud(kind, n, random_state=0)
+    return shape, add_noise(shape.points, level, random_state=1)
+
+
+@pytest.fixture(scope="module")
+def torus():
+    # 600 points on the torus: 50 neighbours reach around the tube, the
+    # blended 30-neighbour fits do not
+    return _cloud("torus")
+
+
+@pytest.fixture(scope="module")
+def cap():
+    return _cloud("cap")
+
+
+def _same(a, b):
+    for name in FITTED:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    np.testing.assert_array_equal(a.neighbors_, b.neighbors_)
+
+
+def _rms(v):
+    return float(np.sqrt(np.mean(v**2)))
+
+
+@pytest.mark.parametrize("which, blended", [("torus", True), ("cap", False)])
+def test_the_choice_flips_and_equals_the_explicit_setting(request, which, blended):
+    shape, X = request.getfixturevalue(which)
+    chosen = LocalTPSSmoother(blend="held_out", n_select=200, random_state=0).fit(X)
+    assert chosen.blend_ is blended
+    assert chosen.n_neighbors_ == (30 if blended else 50)
+    scores = chosen.blend_scores_
+    assert set(scores) == {False, True}
+    assert (scores[True] < scores[False]) is blended
+    # the kept smoothing is that of the explicit setting
+    explicit = LocalTPSSmoother(
+        **{"n_select": 200, "random_state": 0, **blend_candidates(chosen)[blended]}
+    ).fit(X)
+    assert explicit.blend is blended
+    _same(chosen, explicit)
+    np.testing.assert_array_equal(chosen.transform(X[:30]), explicit.transform(X[:30]))
+    # ... and the ground truth agrees with the held-out points here
+    other = LocalTPSSmoother(
+        **{"n_select": 200, "random_state": 0, **blend_candidates(chosen)[not blended]}
+    ).fit(X)
+    kept = shape.distance(chosen.smoothed_points_).mean()
+    assert kept < shape.distance(other.smoothed_points_).mean()
+
+
+def test_scores_are_the_held_out_rms_of_each_candidate(cap):
+    # an independent assembly of the comparison from the held-out helpers
+    _, X = cap
+    smoother = LocalTPSSmoother(blend="held_out", n_select=200, random_state=0)
+    held = held_out_split(X.shape[0], 0.1, 0)
+    Xn = normalize(X).apply(X)
+    direction = reference_directions(Xn[~held], Xn[held], 50)
+    out, both = {}, np.ones(held.sum(), dtype=bool)
+    for blend, k, extra in ((False, 45, {}), (True, 27, {"blend_power": "auto"})):
+        sub = LocalTPSSmoother(k, blend=blend, n_select=200, random_state=0, **extra)
+        out[blend], covered = held_out_lengths(sub.fit(X[~held]), X[held], direction)
+        both &= covered
+    lengths, both_b = blend_held_out_lengths(smoother, X)
+    np.testing.assert_array_equal(both_b, both)
+    for blend in (False, True):
+        np.testing.assert_allclose(lengths[blend], out[blend], rtol=1e-12)
+    fitted = clone(smoother).fit(X)
+    for blend in (False, True):
+        assert fitted.blend_scores_[blend] == pytest.approx(_rms(out[blend][both]), rel=1e-12)
+
+
+def test_candidates_follow_n_neighbors():
+    cands = blend_candidates(LocalTPSSmoother(40))
+    assert cands[False] == {"blend": False}
+    assert cands[True] == {"blend": True, "blend_power": "auto", "n_neighbors": 24}
+
+
+@pytest.mark.parametrize("which", ["torus", "cap"])
+def test_normals_and_outliers_on_both_branches(request, which):
+    _, X = request.getfixturevalue(which)
+    chosen = LocalTPSSmoother(blend="held_out", n_select=200, random_state=0).fit(X)
+    # gradient normals: unit, on the side of the consistently oriented frames
+    np.testing.assert_allclose(np.linalg.norm(chosen.normals_, axis=1), 1.0)
+    assert (np.einsum("ij,ij->i", chosen.normals_, chosen.frame_normals_) > 0).all()
+    # points pushed along their normal by ~15 noise deviations are flagged
+    rng = np.random.default_rng(3)
+    far = rng.choice(X.shape[0], 6, replace=False)
+    pushed = X.copy()
+    pushed[far] += chosen.normals_[far] * rng.choice([-1, 1], 6)[:, None] * 0.2
+    again = LocalTPSSmoother(blend="held_out", n_select=200, random_state=0).fit(pushed)
+    assert again.blend_ is chosen.blend_
+    assert again.outlier_mask_[far].all()
+    assert again.outlier_mask_.sum() <= 3 * far.size
+
+
+@pytest.mark.parametrize(
+    "params, match",
+    [
+        ({"selection": "local"}, "needs selection='pooled'"),
+        ({"criterion": "gcv"}, "needs selection='pooled'"),
+        ({"degree": "average"}, "does not support"),
+        ({"neighbor_sizes": (20, 30)}, "does not support"),
+        ({"degree": 2, "n_neighbors": 15}, "n_neighbors >= 16"),
+    ],
+)
+def test_unsupported_settings_are_named(cap, params, match):
+    with pytest.raises(ValueError, match=match):
+        LocalTPSSmoother(blend="held_out", **params).fit(cap[1])
