@@ -20,7 +20,8 @@ input's (lower is better), and the wall time, for
   neighbor_selection="auto"`` (one fit per size, and at high noise one more
   per size on held-out points); ``blend_gate``: ``blend="auto"`` (the
   first pass's noise estimate chooses ``blend30_auto``'s setting at most
-  0.75 spacings, the default above).
+  0.75 spacings, the default above); ``blend_held_out``: ``blend="held_out"``
+  (the same two settings, the one nearer 10% held-out points kept).
 
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
 [--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
@@ -138,6 +139,10 @@ def main(argv=None):
         methods["skrbf blend='auto' (gate)"] = lambda P: LocalTPSSmoother(
             blend="auto", random_state=0
         )
+    if "blend_held_out" in chosen:
+        methods["skrbf blend='held_out'"] = lambda P: LocalTPSSmoother(
+            blend="held_out", random_state=0
+        )
     if "blend_sizes_auto" in chosen:
         methods["skrbf blend sizes+power auto"] = lambda P: LocalTPSSmoother(
             blend=True,
@@ -169,7 +174,9 @@ def main(argv=None):
             ratio = distance_to_mesh(out_pts[keep], V, F).mean() / base
             deg = "avg" if smoother.estimators_ else "/".join(map(str, np.unique(smoother.degree_)))
             rho = "" if smoother.estimators_ else f" r{np.median(smoother.rho_):.3g}"
-            rows.setdefault(name, []).append((ratio, name, f"d{deg} p{smoother.n_passes_}{rho}"))
+            kind = f"k{smoother.n_neighbors_}{'b' if smoother.blend_ is True else ''} "
+            detail = f"{kind}d{deg} p{smoother.n_passes_}{rho}"
+            rows.setdefault(name, []).append((ratio, name, detail))
             if args.normals:
                 cells = []
                 for nrm in (smoother.normals_, smoother.frame_normals_):
@@ -212,8 +219,8 @@ def main(argv=None):
         print(f"{name:<34}" + "".join(f"{c:>34}" for c in cells))
     print(
         "(ratio of mean distance to the clean surface, smoothed / noisy; wall time (s), "
-        "CPU time of all threads (c) and its ratio to the PCA plane projection's; degree, "
-        "passes, rho)"
+        "CPU time of all threads (c) and its ratio to the PCA plane projection's; neighbours "
+        "(b: blended), degree, passes, rho)"
     )
     if normal_rows:
         print("\nnormal angle error vs the clean mesh: normals_ | frame_normals_ (PCA), ")
