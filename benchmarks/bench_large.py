@@ -16,7 +16,10 @@ Peers, side by side in the same run:
   forces at random data points (``--verde-forces``, 200 and 400) and ``d``
   also chosen with the truth (``VERDE_DAMPINGS``); and verde's
   ``SplineCV`` on the same grid, ``d`` chosen by its 5-fold cross-validation
-  from the data (up to ``--verde-cv-max``).
+  from the data (up to ``--verde-cv-max``). Their time is the fit, as
+  skrbf's (the grid prediction's CPU seconds are in the notes); SciPy's
+  local interpolator does its work in the prediction, so its time is fit +
+  prediction.
 - mgcv via ``Rscript`` (when installed): ``bam(y ~ s(x1, x2, bs="tp",
   k=100), method="fREML", discrete=TRUE)`` and ``gam(..., method="REML")``
   (``gam`` only up to ``--gam-max``); time of the model fit inside R.
@@ -38,7 +41,9 @@ the candidates-per-basis-function measurement (``--ks``, ``--mults``,
 criterion), ``--no-mgcv`` leaves out the R rows; ``--row-cost`` prints
 the CPU time per row of each step of the design and the data factor,
 ``--factor N`` the data factor's CPU time by QR updates and by the Gram,
-``--parts N`` the CPU time of each step of one GCV fit.
+``--parts N`` the CPU time of each step of one GCV fit; ``--versus verde
+N`` times skrbf and verde in one process, alternating, by the issue's
+protocol (the fit) and fit + grid prediction, with verde's ``SplineCV``.
 """
 
 import argparse
@@ -177,11 +182,15 @@ def run_one(spec):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", FutureWarning)
             sp = vd.SplineCV(dampings=spec["dampings"], force_coords=fc).fit((X[:, 0], X[:, 1]), y)
-        pred = sp.predict((G[:, 0], G[:, 1]))
-        out["time"] = time.perf_counter() - t0
+        out["time"] = time.perf_counter() - t0  # the fit, as skrbf's rows
         out["cpu"] = time.process_time() - c0
+        c1 = time.process_time()
+        pred = sp.predict((G[:, 0], G[:, 1]))
         out["rmse"] = rmse(pred, truth)
-        out["info"] = f"{spec['k']} forces, damping {sp.damping_:g} chosen by 5-fold CV"
+        out["info"] = (
+            f"{spec['k']} forces, damping {sp.damping_:g} chosen by 5-fold CV; "
+            f"grid prediction {time.process_time() - c1:.2f} cpu s more"
+        )
     elif kind == "verde":
         import verde as vd
 
@@ -197,11 +206,15 @@ def run_one(spec):
                 best = (d, e)
         t0, c0 = time.perf_counter(), time.process_time()
         sp = vd.Spline(damping=best[0], force_coords=fc).fit(coords, y)
-        pred = sp.predict((G[:, 0], G[:, 1]))
-        out["time"] = time.perf_counter() - t0
+        out["time"] = time.perf_counter() - t0  # the fit, as skrbf's rows
         out["cpu"] = time.process_time() - c0
+        c1 = time.process_time()
+        pred = sp.predict((G[:, 0], G[:, 1]))
         out["rmse"] = rmse(pred, truth)
-        out["info"] = f"{spec['k']} forces, damping {best[0]:g} chosen with the truth"
+        out["info"] = (
+            f"{spec['k']} forces, damping {best[0]:g} chosen with the truth; "
+            f"grid prediction {time.process_time() - c1:.2f} cpu s more"
+        )
     elif kind in ("bam", "gam"):
         out.update(_mgcv(X, y, G, truth, kind, spec["k"]))
     return out
@@ -699,6 +712,19 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3):
         print(f"{name:<29} {cols[0]}   {cols[1]}  {v[0, 4]:10.5f}")
     print(f"# x cpu / x min / x s: {label}'s median CPU / minimum CPU / median wall seconds")
     print("#   over this row's (above 1: this row is faster)")
+    cv_name = "verde SplineCV 200 forces"
+    if runs.get(cv_name):
+        cvv = np.array(runs[cv_name])
+        for name, vals in runs.items():
+            if not name.startswith("skrbf"):
+                continue
+            v = np.array(vals)
+            parts = [
+                f"{what} {np.median(cvv[:, c]) / np.median(v[:, c]):.0f}x cpu, "
+                f"{np.median(cvv[:, w]) / np.median(v[:, w]):.0f}x wall"
+                for what, c, w in (("fit", 0, 1), ("fit + predict", 2, 3))
+            ]
+            print(f"# {name} against {cv_name} (medians): " + "; ".join(parts))
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     if states:
         _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states)
