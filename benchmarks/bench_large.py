@@ -469,6 +469,7 @@ def parts_table(n, k):
     ``k_check_`` is first read); then the whole
     ``ThinPlateSplineCV(n_basis=k, criterion="gcv").fit`` (threads allowed).
     """
+    from scipy.linalg import blas
     from threadpoolctl import threadpool_limits
 
     from skrbf import ThinPlateSplineCV
@@ -524,8 +525,12 @@ def parts_table(n, k):
         d2 = np.random.default_rng(0).uniform(0.01, 4.0, (n + G.shape[0]) * n_c)
         print(f"# floor: {n + G.shape[0]} rows x {n_c} candidates = {d2.size} kernel values")
         timed("  their logarithms (np.log)", lambda: np.log(d2, out=np.empty_like(d2)))
-        Phi, Mh = d2[: n * n_c].reshape(n, n_c), basis.M
+        d2f = d2[: n * n_c]
+        timed(f"  of which the fit's {n} rows", lambda: np.log(d2f, out=np.empty_like(d2f)))
+        Phi, Mh = d2f.reshape(n, n_c), basis.M
         timed(f"  projection onto {r} functions", lambda: Phi @ Mh)
+        Zd = np.asfortranarray(src.Z)  # as the accumulator holds its chunks
+        timed("  Gram of the design (syrk)", lambda: blas.dsyrk(1.0, Zd, trans=1))
     ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=0).fit(X[:2000], y[:2000])
     timed("whole fit (threads allowed)", lambda: ThinPlateSplineCV(
         n_basis=k, criterion="gcv", random_state=0).fit(X, y))  # fmt: skip
