@@ -188,6 +188,14 @@ def _check_estimator_params(estimator, options):
         raise UserError(str(exc)) from None
 
 
+def _string_options(estimator_class, name):
+    """The strings a parameter of an estimator takes (its ``StrOptions`` constraints)."""
+    from sklearn.utils._param_validation import StrOptions
+
+    constraints = estimator_class._parameter_constraints[name]
+    return set().union(*(c.options for c in constraints if isinstance(c, StrOptions)))
+
+
 def _as_options(message, options):
     """An estimator's message with ``name=value`` of its parameters as the CLI's options.
 
@@ -310,8 +318,9 @@ def _print_summary(results, out):
     out("  (errors in units of h; * marks the chosen rho)")
 
 
-#: ``--blend``'s words for LocalTPSSmoother's ``blend`` values
-_BLEND_VALUES = {"yes": True, "no": False, "auto": "auto"}
+#: ``--blend``'s words for the booleans of LocalTPSSmoother's ``blend``; any other
+#: word is one of its modes, passed on as it is (the smoother checks it)
+_BLEND_VALUES = {"yes": True, "no": False}
 
 _SMOOTH_OPTIONS = {
     "n_neighbors": "--neighbors",
@@ -358,7 +367,11 @@ def _smooth_command(args, progress):
         verbose=args.verbose,
     )
     if args.blend is not None:
-        smoother.set_params(blend=_BLEND_VALUES[args.blend])
+        modes = _string_options(LocalTPSSmoother, "blend")
+        if args.blend not in _BLEND_VALUES and args.blend not in modes:
+            words = ", ".join([*_BLEND_VALUES, *sorted(modes)])
+            raise UserError(f"argument --blend: must be one of {words}; got {args.blend!r}")
+        smoother.set_params(blend=_BLEND_VALUES.get(args.blend, args.blend))
     if args.outlier_threshold is not None:
         if not args.remove_outliers:
             raise UserError("argument --outlier-threshold: only used with --remove-outliers")
@@ -592,11 +605,13 @@ def _build_parser():
     )
     smooth.add_argument(
         "--blend",
-        choices=sorted(_BLEND_VALUES),
         default=None,
-        help="combine every local fit's estimates at all its points with partition-of-unity "
-        "weights (yes), project each point on its own fit (no), or decide from the estimated "
-        "noise (auto); LocalTPSSmoother's blend (default: the smoother's default)",
+        metavar="MODE",
+        help="yes: combine every local fit's estimates at all its points with "
+        "partition-of-unity weights; no: project each point on its own fit; or one of "
+        "LocalTPSSmoother's blend modes, which decide between the two from the data (auto: "
+        "the estimated noise, held_out: held-out points; checked by the smoother, so the "
+        "CLI offers every mode it has) (default: the smoother's default)",
     )
     smooth.add_argument(
         "--normals",

@@ -263,7 +263,10 @@ def test_smooth_blend_is_the_smoothers_option(tmp_path, capsys):
     write_point_cloud(src, noisy)
     common = ["--neighbors", "20", "--iterations", "1", "--seed", "1", "-q"]
     outputs = {}
-    for word, blend in (("yes", True), ("no", False), ("auto", "auto")):
+    constraints = LocalTPSSmoother._parameter_constraints["blend"]
+    modes = set().union(*(c.options for c in constraints if hasattr(c, "options")))
+    assert "auto" in modes  # every string mode of the smoother is offered as it is
+    for word, blend in (("yes", True), ("no", False), *((m, m) for m in sorted(modes))):
         dst = tmp_path / f"{word}.xyz"
         assert main(["smooth", str(src), str(dst), *common, "--blend", word]) == 0
         smoother = LocalTPSSmoother(n_neighbors=20, n_passes=1, blend=blend, random_state=1)
@@ -295,9 +298,11 @@ def test_smooth_blend_refusals_name_the_options(tmp_path, capsys):
     assert "--blend yes" in err and "--selection pooled" in err and "got --selection local" in err
     assert "blend=" not in err and "selection=" not in err
     assert not dst.exists()
-    assert main([*args, "--blend", "maybe"]) == 2
-    err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "argument --blend: invalid choice: 'maybe'" in err
+    for bad in ("maybe", "True", "1"):
+        assert main([*args, "--blend", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "argument --blend: must be one of yes, no, auto" in err
+        assert err.rstrip().endswith(f"got {bad!r}")
 
 
 def test_smooth_bad_file(tmp_path, capsys):
