@@ -340,6 +340,22 @@ def run_evidence_held(cloud, extra, out=print):
     out(f"{cloud.name:<24} evidence_held {time.perf_counter() - t0:6.1f}s  {detail}", flush=True)
 
 
+def run_evidence_sizes(cloud, ks, extra, out=print):
+    """``evidence_sizes``: held-out rms distances of ``blend=False`` (50) and ``blend=True,
+    blend_power="auto"`` with each of ``--ks``, on the same held-out points and directions."""
+    from skrbf.surface._blend_choice import blend_held_out_lengths
+
+    cands = {"plain50": {"blend": False}}
+    for k in ks:
+        cands[f"blend{k}"] = {"blend": True, "blend_power": "auto", "n_neighbors": k}
+    t0 = time.perf_counter()
+    lengths, both = blend_held_out_lengths(
+        LocalTPSSmoother(random_state=0, **extra), cloud.noisy, candidates=cands
+    )
+    cells = " ".join(f"{key} {np.sqrt(np.mean(v[both] ** 2)):.6g}" for key, v in lengths.items())
+    out(f"{cloud.name:<24} evidence_sizes {time.perf_counter() - t0:6.1f}s  rms {cells}", flush=True)
+
+
 def jet_smooth(points, k, chunk=2000):
     """Each point projected onto the least-squares quadric of its ``k`` nearest (PCA frame)."""
     _, idx_all = cKDTree(points).query(points, k=k)
@@ -373,6 +389,9 @@ def run_variant(cloud, variant, ks, extra, out=print):
         return
     if variant == "blend_auto":
         run_auto(cloud, ks, extra, out)
+        return
+    if variant == "evidence_sizes":
+        run_evidence_sizes(cloud, ks, extra, out)
         return
     if variant == "evidence_held":
         run_evidence_held(cloud, extra, out)

@@ -57,7 +57,7 @@ def blend_candidates(smoother):
     }
 
 
-def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION):
+def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION, candidates=None):
     """Each candidate's held-out distances: ``({False: lengths, True: lengths}, both)``.
 
     ``round(fraction * n)`` distinct points of ``X`` are held out (drawn
@@ -66,7 +66,9 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION):
     the others, and ``lengths`` ``(m,)`` are the held-out points' distances
     to the blended surface of its fits along the reference directions
     (:func:`~._held_out.held_out_lengths`, world units); ``both`` ``(m,)``:
-    the points that both candidates' patches cover.
+    the points that both candidates' patches cover. ``candidates``: other
+    ``{key: params}`` to compare the same way (``None``: those of
+    :func:`blend_candidates`).
     """
     from ._local import _distinct_points
 
@@ -77,7 +79,9 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION):
     Xn = normalize(Xd).apply(Xd)
     direction = reference_directions(Xn[~held], Xn[held], smoother.n_neighbors)
     lengths, both = {}, np.ones(int(held.sum()), dtype=bool)
-    for blend, params in blend_candidates(smoother).items():
+    if candidates is None:
+        candidates = blend_candidates(smoother)
+    for blend, params in candidates.items():
         k = params.get("n_neighbors", smoother.n_neighbors)
         kk = max(4, round(k * (1.0 - fraction)))
         sub = clone(smoother).set_params(**{**params, "n_neighbors": kk})
