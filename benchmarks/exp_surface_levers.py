@@ -353,7 +353,8 @@ def run_evidence_sizes(cloud, ks, extra, out=print):
         LocalTPSSmoother(random_state=0, **extra), cloud.noisy, candidates=cands
     )
     cells = " ".join(f"{key} {np.sqrt(np.mean(v[both] ** 2)):.6g}" for key, v in lengths.items())
-    out(f"{cloud.name:<24} evidence_sizes {time.perf_counter() - t0:6.1f}s  rms {cells}", flush=True)
+    dt = time.perf_counter() - t0
+    out(f"{cloud.name:<24} evidence_sizes {dt:6.1f}s  rms {cells}", flush=True)
 
 
 def jet_smooth(points, k, chunk=2000):
