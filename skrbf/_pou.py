@@ -269,6 +269,12 @@ SELECT_SPAN = 4.0
 SELECT_Z = 2.0
 
 
+#: ``rho_selection="auto"``: per-patch rhos need every patch's rho path, so
+#: they are taken only where that is at most this many times the patches the
+#: evaluation decomposed (every patch, or at least a third of them).
+PER_PATCH_COST = 3.0
+
+
 def choice_resolved(terms, rhos, best):
     """Whether the grid choice ``best`` is told apart from every rho far from it.
 
@@ -854,9 +860,12 @@ class PartitionOfUnityTPSCV(_PoUBase):
         choose, and these losses must be below the global choice's by more
         than 2 standard errors of the mean paired difference, on the
         evaluation points and then, when those are a subset, again on
-        every point (every patch decomposed, as ``"per_patch"``). Detail
-        or noise that varies over the domain so gets per-patch rhos, one
-        smooth surface keeps one rho.
+        every point (every patch decomposed, as ``"per_patch"``). That
+        costs up to every point's evaluation, so it is tried only where the
+        evaluation points' patches are at least a third of all (small data
+        sets, about ``N <= 1.5e4`` with the defaults). Detail or noise that
+        varies over the domain so gets per-patch rhos, one smooth surface
+        keeps one rho.
     n_select : "auto", int or None, default="auto"
         Evaluate the criteria on at least this many training points (all
         when fewer, or ``None``): runs of 16 neighbouring k-d tree cells,
@@ -1154,6 +1163,8 @@ class PartitionOfUnityTPSCV(_PoUBase):
         per_patch = mode == "per_patch"
         test = mode == "auto" if test is None else test
         patches = np.arange(P) if everything else covering_patches(prep.cover, prep.W, locs)
+        # The per-patch alternative only where its cost is bounded (PER_PATCH_COST).
+        test = test and PER_PATCH_COST * patches.size >= P
         # Keep the decomposed patches' splines at every rho when that fits the
         # budget (without a subset, no second pass is needed then).
         store = 8 * patches.size * (n + m) * R * t <= _STORE_BYTES

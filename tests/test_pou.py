@@ -23,6 +23,7 @@ from skrbf._core._patches import (
     COVER_Q2,
     EVAL_RUN_CELLS,
     build_cover,
+    covering_patches,
     evaluation_subset,
     query_weights,
 )
@@ -686,6 +687,16 @@ def test_auto_rho_selection_per_patch_where_the_detail_varies():
     assert auto.rho_ == glob.rho_ and np.all(auto.patch_rhos_ == glob.rho_)
     assert_array_equal(auto.cv_results_["loo_error"], glob.cv_results_["loo_error"])
     assert_array_equal(auto.predict(Xs[:200]), glob.predict(Xs[:200]))
+    # The per-patch alternative costs up to every patch's path: tried only where
+    # the evaluation decomposed at least 1 / PER_PATCH_COST of the patches.
+    with mock.patch("skrbf._pou.PER_PATCH_COST", 0.5):  # never: always global
+        assert PartitionOfUnityTPSCV(patch_size=40).fit(X, y).rho_selection_ == "global"
+    with mock.patch("skrbf._pou.significantly_lower", wraps=_pou.significantly_lower) as test:
+        few = PartitionOfUnityTPSCV(patch_size=40, n_select=150).fit(X, y)
+    assert few.rho_selection_ == "global" and test.call_count == 0
+    prep = _pou._prepare(few, _pou._validate(few, X, y, None, [40]), 40)
+    locs = evaluation_subset(prep.cover, prep.W, 150).locations
+    assert few.n_patches_ > _pou.PER_PATCH_COST * covering_patches(prep.cover, prep.W, locs).size
     # GCV has no leave-one-out losses to cross-fit: "auto" is "global" there.
     gcv = PartitionOfUnityTPSCV(patch_size=40, criterion="gcv").fit(X, y)
     assert gcv.rho_selection_ == "global"
