@@ -4,8 +4,12 @@ For each data set (none of them the seeds ``n_select``'s default was tuned
 on) the CV is fitted with each variant of the evaluation subset and with
 ``n_select=None`` (criteria at every point), alternating in one process;
 printed: the chosen ``(patch size, rho)`` of each, the true RMSE (against
-the noise-free surface at 10,000 uniform points) relative to ``None``, and
-CPU seconds of the fit (``time.process_time``, both threads).
+the noise-free surface at 10,000 uniform points) relative to ``None``,
+CPU seconds of the fit (``time.process_time``, both threads), the number of
+points evaluated and ``rho_selection_`` (with the default
+``rho_selection="auto"``, every point, ``None``, always tries per-patch
+rhos; a subset only where its patches are a third of all, so the default
+variants differ from ``None`` there too).
 
 Data (unit square, noise sd 0.05 unless said):
 
