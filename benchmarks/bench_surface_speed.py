@@ -18,6 +18,13 @@ rho), ``planes`` (the smoothing of a pass before the last by
 average after the fit. Then each variant's mean CPU time and its ratio to
 the first variant's.
 
+``--baseline DIR:PACKAGE`` imports another copy of skrbf under the name
+``PACKAGE`` from ``DIR`` (e.g. ``git archive main skrbf`` unpacked into
+``/tmp/old`` and renamed ``skrbf_old``: ``--baseline /tmp/old:skrbf_old``);
+a variant written ``base:SPEC`` (``base:default``) runs with its
+``LocalTPSSmoother``, so an old and a new version alternate in one process
+(the package uses relative imports only, so the copy is self-contained).
+
 ``--threads 1`` runs under ``threadpool_limits(1)`` (one thread for BLAS
 and skrbf's own work); ``--profile`` prints the cProfile (CPU-time timer)
 top functions of each variant's first fit.
@@ -31,14 +38,16 @@ and the ``refine_`` used.
 
 Run: ``python benchmarks/bench_surface_speed.py [--levels 0.5,2]
 [--variants default,refine=planes] [--repeats 2] [--threads 1] [--profile]
-[--shapes torus,cap,uneven]``
+[--shapes torus,cap,uneven] [--baseline DIR:PACKAGE --variants base:default,default]``
 """
 
 import argparse
 import contextlib
 import cProfile
+import importlib
 import os
 import pstats
+import sys
 import time
 
 import numpy as np
@@ -75,8 +84,16 @@ def parse_variant(spec):
     return {key.strip(): _value(value.strip()) for key, value in items}
 
 
+def baseline_modules(spec):
+    """``"DIR:PACKAGE"`` -> ``(LocalTPSSmoother, its _local module)`` of that copy."""
+    path, _, package = spec.rpartition(":")
+    sys.path.insert(0, path)
+    local = importlib.import_module(f"{package}.surface._local")
+    return local.LocalTPSSmoother, local
+
+
 @contextlib.contextmanager
-def phase_timers(totals):
+def phase_timers(totals, local=_local):
     """Accumulate wall and CPU seconds of each phase's functions into ``totals``."""
     originals = {}
 
@@ -96,24 +113,26 @@ def phase_timers(totals):
 
     for phase, names in PHASES.items():
         for name in names:
-            originals[name] = getattr(_local, name)
-            setattr(_local, name, timed(phase, originals[name]))
+            originals[name] = getattr(local, name)
+            setattr(local, name, timed(phase, originals[name]))
     try:
         yield totals
     finally:
         for name, fn in originals.items():
-            setattr(_local, name, fn)
+            setattr(local, name, fn)
 
 
-def one_fit(noisy, params, profile=False):
+def one_fit(noisy, params, profile=False, modules=(LocalTPSSmoother, _local)):
     """One timed fit: ``(smoother, wall, cpu, main, phases, profiler or None)``.
 
     ``main``: the CPU seconds of this (the calling) thread alone, i.e. the
-    work that the other threads did not share.
+    work that the other threads did not share. ``modules``: the smoother
+    class and its ``_local`` module (:func:`baseline_modules`).
     """
-    smoother = LocalTPSSmoother(50, random_state=0, **params)
+    cls, local = modules
+    smoother = cls(50, random_state=0, **params)
     prof = cProfile.Profile(time.process_time) if profile else None
-    with phase_timers({}) as phases:
+    with phase_timers({}, local) as phases:
         t0, c0, m0 = time.perf_counter(), time.process_time(), time.thread_time()
         if prof is not None:
             prof.enable()
@@ -133,7 +152,9 @@ def main(argv=None):
     parser.add_argument("--threads", type=int, default=None, help="threadpool_limits(N)")
     parser.add_argument("--profile", action="store_true", help="cProfile of the first fits")
     parser.add_argument("--shapes", default=None, help="e.g. torus,cap,uneven instead of the bunny")
+    parser.add_argument("--baseline", default=None, help="DIR:PACKAGE for base:SPEC variants")
     args = parser.parse_args(argv)
+    base = baseline_modules(args.baseline) if args.baseline else None
     levels = [float(v) for v in args.levels.split(",")]
     if args.shapes:
         todo = clouds([], args.shapes.split(","), levels, 20000)
@@ -141,18 +162,24 @@ def main(argv=None):
         todo = clouds(levels, ["bunny"], [], 0)
     variants = args.variants.split(",")
     limit = threadpool_limits(args.threads) if args.threads else contextlib.nullcontext()
-    cpu_of = {v: [] for v in variants}
+    times = {}  # (cloud, variant) -> [(wall, cpu), ...]
     with limit:
         for cloud in todo:
             noisy = cloud.noisy
             spacing = mean_nn_distance(noisy)
             for r in range(args.repeats):
                 for spec in variants:
+                    modules = (LocalTPSSmoother, _local)
+                    params = spec
+                    if spec.startswith("base:"):
+                        if base is None:
+                            parser.error(f"variant {spec!r} needs --baseline DIR:PACKAGE")
+                        modules, params = base, spec[len("base:") :]
                     sm, wall, cpu, main, phases, prof = one_fit(
-                        noisy, parse_variant(spec), args.profile and r == 0
+                        noisy, parse_variant(params), args.profile and r == 0, modules
                     )
                     ratio = cloud.surface_distance(sm.smoothed_points_).mean() / cloud.base_surface
-                    cpu_of[spec].append(cpu)
+                    times.setdefault((cloud.name, spec), []).append((wall, cpu))
                     parts = " ".join(
                         f"{k} {w:.2f}/{c:.2f}" for k, (w, c) in phases.items() if w or c
                     )
@@ -168,10 +195,15 @@ def main(argv=None):
                     )
                     if prof is not None:
                         pstats.Stats(prof).sort_stats("tottime").print_stats(15)
-    first = np.mean(cpu_of[variants[0]])
     print("(phases: wall/CPU s; CPU: all threads)")
-    for spec, cpus in cpu_of.items():
-        print(f"{spec:<24} mean CPU {np.mean(cpus):6.2f} s ({np.mean(cpus) / first:.2f}x)")
+    print("minima over the repeats; ratio: the first variant's over this one's")
+    for (name, spec), runs in times.items():
+        wall, cpu = np.min(runs, axis=0)
+        ref_wall, ref_cpu = np.min(times[name, variants[0]], axis=0)
+        print(
+            f"{name}  {spec:<24} wall {wall:6.2f} s  CPU {cpu:6.2f} s  "
+            f"ratio wall {ref_wall / wall:.2f}x  CPU {ref_cpu / cpu:.2f}x"
+        )
 
 
 if __name__ == "__main__":

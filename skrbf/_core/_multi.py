@@ -27,7 +27,14 @@ from ._path import Grouped, bootstrap_paths, decompose, path_fit_criteria, path_
 from ._rho_cv import CRITERIA, FullPathFit, _loo_error, _training_error
 from ._tolerances import TINY_SQDIST
 
-__all__ = ["batched_kernel", "make_problem", "make_problems", "many_path_errors", "stacked_fits"]
+__all__ = [
+    "batched_kernel",
+    "make_problem",
+    "make_problems",
+    "make_problems_degrees",
+    "many_path_errors",
+    "stacked_fits",
+]
 
 
 def make_problem(X, y, degree):
@@ -66,11 +73,21 @@ def make_problems(X, y, degree):
     :func:`batched_kernel`. Problems with a repeated location or a
     degenerate spread go through :func:`make_problem` itself.
     """
+    return make_problems_degrees(X, y, (degree,))[degree]
+
+
+def make_problems_degrees(X, y, degrees):
+    """:func:`make_problems` for several polynomial degrees: ``{degree: list}``.
+
+    The normalization and the kernel matrices do not depend on the degree:
+    they are computed once and shared by the problems of every degree (the
+    same values as :func:`make_problems` degree by degree).
+    """
     X = np.asarray(X, dtype=float)
     y = np.asarray(y, dtype=float)
     P, n, d = X.shape
     if P == 0:
-        return []
+        return {deg: [] for deg in degrees}
     big = np.abs(X).max(axis=(1, 2))
     fine = (big > 0) & np.isfinite(big)
     bigs = np.where(fine, big, 1.0)[:, None, None]
@@ -90,16 +107,18 @@ def make_problems(X, y, degree):
         # make_problem, whose exact duplicate test decides
         same = np.count_nonzero(K == _PHI_AT_ZERO, axis=(1, 2)) > n
         fine &= ~same
-    Pm = polynomial_matrix(Xn, polynomial_powers(d, degree))
     ones = np.ones(n)
     group = np.arange(n)
-    out = []
-    for p in range(P):
-        if not fine[p]:
-            out.append(make_problem(X[p], y[p], degree))
-            continue
-        data = Grouped(K[p], Pm[p], group, y[p].reshape(n, -1), ones, True, degree)
-        out.append((data, float(scale[p])))
+    out = {}
+    for degree in degrees:
+        Pm = polynomial_matrix(Xn, polynomial_powers(d, degree))
+        problems = out[degree] = []
+        for p in range(P):
+            if not fine[p]:
+                problems.append(make_problem(X[p], y[p], degree))
+                continue
+            data = Grouped(K[p], Pm[p], group, y[p].reshape(n, -1), ones, True, degree)
+            problems.append((data, float(scale[p])))
     return out
 
 
@@ -229,6 +248,7 @@ def many_path_errors(
     n_jobs=None,
     inner=None,
     columns=None,
+    n_threads=None,
 ):
     """Error curves along a rho path for many problems.
 
@@ -253,6 +273,9 @@ def many_path_errors(
     columns : collection of str or None
         Compute only these all-data criterion columns (``None``: all of
         them; the bootstrap columns follow ``splits``).
+    n_threads : int or None
+        Threads over the all-data criteria's blocks of problems (``None``:
+        :func:`~._kernel.default_n_threads`); the results do not depend on it.
 
     Returns
     -------
@@ -266,7 +289,7 @@ def many_path_errors(
     rhos = np.asarray(rhos, dtype=float)
     if rhos.ndim == 1:
         rhos = np.broadcast_to(rhos, (len(problems), rhos.size))
-    out = _full_errors(problems, rhos, loss, inner, columns)
+    out = _full_errors(problems, rhos, loss, inner, columns, n_threads)
     if splits is None:
         return out
     losses = bootstrap_paths(problems, splits, rhos, loss, size_scaling=size_scaling, n_jobs=n_jobs)

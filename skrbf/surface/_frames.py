@@ -7,7 +7,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
-from .._core._kernel import default_n_threads, run_chunks, single_blas_thread
+from .._core._kernel import default_n_threads, ordered_map, single_blas_thread
 
 __all__ = [
     "Frames",
@@ -26,6 +26,9 @@ __all__ = [
 #: Rows per chunk of :func:`build_frames` (bounded temporaries: a few
 #: ``(chunk, k, 3)`` arrays).
 FRAME_CHUNK = 8192
+#: Rows per thread task of :func:`build_frames` (a divisor of
+#: :data:`FRAME_CHUNK`): smaller tasks keep the cores busy to the end.
+FRAME_TASK = 2048
 
 #: Nearest neighbors per point in the graph that orients the normals: a
 #: sparse graph follows the surface, where the full ``n_neighbors`` graph
@@ -268,10 +271,11 @@ def local_rows(frames, data_points, rows):
 def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None, n_threads=None):
     """Neighborhoods and frames from ``frame_points``; ``data_points`` in them.
 
-    The frames are computed in chunks of :data:`FRAME_CHUNK` neighborhoods
-    (row by row the same values; so are the sums of ``member_weights(local)``
+    The frames are computed in tasks of :data:`FRAME_TASK` neighborhoods
+    (row by row the same values; the sums of ``member_weights(local)``
     ``(p, k)``, the raw blend weights of each neighborhood's members, into
-    ``blend_total`` when given), on ``n_threads`` threads (``None``:
+    ``blend_total`` when given, go by chunks of :data:`FRAME_CHUNK`), on
+    ``n_threads`` threads (``None``:
     :func:`~skrbf._core._kernel.default_n_threads`; the results do not
     depend on them). Raises ``ValueError`` if a neighborhood is
     collinear (no surface).
@@ -286,11 +290,10 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
     graph = np.empty((n, min(ORIENT_NEIGHBORS + 1, k)), dtype=index)
     flat = np.zeros(n, dtype=bool)
     total = None if member_weights is None else np.zeros(n)
-    starts = list(range(0, n, FRAME_CHUNK))
-    partial = {}
+    starts = list(range(0, n, FRAME_TASK))
 
     def work(start):
-        rows = np.arange(start, min(start + FRAME_CHUNK, n))
+        rows = np.arange(start, min(start + FRAME_TASK, n))
         idx = nb.rows(rows)
         o, b, r = local_frames(frame_points, idx)
         origin[rows], basis[rows], radius[rows] = o, b, r
@@ -301,20 +304,33 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
         local = to_local(data_points, idx, o, b, r)
         flat[rows] = flat_neighborhoods(local)
         if total is not None:
-            partial[start] = np.bincount(
-                idx.reshape(-1), weights=member_weights(local).reshape(-1), minlength=n
-            )
+            return idx, member_weights(local)
+        return None
 
     # chunks on threads (numpy releases the GIL); the weight sums are added
     # in chunk order, so the result does not depend on the threads. The
     # thread count is taken before the single-thread BLAS limit, which it
     # follows (inside it, it would always be one)
     n_threads = default_n_threads() if n_threads is None else n_threads
+    per_chunk = FRAME_CHUNK // FRAME_TASK
+    parts = []
+
+    def add_chunk():
+        # a chunk of FRAME_CHUNK rows' weights summed at once, in chunk
+        # order: the bits do not depend on the tasks or threads
+        idx = np.concatenate([i for i, _ in parts])
+        weights = np.concatenate([w for _, w in parts])
+        total[:] += np.bincount(idx.reshape(-1), weights=weights.reshape(-1), minlength=n)
+        parts.clear()
+
     with single_blas_thread():
-        run_chunks(work, starts, n_threads)
-    if total is not None:
-        for start in starts:
-            total += partial.pop(start)
+        for part in ordered_map(work, starts, n_threads):
+            if part is not None:
+                parts.append(part)
+                if len(parts) == per_chunk:
+                    add_chunk()
+    if parts:
+        add_chunk()
     _raise_if_flat(flat, np.arange(n))
     flip = orient_normals(frame_points, basis[:, 2], graph)
     graph = None  # free it

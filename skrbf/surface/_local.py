@@ -44,7 +44,13 @@ from .._core._kernel import (
     single_blas_thread,
     tps_from_sqdist,
 )
-from .._core._multi import SELECT_BLOCK, make_problems, many_path_errors, stacked_fits
+from .._core._multi import (
+    SELECT_BLOCK,
+    make_problems,
+    make_problems_degrees,
+    many_path_errors,
+    stacked_fits,
+)
 from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteria
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
@@ -232,6 +238,40 @@ def _criterion_curves(source, rows, degree, rhos, rng, settings):
     return np.vstack(crit), np.vstack(train)
 
 
+def _criterion_curves_degrees(source, rows, rhos, rng, settings):
+    """``{degree: (criterion, training)}`` curves ``(P, R)`` of ``rows`` for every degree.
+
+    With ``criterion="bootstrap_loo"`` :func:`_criterion_curves` degree by
+    degree (its bootstrap draws follow that order). The other criteria draw
+    nothing: the neighborhoods go in blocks of ``SELECT_BLOCK`` on threads
+    (:func:`~skrbf._core._kernel.default_n_threads`), each block's data,
+    normalization and kernel made once for all degrees
+    (:func:`~skrbf._core._multi.make_problems_degrees`): the same values as
+    :func:`_criterion_curves` (every problem is solved on its own).
+    """
+    degrees = settings.degrees
+    if settings.criterion == "bootstrap_loo":
+        return {d: _criterion_curves(source, rows, d, rhos, rng, settings) for d in degrees}
+    column = CRITERIA[settings.criterion].column
+    crit = {d: np.empty((rows.size, rhos.size)) for d in degrees}
+    train = {d: np.empty((rows.size, rhos.size)) for d in degrees}
+
+    def work(start):
+        block = slice(start, start + SELECT_BLOCK)
+        chunk = source(rows[block])
+        by_degree = make_problems_degrees(chunk[:, :, :2], chunk[:, :, 2], degrees)
+        for deg, made in by_degree.items():
+            problems, scales = zip(*made, strict=True)
+            rho_n = rhos[None, :] / np.square(scales)[:, None]
+            res = many_path_errors(problems, rho_n, columns=(column, "training_error"), n_threads=1)
+            crit[deg][block] = res[column]
+            train[deg][block] = res["training_error"]
+
+    run_chunks(work, list(range(0, rows.size, SELECT_BLOCK)))
+    settings.log(f"criterion curves: {rows.size} neighborhoods, degrees {degrees}")
+    return {d: (crit[d], train[d]) for d in degrees}
+
+
 def _local_source(frames, data_points):
     """``rows -> (p, k, 3)``: the data of neighborhoods ``rows`` in their frames."""
     return lambda rows: local_rows(frames, data_points, rows)[1]
@@ -319,10 +359,9 @@ def _select_pooled(frames, data_points, rhos, rng, settings, stop=None):
     crit = {d: np.empty((size, rhos.size)) for d in settings.degrees}
     train = {d: np.empty((size, rhos.size)) for d in settings.degrees}
     for i, part in enumerate(parts):
+        curves_of = _criterion_curves_degrees(source, sample[part], rhos, rng, settings)
         for deg in settings.degrees:
-            crit[deg][part], train[deg][part] = _criterion_curves(
-                source, sample[part], deg, rhos, rng, settings
-            )
+            crit[deg][part], train[deg][part] = curves_of[deg]
         done = part if i == 0 else np.arange(size)
         curves, training = {}, {}
         best = (np.inf, None, None)
@@ -352,10 +391,8 @@ def _select_local(frames, data_points, rhos, rng, settings):
     n = radius.size
     power = _world_power(settings.criterion)
     source, rows = _local_source(frames, data_points), np.arange(n)
-    crit, train = zip(
-        *(_criterion_curves(source, rows, deg, rhos, rng, settings) for deg in settings.degrees),
-        strict=True,
-    )
+    curves_of = _criterion_curves_degrees(source, rows, rhos, rng, settings)
+    crit, train = zip(*(curves_of[deg] for deg in settings.degrees), strict=True)
     point_curves = np.stack(crit, 1) * radius[:, None, None] ** power
     filled = np.where(np.isnan(point_curves), np.inf, point_curves).reshape(n, -1)
     flat = np.argmin(filled, axis=1)
@@ -381,6 +418,41 @@ def _fit_chunks(selection, chunk_size, rows=None):
             sel = rows[sel]
         for start in range(0, sel.size, chunk_size):
             yield int(deg), sel[start : start + chunk_size]
+
+
+#: Rows per thread task of the local fits: a chunk of ``chunk_size`` rows is
+#: fitted in tasks of at most this many (so that the two cores stay busy to
+#: the end of a pass), and what is summed over a chunk is summed over its
+#: tasks' results put together in order: the same bits as one task.
+_FIT_TASK = 512
+
+
+def _fit_tasks(chunks):
+    """``(chunk number, degree, rows)`` tasks of at most ``_FIT_TASK`` rows of each chunk."""
+    for c, (deg, part) in enumerate(chunks):
+        for start in range(0, part.size, _FIT_TASK):
+            yield c, deg, part[start : start + _FIT_TASK]
+
+
+def _by_chunk(results):
+    """Group ``(chunk number, result)`` pairs (in chunk order) into lists per chunk."""
+    group, current = [], None
+    for c, result in results:
+        if group and c != current:
+            yield group
+            group = []
+        current = c
+        group.append(result)
+    if group:
+        yield group
+
+
+def _joined(parts):
+    """``None``, or the tuples of arrays ``parts`` concatenated field by field (axis 0)."""
+    parts = [p for p in parts if p is not None]
+    if not parts:
+        return None
+    return tuple(np.concatenate(field) for field in zip(*parts, strict=True))
 
 
 #: ``refine="subset"`` fits a subset of the neighborhoods such that every
@@ -437,7 +509,7 @@ def _subset_heights(frames, selection, data_points, chunk_size, *, n_threads=Non
     by_cover = _rows_by_nearest(cover)
 
     def work(task):
-        deg, part = task
+        _, deg, part = task
         _, L = local_rows(frames, data_points, part)
         fitted_h, lam, a = stacked_fits(
             L[:, :, :2], L[:, :, 2], selection.rho[part], deg, n_threads=1
@@ -452,7 +524,8 @@ def _subset_heights(frames, selection, data_points, chunk_size, *, n_threads=Non
 
     n_threads = default_n_threads() if n_threads is None else n_threads
     with single_blas_thread():
-        run_chunks(work, list(_fit_chunks(selection, chunk_size, fitted)), n_threads)
+        tasks = list(_fit_tasks(_fit_chunks(selection, chunk_size, fitted)))
+        run_chunks(work, tasks, n_threads)
     other = np.flatnonzero(cover >= 0)
     smoothed[other] = data_points[other] - height[other, None] * frames.basis[cover[other], 2]
     return _Heights(smoothed, None, None, None)
@@ -476,12 +549,13 @@ def _fit_heights(
     the fit's frame normal, with partition-of-unity weights
     :func:`_blend_weights` of ``blend_power``, normalized by
     ``frames.blend_total``). The fits
-    go ``chunk_size`` neighborhoods at a time and only their per-point
-    results are kept. ``full=False`` computes only what the next pass
-    needs, the smoothed points. The chunks run on ``n_threads`` threads
-    (``None``: :func:`~skrbf._core._kernel.default_n_threads`); what several
-    chunks add to (blended moves, normals) is added in chunk order, so the
-    results do not depend on the threads.
+    go ``chunk_size`` neighborhoods at a time (in tasks of at most
+    ``_FIT_TASK``) and only their per-point results are kept.
+    ``full=False`` computes only what the next pass needs, the smoothed
+    points. The tasks run on ``n_threads`` threads (``None``:
+    :func:`~skrbf._core._kernel.default_n_threads`); what several chunks
+    add to (blended moves, normals) is added chunk by chunk in chunk order,
+    so the results do not depend on the threads.
     """
     n = frames.radius.size
     smoothed = data_points.copy() if blend else np.empty((n, 3))
@@ -492,8 +566,8 @@ def _fit_heights(
     acc = BlendAccumulator(n, (3,)) if blend else None
 
     def work(task):
-        # rows of this chunk only; returns what is summed over chunks
-        deg, part = task
+        # rows of this task only; returns what is summed over chunks
+        c, deg, part = task
         idx, L = local_rows(frames, data_points, part)
         out = stacked_fits(
             L[:, :, :2],
@@ -522,12 +596,15 @@ def _fit_heights(
             normals = (idx, _gradient_normals(frames.basis[part], grad))  # (p, k, 3)
             # each point has one nearest neighbor: the rows written are the chunk's own
             _neighbor_residuals(frames, data_points, part, L, lam, a, deg, by_nearest, neighbor)
-        return moves, normals
+        return c, (moves, normals)
 
     n_threads = default_n_threads() if n_threads is None else n_threads
     with single_blas_thread():
-        results = ordered_map(work, _fit_chunks(selection, chunk_size), n_threads)
-        for moves, normals in results:
+        tasks = _fit_tasks(_fit_chunks(selection, chunk_size))
+        for parts in _by_chunk(ordered_map(work, tasks, n_threads)):
+            # the chunk's tasks together: the sums of the whole chunk at once
+            moves = _joined(m for m, _ in parts)
+            normals = _joined(nm for _, nm in parts)
             if moves is not None:
                 acc.add(*moves)
             if normals is not None:
