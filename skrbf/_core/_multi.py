@@ -416,7 +416,9 @@ def _project(ns, K):
 
     :func:`~._linalg.project_blocks`' rank-``2m`` update ``Q^T K Q = K - Z
     Y^T - Y Z^T`` with both products in one batched matrix product of inner
-    size ``2m`` (``[Z, Y] [Y, Z]^T``).
+    size ``2m`` (``[Z, Y] [Y, Z]^T``), for both blocks at once: the trailing
+    ``n - m`` columns of ``Q^T K Q``, whose rows ``m:`` are the first block
+    and rows ``:m`` the second (views; each problem's block is contiguous).
     """
     m = ns.Y.shape[-1]
     Y, T = ns.Y, ns.T
@@ -427,9 +429,9 @@ def _project(ns, K):
     right = np.ascontiguousarray(
         np.swapaxes(np.concatenate([Y[..., m:, :], Z[..., m:, :]], -1), -1, -2)
     )
-    G22 = K[..., m:, m:] - left[..., m:, :] @ right
-    G12 = K[..., :m, m:] - left[..., :m, :] @ right
-    return G22, G12
+    G = np.matmul(left, right)  # (P, n, n - m)
+    np.subtract(K[..., :, m:], G, out=G)
+    return G[..., m:, :], G[..., :m, :]
 
 
 def _fit_block(Xn, yy, rho, powers, d=None, want_loo=True, want_grad=True):

@@ -304,7 +304,7 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
         local = to_local(data_points, idx, o, b, r)
         flat[rows] = flat_neighborhoods(local)
         if total is not None:
-            return idx, member_weights(local)
+            return start // FRAME_CHUNK, (idx, member_weights(local))
         return None
 
     # chunks on threads (numpy releases the GIL); the weight sums are added
@@ -312,23 +312,27 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
     # thread count is taken before the single-thread BLAS limit, which it
     # follows (inside it, it would always be one)
     n_threads = default_n_threads() if n_threads is None else n_threads
-    per_chunk = FRAME_CHUNK // FRAME_TASK
-    parts = []
+    parts = []  # the (idx, weights) of the tasks of the current chunk
 
     def add_chunk():
         # a chunk of FRAME_CHUNK rows' weights summed at once, in chunk
-        # order: the bits do not depend on the tasks or threads
+        # order: the bits do not depend on the tasks (FRAME_TASK dividing
+        # FRAME_CHUNK) or threads
         idx = np.concatenate([i for i, _ in parts])
         weights = np.concatenate([w for _, w in parts])
         total[:] += np.bincount(idx.reshape(-1), weights=weights.reshape(-1), minlength=n)
         parts.clear()
 
+    current = None
     with single_blas_thread():
-        for part in ordered_map(work, starts, n_threads):
-            if part is not None:
-                parts.append(part)
-                if len(parts) == per_chunk:
-                    add_chunk()
+        for result in ordered_map(work, starts, n_threads):
+            if result is None:
+                continue
+            chunk, part = result
+            if parts and chunk != current:
+                add_chunk()
+            current = chunk
+            parts.append(part)
     if parts:
         add_chunk()
     _raise_if_flat(flat, np.arange(n))

@@ -227,9 +227,9 @@ def test_build_frames_takes_its_threads_outside_the_blas_limit(monkeypatch):
     from skrbf.surface import _frames
 
     used = []
-    run = _frames.run_chunks
+    run = _frames.ordered_map
     monkeypatch.setattr(
-        _frames, "run_chunks", lambda work, starts, n: used.append(n) or run(work, starts, n)
+        _frames, "ordered_map", lambda work, starts, n: used.append(n) or run(work, starts, n)
     )
     rng = np.random.default_rng(0)
     pts = np.column_stack([rng.uniform(size=(300, 2)), rng.normal(scale=0.01, size=300)])
@@ -237,3 +237,23 @@ def test_build_frames_takes_its_threads_outside_the_blas_limit(monkeypatch):
     assert used == [default_n_threads()]
     _frames.build_frames(pts, pts, 10, n_threads=3)
     assert used[-1] == 3
+
+
+def test_build_frames_does_not_depend_on_its_tasks(monkeypatch):
+    # the frames go in tasks of FRAME_TASK rows, the blend weight sums by
+    # chunks of FRAME_CHUNK: other task sizes give the same bits
+    from skrbf.surface import _frames, _local
+
+    rng = np.random.default_rng(1)
+    p = rng.normal(size=(2500, 3))
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    weights = _local._blend_weights
+    monkeypatch.setattr(_frames, "FRAME_CHUNK", 1024)
+    monkeypatch.setattr(_frames, "FRAME_TASK", 1024)
+    ref = _frames.build_frames(p, p, 12, member_weights=weights, n_threads=1)
+    for task in (512, 256, 64):
+        monkeypatch.setattr(_frames, "FRAME_TASK", task)
+        for threads in (1, 2):
+            got = _frames.build_frames(p, p, 12, member_weights=weights, n_threads=threads)
+            for a, b in zip(ref[1:], got[1:], strict=True):
+                np.testing.assert_array_equal(a, b)
