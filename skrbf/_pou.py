@@ -611,9 +611,8 @@ _PATCH_SIZES = """
         Number of (distinct) training points each patch's exact spline is fitted
         to (see :class:`PartitionOfUnityTPSRegressor`). A list gives candidates,
         in increasing order: each is evaluated along its whole rho path on the
-        same evaluation points, and the pair ``(patch_size, rho)`` with the
-        best criterion is chosen.
-        Larger patches approach the global spline on smooth
+        same evaluation points, and the pair ``(patch_size, rho)`` with the best
+        criterion is chosen. Larger patches approach the global spline on smooth
         data (a size above the number of distinct points is the exact spline);
         smaller ones follow finer detail at less cost. ``"auto"``: start with
         100 points (at least 3 times the polynomial's terms); while the last
@@ -623,9 +622,9 @@ _PATCH_SIZES = """
         least 1.6 times the last size; only if at least 25% larger, at most
         ``sqrt(1e9 / G)`` points for ``G`` distinct locations (a bounded cost:
         100 at ``G >= 10**5``) and 1000 (or every point: the exact spline), five
-        sizes at most; keep the best.
-        Heavy smoothing (smooth data, much noise) so gets larger patches where
-        they are affordable, fine detail stays at 100.
+        sizes at most; keep the best. Heavy smoothing (smooth data, much noise)
+        so gets larger patches where they are affordable, fine detail stays at
+        100.
 """
 
 _SHARED_PARAMETERS = """

@@ -752,3 +752,20 @@ def test_auto_rho_selection_cross_fit_equals_naive_refits(monkeypatch):
     assert_allclose(global_terms, (y - blended[:, best]) ** 2, rtol=1e-7, atol=1e-12)
     expected = _pou.significantly_lower(cross_terms, global_terms)
     assert cv.rho_selection_ == ("per_patch" if expected else "global")
+
+
+def test_auto_rho_selection_identical_for_every_n_jobs():
+    rng = np.random.default_rng(21)
+    X = rng.uniform(size=(1500, 2))
+    f = np.where(X[:, 0] < 0.5, np.sin(30 * X[:, 0]) * np.cos(30 * X[:, 1]), X[:, 1])
+    y = f + 0.05 * rng.standard_normal(1500)
+    one = PartitionOfUnityTPSCV(patch_size=40, n_jobs=1).fit(X, y)
+    assert one.rho_selection_ == "per_patch"
+    with joblib.parallel_config(n_jobs=2):
+        two = PartitionOfUnityTPSCV(patch_size=40).fit(X, y)
+    with threadpoolctl.threadpool_limits(1):
+        single = PartitionOfUnityTPSCV(patch_size=40).fit(X, y)
+    for other in (two, single):
+        assert other.rho_selection_ == "per_patch"
+        assert_array_equal(other.patch_rhos_, one.patch_rhos_)
+        assert_array_equal(other.predict(X[:100]), one.predict(X[:100]))
