@@ -200,6 +200,7 @@ class _Evaluation(NamedTuple):
     patches: np.ndarray  # (Pe,) the patches decomposed (those of coef)
     resolved: bool  # the choice is told apart from every rho far from it (see choice_resolved)
     per_patch_wins: bool  # "auto": the cross-fitted per-patch rhos beat the global one
+    evidence: object  # (sample locations (n,), per-sample terms (n, R)) of the global choice
 
 
 #: ``patch_size="auto"``: the first size (at least 3 times the number of
@@ -879,9 +880,11 @@ class PartitionOfUnityTPSCV(_PoUBase):
         mean paired difference of per-point leave-one-out losses, or GCV
         terms, below 2 standard errors: a flat criterion, as on smooth
         data), evaluate the chosen patch size again on twice as many
-        points, up to 10,000 and at most a quarter of the distinct locations.
-        ``cv_results_`` are those of the last evaluation (then of the
-        chosen patch size only).
+        points, up to 10,000 and at most a quarter of the distinct locations,
+        and choose rho by the mean of the per-point terms of every evaluation
+        so far (each point once; the criteria are exact at each).
+        ``cv_results_`` are those of the last evaluation (then of the chosen
+        patch size only); ``best_error_`` is the pooled mean.
 
     Attributes
     ----------
@@ -1040,9 +1043,12 @@ class PartitionOfUnityTPSCV(_PoUBase):
         auto_select = isinstance(self.n_select, str)  # "auto"
         n_select = SELECT_START if auto_select else self.n_select
         preps = {}  # the cover of each size, built once
+        prior = None
         grow = self.patch_size == "auto"
         while True:
-            rows, best, locs, everything = self._search(data, sizes, n_select, preps, grow, mode)
+            rows, best, locs, everything = self._search(
+                data, sizes, n_select, preps, grow, mode, prior
+            )
             if (
                 not auto_select
                 or everything
@@ -1054,6 +1060,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
             # the points, for the chosen patch size only.
             n_select *= 2
             sizes, grow = [best[3]], False
+            prior = best[1].evidence  # pooled with the next evaluation's points
         prep, ev, best_index_, best_size = best
         per_patch = mode == "per_patch"
         if mode == "auto" and ev.per_patch_wins:
@@ -1100,7 +1107,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         self.n_select_ = int(locs.size)
         return self
 
-    def _search(self, data, sizes, n_select, preps, grow, mode):
+    def _search(self, data, sizes, n_select, preps, grow, mode, prior=None):
         """The criteria of every patch size on one set of evaluation points; the best."""
         G = data.inp.centers.shape[0]
         per_patch = mode == "per_patch"
@@ -1119,7 +1126,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 sub = None if per_patch else evaluation_subset(prep.cover, prep.W, n_select)
                 locs = np.arange(G) if sub is None else sub.locations
                 everything = sub is None
-            ev = self._evaluate(prep, self._grid(prep), locs, everything, mode)
+            ev = self._evaluate(prep, self._grid(prep), locs, everything, mode, prior=prior)
             rows.append((size, ev))
             # The lower criterion wins (a larger size whose gain is within the
             # noise of a subset is often right on smooth data: see local_n).
@@ -1147,12 +1154,15 @@ class PartitionOfUnityTPSCV(_PoUBase):
             )
         return sorted(set(int(p) for p in sizes))
 
-    def _evaluate(self, prep, rhos, locs, everything, mode, test=None):
+    def _evaluate(self, prep, rhos, locs, everything, mode, test=None, prior=None):
         """The blended criteria of one cover along ``rhos`` at ``locs``; the choice.
 
         ``mode``: ``"global"``, ``"per_patch"`` or ``"auto"`` (global). ``test``
         (default: ``mode == "auto"``): also compare the cross-fitted per-patch
-        fit with the global choice (:func:`significantly_lower`).
+        fit with the global choice (:func:`significantly_lower`). ``prior``:
+        the ``evidence`` of earlier evaluations on other points of the same
+        cover and grid (``n_select="auto"``), pooled with these points' terms
+        for the global choice.
         """
         inp = prep.inp
         G = inp.centers.shape[0]
@@ -1239,16 +1249,30 @@ class PartitionOfUnityTPSCV(_PoUBase):
 
         resolved = True
         all_terms = terms(acc, rhos) if test or not (per_patch or everything) else None
+        evidence = None if all_terms is None else (inp.group_of[samples], all_terms)
         if per_patch:
             j = np.concatenate(choice)
             # GCV's "rho > 0" test: the per-patch fit interpolates only if every patch does.
             own_grid = np.array([rhos[j].max()])
             error = float(criteria(own, own_grid)[column][0])
         else:
+            if not everything and prior is not None:
+                # The points of the earlier subsets, not among these: their
+                # per-point terms join these (the criteria there are exact too).
+                old = ~np.isin(prior[0], inp.group_of[samples])
+                evidence = (
+                    np.concatenate([prior[0][old], inp.group_of[samples]]),
+                    np.concatenate([prior[1][old], all_terms]),
+                )
+                with np.errstate(invalid="ignore"):
+                    pooled = evidence[1].mean(axis=0)
+                best = best_index(pooled, self.criterion)
+                error = float(pooled[best])
+            else:
+                error = float(errors[column][best])
             j = np.full(P, best)
-            error = float(errors[column][best])
             if not everything:
-                resolved = choice_resolved(all_terms, rhos, best)
+                resolved = choice_resolved(evidence[1], rhos, best)
         per_patch_wins = False
         if test:
             # Points of the odd fold see the even fold's choices and vice versa.
@@ -1278,6 +1302,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
             patches,
             resolved,
             per_patch_wins,
+            evidence,
         )
 
     def _patch_choice(self, prep, sl, res, rhos, folds=(None,)):

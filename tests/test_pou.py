@@ -257,18 +257,32 @@ def test_auto_n_select_doubles_while_unresolved(monkeypatch):
         for n in (200, 400, 800)
     }
 
-    def same(a, b):
-        assert a.n_select_ == b.n_select_ and a.rho_ == b.rho_
+    def same(a, b):  # the same last evaluation (its points and curves)
+        assert a.n_select_ == b.n_select_
         assert_array_equal(a.cv_results_["loo_error"], b.cv_results_["loo_error"])
-        assert_array_equal(a.predict(X[:50]), b.predict(X[:50]))
+
+    def pooled(a, calls, b):
+        # The choice: the lowest mean of the per-point terms of every evaluation
+        # so far (each distinct sample once, the last evaluation's rows last).
+        terms = calls[-1].args[0]
+        assert terms.shape[0] > b.n_select_ or len(calls) == 1
+        assert_allclose(terms[-b.n_select_ :].mean(axis=0), b.cv_results_["loo_error"])
+        assert a.rho_ == a.rhos_[int(np.argmin(terms.mean(axis=0)))]
+        reg = PartitionOfUnityTPSRegressor(rho=a.rho_, patch_size=40).fit(X, y)
+        assert_allclose(a.predict(X[:50]), reg.predict(X[:50]), rtol=1e-8, atol=1e-10)
 
     # Never resolved: doubled up to SELECT_MAX; always resolved: the first subset.
     with mock.patch("skrbf._pou.choice_resolved", return_value=False) as never:
-        same(PartitionOfUnityTPSCV(patch_size=40).fit(X, y), fits[800])
+        auto = PartitionOfUnityTPSCV(patch_size=40).fit(X, y)
+    same(auto, fits[800])
     assert never.call_count == 3
+    pooled(auto, never.call_args_list, fits[800])
     with mock.patch("skrbf._pou.choice_resolved", return_value=True) as always:
-        same(PartitionOfUnityTPSCV(patch_size=40).fit(X, y), fits[200])
+        auto = PartitionOfUnityTPSCV(patch_size=40).fit(X, y)
+    same(auto, fits[200])
     assert always.call_count == 1
+    assert auto.rho_ == fits[200].rho_  # one evaluation: nothing pooled
+    assert_array_equal(auto.predict(X[:50]), fits[200].predict(X[:50]))
     # As decided: the first subset (in the order 200, 400, 800) whose choice is resolved.
     with mock.patch("skrbf._pou.choice_resolved", wraps=_pou.choice_resolved) as test:
         auto = PartitionOfUnityTPSCV(patch_size=40).fit(X, y)
@@ -276,6 +290,7 @@ def test_auto_n_select_doubles_while_unresolved(monkeypatch):
     verdicts = [_pou.choice_resolved(*a) for a in decisions]
     assert all(not v for v in verdicts[:-1])
     same(auto, fits[[200, 400, 800][len(verdicts) - 1]])
+    pooled(auto, test.call_args_list, fits[[200, 400, 800][len(verdicts) - 1]])
     # The terms are the blended leave-one-out losses at the evaluated samples.
     first = decisions[0]
     assert first[0].shape == (fits[200].n_select_, fits[200].rhos_.size)
