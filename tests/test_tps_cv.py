@@ -903,3 +903,13 @@ def test_rank_errors_equals_scipy_min_ranking():
         got = rank_errors(v)
         assert got.dtype == np.int32
         np.testing.assert_array_equal(got, ref)
+
+
+@pytest.mark.parametrize("criterion", ["loo", "gcv", "reml"])
+def test_as_many_points_as_polynomial_terms_says_why_no_criterion(criterion):
+    # 3 points, 3 terms of the linear polynomial: every fit interpolates them,
+    # so no criterion is defined at any rho; the message says why.
+    X = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    with pytest.raises(ValueError, match="undefined on every candidate") as info:
+        ThinPlateSplineCV(criterion=criterion).fit(X, [1.0, 2.0, 3.0])
+    assert "no more distinct points than the polynomial has terms" in str(info.value)

@@ -253,7 +253,13 @@ def best_index(values, name):
     """Index of the best value (NaN never chosen); ``ValueError`` if all are NaN."""
     values = np.asarray(values, dtype=float)
     if values.size == 0 or np.all(np.isnan(values)):
-        raise ValueError(f"criterion {name!r} is undefined on every candidate of the grid.")
+        raise ValueError(
+            f"criterion {name!r} is undefined on every candidate of the grid (NaN at every "
+            "rho). Typically the fits interpolate the data whatever rho, e.g. with no more "
+            "distinct points than the polynomial has terms (nothing is left to estimate the "
+            "error from), or GCV on a grid of rho = 0 only; use more points, a lower degree, "
+            "positive rhos or another criterion."
+        )
     return int(np.nanargmin(values))
 
 
