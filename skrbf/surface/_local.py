@@ -456,8 +456,19 @@ def _joined(parts):
 
 
 #: ``refine="subset"`` fits a subset of the neighborhoods such that every
-#: point is among the ``_COVER_MEMBERS`` nearest of a fitted one.
-_COVER_MEMBERS = 4
+#: point is among the nearest ``_COVER_FRACTION`` of the members of a fitted
+#: one (:func:`_cover_members`: 32 of the default 50). Measured on the bunny
+#: (0.75 and 1 h) and the torus, cap and uneven sphere (1.5 and 2 h) against
+#: 4, 8, 12, 16, 24 and 50 of 50: from 4 to 32 every cloud got at least as
+#: accurate (fewer fits, each point moved onto a fit reaching further), the
+#: bunny the most (1 h: 0.3240 to 0.3193), with 6.7% of the neighborhoods
+#: fitted instead of 39%; all 50 was worse on the bunny (0.3217).
+_COVER_FRACTION = 0.64
+
+
+def _cover_members(k):
+    """How many nearest members of a fitted neighborhood of ``k`` it covers (at least 1)."""
+    return max(1, int(np.rint(_COVER_FRACTION * k)))
 
 
 def _covering_subset(neighborhoods, m):
@@ -493,7 +504,7 @@ def _covering_subset(neighborhoods, m):
 def _subset_heights(frames, selection, data_points, chunk_size, *, n_threads=None):
     """The cloud smoothed by the fits of a covering subset, for the next pass's frames.
 
-    :func:`_covering_subset` (``_COVER_MEMBERS``) chooses the fitted
+    :func:`_covering_subset` (:func:`_cover_members`) chooses the fitted
     neighborhoods; each of them projects its own point as in
     :func:`_fit_heights`, every other point is projected along the normal
     of the fitted neighborhood that covers it onto that fit (its height
@@ -503,7 +514,8 @@ def _subset_heights(frames, selection, data_points, chunk_size, *, n_threads=Non
     Returns :class:`_Heights` with only ``smoothed``.
     """
     n = frames.radius.size
-    fitted, cover = _covering_subset(frames.neighborhoods, _COVER_MEMBERS)
+    nb = frames.neighborhoods
+    fitted, cover = _covering_subset(nb, _cover_members(nb.k))
     smoothed = np.empty((n, 3))
     height = np.zeros(n)
     by_cover = _rows_by_nearest(cover)
@@ -1044,8 +1056,9 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         neighborhoods and frames the next pass uses: ``"fit"`` with its local
         fits (at its chosen rho and degree; blended with ``blend=True``);
         ``"subset"`` with the fits of a subset of the neighborhoods (each
-        point is among the 4 nearest of a fitted one, and the others are
-        projected onto that fit; not blended); ``"planes"`` with no fit,
+        point is among the nearest 64% of the members of a fitted one, 32
+        of the default 50, and the others are projected onto that fit along
+        its normal; not blended); ``"planes"`` with no fit,
         each point moved to the partition-of-unity
         mean of its projections onto the PCA planes of the neighborhoods it
         belongs to (the weights of ``blend``); ``"plane"``, each point

@@ -277,7 +277,8 @@ def test_own_plane_first_pass_stops_early_above_the_pass_threshold(monkeypatch):
 
 def test_covering_subset_covers_every_point(noisy):
     frames = build_frames(noisy, noisy, 15)
-    m = _local._COVER_MEMBERS
+    m = _local._cover_members(15)
+    assert m == 10  # the nearest 64% of the members
     fitted, cover = _local._covering_subset(frames.neighborhoods, m)
     near = frames.neighborhoods.rows(np.arange(len(noisy)))[:, :m]
     assert np.all(np.diff(fitted) > 0) and np.all(cover[fitted] == -1)
@@ -288,7 +289,9 @@ def test_covering_subset_covers_every_point(noisy):
     # greedy in index order: a fitted point is not among the nearest of an earlier fitted one
     for k, i in enumerate(fitted):
         assert not np.isin(i, near[fitted[:k]]).any()
-    assert fitted.size < 0.6 * len(noisy)
+    assert fitted.size < 0.3 * len(noisy)
+    # fewer covered members: more fits
+    assert _local._covering_subset(frames.neighborhoods, 4)[0].size > fitted.size
 
 
 def test_subset_heights_project_onto_the_covering_fits(noisy):
@@ -296,7 +299,7 @@ def test_subset_heights_project_onto_the_covering_fits(noisy):
     n = len(noisy)
     sel = _local._Selection(np.full(n, 0.1), np.full(n, 1), 0.0, {}, {}, None)
     got = _local._subset_heights(frames, sel, noisy, 37)
-    fitted, cover = _local._covering_subset(frames.neighborhoods, _local._COVER_MEMBERS)
+    fitted, cover = _local._covering_subset(frames.neighborhoods, _local._cover_members(15))
     full = _local._fit_heights(frames, sel, noisy, 37, full=False)
     np.testing.assert_allclose(got.smoothed[fitted], full.smoothed[fitted], rtol=0, atol=1e-14)
     for j in np.flatnonzero(cover >= 0)[:25]:
