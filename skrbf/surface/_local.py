@@ -486,11 +486,11 @@ def _covering_subset(neighborhoods, m):
     for start in range(0, n, FRAME_CHUNK):
         near = neighborhoods.rows(np.arange(start, min(start + FRAME_CHUNK, n)))[:, :m]
         by = np.full(near.shape, -1, dtype=np.intp)  # the chunk's assignments
-        for r, members in enumerate(near.tolist()):
+        for r in range(near.shape[0]):
             if covered[start + r]:
                 continue
             is_fitted[start + r] = 1
-            for c, j in enumerate(members):
+            for c, j in enumerate(near[r].tolist()):  # only fitted rows' members as ints
                 if not covered[j]:
                     covered[j] = 1
                     by[r, c] = j
