@@ -63,6 +63,11 @@ def local_frames(points, idx):
         coordinates are divided by it, so that a rho means the same
         smoothing in every neighborhood whatever the sampling density.
     """
+    return _local_frames(points, idx)[:3]
+
+
+def _local_frames(points, idx):
+    """:func:`local_frames` and the neighborhoods' points minus their origins ``(n, k, 3)``."""
     nb = points[idx]  # (n, k, 3)
     origin = nb.mean(axis=1)
     centered = nb - origin[:, None, :]
@@ -74,7 +79,7 @@ def local_frames(points, idx):
     basis[flip, 1] *= -1
     radius = np.sqrt((centered**2).sum(axis=2).max(axis=1))
     radius[radius == 0] = 1.0
-    return origin, basis, radius
+    return origin, basis, radius, centered
 
 
 def orient_normals(points, normals, idx):
@@ -295,13 +300,17 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
     def work(start):
         rows = np.arange(start, min(start + FRAME_TASK, n))
         idx = nb.rows(rows)
-        o, b, r = local_frames(frame_points, idx)
+        o, b, r, centered = _local_frames(frame_points, idx)
         origin[rows], basis[rows], radius[rows] = o, b, r
         graph[rows] = idx[:, : graph.shape[1]]
         nearest[rows] = idx[:, 1]
         # the data in the (not yet oriented) frames: the checks and weights
         # below do not depend on the normal's sign
-        local = to_local(data_points, idx, o, b, r)
+        if data_points is frame_points:  # to_local's operations on what PCA centred
+            local = centered @ np.swapaxes(b, 1, 2)
+            local /= r[:, None, None]
+        else:
+            local = to_local(data_points, idx, o, b, r)
         flat[rows] = flat_neighborhoods(local)
         if total is not None:
             return start // FRAME_CHUNK, (idx, member_weights(local))
