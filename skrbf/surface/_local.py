@@ -1078,7 +1078,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     store_curves : bool, default=False
         Keep the per-point criterion curves of ``"local"`` selection in
         ``curves_``.
-    blend : bool or "auto", default=False
+    blend : bool, "auto" or "held_out", default=False
         Instead of projecting each point onto its own fit, evaluate every
         local fit at all of its members and combine the estimates of each
         point with partition-of-unity weights (``(1 - q**2)**2``, ``q`` the
@@ -1253,10 +1253,11 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     n_neighbors_ : int
         The neighborhood size of the kept smoothing: ``n_neighbors``, the
         chosen size with ``neighbor_sizes``, and ``round(0.6 *
-        n_neighbors)`` in ``blend="auto"``'s blended branch.
+        n_neighbors)`` in ``blend="auto"``'s blended branch (and when
+        ``blend="held_out"`` keeps the blended candidate).
     blend_ : bool
-        Whether the kept smoothing blends (``blend=True``, or ``"auto"``
-        below its threshold).
+        Whether the kept smoothing blends (``blend=True``, ``"auto"``
+        below its threshold, or ``"held_out"``'s choice).
     gate_noise_estimate_ : float or None
         With ``blend="auto"``: the noise estimate of the first pass of
         ``blend=False`` that decided ``blend_`` (world units; compared with
