@@ -340,6 +340,72 @@ def run_evidence_held(cloud, extra, out=print):
     out(f"{cloud.name:<24} evidence_held {time.perf_counter() - t0:6.1f}s  {detail}", flush=True)
 
 
+def own_fit_held_out(sub, query, direction):
+    """Held-out distances of ``query`` to an unblended smoother's *own-fit* projection.
+
+    What ``blend=False`` would do with a point it had not seen: the ``k`` nearest
+    frame points of the kept pass (``sub._pass.frame_points``, the previous pass's
+    smoothed cloud after the first) around the point, their PCA frame, the fit of the
+    kept data in it at the chosen rho and degree, and the point's move along the frame
+    normal onto that fit, measured along ``direction`` (planar crossing ``t / (n . r)``,
+    ``|n . r|`` at least 0.1). World units.
+    """
+    from skrbf._core._multi import stacked_fits
+    from skrbf.surface._local import _heights_at
+
+    kept, unit = sub._pass, sub._unit
+    F, D, q = kept.frame_points, sub._data_scaled, np.asarray(query) / unit
+    k = kept.frames.neighborhoods.k
+    _, idx = cKDTree(F).query(q, k=k)
+    origin, basis, radius = local_frames(F, idx)
+    L = to_local(D, idx, origin, basis, radius)
+    x = to_local(q, np.arange(q.shape[0])[:, None], origin, basis, radius)[:, 0]
+    rho = np.full(q.shape[0], kept.selection.rho[0])
+    deg = int(kept.selection.degree[0])
+    _, lam, a = stacked_fits(L[:, :, :2], L[:, :, 2], rho, deg)
+    poly = np.zeros((q.shape[0], 6))
+    poly[:, : a.shape[1]] = a
+    s = _heights_at(L, lam, poly, np.full(q.shape[0], deg), x[:, None, :2])[:, 0]
+    t = (s - x[:, 2]) * radius
+    cos = np.abs(np.einsum("ij,ij->i", basis[:, 2], direction))
+    return np.abs(t) / np.maximum(cos, 0.1) * unit
+
+
+def run_evidence_own(cloud, extra, out=print):
+    """``evidence_own``: held-out rms of each candidate by its own kind of output.
+
+    ``blend=False`` (45 neighbours on the kept 90%): :func:`own_fit_held_out`;
+    ``blend=True, blend_power="auto"`` (27): the blended surface
+    (:func:`skrbf.surface._held_out.held_out_lengths`), both along the same reference
+    directions as ``blend="held_out"``.
+    """
+    from skrbf.surface._held_out import held_out_lengths
+
+    X = cloud.noisy
+    t0 = time.perf_counter()
+    held = held_out_split(X.shape[0], HELD_OUT_FRACTION, 0)
+    ref = reference_directions(X[~held], X[held], 50)
+    plain = LocalTPSSmoother(45, random_state=0, **extra).fit(X[~held])
+    a = own_fit_held_out(plain, X[held], ref)
+    a_blend, cov_a = held_out_lengths(plain, X[held], ref)
+    blended = LocalTPSSmoother(27, blend=True, blend_power="auto", random_state=0, **extra)
+    b, cov = held_out_lengths(blended.fit(X[~held]), X[held], ref)
+    both = cov & cov_a
+    a, a_blend, b = a[both], a_blend[both], b[both]
+
+    def rms(v):
+        return np.sqrt(np.mean(v**2))
+
+    diff = a**2 - b**2
+    z = diff.mean() / (diff.std(ddof=1) / np.sqrt(diff.size))
+    out(
+        f"{cloud.name:<24} evidence_own {time.perf_counter() - t0:6.1f}s  rms own-fit "
+        f"{rms(a):.6g} (its blended surface {rms(a_blend):.6g}) / blended {rms(b):.6g}, "
+        f"paired z {z:.2f}",
+        flush=True,
+    )
+
+
 def run_evidence_sizes(cloud, ks, extra, out=print):
     """``evidence_sizes``: held-out rms distances of ``blend=False`` (50) and ``blend=True,
     blend_power="auto"`` with each of ``--ks``, on the same held-out points and directions."""
@@ -390,6 +456,9 @@ def run_variant(cloud, variant, ks, extra, out=print):
         return
     if variant == "blend_auto":
         run_auto(cloud, ks, extra, out)
+        return
+    if variant == "evidence_own":
+        run_evidence_own(cloud, extra, out)
         return
     if variant == "evidence_sizes":
         run_evidence_sizes(cloud, ks, extra, out)
