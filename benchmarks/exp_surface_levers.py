@@ -325,16 +325,18 @@ def run_evidence_held(cloud, extra, out=print):
     paired mean of the squared differences (unblended minus blended) over its standard
     error.
     """
-    from skrbf.surface._blend_choice import blend_held_out_lengths
+    from skrbf.surface._blend_choice import blend_held_out_lengths, clipped_rms
 
     t0, c0 = time.perf_counter(), time.process_time()
     lengths, both = blend_held_out_lengths(LocalTPSSmoother(random_state=0, **extra), cloud.noisy)
     a, b = lengths[False][both], lengths[True][both]
+    clipped = clipped_rms({False: a, True: b})
     diff = a**2 - b**2
     z = diff.mean() / (diff.std(ddof=1) / np.sqrt(diff.size))
     detail = (
         f"mean {a.mean():.6g} / {b.mean():.6g}, rms {np.sqrt(np.mean(a**2)):.6g} / "
-        f"{np.sqrt(np.mean(b**2)):.6g} (unblended / blended), paired z {z:.2f}, "
+        f"{np.sqrt(np.mean(b**2)):.6g}, clipped rms {clipped[False]:.6g} / "
+        f"{clipped[True]:.6g} (unblended / blended), paired z {z:.2f}, "
         f"{both.sum()} points, cpu {time.process_time() - c0:.1f}s"
     )
     out(f"{cloud.name:<24} evidence_held {time.perf_counter() - t0:6.1f}s  {detail}", flush=True)

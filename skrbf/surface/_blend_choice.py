@@ -19,7 +19,9 @@ held-out point's distance to the blended surface of those fits is measured
 along one reference direction per point (the PCA normal of its
 ``n_neighbors`` nearest kept points, the same for both candidates). The
 candidate with the smaller root-mean-square distance over the points that
-both cover is fitted to all points and kept. No ground truth enters; the
+both cover (each distance clipped at ``CLIP`` robust standard deviations,
+so that gross outliers among the held-out points do not decide) is fitted
+to all points and kept. No ground truth enters; the
 cost is the two fits to the kept points and the chosen one to all.
 """
 
@@ -34,7 +36,13 @@ from ._held_out import (
     reference_directions,
 )
 
-__all__ = ["blend_candidates", "blend_held_out_lengths", "fit_blend_held_out"]
+__all__ = [
+    "CLIP",
+    "blend_candidates",
+    "blend_held_out_lengths",
+    "clipped_rms",
+    "fit_blend_held_out",
+]
 
 
 def blend_candidates(smoother):
@@ -92,23 +100,44 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION, candidates=N
     return lengths, both
 
 
-def _rms(lengths):
-    """Root-mean-square of ``lengths``, computed in units of their largest (no overflow)."""
-    top = lengths.max()
-    if top == 0.0:
-        return 0.0
-    return float(top * np.sqrt(np.mean(np.square(lengths / top))))
+#: Held-out distances are clipped at this many robust standard deviations
+#: (``1.4826`` times the median distance of both candidates) before they are
+#: squared: gross outliers among the held-out points, far from both
+#: surfaces, would otherwise decide the comparison.
+CLIP = 3.0
+
+
+def clipped_rms(lengths):
+    """``{key: score}``: root-mean-square of each ``lengths[key]`` clipped at a common bound.
+
+    The bound is :data:`CLIP` times ``1.4826 * median`` of all the lengths
+    pooled (the same for every key, so the comparison stays paired); the
+    mean is computed in units of the bound (no overflow). An all-zero
+    input scores 0.
+    """
+    pooled = np.concatenate(list(lengths.values()))
+    bound = CLIP * 1.4826 * float(np.median(pooled))
+    if bound == 0.0:
+        bound = float(pooled.max())
+    if bound == 0.0:
+        return dict.fromkeys(lengths, 0.0)
+    return {
+        key: float(bound * np.sqrt(np.mean(np.minimum(v / bound, 1.0) ** 2)))
+        for key, v in lengths.items()
+    }
 
 
 def fit_blend_held_out(smoother, X, fraction=HELD_OUT_FRACTION):
     """The candidate with the smaller held-out error, fitted to all of ``X``.
 
-    Returns ``(fitted, scores)``: the fitted clone and ``{False: rms,
-    True: rms}``, each candidate's root-mean-square held-out distance over
-    the points both cover (world units). A tie keeps ``blend=False``.
+    Returns ``(fitted, scores)``: the fitted clone and ``{False: score,
+    True: score}``, each candidate's root-mean-square held-out distance over
+    the points both cover, each distance clipped at :data:`CLIP` robust
+    standard deviations (:func:`clipped_rms`; world units). A tie keeps
+    ``blend=False``.
     """
     lengths, both = blend_held_out_lengths(smoother, X, fraction)
-    scores = {blend: _rms(v[both]) for blend, v in lengths.items()}
+    scores = clipped_rms({blend: v[both] for blend, v in lengths.items()})
     blend = scores[True] < scores[False]
     smoother._log(
         f"held-out error: {scores[False]:.6g} unblended, {scores[True]:.6g} blended: blend={blend}"

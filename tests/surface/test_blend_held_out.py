@@ -8,7 +8,11 @@ from sklearn.base import clone
 from skrbf._core._fit import normalize
 from skrbf.datasets import add_noise, make_surface_cloud
 from skrbf.surface import LocalTPSSmoother
-from skrbf.surface._blend_choice import blend_candidates, blend_held_out_lengths
+from skrbf.surface._blend_choice import (
+    blend_candidates,
+    blend_held_out_lengths,
+    clipped_rms,
+)
 from skrbf.surface._held_out import held_out_lengths, held_out_split, reference_directions
 
 FITTED = (
@@ -46,17 +50,24 @@ def cap():
     return _cloud("cap")
 
 
+@pytest.fixture(scope="module")
+def cap_1h():
+    return _cloud("cap", level=1.0)
+
+
 def _same(a, b):
     for name in FITTED:
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
     np.testing.assert_array_equal(a.neighbors_, b.neighbors_)
 
 
-def _rms(v):
-    return float(np.sqrt(np.mean(v**2)))
+def _clipped(a, b):
+    """The clipped rms of two paired arrays, spelled out: clip at 3 x 1.4826 x median."""
+    bound = 3.0 * 1.4826 * np.median(np.concatenate([a, b]))
+    return [float(np.sqrt(np.mean(np.minimum(v, bound) ** 2))) for v in (a, b)]
 
 
-@pytest.mark.parametrize("which, blended", [("torus", True), ("cap", False)])
+@pytest.mark.parametrize("which, blended", [("torus", True), ("cap_1h", False)])
 def test_the_choice_flips_and_equals_the_explicit_setting(request, which, blended):
     shape, X = request.getfixturevalue(which)
     chosen = LocalTPSSmoother(blend="held_out", n_select=200, random_state=0).fit(X)
@@ -97,8 +108,34 @@ def test_scores_are_the_held_out_rms_of_each_candidate(cap):
     for blend in (False, True):
         np.testing.assert_allclose(lengths[blend], out[blend], rtol=1e-12)
     fitted = clone(smoother).fit(X)
+    expected = _clipped(out[False][both], out[True][both])
     for blend in (False, True):
-        assert fitted.blend_scores_[blend] == pytest.approx(_rms(out[blend][both]), rel=1e-12)
+        assert fitted.blend_scores_[blend] == pytest.approx(expected[blend], rel=1e-12)
+
+
+def test_clipping_keeps_gross_outliers_from_deciding():
+    # b is nearer at 99 of 100 points; one gross outlier, farther from b's surface,
+    # decides the plain rms the other way, not the clipped one
+    rng = np.random.default_rng(0)
+    a = np.abs(rng.normal(1.0, 0.3, 100)) + 0.2
+    b = a - 0.1
+    a[0], b[0] = 30.0, 40.0
+    assert np.sqrt(np.mean(b**2)) > np.sqrt(np.mean(a**2))
+    scores = clipped_rms({False: a, True: b})
+    assert scores[True] < scores[False]
+    assert [scores[False], scores[True]] == pytest.approx(_clipped(a, b), rel=1e-12)
+    # without the outlier the clipped score is the rms (nothing reaches the bound)
+    plain = clipped_rms({False: a[1:], True: b[1:]})
+    assert plain[False] == pytest.approx(np.sqrt(np.mean(a[1:] ** 2)), rel=1e-12)
+
+
+@pytest.mark.parametrize("scale", [1e-200, 1e200])
+def test_clipped_rms_at_extreme_scales(scale):
+    a, b = np.array([1.0, 2.0, 3.0, 50.0]), np.array([1.5, 2.0, 2.5, 40.0])
+    ref = clipped_rms({0: a, 1: b})
+    out = clipped_rms({0: a * scale, 1: b * scale})
+    for key in (0, 1):
+        assert np.isfinite(out[key]) and out[key] == pytest.approx(ref[key] * scale, rel=1e-12)
 
 
 def test_candidates_follow_n_neighbors():
