@@ -1108,8 +1108,9 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         points (10% held out of everything, drawn from ``random_state``),
         and the one whose blended surface is nearer the held-out points
         (root-mean-square distance along the PCA normal of each held-out
-        point's ``n_neighbors`` nearest kept points) is fitted to all
-        points; ``blend_``, ``n_neighbors_`` and ``blend_scores_`` say which
+        point's ``n_neighbors`` nearest kept points, each distance clipped
+        at 3 robust standard deviations so that outliers do not decide) is
+        fitted to all points; ``blend_``, ``n_neighbors_`` and ``blend_scores_`` say which
         and why. Costs the two fits to 90% and the chosen one. Not with
         ``neighbor_sizes`` nor ``degree="average"``.
     blend_power : float, array-like of float or "auto", default=2.0
