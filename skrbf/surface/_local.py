@@ -658,12 +658,13 @@ def _plane_heights(frames, data_points, chunk_size, *, n_threads=None):
         move = L[:, :, 2] * -frames.radius[rows, None]  # onto the plane w = 0
         values[..., :3] = move[..., None] * frames.basis[rows, None, 2, :]
         values[..., 3] = 1.0
-        return idx, _blend_weights(L), values
+        # the chunk's sums on the worker thread (pure); added in chunk order
+        return BlendAccumulator.partial(idx, _blend_weights(L), values)
 
     n_threads = default_n_threads() if n_threads is None else n_threads
     with single_blas_thread():
-        for idx, W, values in ordered_map(work, range(0, n, chunk_size), n_threads):
-            acc.add(idx, W, values)
+        for part in ordered_map(work, range(0, n, chunk_size), n_threads):
+            acc.add_partial(part)
     total = acc.out
     return _Heights(data_points + total[:, :3] / total[:, 3:], None, None, None)
 
