@@ -903,7 +903,11 @@ class PartitionOfUnityTPSCV(_PoUBase):
         ``n_select``): ``param_patch_size``,
         ``param_rho``, ``params``, ``loo_error``, ``gcv`` (NaN at
         ``rho = 0``), ``training_error``, ``effective_dof`` (trace of the
-        blended hat matrix) and ``rank_<column>`` of the criteria.
+        blended hat matrix) and ``rank_<column>`` of the criteria. When
+        ``n_select="auto"`` evaluated more points, the column of
+        ``criterion`` is its mean over every point evaluated (what rho was
+        chosen by, so its rank is 1 at ``best_index_``); the other columns
+        are the last evaluation's.
     best_index_ : int
         Index of the chosen candidate in ``cv_results_`` (``"global"``).
     best_error_ : float
@@ -1268,6 +1272,8 @@ class PartitionOfUnityTPSCV(_PoUBase):
                     pooled = evidence[1].mean(axis=0)
                 best = best_index(pooled, self.criterion)
                 error = float(pooled[best])
+                # cv_results_ shows the criterion rho was chosen by (rank 1 at best_index_)
+                errors = {**errors, column: pooled}
             else:
                 error = float(errors[column][best])
             j = np.full(P, best)

@@ -259,7 +259,8 @@ def test_auto_n_select_doubles_while_unresolved(monkeypatch):
 
     def same(a, b):  # the same last evaluation (its points and curves)
         assert a.n_select_ == b.n_select_
-        assert_array_equal(a.cv_results_["loo_error"], b.cv_results_["loo_error"])
+        for column in ("gcv", "training_error", "effective_dof"):
+            assert_array_equal(a.cv_results_[column], b.cv_results_[column])
 
     def pooled(a, calls, b):
         # The choice: the lowest mean of the per-point terms of every evaluation
@@ -268,6 +269,10 @@ def test_auto_n_select_doubles_while_unresolved(monkeypatch):
         assert terms.shape[0] > b.n_select_ or len(calls) == 1
         assert_allclose(terms[-b.n_select_ :].mean(axis=0), b.cv_results_["loo_error"])
         assert a.rho_ == a.rhos_[int(np.argmin(terms.mean(axis=0)))]
+        # cv_results_ shows the criterion of the choice: the pooled mean, rank 1 at best
+        assert_allclose(a.cv_results_["loo_error"], terms.mean(axis=0), rtol=1e-12)
+        assert a.cv_results_["rank_loo_error"][a.best_index_] == 1
+        assert a.best_error_ == a.cv_results_["loo_error"][a.best_index_]
         reg = PartitionOfUnityTPSRegressor(rho=a.rho_, patch_size=40).fit(X, y)
         assert_allclose(a.predict(X[:50]), reg.predict(X[:50]), rtol=1e-8, atol=1e-10)
 
