@@ -70,18 +70,27 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION, candidates=N
 
     ``round(fraction * n)`` distinct points of ``X`` are held out (drawn
     from ``smoother.random_state``); each candidate of
-    :func:`blend_candidates`, with ``round(0.9 k)`` neighbors, is fitted to
-    the others, and ``lengths`` ``(m,)`` are the held-out points' distances
+    :func:`blend_candidates`, with ``round(0.9 k)`` neighbors (at most the
+    kept points, at least 4, or 10 for ``degree=2``), is fitted to the
+    others, and ``lengths`` ``(m,)`` are the held-out points' distances
     to the blended surface of its fits along the reference directions
     (:func:`~._held_out.held_out_lengths`, world units); ``both`` ``(m,)``:
     the points that both candidates' patches cover. ``candidates``: other
     ``{key: params}`` to compare the same way (``None``: those of
     :func:`blend_candidates`).
     """
-    from ._local import _distinct_points
+    from ._local import _DEGREE2_MIN_NEIGHBORS, _distinct_points
 
     Xd = _distinct_points(X)[0]
     held = held_out_split(Xd.shape[0], fraction, smoother.random_state)
+    n_kept = Xd.shape[0] - int(held.sum())
+    fewest = _DEGREE2_MIN_NEIGHBORS if smoother.degree == 2 else 4
+    if n_kept < fewest:
+        raise ValueError(
+            f"blend='held_out' holds out {held.sum()} of the {Xd.shape[0]} distinct points; "
+            f"the {n_kept} others are too few for the candidates' fits ({fewest} neighbors "
+            f"at the least with degree={smoother.degree!r}); use blend=True or False."
+        )
     # PCA normals do not change under a shift and an isotropic scale; in
     # normalized coordinates the k-d tree's distances cannot overflow
     Xn = normalize(Xd).apply(Xd)
@@ -91,7 +100,9 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION, candidates=N
         candidates = blend_candidates(smoother)
     for blend, params in candidates.items():
         k = params.get("n_neighbors", smoother.n_neighbors)
-        kk = max(4, round(k * (1.0 - fraction)))
+        # the same extent at the kept density, within what the kept points and
+        # the degree allow
+        kk = min(n_kept, max(fewest, round(k * (1.0 - fraction))))
         sub = clone(smoother).set_params(**{**params, "n_neighbors": kk})
         lengths[blend], covered = held_out_lengths(sub.fit(Xd[~held]), Xd[held], direction)
         both &= covered

@@ -38,6 +38,11 @@ FRAME_TASK = 2048
 #: the mesh's, the 49-neighbor one 2.6-3.4%, in a fifth of the time.
 ORIENT_NEIGHBORS = 10
 
+#: The highest points of a connected component that vote on its outward side
+#: (:func:`orient_normals`): 1% of it, at least one and at most this many.
+ORIENT_VOTERS = 50
+ORIENT_VOTE_FRACTION = 0.01
+
 
 def neighborhoods(points, k, *, workers=-1):
     """Indices of the ``k`` nearest neighbors of every point (itself first).
@@ -87,9 +92,12 @@ def orient_normals(points, normals, idx):
 
     Propagates along a minimum spanning tree of the neighborhood graph
     weighted by ``1 - |n_i . n_j|``, from the highest point (largest last
-    coordinate) of each connected component, whose normal is oriented
-    upwards, i.e. out of the surface. Returns a boolean array: which normals
-    to flip.
+    coordinate) of each connected component; the component's normals are
+    then turned so that those of its highest points (1%, at least one and
+    at most ``ORIENT_VOTERS``) point upwards on the whole (the sum of their
+    vertical parts), i.e. out of the surface, which one stray point above
+    the surface cannot overturn. Returns a boolean array: which normals to
+    flip.
     """
     n, k = idx.shape
     # row i of the graph: the edges to its neighbors (Kruskal's algorithm
@@ -126,7 +134,6 @@ def orient_normals(points, normals, idx):
     _, preds = breadth_first_order(joined, n, directed=False, return_predecessors=True)
     parent = preds[:n].copy()
     parent[seeds] = seeds
-    root_sign = np.where(normals[seeds, -1] >= 0, 1.0, -1.0)[labels]  # seeds[c]: of component c
     # each node's sign relative to its parent, then the products along the
     # tree paths to the roots by pointer jumping (exact: factors are +-1)
     agree = np.einsum("ij,ij->i", normals, normals[parent]) >= 0
@@ -135,8 +142,26 @@ def orient_normals(points, normals, idx):
     while not np.all(up[up] == up):
         sign = sign * sign[up]
         up = up[up]
-    sign *= root_sign
+    # Which way is out: the highest points of each component vote with their
+    # normals' vertical parts (relative to the seed's), not the highest one
+    # alone. A stray point above the surface is the highest, and its PCA
+    # normal (from surface points below it) is about horizontal: alone it
+    # flipped whole clouds.
+    comp = labels[by_height]
+    size = np.bincount(labels)
+    end = np.cumsum(size) - 1  # position of each component's highest point
+    below_top = end[comp] - np.arange(n)  # 0 for the highest of its component
+    voters = by_height[below_top < _orient_voters(size)[comp]]
+    votes = np.bincount(
+        labels[voters], weights=sign[voters] * normals[voters, -1], minlength=size.size
+    )
+    sign *= np.where(votes >= 0, 1.0, -1.0)[labels]
     return sign < 0
+
+
+def _orient_voters(size):
+    """How many of a component's highest points vote on its orientation (``ORIENT_VOTERS``)."""
+    return np.clip(np.round(ORIENT_VOTE_FRACTION * size), 1, ORIENT_VOTERS).astype(int)
 
 
 def to_local(points, idx, origin, basis, radius):

@@ -989,6 +989,19 @@ def _gate_stop(stop, spacing, criterion):
     return gate_stop
 
 
+#: The fewest neighbors a degree-2 (quadric) fit takes.
+_DEGREE2_MIN_NEIGHBORS = 10
+
+#: Fitted attributes that only some fits make (``blend="held_out"``,
+#: ``neighbor_sizes``, a DataFrame's columns): a refit without them removes them.
+_OPTIONAL_ATTRIBUTES = (
+    "blend_scores_",
+    "neighbor_scores_",
+    "neighbor_selection_",
+    "feature_names_in_",
+)
+
+
 class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     """Smooth a 3-D point cloud with local thin plate spline height fields.
 
@@ -1404,9 +1417,10 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     def _degrees(self):
         if self.degree == "auto":
             return (1, 2) if self.n_neighbors >= 15 else (1,)
-        if self.degree == 2 and self.n_neighbors < 10:
+        if self.degree == 2 and self.n_neighbors < _DEGREE2_MIN_NEIGHBORS:
             raise ValueError(
-                f"degree=2 needs n_neighbors >= 10 (a quadric has 6 coefficients and "
+                f"degree=2 needs n_neighbors >= {_DEGREE2_MIN_NEIGHBORS} (a quadric has 6 "
+                "coefficients and "
                 f"bootstrap sets hold ~63% of the points); got {self.n_neighbors}."
             )
         return (int(self.degree),)
@@ -1499,6 +1513,20 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             than 10 neighbors; for negative rhos, and for
             ``criterion="gcv"`` without a positive rho.
         """
+        # The attributes only some fits make: this fit's alone once it succeeds;
+        # a fit that fails leaves the previous one as it was.
+        previous = {a: self.__dict__.pop(a) for a in _OPTIONAL_ATTRIBUTES if a in vars(self)}
+        try:
+            self._fit_points(points)
+        except BaseException:
+            self.__dict__.update(previous)
+            raise
+        # column names of a DataFrame (feature_names_in_, get_feature_names_out)
+        _check_feature_names(self, points, reset=True)
+        return self
+
+    def _fit_points(self, points):
+        """:meth:`fit` but for the attributes only some fits make (``_OPTIONAL_ATTRIBUTES``)."""
         gate = self.blend == "auto"
         if gate and (self.neighbor_sizes is not None or self.degree == "average"):
             raise ValueError(
@@ -1512,9 +1540,6 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                 "which degree 2 needs to be at least 10: n_neighbors >= 16; got "
                 f"{self.n_neighbors}."
             )
-        # column names of a DataFrame (feature_names_in_, get_feature_names_out);
-        # removed when refitted to an array
-        _check_feature_names(self, points, reset=True)
         if self.blend == "held_out":
             return self._fit_blend_held_out(self._check_points(points, fitting=True))
         if self.neighbor_sizes is not None:
@@ -1820,7 +1845,9 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             The projected points (in the container of :meth:`set_output`).
         """
         check_is_fitted(self, "smoothed_points_")
-        _check_feature_names(self, points, reset=False)  # warns if the columns differ
+        # scikit-learn's check: other column names (or order) raise, an array
+        # after a DataFrame fit warns
+        _check_feature_names(self, points, reset=False)
         return self._transform(points)
 
     def _transform(self, points):

@@ -175,3 +175,30 @@ def test_normals_and_outliers_on_both_branches(request, which):
 def test_unsupported_settings_are_named(cap, params, match):
     with pytest.raises(ValueError, match=match):
         LocalTPSSmoother(blend="held_out", **params).fit(cap[1])
+
+
+@pytest.mark.parametrize("k", [16, 17])
+def test_held_out_degree_2_at_the_fewest_neighbors_it_accepts(k):
+    # round(0.6 k) = 10 neighbors for the blended candidate, whose held-out
+    # fit at 0.9 of that would be 9 < 10: clipped to what degree 2 takes
+    _, noisy = _cloud("torus", level=0.5, n=400)
+    sm = LocalTPSSmoother(blend="held_out", n_neighbors=k, degree=2, n_passes=1, random_state=0)
+    sm.fit(noisy)
+    assert set(sm.blend_scores_) == {False, True}
+    explicit = clone(sm).set_params(**blend_candidates(sm)[sm.blend_]).fit(noisy)
+    np.testing.assert_array_equal(sm.smoothed_points_, explicit.smoothed_points_)
+
+
+def test_held_out_with_as_many_neighbors_as_points():
+    # blend=False and True accept n_neighbors equal to the number of points;
+    # the held-out fits take at most the kept points
+    shape = make_surface_cloud("cap", 15, random_state=0)
+    noisy = add_noise(shape.points, 0.25, random_state=1)
+    for blend in (False, True):
+        LocalTPSSmoother(blend=blend, n_neighbors=15, degree=1, n_passes=1).fit(noisy)
+    sm = LocalTPSSmoother(blend="held_out", n_neighbors=15, degree=1, n_passes=1, random_state=0)
+    assert sm.fit(noisy).smoothed_points_.shape == (15, 3)
+    # too few kept points for any fit: said in the user's terms
+    tiny = noisy[:4]
+    with pytest.raises(ValueError, match="blend='held_out' holds out 1 of the 4 distinct points"):
+        LocalTPSSmoother(blend="held_out", n_neighbors=4, degree=1, n_passes=1).fit(tiny)

@@ -156,6 +156,21 @@ def test_orient_normals_each_component_seeded():
     assert np.all(np.einsum("ij,ij->i", oriented, pts - centers) > 0)
 
 
+def test_orient_normals_a_stray_highest_point_does_not_overturn_the_cloud():
+    # one stray point above the sphere is the highest; its normal (as a PCA
+    # normal from surface points below it would be) about horizontal and
+    # against its tree neighbor's: seeding on it alone turned every normal inward
+    sphere = _sphere(800, seed=7)
+    pts = np.vstack([sphere, [[1.5, 0.0, 1.2]]])
+    idx, _ = neighborhoods(pts, 12)
+    _, basis, _ = local_frames(pts, idx)
+    normals = basis[:, 2] * np.random.default_rng(8).choice([-1.0, 1.0], size=(801, 1))
+    normals[-1] = np.array([-1.0, 0.0, 0.05]) / np.hypot(1.0, 0.05)
+    flip = orient_normals(pts, normals, idx)
+    oriented = np.where(flip[:, None], -normals, normals)
+    assert np.all(np.einsum("ij,ij->i", oriented[:800], sphere) > 0)
+
+
 def test_self_first_with_exact_duplicates():
     rng = np.random.default_rng(0)
     base = rng.uniform(size=(60, 3))

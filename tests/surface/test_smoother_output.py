@@ -100,3 +100,37 @@ def test_refine_of_auto_passes(noisy):
     assert high.n_passes_ == 2 and high.refine_ in ("planes", "subset")
     avg = LocalTPSSmoother(degree="average", **KW).fit(noisy)
     assert avg.refine_ == ("none", "none")
+
+
+def test_a_failed_fit_leaves_the_previous_fit_as_it_was(noisy):
+    pd = pytest.importorskip("pandas")
+    sm = LocalTPSSmoother(**KW).fit(pd.DataFrame(noisy, columns=["x", "y", "z"]))
+    smoothed = sm.smoothed_points_.copy()
+    with pytest.raises(ValueError, match="n_neighbors=20 needs at least"):
+        sm.fit(pd.DataFrame(noisy[:10], columns=["a", "b", "c"]))
+    # the names (and everything else) are still those of the fit that succeeded
+    np.testing.assert_array_equal(sm.feature_names_in_, ["x", "y", "z"])
+    np.testing.assert_array_equal(sm.smoothed_points_, smoothed)
+    out = sm.transform(pd.DataFrame(noisy, columns=["x", "y", "z"]))
+    assert out.shape == noisy.shape
+    # a fresh smoother whose first fit fails is not fitted at all
+    fresh = LocalTPSSmoother(**KW)
+    with pytest.raises(ValueError, match="n_neighbors=20 needs at least"):
+        fresh.fit(pd.DataFrame(noisy[:10], columns=["a", "b", "c"]))
+    assert not [a for a in vars(fresh) if a.endswith("_") and not a.startswith("_")]
+
+
+def test_attributes_of_one_kind_of_fit_go_with_a_refit_of_another(noisy):
+    sm = LocalTPSSmoother(**KW, neighbor_sizes=[12, 20]).fit(noisy)
+    assert hasattr(sm, "neighbor_scores_") and hasattr(sm, "neighbor_selection_")
+    sm.set_params(neighbor_sizes=None, blend="held_out").fit(noisy)
+    assert hasattr(sm, "blend_scores_")
+    assert not hasattr(sm, "neighbor_scores_") and not hasattr(sm, "neighbor_selection_")
+    sm.set_params(blend=True).fit(noisy)
+    assert not hasattr(sm, "blend_scores_") and not hasattr(sm, "neighbor_scores_")
+    # a refit that fails keeps the optional attributes of the last fit that succeeded
+    sm.set_params(blend="held_out").fit(noisy)
+    scores = sm.blend_scores_
+    with pytest.raises(ValueError):
+        sm.set_params(blend=True, selection="local").fit(noisy)
+    assert sm.blend_scores_ == scores
