@@ -90,19 +90,8 @@ def test_the_threshold_decides(monkeypatch, high):
     assert gated.blend_ is True
 
 
-@pytest.mark.parametrize(
-    "params, match",
-    [
-        ({"selection": "local"}, "needs selection='pooled'"),
-        ({"criterion": "gcv"}, "needs selection='pooled'"),
-        ({"degree": "average"}, "does not support"),
-        ({"neighbor_sizes": (20, 30)}, "does not support"),
-        ({"degree": 2, "n_neighbors": 15}, "n_neighbors >= 16"),
-    ],
-)
-def test_unsupported_settings_are_named(low, params, match):
-    with pytest.raises(ValueError, match=match):
-        LocalTPSSmoother(blend="auto", **params).fit(low)
+# The settings blend="auto" cannot serve: tests/surface/test_blend_held_out.py
+# (test_unsupported_settings_are_named, for both modes that choose).
 
 
 @pytest.mark.parametrize("value", ["yes", 1.5, None])

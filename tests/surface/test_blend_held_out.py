@@ -172,9 +172,11 @@ def test_normals_and_outliers_on_both_branches(request, which):
         ({"degree": 2, "n_neighbors": 15}, "n_neighbors >= 16"),
     ],
 )
-def test_unsupported_settings_are_named(cap, params, match):
+@pytest.mark.parametrize("blend", ["held_out", "auto"])
+def test_unsupported_settings_are_named(cap, params, match, blend):
+    # both modes that choose between blend=False and True refuse alike
     with pytest.raises(ValueError, match=match):
-        LocalTPSSmoother(blend="held_out", **params).fit(cap[1])
+        LocalTPSSmoother(blend=blend, **params).fit(cap[1])
 
 
 @pytest.mark.parametrize("k", [16, 17])
