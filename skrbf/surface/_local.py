@@ -14,6 +14,7 @@ The smoother is three units, each with a typed result:
 its fitted attributes from the kept pass at the end of ``fit``.
 """
 
+import itertools
 import time
 from functools import partial
 from numbers import Integral, Real
@@ -1527,19 +1528,8 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
 
     def _fit_points(self, points):
         """:meth:`fit` but for the attributes only some fits make (``_OPTIONAL_ATTRIBUTES``)."""
+        self._check_blend_settings()
         gate = self.blend == "auto"
-        if gate and (self.neighbor_sizes is not None or self.degree == "average"):
-            raise ValueError(
-                "blend='auto' chooses between two settings of one smoother from its noise "
-                "estimate; it does not support neighbor_sizes or degree='average' (use "
-                "blend=True or False with them)."
-            )
-        if gate and self.degree == 2 and _auto_blend_neighbors(self.n_neighbors) < 10:
-            raise ValueError(
-                "blend='auto' with degree=2 blends fits of round(0.6 * n_neighbors) neighbors, "
-                "which degree 2 needs to be at least 10: n_neighbors >= 16; got "
-                f"{self.n_neighbors}."
-            )
         if self.blend == "held_out":
             return self._fit_blend_held_out(self._check_points(points, fitting=True))
         if self.neighbor_sizes is not None:
@@ -1550,12 +1540,6 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         rhos = self._grid()
         settings = self._settings()
         powers = settings.blend_powers
-        if self.blend and (self.selection != "pooled" or self.criterion != "loo"):
-            raise ValueError(
-                f"blend={self.blend!r} chooses rho by the blended output's exact leave-one-out "
-                "error: it needs selection='pooled' and criterion='loo'; got "
-                f"selection={self.selection!r}, criterion={self.criterion!r}."
-            )
         blend = self.blend is True  # blend="auto": the first pass is that of blend=False
         Xd, row_of, first = self._check_distinct(X)
         unit = _power_of_two_scale(Xd)  # 1.0 but for extreme extents
@@ -1671,6 +1655,45 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         self._first = first
         return self
 
+    def _check_blend_settings(self):
+        """The settings ``blend`` cannot serve (for ``True``, ``"auto"`` and ``"held_out"``).
+
+        The two that choose between ``blend=True`` and ``False`` do not take
+        ``neighbor_sizes`` nor ``degree="average"``, and their blended
+        candidate's :func:`_auto_blend_neighbors` must suit ``degree=2``;
+        blending needs ``selection="pooled"`` and ``criterion="loo"``.
+        """
+        if self.blend is False:
+            return
+        choosing = isinstance(self.blend, str)
+        if choosing and (self.neighbor_sizes is not None or self.degree == "average"):
+            raise ValueError(
+                f"blend={self.blend!r} chooses between two settings of one smoother (blend=True "
+                "and False); it does not support neighbor_sizes or degree='average' (use "
+                "blend=True or False with them)."
+            )
+        fewest = _DEGREE2_MIN_NEIGHBORS
+        if choosing and self.degree == 2 and _auto_blend_neighbors(self.n_neighbors) < fewest:
+            smallest = next(
+                k for k in itertools.count(fewest) if _auto_blend_neighbors(k) >= fewest
+            )
+            raise ValueError(
+                f"blend={self.blend!r} with degree=2 blends fits of round(0.6 * n_neighbors) "
+                f"neighbors, which degree 2 needs to be at least {fewest}: n_neighbors >= "
+                f"{smallest}; got {self.n_neighbors}."
+            )
+        if self.selection != "pooled" or self.criterion != "loo":
+            raise ValueError(
+                f"blend={self.blend!r} chooses rho by the blended output's exact leave-one-out "
+                "error: it needs selection='pooled' and criterion='loo'; got "
+                f"selection={self.selection!r}, criterion={self.criterion!r}."
+            )
+
+    def _adopt(self, fitted):
+        """Take the fitted attributes of ``fitted``, a fitted clone, as this smoother's own."""
+        params = fitted.get_params(deep=False)
+        self.__dict__.update({a: v for a, v in vars(fitted).items() if a not in params})
+
     def _fit_blended_branch(self, X, gate_noise):
         """``blend="auto"`` below the threshold: the fit of the blended setting.
 
@@ -1682,36 +1705,14 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         k = _auto_blend_neighbors(self.n_neighbors)
         self._log(f"noise estimate {gate_noise:.4g} at most the threshold: blend with k={k}")
         sub = clone(self).set_params(blend=True, n_neighbors=k, blend_power=_AUTO_BLEND_POWER)
-        sub.fit(X)
-        params = sub.get_params(deep=False)
-        self.__dict__.update({a: v for a, v in vars(sub).items() if a not in params})
+        self._adopt(sub.fit(X))
         self.gate_noise_estimate_ = gate_noise
         return self
 
     def _fit_blend_held_out(self, X):
         """``blend="held_out"``: the candidate nearer the held-out points, fitted to ``X``."""
-        if self.neighbor_sizes is not None or self.degree == "average":
-            raise ValueError(
-                "blend='held_out' compares two settings of one smoother on held-out points; "
-                "it does not support neighbor_sizes or degree='average' (use blend=True or "
-                "False with them)."
-            )
-        if self.selection != "pooled" or self.criterion != "loo":
-            raise ValueError(
-                "blend='held_out' compares blend=True, which chooses rho by the blended "
-                "output's exact leave-one-out error: it needs selection='pooled' and "
-                f"criterion='loo'; got selection={self.selection!r}, "
-                f"criterion={self.criterion!r}."
-            )
-        if self.degree == 2 and _auto_blend_neighbors(self.n_neighbors) < 10:
-            raise ValueError(
-                "blend='held_out' with degree=2 blends fits of round(0.6 * n_neighbors) "
-                "neighbors, which degree 2 needs to be at least 10: n_neighbors >= 16; got "
-                f"{self.n_neighbors}."
-            )
         best, scores = fit_blend_held_out(self, X)
-        params = best.get_params(deep=False)
-        self.__dict__.update({a: v for a, v in vars(best).items() if a not in params})
+        self._adopt(best)
         self.blend_scores_ = scores
         return self
 
@@ -1730,8 +1731,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             best, scores, how = fit_neighbor_sizes_auto(self, X, sizes, HELD_OUT_FRACTION)
         else:
             best, scores = fit_neighbor_sizes(self, X, sizes)
-        params = best.get_params(deep=False)
-        self.__dict__.update({k: v for k, v in vars(best).items() if k not in params})
+        self._adopt(best)
         self.n_neighbors_ = best.n_neighbors
         self.neighbor_scores_ = dict(zip(sizes, scores.tolist(), strict=True))
         self.neighbor_selection_ = how
