@@ -43,3 +43,35 @@ def _naive_blend(sm, X, rho, power=2.0):
 def naive_blend():
     """The naive reference of ``blend=True`` (see :func:`_naive_blend`)."""
     return _naive_blend
+
+
+#: The fitted attributes two smoothers that made the same fit share exactly.
+FITTED_ATTRIBUTES = (
+    "smoothed_points_",
+    "normals_",
+    "frame_normals_",
+    "outlier_score_",
+    "outlier_mask_",
+    "rho_",
+    "degree_",
+    "pass_scores_",
+    "noise_estimate_",
+    "blend_power_",
+    "n_passes_",
+    "refine_",
+    "blend_",
+    "n_neighbors_",
+    "neighbors_",
+)
+
+
+def _same_fit(a, b):
+    """Assert that the fitted smoothers ``a`` and ``b`` made one fit (``FITTED_ATTRIBUTES``)."""
+    for name in FITTED_ATTRIBUTES:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+@pytest.fixture
+def same_fit():
+    """:func:`_same_fit`: two fitted smoothers made the same fit, attribute by attribute."""
+    return _same_fit

@@ -10,20 +10,6 @@ from skrbf._core._spacing import mean_nn_distance
 from skrbf.datasets import add_noise, make_surface_cloud
 from skrbf.surface import LocalTPSSmoother, _frames, _local
 
-FITTED = (
-    "smoothed_points_",
-    "normals_",
-    "frame_normals_",
-    "outlier_score_",
-    "rho_",
-    "degree_",
-    "pass_scores_",
-    "noise_estimate_",
-    "blend_power_",
-    "n_passes_",
-    "refine_",
-)
-
 
 def _sphere(level, n=600):
     clean = make_surface_cloud("sphere", n, random_state=0).points
@@ -40,13 +26,7 @@ def high():
     return _sphere(2.0)
 
 
-def _same(a, b):
-    for name in FITTED:
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    np.testing.assert_array_equal(a.neighbors_, b.neighbors_)
-
-
-def test_low_noise_blends_as_the_explicit_setting(low):
+def test_low_noise_blends_as_the_explicit_setting(low, same_fit):
     gated = LocalTPSSmoother(blend="auto", n_select=300, random_state=0).fit(low)
     assert gated.blend_ is True
     assert gated.n_neighbors_ == 30
@@ -57,11 +37,11 @@ def test_low_noise_blends_as_the_explicit_setting(low):
     explicit = LocalTPSSmoother(
         30, blend=True, blend_power="auto", n_select=300, random_state=0
     ).fit(low)
-    _same(gated, explicit)
+    same_fit(gated, explicit)
     np.testing.assert_array_equal(gated.transform(low[:40]), explicit.transform(low[:40]))
 
 
-def test_high_noise_is_blend_false(high):
+def test_high_noise_is_blend_false(high, same_fit):
     gated = LocalTPSSmoother(blend="auto", n_select=300, random_state=0).fit(high)
     assert gated.blend_ is False
     assert gated.n_neighbors_ == 50
@@ -69,18 +49,18 @@ def test_high_noise_is_blend_false(high):
     assert gated.gate_noise_estimate_ == gated.noise_estimate_
     plain = LocalTPSSmoother(n_select=300, random_state=0).fit(high)
     assert plain.blend_ is False and plain.gate_noise_estimate_ is None
-    _same(gated, plain)
+    same_fit(gated, plain)
     np.testing.assert_array_equal(gated.transform(high[:40]), plain.transform(high[:40]))
 
 
-def test_blended_branch_size_follows_n_neighbors(low):
+def test_blended_branch_size_follows_n_neighbors(low, same_fit):
     gated = LocalTPSSmoother(40, blend="auto", n_select=300, random_state=0).fit(low)
     assert gated.blend_ and gated.n_neighbors_ == 24
     assert gated.neighbors_.shape == (low.shape[0], 24)
     explicit = LocalTPSSmoother(
         24, blend=True, blend_power="auto", n_select=300, random_state=0
     ).fit(low)
-    _same(gated, explicit)
+    same_fit(gated, explicit)
 
 
 def test_the_threshold_decides(monkeypatch, high):
@@ -113,18 +93,18 @@ def _fit_on_threads(monkeypatch, points, n_threads):
 
 
 @pytest.mark.parametrize("which", ["low", "high"])
-def test_same_results_on_one_and_three_threads(monkeypatch, request, which):
+def test_same_results_on_one_and_three_threads(monkeypatch, request, which, same_fit):
     points = request.getfixturevalue(which)
     one = _fit_on_threads(monkeypatch, points, 1)
     three = _fit_on_threads(monkeypatch, points, 3)
     assert one.blend_ is three.blend_ is (which == "low")
-    _same(one, three)
+    same_fit(one, three)
     assert one.gate_noise_estimate_ == three.gate_noise_estimate_
     np.testing.assert_array_equal(three.transform(points[:50]), one.transform(points[:50]))
 
 
 @pytest.mark.parametrize("level, blended", [(0.25, True), (2.0, False)])
-def test_gate_on_a_quarter_of_the_sample(level, blended):
+def test_gate_on_a_quarter_of_the_sample(level, blended, same_fit):
     # 1,000 sampled neighborhoods: the gate's pooled choice may stop at a quarter
     points = _sphere(level, n=1000)
     gated = LocalTPSSmoother(blend="auto", n_select=None, random_state=0).fit(points)
@@ -138,4 +118,4 @@ def test_gate_on_a_quarter_of_the_sample(level, blended):
     else:
         assert gated.gate_noise_estimate_ > limit
         explicit = LocalTPSSmoother(n_select=None, random_state=0).fit(points)
-    _same(gated, explicit)
+    same_fit(gated, explicit)

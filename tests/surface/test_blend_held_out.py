@@ -15,23 +15,6 @@ from skrbf.surface._blend_choice import (
 )
 from skrbf.surface._held_out import held_out_lengths, held_out_split, reference_directions
 
-FITTED = (
-    "smoothed_points_",
-    "normals_",
-    "frame_normals_",
-    "outlier_score_",
-    "outlier_mask_",
-    "rho_",
-    "degree_",
-    "pass_scores_",
-    "noise_estimate_",
-    "blend_power_",
-    "n_passes_",
-    "refine_",
-    "blend_",
-    "n_neighbors_",
-)
-
 
 def _cloud(kind, level=0.25, n=600):
     shape = make_surface_cloud(kind, n, random_state=0)
@@ -55,12 +38,6 @@ def cap_1h():
     return _cloud("cap", level=1.0)
 
 
-def _same(a, b):
-    for name in FITTED:
-        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
-    np.testing.assert_array_equal(a.neighbors_, b.neighbors_)
-
-
 def _clipped(a, b):
     """The clipped rms of two paired arrays, spelled out: clip at 3 x 1.4826 x median."""
     bound = 3.0 * 1.4826 * np.median(np.concatenate([a, b]))
@@ -68,7 +45,7 @@ def _clipped(a, b):
 
 
 @pytest.mark.parametrize("which, blended", [("torus", True), ("cap_1h", False)])
-def test_the_choice_flips_and_equals_the_explicit_setting(request, which, blended):
+def test_the_choice_flips_and_equals_the_explicit_setting(request, which, blended, same_fit):
     shape, X = request.getfixturevalue(which)
     chosen = LocalTPSSmoother(blend="held_out", n_select=200, random_state=0).fit(X)
     assert chosen.blend_ is blended
@@ -81,7 +58,7 @@ def test_the_choice_flips_and_equals_the_explicit_setting(request, which, blende
         **{"n_select": 200, "random_state": 0, **blend_candidates(chosen)[blended]}
     ).fit(X)
     assert explicit.blend is blended
-    _same(chosen, explicit)
+    same_fit(chosen, explicit)
     np.testing.assert_array_equal(chosen.transform(X[:30]), explicit.transform(X[:30]))
     # ... and the ground truth agrees with the held-out points here
     other = LocalTPSSmoother(

@@ -58,19 +58,10 @@ def _fit(monkeypatch, points, n_threads, **params):
         "local gcv",
     ],
 )
-def test_same_results_on_one_and_three_threads(monkeypatch, cloud, params):
+def test_same_results_on_one_and_three_threads(monkeypatch, cloud, params, same_fit):
     one = _fit(monkeypatch, cloud, 1, **params)
     three = _fit(monkeypatch, cloud, 3, **params)
-    for name in (
-        "smoothed_points_",
-        "normals_",
-        "frame_normals_",
-        "outlier_score_",
-        "rho_",
-        "degree_",
-        "pass_scores_",
-    ):
-        np.testing.assert_array_equal(getattr(three, name), getattr(one, name), err_msg=name)
+    same_fit(three, one)
     for degree, curve in one.selection_curves_.items():
         np.testing.assert_array_equal(three.selection_curves_[degree], curve)
     # the fitted surfaces too: transform refits the same problems
