@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 from skrbf import ThinPlateSplineRegressor
+from skrbf._core import _kernel, _multi
 from skrbf.exceptions import ConditioningWarning
+from skrbf.surface import _frames, _local
 from skrbf.surface._frames import local_rows
 
 
@@ -75,3 +77,29 @@ def _same_fit(a, b):
 def same_fit():
     """:func:`_same_fit`: two fitted smoothers made the same fit, attribute by attribute."""
     return _same_fit
+
+
+def _fit_on_threads(monkeypatch, smoother, points, n_threads):
+    """``smoother`` fitted to ``points`` on ``n_threads`` threads, in small blocks.
+
+    Every threaded unit (fits, selection, frames) gets many blocks and tasks,
+    so that results that do not depend on the threads are tested as such.
+    """
+    with monkeypatch.context() as m:
+        for module in (_kernel, _multi, _local, _frames):
+            m.setattr(module, "default_n_threads", lambda: n_threads)
+        m.setattr(_multi, "FIT_BLOCK", 16)
+        m.setattr(_multi, "SELECT_BLOCK", 8)
+        m.setattr(_local, "SELECT_BLOCK", 8)
+        m.setattr(_frames, "FRAME_CHUNK", 128)
+        m.setattr(_frames, "FRAME_TASK", 32)
+        m.setattr(_local, "_FIT_TASK", 20)
+        return smoother.fit(points)
+
+
+@pytest.fixture
+def fit_on_threads(monkeypatch):
+    """:func:`_fit_on_threads` with this test's ``monkeypatch``: ``(smoother, points, n)``."""
+    return lambda smoother, points, n_threads: _fit_on_threads(
+        monkeypatch, smoother, points, n_threads
+    )

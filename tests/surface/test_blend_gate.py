@@ -4,11 +4,11 @@ between the blended setting (``blend=True, blend_power="auto"``, 0.6 x
 
 import numpy as np
 import pytest
+from sklearn.base import clone
 
-from skrbf._core import _kernel, _multi
 from skrbf._core._spacing import mean_nn_distance
 from skrbf.datasets import add_noise, make_surface_cloud
-from skrbf.surface import LocalTPSSmoother, _frames, _local
+from skrbf.surface import LocalTPSSmoother, _local
 
 
 def _sphere(level, n=600):
@@ -80,23 +80,12 @@ def test_bad_blend_values_are_named(low, value):
         LocalTPSSmoother(blend=value).fit(low)
 
 
-def _fit_on_threads(monkeypatch, points, n_threads):
-    with monkeypatch.context() as m:
-        for module in (_kernel, _multi, _local, _frames):
-            m.setattr(module, "default_n_threads", lambda: n_threads)
-        m.setattr(_multi, "FIT_BLOCK", 16)
-        m.setattr(_multi, "SELECT_BLOCK", 8)
-        m.setattr(_local, "SELECT_BLOCK", 8)
-        m.setattr(_frames, "FRAME_CHUNK", 128)
-        sm = LocalTPSSmoother(blend="auto", n_select=120, chunk_size=70, random_state=0)
-        return sm.fit(points)
-
-
 @pytest.mark.parametrize("which", ["low", "high"])
-def test_same_results_on_one_and_three_threads(monkeypatch, request, which, same_fit):
+def test_same_results_on_one_and_three_threads(fit_on_threads, request, which, same_fit):
     points = request.getfixturevalue(which)
-    one = _fit_on_threads(monkeypatch, points, 1)
-    three = _fit_on_threads(monkeypatch, points, 3)
+    sm = LocalTPSSmoother(blend="auto", n_select=120, chunk_size=70, random_state=0)
+    one = fit_on_threads(clone(sm), points, 1)
+    three = fit_on_threads(clone(sm), points, 3)
     assert one.blend_ is three.blend_ is (which == "low")
     same_fit(one, three)
     assert one.gate_noise_estimate_ == three.gate_noise_estimate_

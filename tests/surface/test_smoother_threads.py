@@ -10,7 +10,6 @@ threads than blocks in flight, and than cores, on purpose).
 import numpy as np
 import pytest
 
-from skrbf._core import _kernel, _multi
 from skrbf.datasets import add_noise, make_surface_cloud
 from skrbf.surface import LocalTPSSmoother, _frames, _local
 
@@ -21,18 +20,9 @@ def cloud():
     return add_noise(clean, 1.0, random_state=1)
 
 
-def _fit(monkeypatch, points, n_threads, **params):
-    with monkeypatch.context() as m:
-        for module in (_kernel, _multi, _local, _frames):
-            m.setattr(module, "default_n_threads", lambda: n_threads)
-        m.setattr(_multi, "FIT_BLOCK", 16)
-        m.setattr(_multi, "SELECT_BLOCK", 8)
-        m.setattr(_local, "SELECT_BLOCK", 8)
-        m.setattr(_frames, "FRAME_CHUNK", 128)
-        m.setattr(_frames, "FRAME_TASK", 32)
-        m.setattr(_local, "_FIT_TASK", 20)
-        sm = LocalTPSSmoother(20, n_select=120, chunk_size=70, random_state=0, **params)
-        return sm.fit(points)
+def _fit(fit_on_threads, points, n_threads, **params):
+    sm = LocalTPSSmoother(20, n_select=120, chunk_size=70, random_state=0, **params)
+    return fit_on_threads(sm, points, n_threads)
 
 
 @pytest.mark.parametrize(
@@ -58,9 +48,9 @@ def _fit(monkeypatch, points, n_threads, **params):
         "local gcv",
     ],
 )
-def test_same_results_on_one_and_three_threads(monkeypatch, cloud, params, same_fit):
-    one = _fit(monkeypatch, cloud, 1, **params)
-    three = _fit(monkeypatch, cloud, 3, **params)
+def test_same_results_on_one_and_three_threads(fit_on_threads, cloud, params, same_fit):
+    one = _fit(fit_on_threads, cloud, 1, **params)
+    three = _fit(fit_on_threads, cloud, 3, **params)
     same_fit(three, one)
     for degree, curve in one.selection_curves_.items():
         np.testing.assert_array_equal(three.selection_curves_[degree], curve)
