@@ -42,6 +42,16 @@ Variants (``--variants``, comma-separated):
   by held-out points when the chosen fit's noise estimate exceeds 0.75
   point spacings; printed: which comparison decided, every size's score,
   the noise estimate over the spacing;
+- ``evidence_leverage``: ``blend="held_out"``'s two candidates fitted to
+  the kept 90% (45 and 27 neighbours), their held-out mean squares, and
+  each one's mean self-influence (leverage) ``H`` on its own output (the
+  unblended: ``1 - sum(r e) / sum(e**2)`` of the fit residuals ``r`` and
+  exact leave-one-out residuals ``e`` along the frame normals; the
+  blended: ``sum_f W_f H_f`` over the fits that hold a point, at 600
+  random points); printed with the leverage-corrected estimate of each
+  output's mean square error, ``H**2 s2 + (1 - H)**2 (ms - s2)`` (in units
+  of ``s2``, for ``s2`` 0.97 / 0.99 / 1.0 times the smaller held-out mean
+  square);
 - ``jetK`` (e.g. ``jet400``): not skrbf's smoother but the least-squares
   quadric ("jet") in the PCA frame of each point's ``K`` nearest
   neighbors, the point projected onto it: how the accuracy of a local
@@ -75,7 +85,7 @@ from skrbf._core._multi import make_problems
 from skrbf._core._path import decompose, path_fit_criteria
 from skrbf._core._spacing import mean_nn_distance
 from skrbf.surface import LocalTPSSmoother, _local
-from skrbf.surface._frames import local_frames, to_local, to_world
+from skrbf.surface._frames import local_frames, local_rows, to_local, to_world
 from skrbf.surface._held_out import (
     HELD_OUT_FRACTION,
     held_out_error,
@@ -373,6 +383,63 @@ def own_fit_held_out(sub, query, direction):
     return np.abs(t) / np.maximum(cos, 0.1) * unit
 
 
+def _unblended_leverage(sm, X):
+    """Mean self-influence of each point on its own projection (``blend=False``)."""
+    e = sm._pass.heights.loo * sm._unit
+    r = np.einsum("ij,ij->i", X - sm.smoothed_points_, sm.frame_normals_)
+    return float(1.0 - np.sum(r * e) / np.sum(e * e))
+
+
+def _blended_leverage(sm, m=600, seed=0):
+    """Mean self-influence of ``m`` random points on their blended output (``blend=True``)."""
+    fr, D, sel = sm._pass.frames, sm._data_scaled, sm._pass.selection
+    n = fr.radius.size
+    ev = np.zeros(n, dtype=bool)
+    ev[np.random.default_rng(seed).choice(n, min(m, n), replace=False)] = True
+    fits = np.flatnonzero(ev[fr.neighborhoods.rows(np.arange(n))].any(axis=1))
+    total = np.zeros(n)
+    for start in range(0, fits.size, 2000):
+        idx, L = local_rows(fr, D, fits[start : start + 2000])
+        fit, loo = _local._path_fits(L, int(sel.degree[0]), np.array([sel.rho[0]]))
+        y = L[:, :, 2]
+        H = 1.0 - (y - fit[..., 0]) / (y - loo[..., 0])
+        W = _local._blend_weights(L, sm.blend_power_) / fr.blend_total[idx]
+        total += np.bincount(idx.ravel(), weights=(W * H).ravel(), minlength=n)
+    return float(total[ev].mean())
+
+
+def run_evidence_leverage(cloud, extra, out=print):
+    """``evidence_leverage``: held-out mean squares corrected by each candidate's leverage."""
+    from skrbf.surface._held_out import held_out_lengths
+
+    X = cloud.noisy
+    held = held_out_split(X.shape[0], HELD_OUT_FRACTION, 0)
+    ref = reference_directions(X[~held], X[held], 50)
+    cands = {
+        "plain45": dict(n_neighbors=45),
+        "blend27": dict(n_neighbors=27, blend=True, blend_power="auto"),
+    }
+    res, cells = {}, []
+    for name, params in cands.items():
+        sm = LocalTPSSmoother(random_state=0, **params, **extra).fit(X[~held])
+        lengths, covered = held_out_lengths(sm, X[held], ref)
+        lev = _blended_leverage(sm) if sm.blend_ else _unblended_leverage(sm, X[~held])
+        kept = cloud.surface_distance(sm.smoothed_points_).mean()
+        kept /= cloud.surface_distance(X[~held]).mean()
+        res[name] = (lengths, covered, lev)
+        cells.append(f"{name} leverage {lev:.4f} kept ratio {kept:.3f}")
+    both = res["plain45"][1] & res["blend27"][1]
+    ms = {key: float(np.mean(v[0][both] ** 2)) for key, v in res.items()}
+    for f in (0.97, 0.99, 1.0):
+        s2 = f * min(ms.values())
+        corr = {key: res[key][2] ** 2 * s2 + (1 - res[key][2]) ** 2 * (ms[key] - s2) for key in ms}
+        cells.append(
+            f"s2 {f:g}: "
+            + " ".join(f"{key} ms {ms[key] / s2:.4f} corrected {corr[key] / s2:.4f}" for key in ms)
+        )
+    out(f"{cloud.name:<24} evidence_leverage  " + " | ".join(cells), flush=True)
+
+
 def run_evidence_own(cloud, extra, out=print):
     """``evidence_own``: held-out rms of each candidate by its own kind of output.
 
@@ -458,6 +525,9 @@ def run_variant(cloud, variant, ks, extra, out=print):
         return
     if variant == "blend_auto":
         run_auto(cloud, ks, extra, out)
+        return
+    if variant == "evidence_leverage":
+        run_evidence_leverage(cloud, extra, out)
         return
     if variant == "evidence_own":
         run_evidence_own(cloud, extra, out)

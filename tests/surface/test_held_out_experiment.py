@@ -62,3 +62,33 @@ def test_jet_variant_reproduces_a_plane_and_smooths_the_torus():
     levers.run_variant(cloud, "jet30", [], {}, out=lambda s, **_: lines.append(s))
     assert len(lines) == 1 and lines[0].split()[3] == "jet30"
     assert float(lines[0].split()[4]) < 1.0
+
+
+def test_leverages_fall_with_the_neighborhood_size():
+    # a point's influence on its own output is about 1 / (the points averaged):
+    # between 0 and 1, and smaller for larger neighborhoods, blended or not
+    (cloud,) = sp.clouds([], ["torus"], [1.0], 800)
+    X = cloud.noisy
+    lev = {}
+    for blend in (False, True):
+        for k in (15, 40):
+            sm = LocalTPSSmoother(k, blend=blend, rhos=[1e4], degree=1, n_passes=1).fit(X)
+            if blend:
+                lev[blend, k] = levers._blended_leverage(sm, m=200)
+            else:
+                lev[blend, k] = levers._unblended_leverage(sm, X)
+    for blend in (False, True):
+        assert 0.0 < lev[blend, 40] < lev[blend, 15] < 1.0
+    # a plane fitted to k points, its own point near their centroid: about 1 / k
+    assert lev[False, 40] == pytest.approx(1 / 40, rel=0.3)
+
+
+def test_evidence_leverage_prints_both_candidates():
+    (cloud,) = sp.clouds([], ["torus"], [1.0], 800)
+    lines = []
+    levers.run_variant(
+        cloud, "evidence_leverage", [], {"n_passes": 1}, out=lambda s, **_: lines.append(s)
+    )
+    (line,) = lines
+    assert "plain45 leverage" in line and "blend27 leverage" in line
+    assert line.count("corrected") == 6
