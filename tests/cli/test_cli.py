@@ -123,9 +123,9 @@ def test_paper_in_process(tmp_path, capsys):
     _check_paper_output(tmp_path, capsys.readouterr().out)
 
 
-def test_paper_local_frame_one_reading(tmp_path):
+def test_paper_local_frame_one_reading(tmp_path, capsys):
     pytest.importorskip("matplotlib")
-    out = _run_module(
+    argv = [
         "paper",
         str(tmp_path),
         "--points",
@@ -140,7 +140,9 @@ def test_paper_local_frame_one_reading(tmp_path):
         "all",
         "--frame",
         "local",
-    )
+    ]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
     assert [p.name for p in tmp_path.iterdir()] == ["local-all"]
     assert "local frames" in out
     assert (tmp_path / "local-all" / "tables.md").is_file()

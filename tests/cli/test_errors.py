@@ -317,12 +317,13 @@ def test_paper_small_neighborhoods_run(files, capsys, monkeypatch):
 
 
 # ------------------------------------------------------------ real subprocesses
-SUBPROCESS_CASES = [  # one per kind (each costs an interpreter start with scikit-learn)
-    (["smooth", "{d}/missing.xyz", "{d}/out.xyz"], "does not exist"),
+SUBPROCESS_CASES = [
+    # Every message is checked in process above (SMOOTH_ERRORS, PAPER_ERRORS); these two
+    # check what only a real interpreter shows: the exit status and stderr of ``python -m
+    # skrbf`` for an error in reading the data, and an optional package that fails to import
+    # at start-up. Each costs an interpreter start with scikit-learn (3-4 CPU s).
     (["smooth", "{d}/bad.xyz", "{d}/out.xyz"], "line 2: z is 'x', not a number"),
-    (["smooth", "{d}/good.xyz", "{d}/out.obj"], "Unsupported point-cloud file"),
     (["smooth", "{d}/good.ply", "{d}/o.xyz"], "needs the optional 'plyfile' package"),
-    (["paper", "{d}/p", "--points", "10", "--neighbors", "15"], "--points is 10"),
 ]
 
 
@@ -348,7 +349,7 @@ def test_subprocess_user_errors(files):
         _, err = proc.communicate(timeout=300)
         assert proc.returncode == 2, (argv, err)
         _check_one_line(err, message)
-    assert not (files / "p").exists() and not (files / "out.xyz").exists()
+    assert not (files / "out.xyz").exists() and not (files / "o.xyz").exists()
 
 
 def _limit_file_size():
