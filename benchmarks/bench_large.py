@@ -43,7 +43,10 @@ the CPU time per row of each step of the design and the data factor,
 ``--factor N`` the data factor's CPU time by QR updates and by the Gram,
 ``--parts N`` the CPU time of each step of one GCV fit; ``--versus verde
 N`` times skrbf and verde in one process, alternating, by the issue's
-protocol (the fit) and fit + grid prediction, with verde's ``SplineCV``.
+protocol (the fit) and fit + grid prediction, with verde's ``SplineCV``;
+``--verde-parts N`` the steps of verde's ``Spline.fit`` (its jacobian and
+its least squares) alternating with skrbf's fit (``--versus-k``,
+``--repeats``).
 """
 
 import argparse
@@ -539,6 +542,77 @@ def parts_table(n, k):
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
 
 
+def verde_parts_table(n, k, repeats):
+    """Where verde's ``Spline.fit`` spends its time, alternating with skrbf's fit.
+
+    verde 200 forces at random data points (as ``--versus``), damping 0.03;
+    ``repeats`` rounds (after one warm-up round) of: the whole
+    ``Spline.fit``, then its two steps separately (``Spline.jacobian``: the
+    ``N x 200`` Green's functions, with verde's numba engine when numba is
+    installed, else its numpy one; and ``verde.base.least_squares``: a
+    ``StandardScaler`` and scikit-learn's ``Ridge``, whose Cholesky solver
+    forms the ``200 x 200`` normal equations), then skrbf's
+    ``ThinPlateSplineCV(n_basis=k)`` GCV and REML fits. CPU seconds of all
+    threads and wall seconds, medians and minima.
+    """
+    import warnings
+
+    import verde as vd
+    from verde.base.least_squares import least_squares
+
+    from skrbf import ThinPlateSplineCV
+
+    X, y = franke_data(n)
+    rng = np.random.RandomState(SEED)
+    f = X[rng.choice(n, 200, replace=False)]
+    forces = (f[:, 0], f[:, 1])
+    coords = (X[:, 0], X[:, 1])
+    try:
+        import numba  # noqa: F401
+
+        engine = "numba"
+    except ImportError:
+        engine = "numpy"
+    warnings.simplefilter("ignore", FutureWarning)
+    ref = vd.Spline(damping=0.03, force_coords=forces)
+    jobs = [
+        ("verde Spline.fit (whole)", lambda: vd.Spline(damping=0.03, force_coords=forces).fit(
+            coords, y)),
+        (f"  jacobian ({engine} engine)", lambda: ref.jacobian(coords, forces)),
+        ("  least_squares (scaler + Ridge)", None),
+        (f"skrbf n_basis={k} GCV fit", lambda: ThinPlateSplineCV(
+            n_basis=k, criterion="gcv", random_state=SEED).fit(X, y)),
+        (f"skrbf n_basis={k} REML fit", lambda: ThinPlateSplineCV(
+            n_basis=k, criterion="reml", random_state=SEED).fit(X, y)),
+    ]  # fmt: skip
+    print(f"# N={n}: verde {vd.__version__} Spline(damping=0.03), 200 forces, {engine} engine,")
+    print(f"#   against skrbf ThinPlateSplineCV(n_basis={k}); {repeats} rounds alternating")
+    print(f"# load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    runs = {name: [] for name, _ in jobs}
+    for r in range(repeats + 1):
+        jac = None
+        for name, fn in jobs:
+            if fn is None:  # the least squares on a fresh copy of the jacobian
+                J = jac.copy()
+
+                def fn(J=J):
+                    return least_squares(J, y, None, 0.03)
+
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = fn()
+            t1, c1 = time.perf_counter(), time.process_time()
+            if name.startswith("  jacobian"):
+                jac = out
+            if r:  # the first round warms up
+                runs[name].append((c1 - c0, t1 - t0))
+    print(f"{'step':<36} {'med cpu':>8} {'min cpu':>8} {'med s':>7} {'min s':>7}")
+    for name, vals in runs.items():
+        v = np.array(vals)
+        print(f"{name:<36} {np.median(v[:, 0]):8.3f} {v[:, 0].min():8.3f} "
+              f"{np.median(v[:, 1]):7.3f} {v[:, 1].min():7.3f}")  # fmt: skip
+    print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+
+
 def bins_table(n, ks, bins_list, criteria, n_seeds=3):
     """True RMSE and CPU time of the discretized fit against the bins (one process).
 
@@ -835,6 +909,10 @@ def main(argv=None):
         help="rounds of --versus with verde's SplineCV (36 fits each; 0: none)",
     )  # fmt: skip
     parser.add_argument("--parts-k", type=int, help="n_basis of --parts (default: the rule)")
+    parser.add_argument(
+        "--verde-parts", type=int, metavar="N",
+        help="only verde's Spline.fit steps at N against skrbf's fit (--versus-k, --repeats)",
+    )  # fmt: skip
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -851,6 +929,11 @@ def main(argv=None):
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
         versus_table(n, peer, args.versus_k or recommended_k(n), vb, args.criteria, args.repeats,
                      args.versus_states, args.versus_cv_repeats)  # fmt: skip
+        return
+    if args.verde_parts:
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        verde_parts_table(args.verde_parts, args.versus_k or recommended_k(args.verde_parts),
+                          args.repeats)  # fmt: skip
         return
     if args.parts:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")

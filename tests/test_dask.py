@@ -60,13 +60,12 @@ def assert_same_results(a, b):
 
 # ---------------------------------------------------------------- ThinPlateSplineCV
 @pytest.mark.parametrize(
-    "n_samples, degree",
+    "n_samples, degree, n_jobs",
     [
-        (120, 1),  # bootstrap sets of ~76 points: stacked batches (batched eigh)
-        (300, 2),  # ~190 points: one tridiagonal reduction per set
+        (120, 1, -1),  # bootstrap sets of ~76 points: stacked batches (batched eigh)
+        (300, 2, 2),  # ~190 points: one tridiagonal reduction per set
     ],
 )
-@pytest.mark.parametrize("n_jobs", [-1, 2])
 def test_tps_cv_dask_equals_sequential(client, n_samples, degree, n_jobs):
     X, y = make_franke(n_samples, noise=0.1, random_state=0)
     params = dict(rhos=12, degree=degree, n_bootstraps=12, random_state=0)
@@ -147,14 +146,14 @@ def _cloud(n=300, seed=0):
 @pytest.mark.parametrize("selection", ["pooled", "local"])
 def test_local_smoother_dask_equals_sequential(client, selection):
     surface = pytest.importorskip("skrbf.surface")
-    points = _cloud()
+    points = _cloud(200)  # "local": a bootstrap curve per point, the test's cost
     params = dict(
         n_neighbors=20,
         criterion="bootstrap_loo",  # the default, "loo", makes no bootstrap fits
         n_bootstraps=8,
         n_select=60,
         selection=selection,
-        chunk_size=100,  # several chunks, each a separate parallel call
+        chunk_size=70,  # several chunks (three), each a separate parallel call
         random_state=0,
     )
     ref = surface.LocalTPSSmoother(**params, n_jobs=1).fit(points)
@@ -221,8 +220,13 @@ def _on_workers(client, fn):
     return out
 
 
-@pytest.mark.parametrize("t", [1, 2])
-@pytest.mark.parametrize("chunks", [(700, 1234), (2500, 6000)])
+@pytest.mark.parametrize(
+    "t, chunks",
+    [
+        (2, (700, 1234)),  # two targets, nine row chunks, y's chunks re-aligned to X's
+        (1, (2500, 6000)),  # one target, three row chunks, y in one chunk
+    ],
+)
 def test_dask_regressor_equals_in_memory(client, t, chunks):
     da = pytest.importorskip("dask.array")
     X, y, w = _lowrank_data(t=t)  # 6000 rows > K_CHECK_ROWS: the k-check subsamples

@@ -174,24 +174,35 @@ def naive_bootstrap(X, y, rho, degree, loss, splits, w=None, scale_by_size=False
 
 
 def naive_loo(X, y, rho, degree, loss, w=None):
-    """Leave out every copy of x_i, refit, predict x_i."""
+    """Leave out every copy of x_i, refit, predict x_i.
+
+    The copies of one location leave out the same rows, so the refit is made
+    once per distinct location and scored at each of its copies.
+    """
     N = X.shape[0]
-    out = np.empty(N)
+    out = np.full(N, np.nan)
     for i in range(N):
-        keep = ~np.all(X == X[i], axis=1)
+        if not np.isnan(out[i]):
+            continue
+        same = np.all(X == X[i], axis=1)
+        keep = ~same
         est = fit(X[keep], y[keep], rho, degree, None if w is None else w[keep])
-        out[i] = naive_loss(loss, y[i : i + 1], est.predict(X[i : i + 1]))[0]
+        out[same] = naive_loss(loss, y[same], est.predict(X[same]))
+    assert not np.isnan(out).any()
     return float(out.mean())
 
 
 def naive_hat(X, rho, degree, w=None):
-    """H[:, j] = fit(X, e_j).predict(X)."""
+    """H[:, j] = fit(X, e_j).predict(X).
+
+    One regressor fit to the N unit vectors as N targets (the identity):
+    each output column is fitted independently, so column j is the fit to
+    ``e_j`` (equal to N single-target fits to rounding, ~1e-13, at a
+    fortieth of their time).
+    """
     N = X.shape[0]
-    H = np.empty((N, N))
-    for j in range(N):
-        e = np.zeros(N)
-        e[j] = 1.0
-        H[:, j] = fit(X, e, rho, degree, w).predict(X)
+    H = fit(X, np.eye(N), rho, degree, w).predict(X)
+    assert H.shape == (N, N)
     return H
 
 
@@ -255,12 +266,29 @@ def splits_of(N, B, seed):
 
 
 # ----------------------------------------------------- exactness, criteria
+def test_naive_hat_is_the_fits_to_unit_vectors():
+    """The reference hat matrix (one fit to the identity) column by column."""
+    X, _ = data_duplicates(20, 6, seed=2)
+    w = np.random.default_rng(2).uniform(0.5, 2.0, size=X.shape[0])
+    for rho, degree in ((0.0, 1), (1e-3, 2)):
+        H = naive_hat(X, rho, degree, w)
+        for j in range(X.shape[0]):
+            e = np.zeros(X.shape[0])
+            e[j] = 1.0
+            col = fit(X, e, rho, degree, w).predict(X)
+            np.testing.assert_allclose(H[:, j], col, rtol=1e-10, atol=1e-12 * np.abs(H).max())
+
+
+# One case per distinct path: both degrees, the three kinds of loss (built-in
+# absolute and squared, a callable), 1, 2 and 3 features, multi-output with a
+# built-in and with a callable loss, and the zigzag data where the .632+
+# clamp min(Err1, gamma) acts. (1d with degree 2 and absolute loss, and 3d
+# with degree 1 and squared loss, repeated paths these cover; they were cut
+# for the suite's time.)
 EXACT_CASES = [
     ("franke", 0, 1, "absolute"),
     ("franke", 1, 2, "squared"),
     ("1d", 2, 1, soft_loss),
-    ("1d", 3, 2, "absolute"),
-    ("3d", 4, 1, "squared"),
     ("3d", 5, 2, "absolute"),
     ("multi", 6, 1, "absolute"),
     ("multi", 7, 2, soft_loss),

@@ -236,8 +236,8 @@ def test_partial_fit_bad_input():
         reg.partial_fit(X[:10], np.ones((10, 2)))
 
 
-@pytest.mark.parametrize("criterion", ["gcv", "reml"])
-@pytest.mark.parametrize("t", [1, 2])
+# each criterion once, each number of targets once (the pairs repeat paths)
+@pytest.mark.parametrize(("criterion", "t"), [("gcv", 2), ("reml", 1)])
 def test_cv_partial_fit_equals_fit_with_the_same_centres(criterion, t):
     X, y = data(3000, seed=11, t=t)
     w = np.random.default_rng(5).uniform(0.5, 2.0, 3000)
@@ -425,8 +425,8 @@ def replaced_by_sites(X, w, bins):
     return Xr, len({tuple(i) for i in idx[pos]})
 
 
-@pytest.mark.parametrize("degree", [1, 2])
-@pytest.mark.parametrize("t", [1, 2])
+# each degree once, each number of targets once (the pairs repeat paths)
+@pytest.mark.parametrize(("degree", "t"), [(1, 2), (2, 1)])
 def test_discretize_equals_the_fit_on_replaced_points(degree, t):
     X, y = data(1500, seed=3, t=t)
     X = np.vstack([X, X[:30]])  # duplicates

@@ -7,8 +7,11 @@ from scipy.spatial.distance import cdist
 from skrbf._core import _kernel as K
 
 
-@pytest.mark.parametrize("n", [1, 2, 7, 300, 2100])  # 2100: several chunks, threaded
+# 1500: several chunks, threaded (n * n >= 2 * _PARALLEL_MIN_ENTRIES, asserted)
+@pytest.mark.parametrize("n", [1, 2, 7, 300, 1500])
 def test_tps_kernel_upper_is_tps_from_sqdist(n):
+    if n == 1500:
+        assert n * n >= 2 * K._PARALLEL_MIN_ENTRIES and len(K._upper_chunks(n)) > 2
     rng = np.random.default_rng(n)
     X = rng.uniform(-1, 1, size=(n, 2))
     X[-1] = X[0]  # a repeated point: phi(0) on and off the diagonal

@@ -264,14 +264,34 @@ def bootstrap_setup():
     return setup_problems(1)
 
 
+@pytest.fixture(scope="module")
+def naive_bootstrap_losses(bootstrap_setup):
+    """The naive refits' split losses of each problem for a loss, made once per loss
+    (they do not depend on how the engine batches the problems)."""
+    specs, _, splits, degree = bootstrap_setup
+    cache = {}
+
+    def get(loss):
+        if loss not in cache:
+            cache[loss] = [
+                naive_split_losses(s["X"], s["y"], degree, splits[p], RHOS, loss, s["w"])
+                for p, s in enumerate(specs)
+            ]
+        return cache[loss]
+
+    return get
+
+
 @pytest.mark.parametrize("batch_max_n", [10, 1000, 96])  # tridiagonal, stacked, mixed
 @pytest.mark.parametrize("loss", ["absolute", "squared", log_cosh])
-def test_bootstrap_paths_equal_naive_refits(bootstrap_setup, batch_max_n, loss):
-    specs, problems, splits, degree = bootstrap_setup
+def test_bootstrap_paths_equal_naive_refits(
+    bootstrap_setup, naive_bootstrap_losses, batch_max_n, loss
+):
+    specs, problems, splits, _ = bootstrap_setup
     out = bootstrap_paths(problems, splits, RHOS, loss, batch_max_n=batch_max_n)
     assert len(out) == len(problems)
-    for p, s in enumerate(specs):
-        expected = naive_split_losses(s["X"], s["y"], degree, splits[p], RHOS, loss, s["w"])
+    for p in range(len(specs)):
+        expected = naive_bootstrap_losses(loss)[p]
         assert len(out[p]) == len(splits[p])
         for b, (_, test) in enumerate(splits[p]):
             assert out[p][b].shape == (test.size, RHOS.size)
