@@ -123,13 +123,14 @@ def _patches_of(est, X):
     return out
 
 
-def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None):
+def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None, changed=None):
     """The blended smoother by its definition: patch splines refitted, blended.
 
     ``leave_out`` (bool mask) drops samples from every patch fit; ``base``
     (the per-patch predictions of a fit without ``leave_out``) lets patches
-    that hold none of the left-out samples be reused, as they are unchanged.
-    Returns the blend and the per-patch predictions.
+    that hold none of the ``changed`` samples (default: the left-out ones)
+    be reused, as they are unchanged. Returns the blend and the per-patch
+    predictions.
     """
     rows = np.concatenate([m for m, _ in patches])
     W, total = normalize_weights(rows, np.concatenate([v for _, v in patches]), X.shape[0])
@@ -137,8 +138,9 @@ def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None):
     out = np.zeros((X.shape[0],) + y.shape[1:])
     preds = []
     start = 0
+    changed = leave_out if changed is None else changed
     for p, (m, _) in enumerate(patches):
-        if base is not None and not leave_out[m].any():
+        if base is not None and not changed[m].any():
             pred = base[p]
         else:
             keep = m if leave_out is None else m[~leave_out[m]]
@@ -149,6 +151,22 @@ def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None):
         out[m] += Wp.reshape((-1,) + (1,) * (y.ndim - 1)) * pred
         start += m.size
     return out, preds
+
+
+def _naive_hat(X, w, patches, rho):
+    """The blended smoother's hat matrix: column ``j`` its response to the unit vector ``e_j``.
+
+    A patch holding no ``j`` sees zero data, whose spline is zero: only the
+    patches holding ``j`` are refitted (the first column is checked against
+    refitting every patch).
+    """
+    G = X.shape[0]
+    zero = [np.zeros(m.size) for m, _ in patches]
+    cols = []
+    for e in np.eye(G):
+        cols.append(_naive_blend(X, e, w, patches, rho, base=zero, changed=e > 0)[0])
+    assert_allclose(cols[0], _naive_blend(X, np.eye(G)[0], w, patches, rho)[0], atol=1e-14)
+    return np.column_stack(cols)
 
 
 @pytest.mark.parametrize("weighted", [False, True])
@@ -184,7 +202,7 @@ def test_blended_criteria_equal_naive_refits(weighted):
         assert_allclose(sq.cv_results_["training_error"][r], np.mean((y - fit) ** 2), rtol=1e-7)
         assert_allclose(sq.cv_results_["loo_error"][r], np.mean((y - loo) ** 2), rtol=1e-7)
         # The hat matrix of the blended smoother on the distinct sites.
-        H = np.column_stack([_naive_blend(Xu, e, wu, pu, rho)[0] for e in np.eye(G)])
+        H = _naive_hat(Xu, wu, pu, rho)
         assert_allclose(cv.cv_results_["effective_dof"][r], np.trace(H), rtol=1e-7)
         gcv = N * np.sum(w * (y - fit) ** 2) / (N - np.trace(H)) ** 2
         assert_allclose(cv.cv_results_["gcv"][r], gcv, rtol=1e-7)

@@ -38,7 +38,7 @@ def on_dask(client, fn):
     return out
 
 
-def _data(n=2500, t=1, seed=0):
+def _data(n=1200, t=1, seed=0):
     rng = np.random.default_rng(seed)
     X = rng.uniform(size=(n, 2))
     f = np.sin(5 * X[:, :1]) * np.cos(4 * X[:, 1:]) * np.arange(1, t + 1)
@@ -70,8 +70,11 @@ def _assert_same_fit(a, b, Xq):
 )
 def test_cv_on_dask_equals_sequential(client, params):
     X, y, Xq = _data()
-    params = dict(params, n_select=params.get("n_select", 800))
+    params = dict(params, n_select=params.get("n_select", 400))
     ref = PartitionOfUnityTPSCV(**params, n_jobs=1).fit(X, y)
+    # The subset path where asked for (every point otherwise).
+    subset = params["n_select"] is not None and params.get("rho_selection") != "per_patch"
+    assert (ref.n_select_ < X.shape[0]) == subset
     got = on_dask(client, lambda: PartitionOfUnityTPSCV(**params, n_jobs=-1).fit(X, y))
     _assert_same_fit(ref, got, Xq)
 
@@ -104,11 +107,12 @@ def test_fit_on_dask_arrays_equals_in_memory(client):
     X, Y, Xq = _data(t=2, seed=4)
     w = np.random.default_rng(5).uniform(0.5, 2.0, X.shape[0])
     keep = X[:, 0] > 0.05
-    ref = PartitionOfUnityTPSCV(patch_size=40, n_select=800).fit(X[keep], Y[keep], w[keep])
+    ref = PartitionOfUnityTPSCV(patch_size=40, n_select=400).fit(X[keep], Y[keep], w[keep])
+    assert ref.n_select_ < keep.sum()  # the subset path
     Xd, Yd, wd = (da.from_array(a, chunks=(333,) + a.shape[1:]) for a in (X, Y, w))
     mask = Xd[:, 0] > 0.05  # boolean indexing: unknown chunk sizes
     with distributed.get_task_stream(client) as stream:
-        got = PartitionOfUnityTPSCV(patch_size=40, n_select=800).fit(Xd[mask], Yd[mask], wd[mask])
+        got = PartitionOfUnityTPSCV(patch_size=40, n_select=400).fit(Xd[mask], Yd[mask], wd[mask])
     assert len(stream.data) > 0, "the dask arrays were not computed on the cluster"
     _assert_same_fit(ref, got, Xq)
     reg = PartitionOfUnityTPSRegressor(rho=1e-4, patch_size=40)
@@ -119,7 +123,7 @@ def test_fit_on_dask_arrays_equals_in_memory(client):
 def test_predict_on_a_dask_array_returns_a_dask_array(client, t):
     da = pytest.importorskip("dask.array")
     X, y, _ = _data(t=t, seed=6)
-    cv = PartitionOfUnityTPSCV(patch_size=40, n_select=800).fit(X, y)
+    cv = PartitionOfUnityTPSCV(patch_size=40, n_select=400).fit(X, y)
     Xq = np.random.default_rng(7).uniform(-0.1, 1.1, size=(1500, 2))
     Xqd = da.from_array(Xq, chunks=(400, 1))
     out = cv.predict(Xqd)

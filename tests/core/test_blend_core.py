@@ -157,18 +157,33 @@ def test_blended_loo_and_trace_equal_naive_refits():
     for r, rho in enumerate(rhos):
         # The blended smoother refitted by its definition: each patch an exact
         # spline of its members, blended with the same weights.
-        def smoother(yy, leave_out=None, rho=rho):
+        # ``base``: per-patch predictions reused by the patches that do not
+        # hold ``changed`` (the left-out point, or the nonzero of a unit vector,
+        # whose spline is zero on the patches that do not hold it).
+        def smoother(yy, leave_out=None, rho=rho, base=None, changed=None):
             out = np.zeros(n)
+            preds = []
             for p, m in enumerate(members):
-                keep = m if leave_out is None else m[m != leave_out]
-                est = ThinPlateSplineRegressor(rho=rho).fit(X[keep], yy[keep])
-                out[m] += W[offs[p] : offs[p + 1]] * est.predict(X[m])
-            return out
+                if base is not None and changed not in m:
+                    pred = base[p]
+                else:
+                    keep = m if leave_out is None else m[m != leave_out]
+                    est = ThinPlateSplineRegressor(rho=rho).fit(X[keep], yy[keep])
+                    pred = est.predict(X[m])
+                preds.append(pred)
+                out[m] += W[offs[p] : offs[p + 1]] * pred
+            return out, preds
 
-        assert_allclose(fitted[:, r, 0], smoother(y[:, 0]), rtol=1e-8, atol=1e-10)
-        naive_loo = np.array([smoother(y[:, 0], leave_out=i)[i] for i in range(n)])
+        fit, base = smoother(y[:, 0])
+        assert_allclose(fitted[:, r, 0], fit, rtol=1e-8, atol=1e-10)
+        naive_loo = np.array(
+            [smoother(y[:, 0], leave_out=i, base=base, changed=i)[0][i] for i in range(n)]
+        )
         assert_allclose(loo[:, r, 0], naive_loo, rtol=1e-7, atol=1e-9)
-        H = np.column_stack([smoother(e) for e in np.eye(n)])
+        zero = [np.zeros(m.size) for m in members]
+        H = np.column_stack([smoother(e, base=zero, changed=j)[0] for j, e in enumerate(np.eye(n))])
+        # The shortcut against refitting every patch, on the first point's column.
+        assert_allclose(H[:, 0], smoother(np.eye(n)[0])[0], atol=1e-14)
         assert_allclose(hdiag[:, r], np.diag(H), rtol=1e-7, atol=1e-9)
         crit = B.blended_criteria(
             y, np.ones(n), fitted[:, r : r + 1], loo[:, r : r + 1], [hdiag[:, r].sum()], [rho]
