@@ -45,12 +45,14 @@ from ._core._kernel import (
 from ._core._patches import (
     LocalFrames,
     PatchFits,
+    PatchPath,
     build_cover,
     check_patches_unisolvent,
     covering_patches,
     evaluate_patches,
     evaluation_subset,
     local_frames,
+    patch_decompose,
     patch_fits,
     patch_path,
     patch_solve,
@@ -73,7 +75,7 @@ __all__ = ["PartitionOfUnityTPSCV", "PartitionOfUnityTPSRegressor"]
 _TASK_ENTRIES = 2**19
 #: Queries per block of ``predict`` (bounded memory).
 _QUERY_BLOCK = 2**16
-#: Patches whose spectra give the default rho grid.
+#: Patches whose spectra give the default rho grid (spread over the data).
 _GRID_PATCHES = 32
 #: Largest store of every patch's spline at every rho of the grid (bytes).
 _STORE_BYTES = 2**28
@@ -415,6 +417,46 @@ def _task_path(Xl, yl, dl, rhos_n, degree, with_coef):
         return patch_path(Xl, yl, dl, rhos_n, degree, with_coef=with_coef)
 
 
+def _task_decompose(Xl, yl, dl, degree):
+    with single_blas_thread():
+        return patch_decompose(Xl, yl, dl, degree)
+
+
+def _path_of(sp, yl, dl, rhos_n, degree, with_coef):
+    """:func:`patch_path` of patches decomposed already (``sp``, one BLAS thread as the tasks)."""
+    with single_blas_thread():
+        return patch_path(None, yl, dl, rhos_n, degree, with_coef=with_coef, spectral=sp)
+
+
+def _grid_patches(P):
+    """Up to :data:`_GRID_PATCHES` of ``P`` patches, spread evenly over them (sorted)."""
+    return np.unique(np.linspace(0, P - 1, min(P, _GRID_PATCHES)).round().astype(int))
+
+
+def _rows(blocks, keep):
+    """``(indices, arrays)`` blocks restricted to the indices in ``keep`` (sorted); empty dropped.
+
+    ``arrays``: a (nested) named tuple of arrays with the patches along their
+    first axis (``None`` fields stay ``None``).
+    """
+
+    def take(a, sel):
+        if a is None:
+            return None
+        if isinstance(a, tuple):
+            return type(a)(*(take(b, sel) for b in a))
+        return a[sel]
+
+    out = []
+    for idx, arrays in blocks:
+        sel = np.isin(idx, keep)
+        if sel.all():
+            out.append((idx, arrays))
+        elif sel.any():
+            out.append((idx[sel], take(arrays, sel)))
+    return out
+
+
 def _task_fit(Xl, yl, dl, rho_n, degree):
     with single_blas_thread():
         if np.all(rho_n > 0) and Xl.shape[1] > n_polynomial_terms(Xl.shape[2], degree):
@@ -436,17 +478,39 @@ def _sub(a, idx):
     return None if a is None else a[idx]
 
 
-def _path_tasks(est, prep, patches, rhos_n, with_coef):
-    """The path of every patch in ``patches``: ``(indices, PatchPath)`` in a fixed order."""
+def _path_tasks(est, prep, patches, rhos_n, with_coef, known=None):
+    """The path of every patch in ``patches``: ``(indices, PatchPath)`` in a fixed order.
+
+    The blocks are those of ``patches`` whatever ``known`` holds (``{patch:
+    (PatchPath, row)}``: paths computed already), so the blend adds the same
+    blocks in the same order: each patch's path does not depend on the
+    patches it is stacked with, and a block's task solves only its patches
+    not known.
+    """
+    known = known or {}
     chunks = _chunks(patches, prep.per_task)
+    todo = [idx[~np.isin(idx, list(known))] if known else idx for idx in chunks]
     tasks = (
         (
             _task_path,
             (prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), rhos_n[idx], est.degree, with_coef),
         )
-        for idx in chunks
+        for idx in todo
+        if idx.size
     )
-    return zip(chunks, _parallel(est.n_jobs, tasks), strict=True)
+    results = _parallel(est.n_jobs, tasks)
+    for idx, rest in zip(chunks, todo, strict=True):
+        res = next(results) if rest.size else None
+        if rest.size < idx.size:  # some of the block known: its rows in block order
+            where = {p: (res, r) for r, p in enumerate(rest.tolist())}
+            rows = [known[p] if p in known else where[p] for p in idx.tolist()]
+            res = PatchPath(
+                *(
+                    None if f is None else np.stack([getattr(a, name)[r] for a, r in rows])
+                    for name, f in zip(PatchPath._fields, rows[0][0], strict=True)
+                )
+            )
+        yield idx, res
 
 
 def _warn_conditioning(rcond, stacklevel):
@@ -985,13 +1049,41 @@ class PartitionOfUnityTPSCV(_PoUBase):
         self.n_select = n_select
         self.n_jobs = n_jobs
 
-    def _grid(self, prep):
+    def _user_grid(self):
+        """The grid given as an array (``None``: the default grid, from spectra)."""
         if self.rhos is not None and not isinstance(self.rhos, Integral):
             return check_rhos(self.rhos)
+        return None
+
+    def _first_grid(self, prep, patches):
+        """The grid of a cover's first evaluation, and the decompositions it took.
+
+        The default grid comes from the spectra (unit weights) of the
+        :func:`_grid_patches`, the same whatever the evaluation points. With
+        unit weights they are the patches' full decompositions (those the
+        evaluation would make): the ones among its ``patches`` are returned,
+        as ``(indices, Spectral)`` blocks, for it to reuse (on small data
+        sets, or large patches, that is most of the grid's cost).
+        """
+        user = self._user_grid()
+        if user is not None:
+            return user, []
+        pick = _grid_patches(prep.Xl.shape[0])
+        if prep.dl is not None:  # weighted systems: the unit-weight spectra apart
+            return self._grid(prep, pick), []
+        chunks = _chunks(pick, prep.per_task)
+        tasks = (
+            (_task_decompose, (prep.Xl[idx], prep.yl[idx], None, self.degree)) for idx in chunks
+        )
+        blocks = list(zip(chunks, _parallel(self.n_jobs, tasks), strict=True))
+        grid = self._grid(prep, pick, np.concatenate([sp.ev for _, sp in blocks]))
+        return grid, _rows(blocks, patches)
+
+    def _grid(self, prep, pick, ev=None):
+        """The default grid from the spectra ``ev`` (``(len(pick), n - m)``) of patches ``pick``."""
         n_rhos = DEFAULT_N_RHOS if self.rhos is None else int(self.rhos)
-        P = prep.Xl.shape[0]
-        pick = np.unique(np.linspace(0, P - 1, min(P, _GRID_PATCHES)).round().astype(int))
-        ev = patch_spectra(prep.Xl[pick], self.degree)
+        if ev is None:
+            ev = patch_spectra(prep.Xl[pick], self.degree)
         scale = prep.norm.scale * prep.frames.scale[pick]
         ev_user = np.stack([rho_to_user(e, s) for e, s in zip(ev, scale, strict=True)])
         if ev_user.size == 0:  # as many points as polynomial terms: nothing to smooth
@@ -1046,12 +1138,12 @@ class PartitionOfUnityTPSCV(_PoUBase):
             mode = "global"  # the test compares leave-one-out losses
         auto_select = isinstance(self.n_select, str)  # "auto"
         n_select = SELECT_START if auto_select else self.n_select
-        preps = {}  # the cover of each size, built once
+        preps, grids = {}, {}  # the cover and the grid of each size, made once
         prior = None
         grow = self.patch_size == "auto"
         while True:
             rows, best, locs, everything = self._search(
-                data, sizes, n_select, preps, grow, mode, prior
+                data, sizes, n_select, preps, grids, grow, mode, prior
             )
             if (
                 not auto_select
@@ -1111,8 +1203,12 @@ class PartitionOfUnityTPSCV(_PoUBase):
         self.n_select_ = int(locs.size)
         return self
 
-    def _search(self, data, sizes, n_select, preps, grow, mode, prior=None):
-        """The criteria of every patch size on one set of evaluation points; the best."""
+    def _search(self, data, sizes, n_select, preps, grids, grow, mode, prior=None):
+        """The criteria of every patch size on one set of evaluation points; the best.
+
+        ``preps`` and ``grids`` hold each size's cover and rho grid once made
+        (a later evaluation of the size, on more points, reuses both).
+        """
         G = data.inp.centers.shape[0]
         per_patch = mode == "per_patch"
         locs = everything = None  # evaluation locations: one set for every patch size
@@ -1130,7 +1226,8 @@ class PartitionOfUnityTPSCV(_PoUBase):
                 sub = None if per_patch else evaluation_subset(prep.cover, prep.W, n_select)
                 locs = np.arange(G) if sub is None else sub.locations
                 everything = sub is None
-            ev = self._evaluate(prep, self._grid(prep), locs, everything, mode, prior=prior)
+            ev = self._evaluate(prep, grids.get(size), locs, everything, mode, prior=prior)
+            grids[size] = ev.rhos
             rows.append((size, ev))
             # The lower criterion wins (a larger size whose gain is within the
             # noise of a subset is often right on smooth data: see local_n).
@@ -1161,21 +1258,26 @@ class PartitionOfUnityTPSCV(_PoUBase):
     def _evaluate(self, prep, rhos, locs, everything, mode, test=None, prior=None):
         """The blended criteria of one cover along ``rhos`` at ``locs``; the choice.
 
-        ``mode``: ``"global"``, ``"per_patch"`` or ``"auto"`` (global). ``test``
-        (default: ``mode == "auto"``): also compare the cross-fitted per-patch
-        fit with the global choice (:func:`significantly_lower`). ``prior``:
-        the ``evidence`` of earlier evaluations on other points of the same
-        cover and grid (``n_select="auto"``), pooled with these points' terms
+        ``rhos`` ``None``: the cover's first evaluation, which makes the grid
+        (:meth:`_first_grid`). ``mode``: ``"global"``, ``"per_patch"`` or
+        ``"auto"`` (global). ``test`` (default: ``mode == "auto"``): also
+        compare the cross-fitted per-patch fit with the global choice
+        (:func:`significantly_lower`). ``prior``: the ``evidence`` of earlier
+        evaluations on other points of the same cover and grid
+        (``n_select="auto"``), pooled with these points' terms
         for the global choice.
         """
         inp = prep.inp
         G = inp.centers.shape[0]
-        R, t = rhos.size, inp.y.shape[1]
         P, n = prep.cover.members.shape
         m = n_polynomial_terms(prep.Xl.shape[2], self.degree)
         per_patch = mode == "per_patch"
         test = mode == "auto" if test is None else test
         patches = np.arange(P) if everything else covering_patches(prep.cover, prep.W, locs)
+        first = []  # (indices, Spectral): patches decomposed for the grid, reused
+        if rhos is None:
+            rhos, first = self._first_grid(prep, patches)
+        R, t = rhos.size, inp.y.shape[1]
         # The per-patch alternative only where its cost is bounded (PER_PATCH_COST).
         test = test and PER_PATCH_COST * patches.size >= P
         # Keep the decomposed patches' splines at every rho when that fits the
@@ -1196,7 +1298,11 @@ class PartitionOfUnityTPSCV(_PoUBase):
         fold = np.arange(G + 1) % 2 == 1
         cross = [BlendAccumulator(S + 1, (1, t)) for _ in range(2)]
         choice, coefs, polys, rconds = [], [], [], []
-        for idx, res in _path_tasks(self, prep, patches, rhos_n, store):
+        known = {}  # patch -> (PatchPath, row): the grid's patches, decomposed already
+        for idx, sp in first:
+            res = _path_of(sp, prep.yl[idx], None, rhos_n[idx], self.degree, store)
+            known.update((p, (res, r)) for r, p in enumerate(idx.tolist()))
+        for idx, res in _path_tasks(self, prep, patches, rhos_n, store, known):
             rows, W = slot[prep.cover.members[idx]], prep.W[idx]
             values = (res.fitted, res.loo, res.hat)
             for a, v in zip(acc, values, strict=True):

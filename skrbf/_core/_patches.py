@@ -74,6 +74,7 @@ __all__ = [
     "evaluation_subset",
     "kd_cells",
     "local_frames",
+    "patch_decompose",
     "patch_fits",
     "patch_kernels",
     "patch_path",
@@ -364,7 +365,19 @@ def _rcond(ev, rhos_n):
     return np.where(rc <= singular_tolerance(ev.shape[1]), 0.0, rc)
 
 
-def patch_path(Xl, y, d, rhos_n, degree, *, with_coef=False):
+def patch_decompose(Xl, y, d, degree):
+    """The spectral decompositions (:class:`~._path.Spectral`) of stacked patches.
+
+    What :func:`patch_path` computes first (for every rho); with unit
+    weights (``d`` ``None``) its eigenvalues are :func:`patch_spectra`'s (to
+    rounding), so a rho grid can be taken from them and the decompositions
+    reused (``spectral=`` of :func:`patch_path`). The eigenvectors ``V``
+    (only for predictions elsewhere) are dropped.
+    """
+    return _decompose(Xl, y, d, degree)._replace(V=None)
+
+
+def patch_path(Xl, y, d, rhos_n, degree, *, with_coef=False, spectral=None):
     """:class:`PatchPath` of stacked patches.
 
     Parameters
@@ -380,12 +393,14 @@ def patch_path(Xl, y, d, rhos_n, degree, *, with_coef=False):
     degree : int
     with_coef : bool, default=False
         Also return the splines at every rho.
+    spectral : Spectral, optional
+        The patches' :func:`patch_decompose` (then ``Xl`` is not used).
 
     Returns
     -------
     PatchPath
     """
-    sp = _decompose(Xl, y, d, degree)
+    sp = _decompose(Xl, y, d, degree) if spectral is None else spectral
     pf = path_fit_criteria(sp, y, rhos_n)
     hat = 1.0 - (sp.U * sp.U) @ rho_fraction(sp.ev, rhos_n)
     coef = poly = None
