@@ -68,23 +68,48 @@ def local_frames(points, idx):
         coordinates are divided by it, so that a rho means the same
         smoothing in every neighborhood whatever the sampling density.
     """
-    return _local_frames(points, idx)[:3]
+    points = np.asarray(points, dtype=float)
+    return _pca_frames(np.ascontiguousarray(points.T), np.asarray(idx))[:3]
 
 
-def _local_frames(points, idx):
-    """:func:`local_frames` and the neighborhoods' points minus their origins ``(n, k, 3)``."""
-    nb = points[idx]  # (n, k, 3)
-    origin = nb.mean(axis=1)
-    centered = nb - origin[:, None, :]
-    cov = np.swapaxes(centered, 1, 2) @ centered
+def _pca_frames(points_t, idx):
+    """:func:`local_frames` from the transposed points ``(d, n)``, and the centred data.
+
+    The neighborhoods' coordinates are gathered one coordinate at a time
+    (``(d, p, k)``, each contiguous): the centroids, covariances and radii
+    are sums over contiguous rows, which numpy does faster than reductions
+    over the middle axis of ``(p, k, d)``. Returns ``(origin, basis, radius, centered)``, the last
+    ``(d, p, k)``.
+    """
+    d = points_t.shape[0]
+    p, k = idx.shape
+    nb = points_t[:, idx]  # (d, p, k)
+    origin = np.einsum("dpk->dp", nb) / k
+    centered = nb - origin[..., None]
+    cov = np.empty((p, d, d))
+    for i in range(d):
+        for j in range(i, d):
+            cov[:, i, j] = cov[:, j, i] = np.einsum("pk,pk->p", centered[i], centered[j])
     _, vecs = np.linalg.eigh(cov)  # ascending eigenvalues
     basis = np.swapaxes(vecs[:, :, ::-1], 1, 2)  # rows: e1, e2, normal
     # right-handed frames: normal = e1 x e2
     flip = np.einsum("ni,ni->n", np.cross(basis[:, 0], basis[:, 1]), basis[:, 2]) < 0
     basis[flip, 1] *= -1
-    radius = np.sqrt((centered**2).sum(axis=2).max(axis=1))
+    sq = centered[0] * centered[0]
+    for i in range(1, d):
+        sq += centered[i] * centered[i]
+    radius = np.sqrt(sq.max(axis=1))
     radius[radius == 0] = 1.0
-    return origin, basis, radius, centered
+    return origin.T.copy(), basis, radius, centered
+
+
+def _frame_coordinate(centered, basis, radius, a):
+    """Coordinate ``a`` ``(p, k)`` of the centred data ``(d, p, k)`` in the frames."""
+    out = basis[:, a, 0, None] * centered[0]
+    for i in range(1, centered.shape[0]):
+        out += basis[:, a, i, None] * centered[i]
+    out /= radius[:, None]
+    return out
 
 
 def orient_normals(points, normals, idx):
@@ -243,10 +268,27 @@ def flat_neighborhoods(local):
     Their tangent-plane coordinates are collinear (singular values 1e-10
     apart).
     """
-    uv = local[:, :, :2]
-    uv = uv - uv.mean(axis=1, keepdims=True)
-    ev = np.linalg.eigvalsh(np.swapaxes(uv, 1, 2) @ uv)  # ascending
-    return ev[:, 0] <= 1e-20 * ev[:, 1]
+    return _flat_uv(local[:, :, 0], local[:, :, 1])
+
+
+def _flat_uv(u, v):
+    """:func:`flat_neighborhoods` of the tangent-plane coordinates ``u``, ``v`` ``(P, k)``.
+
+    The eigenvalues of the 2 x 2 covariance in closed form, the smaller one
+    as LAPACK's ``dlaev2`` computes it (``(a_max / rt1) a_min - (b / rt1) b``,
+    accurate when it is tiny against the larger ``rt1``).
+    """
+    u = u - u.mean(axis=1, keepdims=True)
+    v = v - v.mean(axis=1, keepdims=True)
+    a = np.einsum("pk,pk->p", u, u)
+    c = np.einsum("pk,pk->p", v, v)
+    b = np.einsum("pk,pk->p", u, v)
+    big = np.where(np.abs(a) > np.abs(c), a, c)
+    small = np.where(np.abs(a) > np.abs(c), c, a)
+    rt1 = 0.5 * (a + c + np.hypot(a - c, 2.0 * b))
+    safe = np.where(rt1 > 0, rt1, 1.0)
+    rt2 = np.where(rt1 > 0, (big / safe) * small - (b / safe) * b, 0.0)
+    return rt2 <= 1e-20 * rt1
 
 
 def check_surface(local, idx):
@@ -322,22 +364,27 @@ def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None
     total = None if member_weights is None else np.zeros(n)
     starts = list(range(0, n, FRAME_TASK))
 
+    points_t = np.ascontiguousarray(frame_points.T)
+
     def work(start):
         rows = np.arange(start, min(start + FRAME_TASK, n))
         idx = nb.rows(rows)
-        o, b, r, centered = _local_frames(frame_points, idx)
+        o, b, r, centered = _pca_frames(points_t, idx)
         origin[rows], basis[rows], radius[rows] = o, b, r
         graph[rows] = idx[:, : graph.shape[1]]
         nearest[rows] = idx[:, 1]
         # the data in the (not yet oriented) frames: the checks and weights
         # below do not depend on the normal's sign
-        if data_points is frame_points:  # to_local's operations on what PCA centred
-            local = centered @ np.swapaxes(b, 1, 2)
-            local /= r[:, None, None]
+        if data_points is frame_points:  # the coordinates of what PCA centred
+            u, v = (_frame_coordinate(centered, b, r, a) for a in (0, 1))
+            local = None
         else:
             local = to_local(data_points, idx, o, b, r)
-        flat[rows] = flat_neighborhoods(local)
+            u, v = local[:, :, 0], local[:, :, 1]
+        flat[rows] = _flat_uv(u, v)
         if total is not None:
+            if local is None:
+                local = np.stack([u, v, _frame_coordinate(centered, b, r, 2)], axis=-1)
             return start // FRAME_CHUNK, (idx, member_weights(local))
         return None
 

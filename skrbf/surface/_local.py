@@ -328,6 +328,42 @@ _EARLY_MIN = 200
 _EARLY_MARGIN = 1.15
 
 
+#: A degree whose criterion on that first part (every ``_EARLY_STEP``-th
+#: sampled neighborhood) is worse than the best degree's at its best rho by
+#: more than this many standard errors of the paired per-neighborhood
+#: differences, at every rho of the grid, is not scored on the rest of the
+#: sample (:func:`_screened_degrees`): it could only win the pooled choice if
+#: the other three quarters of the sample disagreed with the first by as much.
+_DEGREE_SCREEN_Z = 4.0
+
+
+def _screened_degrees(crit, rows, degrees):
+    """The degrees still to be scored after the neighborhoods ``rows``.
+
+    ``crit`` ``{degree: (size, R)}``: world-unit criterion curves, computed
+    at ``rows``. The best degree ``b`` (smallest mean at its best rho
+    ``j_b``) is kept; another degree ``d`` is dropped when for every rho
+    ``j`` the paired differences ``crit[d][:, j] - crit[b][:, j_b]`` over
+    ``rows`` have a mean above ``_DEGREE_SCREEN_Z`` standard errors. Kept
+    whenever a curve has an undefined (NaN) entry at ``rows``.
+    """
+    if len(degrees) < 2 or rows.size < 2:
+        return degrees
+    curves = {d: crit[d][rows] for d in degrees}
+    if any(np.isnan(c).any() for c in curves.values()):
+        return degrees
+    means = {d: c.mean(axis=0) for d, c in curves.items()}
+    best = min(degrees, key=lambda d: means[d].min())
+    ref = curves[best][:, int(np.argmin(means[best]))]
+    keep = []
+    for d in degrees:
+        diff = curves[d] - ref[:, None]
+        se = diff.std(axis=0, ddof=1) / np.sqrt(rows.size)
+        if d == best or not np.all(diff.mean(axis=0) > _DEGREE_SCREEN_Z * se):
+            keep.append(d)
+    return tuple(keep)
+
+
 def _select_pooled(frames, data_points, rhos, rng, settings, stop=None):
     """One ``(degree, rho)`` for the cloud: the smallest mean criterion.
 
@@ -337,13 +373,16 @@ def _select_pooled(frames, data_points, rhos, rng, settings, stop=None):
     (squared for GCV), so that neighborhoods count by their physical error
     and passes with different frames are comparable.
 
-    ``stop(score) -> bool`` (or ``None``): the curves of every
-    ``_EARLY_STEP``-th sampled neighborhood are computed first, and if
-    ``stop`` holds for their choice's score that choice is returned; else
-    the other neighborhoods are scored too, which gives the same choice as
-    without ``stop`` (each neighborhood's curve is computed on its own).
-    Not with ``criterion="bootstrap_loo"`` (its draws follow the order) nor
-    for a subset of fewer than ``_EARLY_MIN`` neighborhoods.
+    Unless ``criterion="bootstrap_loo"`` (its draws follow the order) or the
+    sample has fewer than ``_EARLY_STEP * _EARLY_MIN`` neighborhoods, the
+    curves of every ``_EARLY_STEP``-th sampled neighborhood are computed
+    first. Then ``stop(score) -> bool`` (or ``None``): if it holds for
+    their choice's score, that choice is returned. Otherwise the other
+    neighborhoods are scored for the degrees that :func:`_screened_degrees`
+    keeps (the curves of a dropped degree are those of the first part),
+    which gives the same choice as scoring every degree on all of them
+    unless a dropped degree would have won (each neighborhood's curve is
+    computed on its own).
     """
     radius = frames.radius
     n = radius.size
@@ -352,29 +391,42 @@ def _select_pooled(frames, data_points, rhos, rng, settings, stop=None):
     scale = radius[sample, None] ** _world_power(settings.criterion)
     source = _local_source(frames, data_points)
     parts = [np.arange(size)]
-    early = stop is not None and settings.criterion != "bootstrap_loo"
-    if early and size >= _EARLY_STEP * _EARLY_MIN:
+    split = settings.criterion != "bootstrap_loo" and size >= _EARLY_STEP * _EARLY_MIN
+    if split and (stop is not None or len(settings.degrees) > 1):
         first = np.zeros(size, dtype=bool)
         first[::_EARLY_STEP] = True
         parts = [np.flatnonzero(first), np.flatnonzero(~first)]
     crit = {d: np.empty((size, rhos.size)) for d in settings.degrees}
     train = {d: np.empty((size, rhos.size)) for d in settings.degrees}
+    degrees = settings.degrees
+    done = {}  # degree -> the rows its curves were computed at
     for i, part in enumerate(parts):
-        curves_of = _criterion_curves_degrees(source, sample[part], rhos, rng, settings)
-        for deg in settings.degrees:
+        curves_of = _criterion_curves_degrees(
+            source, sample[part], rhos, rng, settings._replace(degrees=degrees)
+        )
+        for deg in degrees:
             crit[deg][part], train[deg][part] = curves_of[deg]
-        done = part if i == 0 else np.arange(size)
+            done[deg] = part if i == 0 else np.arange(size)
         curves, training = {}, {}
         best = (np.inf, None, None)
         for deg in settings.degrees:
-            curves[deg] = mean = _mean_defined(crit[deg][done] * scale[done])
-            training[deg] = (train[deg][done] * radius[sample[done], None]).mean(axis=0)
+            rows = done[deg]
+            curves[deg] = mean = _mean_defined(crit[deg][rows] * scale[rows])
+            training[deg] = (train[deg][rows] * radius[sample[rows], None]).mean(axis=0)
             j = best_index(mean, settings.criterion)
             if mean[j] < best[0]:
                 best = (float(mean[j]), deg, float(rhos[j]))
-        if i + 1 < len(parts) and stop(best[0]):
-            label = f"pooled choice of {part.size} neighborhoods (enough)"
-            return _pooled_selection(best, n, curves, training, settings, label)
+        if i + 1 < len(parts):
+            if stop is not None and stop(best[0]):
+                label = f"pooled choice of {part.size} neighborhoods (enough)"
+                return _pooled_selection(best, n, curves, training, settings, label)
+            world = {d: crit[d] * scale for d in degrees}
+            degrees = _screened_degrees(world, part, degrees)
+            if degrees != settings.degrees:
+                settings.log(
+                    f"degrees {degrees} scored on the rest of the sample (the others worse "
+                    f"on {part.size} neighborhoods)"
+                )
     return _pooled_selection(best, n, curves, training, settings, "pooled choice")
 
 
