@@ -1109,7 +1109,14 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         small neighborhoods with ``degree=2``) is drawn again, from
         ``random_state``.
     n_select : int or None, default=1000
-        Neighborhoods sampled for the pooled choice (``None``: all).
+        Neighborhoods sampled for the pooled choice (``None``: all). With
+        ``degree="auto"`` and at least 800 of them (and not
+        ``criterion="bootstrap_loo"``), every fourth is scored first, and a
+        degree worse there than the best one by more than 4 standard errors
+        of the paired differences, at every rho, is not scored on the others
+        (it could win only if they disagreed with the first quarter by as
+        much; its curves in ``selection_curves_`` are then those of the
+        first quarter).
     n_passes : int or "auto", default="auto"
         Passes. Each pass after the first rebuilds the neighborhoods and
         frames on the previous pass's smoothed cloud (better normals) and
@@ -1276,8 +1283,9 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         The candidate grid.
     selection_curves_ : dict of int to ndarray of shape (n_rhos,)
         ``{degree: mean criterion along rhos_}`` of the kept pass, in
-        world units, over the sampled neighborhoods (pooled) or all of
-        them (local).
+        world units, over the sampled neighborhoods (pooled; for a degree
+        left out after the first quarter of them, see ``n_select``, over
+        that quarter) or all of them (local).
     training_curves_ : dict of int to ndarray of shape (n_rhos,)
         The same for the training error.
     curves_ : ndarray of shape (n_points, n_degrees, n_rhos) or None
