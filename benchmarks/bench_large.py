@@ -62,6 +62,11 @@ import numpy as np
 
 NOISE = 0.05
 SEED = 0
+#: Untimed pause before each timed run of ``--versus`` and ``--verde-parts``:
+#: OpenBLAS's threads spin for a while after a call (verde's ``Ridge``), and
+#: that CPU time would be charged to whichever run follows (measured: about
+#: 30 ms of CPU on the skrbf fit right after verde's at load 10).
+PAUSE = 0.25
 #: verde's damping grid (its best is chosen with the truth, or by SplineCV)
 VERDE_DAMPINGS = [1e-4, 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0]
 
@@ -542,6 +547,15 @@ def parts_table(n, k):
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
 
 
+def _verde_engine():
+    """verde's engine for the Jacobian and prediction: numba when installed."""
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return "numpy (numba not installed)"
+    return "numba"
+
+
 def verde_parts_table(n, k, repeats):
     """Where verde's ``Spline.fit`` spends its time, alternating with skrbf's fit.
 
@@ -552,8 +566,9 @@ def verde_parts_table(n, k, repeats):
     installed, else its numpy one; and ``verde.base.least_squares``: a
     ``StandardScaler`` and scikit-learn's ``Ridge``, whose Cholesky solver
     forms the ``200 x 200`` normal equations), then skrbf's
-    ``ThinPlateSplineCV(n_basis=k)`` GCV and REML fits. CPU seconds of all
-    threads and wall seconds, medians and minima.
+    ``ThinPlateSplineCV(n_basis=k)`` GCV and REML fits, each after an
+    untimed pause of ``PAUSE`` seconds. CPU seconds of all threads and wall
+    seconds, medians and minima.
     """
     import warnings
 
@@ -567,12 +582,7 @@ def verde_parts_table(n, k, repeats):
     f = X[rng.choice(n, 200, replace=False)]
     forces = (f[:, 0], f[:, 1])
     coords = (X[:, 0], X[:, 1])
-    try:
-        import numba  # noqa: F401
-
-        engine = "numba"
-    except ImportError:
-        engine = "numpy"
+    engine = _verde_engine().split()[0]
     warnings.simplefilter("ignore", FutureWarning)
     ref = vd.Spline(damping=0.03, force_coords=forces)
     jobs = [
@@ -598,6 +608,7 @@ def verde_parts_table(n, k, repeats):
                 def fn(J=J):
                     return least_squares(J, y, None, 0.03)
 
+            time.sleep(PAUSE)  # the previous step's BLAS threads go idle (not timed)
             t0, c0 = time.perf_counter(), time.process_time()
             out = fn()
             t1, c1 = time.perf_counter(), time.process_time()
@@ -711,8 +722,9 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3):
 
     The peer's parameter is chosen with the truth first (not timed); then
     ``repeats`` rounds of [peer, skrbf per criterion] (and, for verde, its
-    ``SplineCV`` in the first ``cv_repeats`` rounds: it makes 36 fits). Each
-    run is timed twice over: the issue's protocol, ``fit`` start to a fitted
+    ``SplineCV`` in the first ``cv_repeats`` rounds: it makes 36 fits),
+    each run after an untimed pause of ``PAUSE`` seconds. Each run is timed
+    twice over: the issue's protocol, ``fit`` start to a fitted
     model with rho chosen (for the peer at its oracle parameter, known to it
     in advance; ``SplineCV`` chooses verde's damping from the data), and
     then the prediction on the 100 x 100 grid, so that fit + predict is the
@@ -758,13 +770,18 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3):
         print(f"#   (verde SplineCV: damping by its 5-fold CV over {len(VERDE_DAMPINGS)} values,"
               f" in the first {min(cv_repeats, repeats)} rounds)")  # fmt: skip
     print("# each run, in this one process, alternating: fit (start to fitted model with rho")
-    print("#   chosen), then prediction on the 100 x 100 grid; cpu s = all threads")
+    print("#   chosen), then prediction on the 100 x 100 grid; cpu s = all threads;")
+    print(f"#   {PAUSE} s untimed pause before each run (BLAS threads spinning after the")
+    print("#   previous run would be charged to this one)")
+    if peer == "verde":
+        print(f"#   verde's engine: {_verde_engine()}")
     print(f"# load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     for r in range(repeats):
         line = []
         for name, fit, rounds in jobs:
             if r >= rounds:
                 continue
+            time.sleep(PAUSE)  # the previous run's BLAS threads go idle (not timed)
             t0, c0 = time.perf_counter(), time.process_time()
             model = fit()
             t1, c1 = time.perf_counter(), time.process_time()
