@@ -257,38 +257,58 @@ _FSIZE_CHILD = textwrap.dedent(
     from skrbf.surface import read_point_cloud, write_point_cloud
     signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # the write then raises EFBIG
     resource.setrlimit(resource.RLIMIT_FSIZE, (8192, 8192))  # as `ulimit -f 8`
-    path = sys.argv[1]
-    points = read_point_cloud(path)
-    try:
-        write_point_cloud(path, points * 2.0)
-    except OSError as exc:
-        print("failed:", exc.strerror)
-    else:
-        print("written")
+    for path in sys.argv[1:]:
+        points = read_point_cloud(path)
+        try:
+            write_point_cloud(path, points * 2.0)
+        except OSError as exc:
+            print("failed:", exc.strerror)
+        else:
+            print("written")
     """
 )
 
 
-@pytest.mark.skipif(not hasattr(os, "fork") or sys.platform == "darwin", reason="POSIX rlimits")
-@pytest.mark.parametrize("suffix", [".xyz", pytest.param(".ply", marks=needs_plyfile)])
-def test_file_size_limit_leaves_input_intact(tmp_path, suffix):
-    # The issue's reproduction: writing over the input under `ulimit -f 8`
-    path = tmp_path / f"cloud{suffix}"
+@pytest.fixture(scope="module")
+def file_size_runs(tmp_path_factory):
+    """The issue's reproduction, writing over the input under `ulimit -f 8`.
+
+    One child process (one import of skrbf) writes over a cloud of each
+    format, each in its own directory: ``{suffix: (files before, the
+    child's line, files after)}``.
+    """
+    suffixes = [".xyz"] + ([".ply"] if plyfile is not None else [])
     rng = np.random.default_rng(0)
-    write_point_cloud(path, 4.5e6 + rng.uniform(size=(800, 3)))
-    before = _snapshot(tmp_path)
-    assert len(before[path.name]) > 8192
+    paths, before = {}, {}
+    for suffix in suffixes:
+        folder = tmp_path_factory.mktemp(f"fsize{suffix[1:]}")
+        paths[suffix] = folder / f"cloud{suffix}"
+        write_point_cloud(paths[suffix], 4.5e6 + rng.uniform(size=(800, 3)))
+        before[suffix] = _snapshot(folder)
     env = dict(os.environ, PYTHONPATH=_package_root())
     proc = subprocess.run(
-        [sys.executable, "-c", _FSIZE_CHILD, str(path)],
+        [sys.executable, "-c", _FSIZE_CHILD, *map(str, paths.values())],
         capture_output=True,
         text=True,
         env=env,
         timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.strip() == "failed: File too large"
-    assert _snapshot(tmp_path) == before
+    lines = proc.stdout.splitlines()
+    assert len(lines) == len(suffixes), proc.stdout
+    return {
+        suffix: (before[suffix], line.strip(), _snapshot(paths[suffix].parent))
+        for suffix, line in zip(suffixes, lines, strict=True)
+    }
+
+
+@pytest.mark.skipif(not hasattr(os, "fork") or sys.platform == "darwin", reason="POSIX rlimits")
+@pytest.mark.parametrize("suffix", [".xyz", pytest.param(".ply", marks=needs_plyfile)])
+def test_file_size_limit_leaves_input_intact(file_size_runs, suffix):
+    before, line, after = file_size_runs[suffix]
+    assert len(before[f"cloud{suffix}"]) > 8192
+    assert line == "failed: File too large"
+    assert after == before
 
 
 def _package_root():

@@ -125,13 +125,18 @@ def test_auto_refine_follows_the_noise_estimate(noise, mode):
     fixed = LocalTPSSmoother(n_passes=2, refine=mode, **kw).fit(noisy)
     np.testing.assert_array_equal(auto.smoothed_points_, fixed.smoothed_points_)
     np.testing.assert_array_equal(auto.pass_scores_, fixed.pass_scores_)
-    # a given mode is kept whatever the noise
-    for given in ("fit", "planes", "plane", "subset"):
-        assert LocalTPSSmoother(n_passes=2, refine=given, **KW).fit(noisy).refine_ == given
     # blending keeps its blended fits below the threshold (its own noise estimate)
     blended = LocalTPSSmoother(n_passes=2, blend=True, **kw).fit(noisy)
     high = blended.noise_estimate_ > _local._PLANES_NOISE_TO_SPACING * _spacing(noisy)
     assert blended.refine_ == ("planes" if high else "fit")
+
+
+@pytest.mark.parametrize("noise", [0.01, 0.3])
+def test_given_refine_is_kept_whatever_the_noise(noise):
+    # below and above the planes' threshold (the noises of the "auto" test)
+    noisy = _sphere(600, noise=noise, seed=2)
+    for given in ("fit", "planes", "plane", "subset"):
+        assert LocalTPSSmoother(n_passes=2, refine=given, **KW).fit(noisy).refine_ == given
 
 
 @pytest.mark.parametrize("threshold, mode", [(0.0, "planes"), (np.inf, "subset")])
@@ -149,8 +154,9 @@ def test_average_reports_each_smoothers_refine(noisy):
     assert sm.refine_ == tuple(s.refine_ for s in sm.estimators_)
 
 
-def _pooled(frames, data, seed, stop, criterion="loo"):
-    settings = LocalTPSSmoother(n_select=800, criterion=criterion, n_bootstraps=5)._settings()
+def _pooled(frames, data, seed, stop, criterion="loo", **params):
+    params = dict(n_select=800, criterion=criterion, n_bootstraps=5) | params
+    settings = LocalTPSSmoother(**params)._settings()
     rng = np.random.RandomState(seed)
     return _local._select_pooled(frames, data, _local.DEFAULT_RHOS, rng, settings, stop)
 
@@ -192,10 +198,17 @@ def test_pooled_choice_that_stops_is_that_of_every_fourth_neighborhood(big_frame
 
 
 def test_bootstrap_choice_does_not_stop(big_frames):
+    # the bootstrap draws follow the order: the whole sample (800, enough for
+    # a first part) in one part, stop never asked (one bootstrap set and
+    # degree 1 only: the same branch, a fifth of the fits)
     frames, data = big_frames
-    full = _pooled(frames, data, 0, None, "bootstrap_loo")
-    asked = _pooled(frames, data, 0, lambda score: True, "bootstrap_loo")
+    params = dict(n_bootstraps=1, degree=1)
+    full = _pooled(frames, data, 0, None, "bootstrap_loo", **params)
+    calls = []
+    asked = _pooled(frames, data, 0, lambda s: calls.append(s) or True, "bootstrap_loo", **params)
+    assert calls == []
     assert asked.score == full.score
+    np.testing.assert_array_equal(asked.rho, full.rho)
     np.testing.assert_array_equal(asked.curves[1], full.curves[1])
 
 
