@@ -123,14 +123,13 @@ def _patches_of(est, X):
     return out
 
 
-def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None, changed=None):
+def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None):
     """The blended smoother by its definition: patch splines refitted, blended.
 
     ``leave_out`` (bool mask) drops samples from every patch fit; ``base``
     (the per-patch predictions of a fit without ``leave_out``) lets patches
-    that hold none of the ``changed`` samples (default: the left-out ones)
-    be reused, as they are unchanged. Returns the blend and the per-patch
-    predictions.
+    that hold none of the left-out samples be reused, as they are unchanged.
+    Returns the blend and the per-patch predictions.
     """
     rows = np.concatenate([m for m, _ in patches])
     W, total = normalize_weights(rows, np.concatenate([v for _, v in patches]), X.shape[0])
@@ -138,9 +137,8 @@ def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None, changed=None)
     out = np.zeros((X.shape[0],) + y.shape[1:])
     preds = []
     start = 0
-    changed = leave_out if changed is None else changed
     for p, (m, _) in enumerate(patches):
-        if base is not None and not changed[m].any():
+        if base is not None and not leave_out[m].any():
             pred = base[p]
         else:
             keep = m if leave_out is None else m[~leave_out[m]]
@@ -156,17 +154,22 @@ def _naive_blend(X, y, w, patches, rho, leave_out=None, base=None, changed=None)
 def _naive_hat(X, w, patches, rho):
     """The blended smoother's hat matrix: column ``j`` its response to the unit vector ``e_j``.
 
-    A patch holding no ``j`` sees zero data, whose spline is zero: only the
-    patches holding ``j`` are refitted (the first column is checked against
-    refitting every patch).
+    Each patch's spline is fitted once to the unit vectors of its members as
+    targets (one multi-output fit: each column fitted on its own); a patch
+    holding no ``j`` sees zero data, whose spline is zero. The first column
+    is checked against refitting every patch to ``e_0``.
     """
     G = X.shape[0]
-    zero = [np.zeros(m.size) for m, _ in patches]
-    cols = []
-    for e in np.eye(G):
-        cols.append(_naive_blend(X, e, w, patches, rho, base=zero, changed=e > 0)[0])
-    assert_allclose(cols[0], _naive_blend(X, np.eye(G)[0], w, patches, rho)[0], atol=1e-14)
-    return np.column_stack(cols)
+    rows = np.concatenate([m for m, _ in patches])
+    W, _ = normalize_weights(rows, np.concatenate([v for _, v in patches]), G)
+    H = np.zeros((G, G))
+    start = 0
+    for m, _ in patches:
+        est = ThinPlateSplineRegressor(rho).fit(X[m], np.eye(m.size), sample_weight=w[m])
+        H[np.ix_(m, m)] += W[start : start + m.size, None] * est.predict(X[m])
+        start += m.size
+    assert_allclose(H[:, 0], _naive_blend(X, np.eye(G)[0], w, patches, rho)[0], atol=1e-14)
+    return H
 
 
 @pytest.mark.parametrize("weighted", [False, True])

@@ -180,9 +180,13 @@ def test_blended_loo_and_trace_equal_naive_refits():
             [smoother(y[:, 0], leave_out=i, base=base, changed=i)[0][i] for i in range(n)]
         )
         assert_allclose(loo[:, r, 0], naive_loo, rtol=1e-7, atol=1e-9)
-        zero = [np.zeros(m.size) for m in members]
-        H = np.column_stack([smoother(e, base=zero, changed=j)[0] for j, e in enumerate(np.eye(n))])
-        # The shortcut against refitting every patch, on the first point's column.
+        # The hat matrix: each patch fitted once to its members' unit vectors (one
+        # multi-output fit, each column on its own; zero data elsewhere: zero).
+        H = np.zeros((n, n))
+        for p, m in enumerate(members):
+            est = ThinPlateSplineRegressor(rho=rho).fit(X[m], np.eye(m.size))
+            H[np.ix_(m, m)] += W[offs[p] : offs[p + 1], None] * est.predict(X[m])
+        # against refitting every patch to the first point's unit vector
         assert_allclose(H[:, 0], smoother(np.eye(n)[0])[0], atol=1e-14)
         assert_allclose(hdiag[:, r], np.diag(H), rtol=1e-7, atol=1e-9)
         crit = B.blended_criteria(
