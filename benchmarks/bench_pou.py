@@ -38,6 +38,14 @@ Run: ``python benchmarks/bench_pou.py`` (``--sizes 10000 30000 100000``,
 ``--rows bumps fbm bunny franke``, ``--basis 400``, ``--fixed 50 100``;
 ``--repeats 3`` times pou and scipy as the minimum of alternating runs,
 against the load of a shared machine, and prints their CPU seconds).
+
+``--profile ROW ...`` (``bunny``, ``bumps:10000``, ``franke:2000:0.05``):
+where the CPU time of ``fit`` + ``predict`` goes, on one thread
+(``threadpool_limits(1)``: skrbf's blocks run inline, so CPU seconds add
+up), for the defaults and each ``--fixed`` size; the minimum of
+``--repeats`` runs per phase (inclusive: indented phases are part of the
+one above; phases a version of skrbf does not have are left out, so the
+script also profiles an older checkout on ``PYTHONPATH``).
 """
 
 import argparse
@@ -233,6 +241,97 @@ def table(rows):
         )
 
 
+#: ``--profile`` phases: (label, module path, attribute, depth).
+PROFILE_PHASES = [
+    ("fit", "skrbf._pou", "PartitionOfUnityTPSCV.fit", 0),
+    ("cover, frames, weights (_prepare)", "skrbf._pou", "_prepare", 1),
+    ("evaluation (criteria on the subset)", "skrbf._pou", "PartitionOfUnityTPSCV._evaluate", 1),
+    ("the grid (its patches decomposed)", "skrbf._pou", "PartitionOfUnityTPSCV._first_grid", 2),
+    ("the grid from spectra (_grid)", "skrbf._pou", "PartitionOfUnityTPSCV._grid", 2),
+    ("patch decompositions (the grid's too)", "skrbf._core._patches", "_decompose", 2),
+    ("of which eigh", "numpy.linalg", "eigh", 3),
+    ("rho path: fitted, LOO values", "skrbf._core._patches", "path_fit_criteria", 2),
+    ("final fit of the other patches (Cholesky)", "skrbf._pou", "_fit_model", 1),
+    ("predict", "skrbf._pou", "_predict", 0),
+]
+
+
+def profile(rows, fixed, repeats):
+    """Print the CPU seconds of each phase of ``fit`` + ``predict`` (module docs)."""
+    import importlib
+
+    from threadpoolctl import threadpool_limits
+
+    from skrbf import PartitionOfUnityTPSCV
+
+    spent = {}
+
+    def timed_phase(label, f):
+        def wrapper(*args, **kwargs):
+            if label in active:  # nested (recursive) calls count once
+                return f(*args, **kwargs)
+            active.add(label)
+            c0 = time.process_time()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                spent[label] = spent.get(label, 0.0) + time.process_time() - c0
+                active.discard(label)
+
+        return wrapper
+
+    active = set()
+    undo = []
+    for label, module, attr, _ in PROFILE_PHASES:
+        owner = importlib.import_module(module)
+        *path, name = attr.split(".")
+        for part in path:
+            owner = getattr(owner, part)
+        f = getattr(owner, name, None)
+        if f is None:  # a phase of another version of skrbf
+            continue
+        setattr(owner, name, timed_phase(label, f))
+        undo.append((owner, name, f))
+    try:
+        for row in rows:
+            X, y, Xt, _ = _profile_data(row)
+            for size in [None, *fixed]:
+                kw = {} if size is None else {"patch_size": size}
+                best, total = {}, None
+                with threadpool_limits(1):
+                    for _ in range(max(1, repeats)):
+                        spent.clear()
+                        c0 = time.process_time()
+                        est = PartitionOfUnityTPSCV(**kw).fit(X, y)
+                        est.predict(Xt)
+                        t = time.process_time() - c0
+                        total = t if total is None else min(total, t)
+                        for k, v in spent.items():
+                            best[k] = min(best.get(k, np.inf), v)
+                print(
+                    f"{row} {'defaults' if size is None else f'patch_size={size}'} "
+                    f"(chosen {est.patch_size_}, {est.n_patches_} patches): CPU s of fit + "
+                    f"predict of {Xt.shape[0]} points, one thread, min of {max(1, repeats)}"
+                )
+                for label, _, _, depth in PROFILE_PHASES:
+                    if label in best:
+                        print(f"  {'  ' * depth}{label:{50 - 2 * depth}s} {best[label]:6.3f}")
+                print(f"  {'total':50s} {total:6.3f}", flush=True)
+    finally:
+        for owner, name, f in undo:
+            setattr(owner, name, f)
+
+
+def _profile_data(row):
+    name, *rest = row.split(":")
+    if name == "bunny":
+        return bunny_heights()
+    if name == "franke":
+        n, noise = (int(rest[0]), float(rest[1])) if rest else (2000, NOISE)
+        return franke_data(n, noise)
+    return synthetic(name, int(rest[0]))
+
+
 def parse_variant(text):
     """``"a=1,b='x'"`` -> ``{"a": 1, "b": "x"}`` (values Python literals)."""
     import ast
@@ -263,7 +362,10 @@ def main(argv=None):
         help="extra pou rows, each 'key=value,key=value' of PartitionOfUnityTPSCV "
         "parameters (values Python literals), e.g. loss='absolute' degree=2,overlap=3",
     )
+    parser.add_argument("--profile", nargs="+", metavar="ROW", help="CPU seconds per phase")
     args = parser.parse_args(argv)
+    if args.profile:
+        return profile(args.profile, args.fixed, args.repeats)
     rows = []
     variants = [(v, parse_variant(v)) for v in args.variants]
 

@@ -32,6 +32,20 @@ segments of the tree order (``2500:32:m``: the previous default; without
 
 Run: ``python benchmarks/bench_pou_select.py --sizes 20000 50000 100000 200000``
 (``--data bumps3 fbm5 ...``, ``--variants 2500:32 2500``).
+
+``--size-test ROW ...``: what ``patch_size="auto"`` sees when it grows the
+patches (could a paired test on the evaluation points, or a quarter of
+them, tell a worthwhile larger size from a worthless one?). Rows:
+``bunny`` (the heights of ``bench_pou.py``), ``franke:<sd>:<seed>``
+(``bench_pou.py``'s 2,000 Franke points) and ``<data>:<N>:<seed>`` (the
+data above, e.g. ``franke0.1:20000:13``). For each size evaluated, on the
+same evaluation points as the first: the criterion, its mean paired gain
+over the first size's per-point terms (each at its chosen rho) with its
+``z`` (mean over standard error; ``z 1/4``: on a random quarter of the
+points), the noise variance ``s2 = n RSS / (n - dof)`` of the blended fit,
+the criterion's excess over it, and the effective dof per point; then the
+size chosen and the held-out RMSE (``--fixed-size`` adds the RMSE of each
+size fitted on its own).
 """
 
 import argparse
@@ -124,6 +138,75 @@ def fit(variant, X, y, Xt, ft):
     return est.patch_size_, est.rho_, e, cpu, est.n_select_, est.rho_selection_
 
 
+def size_test_data(row):
+    """``(X, y, Xt, ft)`` of a ``--size-test`` row."""
+    from bench_pou import bunny_heights, franke_data
+
+    if row == "bunny":
+        return bunny_heights()
+    name, *rest = row.split(":")
+    if name == "franke":
+        return franke_data(2000, float(rest[0]), int(rest[1]))
+    return make(name, int(rest[0]), int(rest[1]))
+
+
+def size_test(rows, fixed_size=False):
+    """Print the paired comparison of each grown patch size with the first (module docs)."""
+    seen = []
+    evaluate = PartitionOfUnityTPSCV._evaluate
+
+    def recording(self, prep, rhos, locs, everything, mode, **kw):
+        ev = evaluate(self, prep, rhos, locs, everything, mode, **kw)
+        seen.append((prep.cover.members.shape[1], locs, ev))
+        return ev
+
+    print(f"load average at start: {os.getloadavg()[0]:.1f}")
+    print(
+        f"{'row':20s} {'size':>5s} {'n_eval':>6s} {'criterion':>10s} {'gain %':>7s} "
+        f"{'z':>6s} {'z 1/4':>6s} {'s2':>10s} {'excess %':>8s} {'dof/pt':>7s}"
+    )
+    PartitionOfUnityTPSCV._evaluate = recording
+    try:
+        for row in rows:
+            X, y, Xt, ft = size_test_data(row)
+            seen.clear()
+            est = PartitionOfUnityTPSCV().fit(X, y)
+            e = float(np.sqrt(np.mean((est.predict(Xt) - ft) ** 2)))
+            first = None
+            quarter = None
+            for size, locs, ev in seen:
+                b, n = ev.best, locs.size
+                crit, dof = ev.errors["loo_error"][b], ev.dof[b]
+                s2 = n * ev.errors["training_error"][b] / (n - dof)
+                gain = z = zq = np.nan
+                terms = None if ev.evidence is None else ev.evidence[1][:, b]
+                if first is None:
+                    first = (locs, terms, crit)
+                    quarter = np.random.default_rng(0).permutation(terms.size)[: terms.size // 4]
+                elif terms is not None and np.array_equal(locs, first[0]):
+                    d = first[1] - terms
+                    gain = 100 * d.mean() / first[2]
+                    z = d.mean() / (d.std(ddof=1) / np.sqrt(d.size))
+                    dq = d[quarter]
+                    zq = dq.mean() / (dq.std(ddof=1) / np.sqrt(dq.size))
+                else:
+                    continue  # a later evaluation on more points (n_select="auto")
+                print(
+                    f"{row:20s} {size:5d} {n:6d} {crit:10.4e} {gain:7.2f} {z:6.2f} {zq:6.2f} "
+                    f"{s2:10.4e} {100 * (crit - s2) / crit:8.1f} {dof / n:7.3f}",
+                    flush=True,
+                )
+            print(f"{row:20s} chosen patch_size={est.patch_size_}, held-out RMSE {e:.5f}")
+            if fixed_size:
+                for size in sorted({s for s, _, _ in seen}):
+                    f = PartitionOfUnityTPSCV(patch_size=size).fit(X, y)
+                    e = float(np.sqrt(np.mean((f.predict(Xt) - ft) ** 2)))
+                    print(f"{row:20s} patch_size={size}: held-out RMSE {e:.5f}", flush=True)
+    finally:
+        PartitionOfUnityTPSCV._evaluate = evaluate
+    print(f"load average at end: {os.getloadavg()[0]:.1f}")
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--sizes", type=int, nargs="+", default=[20_000, 50_000, 100_000, 200_000])
@@ -134,7 +217,11 @@ def main(argv=None):
     )
     p.add_argument("--variants", nargs="+", default=["2500", "auto"])
     p.add_argument("--seeds", type=int, nargs="+", default=[11], help="seeds of sites, noise")
+    p.add_argument("--size-test", nargs="+", metavar="ROW", help="the paired size comparison")
+    p.add_argument("--fixed-size", action="store_true", help="with --size-test: each size alone")
     args = p.parse_args(argv)
+    if args.size_test:
+        return size_test(args.size_test, args.fixed_size)
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
     print(
         f"{'data':11s} {'N':>7s} {'variant':9s} {'size':>5s} {'rho':>9s} {'RMSE':>9s} "
