@@ -21,7 +21,11 @@ input's (lower is better), and the wall time, for
   per size on held-out points); ``blend_gate``: ``blend="auto"`` (the
   first pass's noise estimate chooses ``blend30_auto``'s setting at most
   0.75 spacings, the default above); ``blend_held_out``: ``blend="held_out"``
-  (the same two settings, the one nearer 10% held-out points kept).
+  (the same two settings, the one nearer 10% held-out points kept);
+  ``blend_bands``: ``blend="bands"`` (at most 0.75 spacings of estimated
+  noise ``blend=True, blend_power="auto"`` with 30 or 50 neighbours by the
+  blended criterion, up to 1.1 spacings ``blend="held_out"``'s choice,
+  above ``blend=False``).
 
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
 [--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
@@ -143,6 +147,8 @@ def main(argv=None):
         methods["skrbf blend='held_out'"] = lambda P: LocalTPSSmoother(
             blend="held_out", random_state=0
         )
+    if "blend_bands" in chosen:
+        methods["skrbf blend='bands'"] = lambda P: LocalTPSSmoother(blend="bands", random_state=0)
     if "blend_sizes_auto" in chosen:
         methods["skrbf blend sizes+power auto"] = lambda P: LocalTPSSmoother(
             blend=True,

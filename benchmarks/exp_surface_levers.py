@@ -37,6 +37,16 @@ Variants (``--variants``, comma-separated):
   neighbors, above by ``blend=False``; printed: the branch and the gate's
   noise estimate over the spacing (``default`` and ``kK`` / ``blend_kK``
   print their CPU seconds too, for the comparison in one process);
+- ``bands``: ``LocalTPSSmoother(blend="bands")``: the first pass of
+  ``blend=False`` estimates the noise; at most 0.75 point spacings,
+  ``blend=True, blend_power="auto"`` with 30 or 50 neighbors (the smaller
+  blended criterion), above it and at most 1.1 spacings
+  ``blend="held_out"``'s choice, above ``blend=False``; printed: the band,
+  the gate's noise estimate over the spacing, the sizes' criteria or the
+  held-out errors, the CPU seconds;
+- ``held_out``: ``LocalTPSSmoother(blend="held_out")``: ``blend=False`` or
+  ``blend=True`` with 30 neighbors, the one nearer 10% held-out points;
+  printed: both held-out errors, the choice, the CPU seconds;
 - ``blend_auto``: ``LocalTPSSmoother(blend=True, neighbor_sizes=ks,
   neighbor_selection="auto")``: the sizes compared by the criterion, and
   by held-out points when the chosen fit's noise estimate exceeds 0.75
@@ -540,6 +550,28 @@ def run_variant(cloud, variant, ks, extra, out=print):
         return
     if variant == "evidence":
         run_evidence(cloud, extra, out)
+        return
+    if variant == "bands":  # blend="bands": the first pass's noise estimate picks a band
+        cpu = []
+        smoother, pts, dt = _fit(cloud, "bands", 50, extra, cpu=cpu)
+        spacing = mean_nn_distance(cloud.noisy)
+        scores = getattr(smoother, "neighbor_scores_", None) or getattr(
+            smoother, "blend_scores_", {}
+        )
+        cells = " ".join(f"{key}: {value:.6g}" for key, value in scores.items())
+        detail = (
+            f"cpu {cpu[0]:.1f}s band {smoother.blend_band_} ({cells}) blend_={smoother.blend_}"
+            f" gate noise {smoother.gate_noise_estimate_ / spacing:.3f} spacings"
+            f" {_describe(smoother)}"
+        )
+        out(_line(cloud.name, variant, cloud.metrics(pts), dt, detail), flush=True)
+        return
+    if variant == "held_out":  # blend="held_out": the candidate nearer held-out points
+        cpu = []
+        smoother, pts, dt = _fit(cloud, "held_out", 50, extra, cpu=cpu)
+        cells = " ".join(f"{key}: {value:.6g}" for key, value in smoother.blend_scores_.items())
+        detail = f"cpu {cpu[0]:.1f}s ({cells}) blend_={smoother.blend_} {_describe(smoother)}"
+        out(_line(cloud.name, variant, cloud.metrics(pts), dt, detail), flush=True)
         return
     if variant == "gate":  # blend="auto": the first pass's noise estimate decides
         cpu = []

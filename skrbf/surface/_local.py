@@ -56,6 +56,7 @@ from .._core._path import decompose, draw_determined_bootstrap, path_fit_criteri
 from .._core._rho_cv import CRITERIA, best_index
 from .._core._spacing import mean_nn_distance
 from .._input import check_rhos
+from ._blend_bands import fit_band
 from ._blend_choice import fit_blend_held_out
 from ._blend_power import (
     auto_blend_power,
@@ -1048,6 +1049,7 @@ _DEGREE2_MIN_NEIGHBORS = 10
 #: Fitted attributes that only some fits make (``blend="held_out"``,
 #: ``neighbor_sizes``, a DataFrame's columns): a refit without them removes them.
 _OPTIONAL_ATTRIBUTES = (
+    "blend_band_",
     "blend_scores_",
     "neighbor_scores_",
     "neighbor_selection_",
@@ -1152,7 +1154,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     store_curves : bool, default=False
         Keep the per-point criterion curves of ``"local"`` selection in
         ``curves_``.
-    blend : bool, "auto" or "held_out", default=False
+    blend : bool, "auto", "held_out" or "bands", default=False
         Instead of projecting each point onto its own fit, evaluate every
         local fit at all of its members and combine the estimates of each
         point with partition-of-unity weights (``(1 - q**2)**2``, ``q`` the
@@ -1186,6 +1188,17 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         at 3 robust standard deviations so that outliers do not decide) is
         fitted to all points; ``blend_``, ``n_neighbors_`` and ``blend_scores_`` say which
         and why. Costs the two fits to 90% and the chosen one. Not with
+        ``neighbor_sizes`` nor ``degree="average"``.
+        ``"bands"`` (new in this version) uses each of these where it was
+        measured to be right, by the noise estimate of ``blend=False``'s
+        first pass (as ``"auto"``) over the mean nearest-neighbor distance:
+        at most 0.75, ``blend=True, blend_power="auto"`` with
+        ``neighbor_sizes=(round(0.6 * n_neighbors), n_neighbors)`` (the
+        size with the smaller blended criterion); above 0.75 and at most
+        1.1 (the threshold of ``refine="auto"``), ``"held_out"``'s choice;
+        above 1.1, ``blend=False``. ``blend_band_`` says which
+        (:mod:`skrbf.surface._blend_bands`). Costs a fit per size in the
+        low band and ``"held_out"``'s three in the middle one. Not with
         ``neighbor_sizes`` nor ``degree="average"``.
     blend_power : float, array-like of float or "auto", default=2.0
         With ``blend``, the partition-of-unity weights are ``(1 -
@@ -1335,18 +1348,23 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Whether the kept smoothing blends (``blend=True``, ``"auto"``
         below its threshold, or ``"held_out"``'s choice).
     gate_noise_estimate_ : float or None
-        With ``blend="auto"``: the noise estimate of the first pass of
+        With ``blend="auto"`` (and ``"bands"``): the noise estimate of the first pass of
         ``blend=False`` that decided ``blend_`` (world units; compared with
         0.75 mean nearest-neighbor distances; in the blended branch possibly
         from every fourth sampled neighborhood, see ``blend``); ``None``
         otherwise. In the blended branch ``noise_estimate_`` is the blended
         smoother's own.
+    blend_band_ : {"low", "middle", "high"}
+        Only with ``blend="bands"``: the band of ``gate_noise_estimate_``
+        that decided the smoothing (see ``blend``).
     blend_scores_ : dict of bool to float
-        Only with ``blend="held_out"``: the held-out error of the
+        Only with ``blend="held_out"`` (and ``"bands"`` in its middle
+        band): the held-out error of the
         unblended (``False``) and the blended (``True``) candidate (world
         units; the smaller was kept, a tie keeps ``False``).
     neighbor_scores_ : dict of int to float
-        Only with ``neighbor_sizes``: the criterion of each size (world
+        Only with ``neighbor_sizes`` (and ``blend="bands"`` in its low
+        band): the criterion of each size (world
         units; the smallest was chosen), or, where held-out points chose
         (``neighbor_selection_ == "held_out"``), its held-out error.
     neighbor_selection_ : str
@@ -1393,7 +1411,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         "refine": [StrOptions({"auto", "fit", "plane", "planes", "subset"})],
         "scale_rho_by_size": ["boolean"],
         "store_curves": ["boolean"],
-        "blend": ["boolean", StrOptions({"auto", "held_out"})],
+        "blend": ["boolean", StrOptions({"auto", "held_out", "bands"})],
         "blend_power": [
             StrOptions({"auto"}),
             Interval(Real, 0, None, closed="neither"),
@@ -1589,7 +1607,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     def _fit_points(self, points):
         """:meth:`fit` but for the attributes only some fits make (``_OPTIONAL_ATTRIBUTES``)."""
         self._check_blend_settings()
-        gate = self.blend == "auto"
+        gate = self.blend in ("auto", "bands")  # both decide from blend=False's first pass
         if self.blend == "held_out":
             return self._fit_blend_held_out(self._check_points(points, fitting=True))
         if self.neighbor_sizes is not None:
@@ -1635,6 +1653,9 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                 if gate and noise <= _AUTO_NOISE_TO_SPACING * spacing:
                     frames = sel = None  # the blended branch starts afresh
                     return self._fit_blended_branch(X, noise * unit)
+                if self.blend == "bands" and noise <= _PLANES_NOISE_TO_SPACING * spacing:
+                    frames = sel = None  # blend="bands"' middle band starts afresh
+                    return self._fit_band(X, noise * unit, "middle")
                 refine = _refine_mode(self.refine, noise, spacing, blend)
             # PCA frames are reliable at low noise: then one pass
             final = it == max_passes - 1 or (auto and noise <= _AUTO_NOISE_TO_SPACING * spacing)
@@ -1704,6 +1725,8 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         self.blend_ = blend
         self.n_neighbors_ = self.n_neighbors
         self.gate_noise_estimate_ = noise * unit if gate else None
+        if self.blend == "bands":
+            self.blend_band_ = "high"
         self.estimators_ = []
         self.n_features_in_ = 3
         # the per-point criterion curves (local selection) are only kept in curves_
@@ -1762,11 +1785,24 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         the same result as that smoother) fitted to ``X``; its fitted
         attributes become this smoother's.
         """
+        if self.blend == "bands":
+            return self._fit_band(X, gate_noise, "low")
         k = _auto_blend_neighbors(self.n_neighbors)
         self._log(f"noise estimate {gate_noise:.4g} at most the threshold: blend with k={k}")
         sub = clone(self).set_params(blend=True, n_neighbors=k, blend_power=_AUTO_BLEND_POWER)
         self._adopt(sub.fit(X))
         self.gate_noise_estimate_ = gate_noise
+        return self
+
+    def _fit_band(self, X, gate_noise, band):
+        """``blend="bands"`` in its low or middle band (:func:`~._blend_bands.fit_band`)."""
+        self._log(f"noise estimate {gate_noise:.4g}: blend='bands' in its {band} band")
+        fitted, scores = fit_band(self, X, band)
+        self._adopt(fitted)
+        if band == "middle":
+            self.blend_scores_ = scores
+        self.gate_noise_estimate_ = gate_noise
+        self.blend_band_ = band
         return self
 
     def _fit_blend_held_out(self, X):

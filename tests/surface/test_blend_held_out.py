@@ -149,9 +149,9 @@ def test_normals_and_outliers_on_both_branches(request, which):
         ({"degree": 2, "n_neighbors": 15}, "n_neighbors >= 16"),
     ],
 )
-@pytest.mark.parametrize("blend", ["held_out", "auto"])
+@pytest.mark.parametrize("blend", ["held_out", "auto", "bands"])
 def test_unsupported_settings_are_named(cap, params, match, blend):
-    # both modes that choose between blend=False and True refuse alike
+    # the modes that choose between blend=False and True refuse alike
     with pytest.raises(ValueError, match=match):
         LocalTPSSmoother(blend=blend, **params).fit(cap[1])
 

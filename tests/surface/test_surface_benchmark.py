@@ -123,6 +123,16 @@ def test_lever_experiment_variants():
     assert lines[-1].split()[3] == "autok"
 
 
+def test_bands_variant_prints_the_band_and_its_scores():
+    # a 1,000-point torus at 0.25 h: the low band, the two sizes' criteria
+    lines = []
+    levers.run_variant(_torus(level=0.25), "bands", [], {"n_select": 200}, out=_collect(lines))
+    (line,) = lines
+    assert line.split()[3] == "bands"
+    assert "band low (30: " in line and " 50: " in line
+    assert "blend_=True" in line
+
+
 @pytest.mark.parametrize(
     ("module", "peer"),
     [("CGAL", "CGAL jet"), ("open3d", "Open3D smooth_mls"), ("pymeshlab", "MeshLab APSS")],

@@ -1,0 +1,93 @@
+"""LocalTPSSmoother(blend="bands"): the first pass's noise estimate picks one of
+three smoothings, each equal to its explicit setting (issue 12)."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from skrbf._core._spacing import mean_nn_distance
+from skrbf.datasets import add_noise, make_surface_cloud
+from skrbf.surface import LocalTPSSmoother, _local
+from skrbf.surface._blend_bands import band_sizes, fit_band
+
+
+@pytest.fixture(scope="module")
+def low():
+    clean = make_surface_cloud("sphere", 600, random_state=0).points
+    return add_noise(clean, 0.25, random_state=1)
+
+
+def _bands(**params):
+    return LocalTPSSmoother(blend="bands", n_neighbors=30, n_select=200, random_state=0, **params)
+
+
+@pytest.fixture(scope="module")
+def low_fit(low):
+    return _bands().fit(low)
+
+
+def test_band_sizes():
+    assert band_sizes(50) == (30, 50)
+    assert band_sizes(30) == (18, 30)
+    assert band_sizes(5) == (4, 5)
+    assert band_sizes(4) == (4,)
+
+
+def test_low_band_is_the_blended_size_choice(low, low_fit, same_fit):
+    sm = low_fit
+    assert sm.blend_band_ == "low" and sm.blend_ is True
+    plain = LocalTPSSmoother(30, n_select=200, n_passes=1, random_state=0).fit(low)
+    assert sm.gate_noise_estimate_ == plain.noise_estimate_
+    assert sm.gate_noise_estimate_ <= _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(low)
+    explicit = LocalTPSSmoother(
+        30,
+        blend=True,
+        blend_power="auto",
+        neighbor_sizes=(18, 30),
+        n_select=200,
+        random_state=0,
+    ).fit(low)
+    same_fit(sm, explicit)
+    assert sm.neighbor_scores_ == explicit.neighbor_scores_
+    assert set(sm.neighbor_scores_) == {18, 30}
+    # the size with the smaller blended criterion
+    assert sm.n_neighbors_ == min(sm.neighbor_scores_, key=sm.neighbor_scores_.get)
+    assert not hasattr(sm, "blend_scores_")
+
+
+def test_middle_band_is_blend_held_out(monkeypatch, low, same_fit):
+    # the same cloud above a moved lower threshold (and below the upper one)
+    monkeypatch.setattr(_local, "_AUTO_NOISE_TO_SPACING", 0.0)
+    sm = _bands().fit(low)
+    assert sm.blend_band_ == "middle"
+    assert sm.gate_noise_estimate_ <= _local._PLANES_NOISE_TO_SPACING * mean_nn_distance(low)
+    held = LocalTPSSmoother(blend="held_out", n_neighbors=30, n_select=200, random_state=0)
+    held.fit(low)
+    same_fit(sm, held)
+    assert sm.blend_scores_ == held.blend_scores_
+    assert sm.blend_ == (held.blend_scores_[True] < held.blend_scores_[False])
+    assert not hasattr(sm, "neighbor_scores_")
+
+
+def test_high_band_is_blend_false(monkeypatch, low, same_fit):
+    monkeypatch.setattr(_local, "_AUTO_NOISE_TO_SPACING", 0.0)
+    monkeypatch.setattr(_local, "_PLANES_NOISE_TO_SPACING", 0.0)
+    sm = _bands().fit(low)
+    assert sm.blend_band_ == "high" and sm.blend_ is False
+    plain = LocalTPSSmoother(30, n_select=200, random_state=0).fit(low)
+    same_fit(sm, plain)
+    assert sm.gate_noise_estimate_ == plain.pass_scores_[0] * np.sqrt(np.pi / 2)
+    np.testing.assert_array_equal(sm.transform(low[:20]), plain.transform(low[:20]))
+
+
+def test_a_refit_in_another_mode_drops_the_band(low, low_fit):
+    sm = copy.deepcopy(low_fit)
+    assert hasattr(sm, "blend_band_")
+    sm.set_params(blend=False).fit(low)
+    assert not hasattr(sm, "blend_band_") and not hasattr(sm, "neighbor_scores_")
+
+
+def test_fit_band_names_a_bad_band(low):
+    with pytest.raises(ValueError, match="band"):
+        fit_band(_bands(), low, "high")
