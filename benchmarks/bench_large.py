@@ -717,7 +717,7 @@ def _peer_fit(kind, X, y, G, param, forces=None):
     return _peer_model(kind, X, y, param, forces).predict(G)
 
 
-def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3):
+def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3, data_seeds=0):
     """skrbf against scipy or verde in ONE process, runs alternating.
 
     The peer's parameter is chosen with the truth first (not timed); then
@@ -731,7 +731,8 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3):
     sum of the two (CPU seconds of all threads, and wall). The minima and
     medians over the rounds and the peer's time over skrbf's (the speed-up)
     are printed at the end; with ``states``, then the true RMSE over that
-    many ``random_state`` (:func:`_versus_states`).
+    many ``random_state`` (:func:`_versus_states`), and with ``data_seeds``
+    over that many data sets times ``states`` (:func:`_versus_data_seeds`).
     """
     from skrbf import ThinPlateSplineCV
 
@@ -824,6 +825,8 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3):
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     if states:
         _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states)
+    if data_seeds and states:
+        _versus_data_seeds(peer, n, G, truth, k, bins, criteria, params, states, data_seeds)
 
 
 def _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states):
@@ -852,6 +855,51 @@ def _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states):
                                        discretize=bins).fit(X, y).predict(G), truth)
                 for seed in range(states)]  # fmt: skip
         print(f"#   skrbf {c.upper()}: {spread(errs)}", flush=True)
+
+
+def _versus_data_seeds(peer, n, G, truth, k, bins, criteria, params, states, data_seeds):
+    """True RMSE over ``data_seeds`` data sets x ``states`` random_state (not timed).
+
+    :func:`_versus_states` varies skrbf's centres and verde's forces on the
+    timed data set only, so its means carry that data set's own luck (the
+    noise draw decides which of the two smooths it better). Here the data
+    (:func:`franke_data` with seeds 0 .. data_seeds-1) vary too: for each
+    data set and seed, verde at its oracle damping (chosen with the truth)
+    and skrbf with rho by each criterion; then the means, ranges and the
+    mean paired difference skrbf - verde with its standard error (negative:
+    skrbf more accurate).
+    """
+    from skrbf import ThinPlateSplineCV
+
+    print(f"# true RMSE over data seeds 0..{data_seeds - 1} x random_state 0..{states - 1}"
+          " (not timed)")  # fmt: skip
+    errs = {"peer": [], **{c: [] for c in criteria}}
+    for d in range(data_seeds):
+        X, y = franke_data(n, seed=d)
+        for seed in range(states):
+            forces = None
+            if peer == "verde":
+                f = X[np.random.RandomState(seed).choice(X.shape[0], 200, replace=False)]
+                forces = (f[:, 0], f[:, 1])
+            errs["peer"].append(min(rmse(_peer_fit(peer, X, y, G, p, forces), truth)
+                                    for p in params))  # fmt: skip
+            for c in criteria:
+                model = ThinPlateSplineCV(n_basis=k, criterion=c, random_state=seed,
+                                          discretize=bins).fit(X, y)  # fmt: skip
+                errs[c].append(rmse(model.predict(G), truth))
+        line = "; ".join(f"{c}: {np.mean(v[-states:]):.5f}" for c, v in errs.items())
+        print(f"#   data seed {d} (means over the seeds) {line}", flush=True)
+    peer_e = np.array(errs.pop("peer"))
+    label = {"scipy": "scipy RBF neighbors=50", "verde": "verde Spline 200 forces"}[peer]
+    print(f"#   {label} (oracle parameter each): mean {peer_e.mean():.5f} "
+          f"[{peer_e.min():.5f}, {peer_e.max():.5f}]")  # fmt: skip
+    for c, v in errs.items():
+        e = np.array(v)
+        diff = e - peer_e
+        se = diff.std(ddof=1) / np.sqrt(diff.size) if diff.size > 1 else float("nan")
+        print(f"#   skrbf {c.upper()}: mean {e.mean():.5f} [{e.min():.5f}, {e.max():.5f}]; "
+              f"paired skrbf - peer {diff.mean():+.5f} (standard error {se:.5f}), "
+              f"skrbf better in {int((diff < 0).sum())} of {diff.size}")  # fmt: skip
 
 
 def main(argv=None):
@@ -922,6 +970,10 @@ def main(argv=None):
         help="then the true RMSE over this many random_state (centres, verde's forces)",
     )  # fmt: skip
     parser.add_argument(
+        "--versus-data-seeds", type=int, default=0,
+        help="then the true RMSE over this many data sets x --versus-states seeds",
+    )  # fmt: skip
+    parser.add_argument(
         "--versus-cv-repeats", type=int, default=3,
         help="rounds of --versus with verde's SplineCV (36 fits each; 0: none)",
     )  # fmt: skip
@@ -945,7 +997,8 @@ def main(argv=None):
         vb = None if vb == "none" else (vb if vb == "auto" else int(vb))
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
         versus_table(n, peer, args.versus_k or recommended_k(n), vb, args.criteria, args.repeats,
-                     args.versus_states, args.versus_cv_repeats)  # fmt: skip
+                     args.versus_states, args.versus_cv_repeats,
+                     args.versus_data_seeds)  # fmt: skip
         return
     if args.verde_parts:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
