@@ -69,6 +69,11 @@ SEED = 0
 PAUSE = 0.25
 #: verde's damping grid (its best is chosen with the truth, or by SplineCV)
 VERDE_DAMPINGS = [1e-4, 1e-3, 1e-2, 3e-2, 0.1, 0.3, 1.0]
+#: The ``--versus verde`` row of verde's ``Spline`` with BLAS on one thread
+#: (threadpoolctl): its own work without its BLAS threads, which on a busy
+#: machine spin and wait for each other (its default-threads CPU time is
+#: 0.10 s on an idle machine, 0.3-0.6 s at load 5-13).
+ONE_THREAD_LABEL = "verde Spline, BLAS 1 thread"
 
 
 def recommended_k(n):
@@ -722,7 +727,8 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3, da
 
     The peer's parameter is chosen with the truth first (not timed); then
     ``repeats`` rounds of [peer, skrbf per criterion] (and, for verde, its
-    ``SplineCV`` in the first ``cv_repeats`` rounds: it makes 36 fits),
+    ``SplineCV`` in the first ``cv_repeats`` rounds: it makes 36 fits, and
+    its ``Spline`` again with BLAS on one thread, ``ONE_THREAD_LABEL``),
     each run after an untimed pause of ``PAUSE`` seconds. Each run is timed
     twice over: the issue's protocol, ``fit`` start to a fitted
     model with rho chosen (for the peer at its oracle parameter, known to it
@@ -759,6 +765,14 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3, da
         )
 
     jobs = [(label, lambda: _peer_model(peer, X, y, best, forces), repeats)]
+    if peer == "verde":
+        from threadpoolctl import threadpool_limits
+
+        def one_thread():
+            with threadpool_limits(1):
+                return _peer_model(peer, X, y, best, forces)
+
+        jobs.append((ONE_THREAD_LABEL, one_thread, repeats))
     if peer == "verde" and cv_repeats:
         jobs.append(("verde SplineCV 200 forces", lambda: _verde_cv_model(X, y, forces),
                      min(cv_repeats, repeats)))  # fmt: skip
@@ -767,6 +781,8 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3, da
     print(f"# N={n}: {label} at its oracle parameter {best:g} (chosen with the truth, so known")
     print("#   to it in advance) vs")
     print(f"#   skrbf ThinPlateSplineCV(n_basis={k}, discretize={bins}), rho by the criterion")
+    if peer == "verde":
+        print(f"#   ({ONE_THREAD_LABEL}: the same fit inside threadpool_limits(1))")
     if peer == "verde" and cv_repeats:
         print(f"#   (verde SplineCV: damping by its 5-fold CV over {len(VERDE_DAMPINGS)} values,"
               f" in the first {min(cv_repeats, repeats)} rounds)")  # fmt: skip
@@ -809,6 +825,19 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3, da
         print(f"{name:<29} {cols[0]}   {cols[1]}  {v[0, 4]:10.5f}")
     print(f"# x cpu / x min / x s: {label}'s median CPU / minimum CPU / median wall seconds")
     print("#   over this row's (above 1: this row is faster)")
+    if runs.get(ONE_THREAD_LABEL):
+        one = np.array(runs[ONE_THREAD_LABEL])
+        for name, vals in runs.items():
+            if not name.startswith("skrbf"):
+                continue
+            v = np.array(vals)
+            parts = [
+                f"{what} {np.median(one[:, c]) / np.median(v[:, c]):.2f}x cpu "
+                f"({one[:, c].min() / v[:, c].min():.2f}x by minima), "
+                f"{np.median(one[:, w]) / np.median(v[:, w]):.2f}x wall"
+                for what, c, w in (("fit", 0, 1), ("fit + predict", 2, 3))
+            ]
+            print(f"# {name} against {ONE_THREAD_LABEL} (medians): " + "; ".join(parts))
     cv_name = "verde SplineCV 200 forces"
     if runs.get(cv_name):
         cvv = np.array(runs[cv_name])
