@@ -44,8 +44,9 @@ where the CPU time of ``fit`` + ``predict`` goes, on one thread
 (``threadpool_limits(1)``: skrbf's blocks run inline, so CPU seconds add
 up), for the defaults and each ``--fixed`` size; the minimum of
 ``--repeats`` runs per phase (inclusive: indented phases are part of the
-one above; phases a version of skrbf does not have are left out, so the
-script also profiles an older checkout on ``PYTHONPATH``).
+one above; the evaluation also per patch size evaluated; phases a version
+of skrbf does not have are left out, so the script also profiles an older
+checkout on ``PYTHONPATH``).
 """
 
 import argparse
@@ -275,13 +276,18 @@ def profile(rows, fixed, repeats):
             try:
                 return f(*args, **kwargs)
             finally:
-                spent[label] = spent.get(label, 0.0) + time.process_time() - c0
+                dt = time.process_time() - c0
+                spent[label] = spent.get(label, 0.0) + dt
+                if f is evaluate:  # also per patch size (args: self, prep, ...)
+                    key = (label, int(args[1].cover.members.shape[1]))
+                    spent[key] = spent.get(key, 0.0) + dt
                 active.discard(label)
 
         return wrapper
 
     active = set()
     undo = []
+    evaluate = PartitionOfUnityTPSCV._evaluate
     for label, module, attr, _ in PROFILE_PHASES:
         owner = importlib.import_module(module)
         *path, name = attr.split(".")
@@ -316,6 +322,9 @@ def profile(rows, fixed, repeats):
                 for label, _, _, depth in PROFILE_PHASES:
                     if label in best:
                         print(f"  {'  ' * depth}{label:{50 - 2 * depth}s} {best[label]:6.3f}")
+                    for key in sorted(k for k in best if isinstance(k, tuple) and k[0] == label):
+                        name = f"patch_size={key[1]}"
+                        print(f"  {'  ' * (depth + 1)}{name:{48 - 2 * depth}s} {best[key]:6.3f}")
                 print(f"  {'total':50s} {total:6.3f}", flush=True)
     finally:
         for owner, name, f in undo:

@@ -42,7 +42,9 @@ data above, e.g. ``franke0.1:20000:13``). For each size evaluated, on the
 same evaluation points as the first: the criterion, its mean paired gain
 over the first size's per-point terms (each at its chosen rho) with its
 ``z`` (mean over standard error; ``z 1/4``: on a random quarter of the
-points), the noise variance ``s2 = n RSS / (n - dof)`` of the blended fit,
+points; ``z run``: on the points of every fourth run of cells, a quarter
+as the evaluation could take it; ``z prev``: against the previous size,
+the best so far), the noise variance ``s2 = n RSS / (n - dof)`` of the blended fit,
 the criterion's excess over it, and the effective dof per point; then the
 size chosen and the held-out RMSE (``--fixed-size`` adds the RMSE of each
 size fitted on its own).
@@ -157,13 +159,17 @@ def size_test(rows, fixed_size=False):
 
     def recording(self, prep, rhos, locs, everything, mode, **kw):
         ev = evaluate(self, prep, rhos, locs, everything, mode, **kw)
-        seen.append((prep.cover.members.shape[1], locs, ev))
+        seen.append((prep.cover.members.shape[1], locs, ev, prep.cover.cells))
         return ev
+
+    def z_of(d):
+        return d.mean() / (d.std(ddof=1) / np.sqrt(d.size)) if d.size > 1 else np.nan
 
     print(f"load average at start: {os.getloadavg()[0]:.1f}")
     print(
         f"{'row':20s} {'size':>5s} {'n_eval':>6s} {'criterion':>10s} {'gain %':>7s} "
-        f"{'z':>6s} {'z 1/4':>6s} {'s2':>10s} {'excess %':>8s} {'dof/pt':>7s}"
+        f"{'z':>6s} {'z 1/4':>6s} {'z run':>6s} {'z prev':>6s} {'s2':>10s} {'excess %':>8s} "
+        f"{'dof/pt':>7s}"
     )
     PartitionOfUnityTPSCV._evaluate = recording
     try:
@@ -172,33 +178,43 @@ def size_test(rows, fixed_size=False):
             seen.clear()
             est = PartitionOfUnityTPSCV().fit(X, y)
             e = float(np.sqrt(np.mean((est.predict(Xt) - ft) ** 2)))
-            first = None
-            quarter = None
-            for size, locs, ev in seen:
+            first = prev = None
+            quarter = run = None
+            for size, locs, ev, cells in seen:
                 b, n = ev.best, locs.size
                 crit, dof = ev.errors["loo_error"][b], ev.dof[b]
                 s2 = n * ev.errors["training_error"][b] / (n - dof)
-                gain = z = zq = np.nan
+                gain = z = zq = zr = zp = np.nan
+                # per-sample terms; in the order of the sample locations (one per distinct
+                # location here: the benchmarks' data have no repeated locations)
                 terms = None if ev.evidence is None else ev.evidence[1][:, b]
+                if terms is None or terms.size != locs.size:
+                    continue  # every point (no subset terms) or repeated locations
                 if first is None:
                     first = (locs, terms, crit)
                     quarter = np.random.default_rng(0).permutation(terms.size)[: terms.size // 4]
-                elif terms is not None and np.array_equal(locs, first[0]):
+                    # the run (of EVAL_RUN_CELLS tree cells) of each evaluation location
+                    cell = np.empty(max(c.max() for c in cells) + 1, dtype=int)
+                    for i, c in enumerate(cells):
+                        cell[c] = i
+                    runs = cell[locs] // EVAL_RUN_CELLS
+                    run = np.isin(runs, np.unique(runs)[::4])
+                elif np.array_equal(locs, first[0]):
                     d = first[1] - terms
                     gain = 100 * d.mean() / first[2]
-                    z = d.mean() / (d.std(ddof=1) / np.sqrt(d.size))
-                    dq = d[quarter]
-                    zq = dq.mean() / (dq.std(ddof=1) / np.sqrt(dq.size))
+                    z, zq, zr, zp = z_of(d), z_of(d[quarter]), z_of(d[run]), z_of(prev - terms)
                 else:
                     continue  # a later evaluation on more points (n_select="auto")
+                prev = terms
                 print(
                     f"{row:20s} {size:5d} {n:6d} {crit:10.4e} {gain:7.2f} {z:6.2f} {zq:6.2f} "
-                    f"{s2:10.4e} {100 * (crit - s2) / crit:8.1f} {dof / n:7.3f}",
+                    f"{zr:6.2f} {zp:6.2f} {s2:10.4e} {100 * (crit - s2) / crit:8.1f} "
+                    f"{dof / n:7.3f}",
                     flush=True,
                 )
             print(f"{row:20s} chosen patch_size={est.patch_size_}, held-out RMSE {e:.5f}")
             if fixed_size:
-                for size in sorted({s for s, _, _ in seen}):
+                for size in sorted({s for s, *_ in seen}):
                     f = PartitionOfUnityTPSCV(patch_size=size).fit(X, y)
                     e = float(np.sqrt(np.mean((f.predict(Xt) - ft) ** 2)))
                     print(f"{row:20s} patch_size={size}: held-out RMSE {e:.5f}", flush=True)
