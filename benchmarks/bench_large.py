@@ -43,10 +43,14 @@ the CPU time per row of each step of the design and the data factor,
 ``--factor N`` the data factor's CPU time by QR updates and by the Gram,
 ``--parts N`` the CPU time of each step of one GCV fit; ``--versus verde
 N`` times skrbf and verde in one process, alternating, by the issue's
-protocol (the fit) and fit + grid prediction, with verde's ``SplineCV``;
+protocol (the fit) and fit + grid prediction, with verde's ``SplineCV``
+and verde's ``Spline`` on one BLAS thread (``--versus-states S`` and
+``--versus-data-seeds D`` then the true RMSE over S seeds and D data sets);
 ``--verde-parts N`` the steps of verde's ``Spline.fit`` (its jacobian and
 its least squares) alternating with skrbf's fit (``--versus-k``,
-``--repeats``).
+``--repeats``); ``--levers N`` the accuracy and CPU time of the levers
+tried on that fit (candidates, ``n_basis``, the rho choice, candidate
+sets).
 """
 
 import argparse
@@ -931,6 +935,156 @@ def _versus_data_seeds(peer, n, G, truth, k, bins, criteria, params, states, dat
               f"skrbf better in {int((diff < 0).sum())} of {diff.size}")  # fmt: skip
 
 
+def _mirror_centres(Xs, n_centres, rng):
+    """Farthest-point selection with the bounding box's faces as mirrors (a lever tried).
+
+    As :func:`skrbf._core._lowrank.select_centers` on its pool, but a point's
+    distance to the chosen set starts at twice its distance to the nearest
+    face of the pool's bounding box (its mirror image), so fewer candidates
+    fall on the boundary; no random first point.
+    """
+    n = Xs.shape[0]
+    pool = np.sort(rng.choice(n, size=min(n, 8 * n_centres), replace=False))
+    Xp = Xs[pool]
+    lo, hi = Xp.min(axis=0), Xp.max(axis=0)
+    d2 = (2.0 * np.minimum(Xp - lo, hi - Xp).min(axis=1)) ** 2
+    chosen = []
+    for _ in range(n_centres):
+        i = int(d2.argmax())
+        chosen.append(i)
+        np.minimum(d2, ((Xp - Xp[i]) ** 2).sum(axis=1), out=d2)
+    return np.sort(pool[chosen])
+
+
+def _lloyd(Xs, idx, iters):
+    """``iters`` Lloyd (k-means) steps from the centres ``Xs[idx]`` on the points ``Xs``."""
+    from scipy.spatial.distance import cdist
+
+    C = Xs[idx].copy()
+    for _ in range(iters):
+        a = cdist(Xs, C, "sqeuclidean").argmin(axis=1)
+        cnt = np.bincount(a, minlength=C.shape[0])
+        hit = cnt > 0
+        for j in range(Xs.shape[1]):
+            C[hit, j] = np.bincount(a, weights=Xs[:, j], minlength=C.shape[0])[hit] / cnt[hit]
+    return C
+
+
+def levers_table(n, k, states, data_seeds):
+    """The levers tried on the ``--versus verde`` fit: true RMSE and CPU time (not timed vs verde).
+
+    On the benchmark's data set (seed 0), over ``random_state`` 0 ..
+    states-1, ``ThinPlateSplineCV(n_basis=k', criterion="gcv")`` with the
+    candidates' floor ``MIN_CANDIDATES`` set to m (module constant patched),
+    for several (k', m): mean and range of the true RMSE and the median CPU
+    seconds of the fit (default threads). Then the RMSE at the oracle rho
+    (the best of 41 rhos around GCV's, chosen with the truth) against GCV's
+    and GCV with ``refine=True``. Then other candidate sets of 200 passed as
+    ``centers`` (truncated to ``n_basis=k``): random rows, Halton points, a
+    cell-centred lattice, k-means centroids, the current farthest-point rows
+    with Lloyd steps on their pool, and the mirrored farthest-point choice
+    (:func:`_mirror_centres`), this last and the current choice also over
+    ``data_seeds`` data sets x ``states`` seeds.
+    """
+    from scipy.cluster.vq import kmeans2
+    from scipy.stats import qmc
+
+    from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor
+    from skrbf import _lowrank_fit as lf
+    from skrbf._core import _lowrank as lr
+    from skrbf._core._fit import normalize, unique_rows
+
+    G, truth = grid()
+    X, y = franke_data(n)
+
+    def spread(errs):
+        return f"mean {np.mean(errs):.5f} [{min(errs):.5f}, {max(errs):.5f}]"
+
+    print(f"# levers at N={n} (data seed {SEED}), rho by GCV, random_state 0..{states - 1}")
+    print(f"# load average at start: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    default = lf.MIN_CANDIDATES
+    try:
+        for kk, m in ((k, 160), (k, 200), (k, 250), (k, 300), (60, 200), (90, 200),
+                      (100, 200), (120, 200)):  # fmt: skip
+            lf.MIN_CANDIDATES = m
+            errs, cpus = [], []
+            for s in range(states):
+                c0 = time.process_time()
+                model = ThinPlateSplineCV(n_basis=kk, criterion="gcv", random_state=s).fit(X, y)
+                cpus.append(time.process_time() - c0)
+                errs.append(rmse(model.predict(G), truth))
+            print(f"#   n_basis={kk:<4d} {lf.n_candidates(kk):4d} candidates: {spread(errs)}, "
+                  f"fit {np.median(cpus):.3f} CPU s (median)", flush=True)  # fmt: skip
+    finally:
+        lf.MIN_CANDIDATES = default
+    gcv, ref, orc = [], [], []
+    for s in range(states):
+        cv = ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=s).fit(X, y)
+        cvr = ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=s, refine=True)
+        gcv.append(rmse(cv.predict(G), truth))
+        ref.append(rmse(cvr.fit(X, y).predict(G), truth))
+        orc.append(min(rmse(ThinPlateSplineRegressor(n_basis=k, rho=r, random_state=s)
+                            .fit(X, y).predict(G), truth)
+                       for r in np.geomspace(cv.rho_ / 30, cv.rho_ * 30, 41)))  # fmt: skip
+    print(f"#   n_basis={k}: GCV {spread(gcv)}; refine=True {spread(ref)}; "
+          f"oracle rho {spread(orc)}", flush=True)  # fmt: skip
+
+    def pool(s, Xd_all):
+        rng = np.random.RandomState(s)
+        Xd = unique_rows(Xd_all[np.sort(rng.choice(Xd_all.shape[0], 1600, replace=False))])[0]
+        nm = normalize(Xd)
+        return Xd, nm, nm.apply(Xd), rng
+
+    def fps(s, Xa):
+        Xd, _, Xs, rng = pool(s, Xa)
+        return Xd[lr.select_centers(Xs, 200, rng)]
+
+    def lloyd(it):
+        def make(s, Xa):
+            _, nm, Xs, rng = pool(s, Xa)
+            C = _lloyd(Xs, lr.select_centers(Xs, 200, rng), it)
+            return C * nm.scale + nm.shift
+
+        return make
+
+    def mirror(s, Xa):
+        rng = np.random.RandomState(s)
+        Xs = normalize(Xa).apply(Xa)
+        return Xa[_mirror_centres(Xs, 200, rng)]
+
+    g = (np.arange(14) + 0.5) / 14
+    lattice = np.array(np.meshgrid(g, g)).reshape(2, -1).T
+    sets = [
+        ("farthest-point rows (current)", fps),
+        ("random rows", lambda s, Xa: Xa[np.random.RandomState(s).choice(Xa.shape[0], 200,
+                                                                          replace=False)]),
+        ("Halton points", lambda s, Xa: qmc.Halton(2, seed=s).random(200)),
+        ("cell-centred 14 x 14 lattice", lambda s, Xa: lattice),
+        ("k-means centroids (10 steps, all data)",
+         lambda s, Xa: kmeans2(Xa, 200, seed=s, minit="++", iter=10)[0]),
+        ("farthest-point + 1 Lloyd step on the pool", lloyd(1)),
+        ("farthest-point + 4 Lloyd steps on the pool", lloyd(4)),
+        ("farthest-point, box faces as mirrors", mirror),
+    ]  # fmt: skip
+    print(f"# candidate sets of 200 as centers=, n_basis={k}, GCV, random_state 0..{states - 1}")
+    for name, make in sets:
+        errs = [rmse(ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=s,
+                                       centers=make(s, X)).fit(X, y).predict(G), truth)
+                for s in range(states)]  # fmt: skip
+        print(f"#   {name:<44} {spread(errs)}", flush=True)
+    if data_seeds:
+        print(f"# the same over data seeds 0..{data_seeds - 1} x random_state 0..{states - 1}")
+        for name, make in (sets[0], sets[-1]):
+            errs = []
+            for d in range(data_seeds):
+                Xd, yd = franke_data(n, seed=d)
+                errs += [rmse(ThinPlateSplineCV(n_basis=k, criterion="gcv", random_state=s,
+                                                centers=make(s, Xd)).fit(Xd, yd).predict(G),
+                              truth) for s in range(states)]  # fmt: skip
+            print(f"#   {name:<44} {spread(errs)}", flush=True)
+    print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -1011,6 +1165,11 @@ def main(argv=None):
         "--verde-parts", type=int, metavar="N",
         help="only verde's Spline.fit steps at N against skrbf's fit (--versus-k, --repeats)",
     )  # fmt: skip
+    parser.add_argument(
+        "--levers", type=int, metavar="N",
+        help="only the levers tried on the --versus fit at N (--versus-k, --versus-states, "
+        "--versus-data-seeds)",
+    )  # fmt: skip
     parser.add_argument("--child", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.child:
@@ -1028,6 +1187,11 @@ def main(argv=None):
         versus_table(n, peer, args.versus_k or recommended_k(n), vb, args.criteria, args.repeats,
                      args.versus_states, args.versus_cv_repeats,
                      args.versus_data_seeds)  # fmt: skip
+        return
+    if args.levers:
+        print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
+        levers_table(args.levers, args.versus_k or recommended_k(args.levers),
+                     args.versus_states or 6, args.versus_data_seeds)  # fmt: skip
         return
     if args.verde_parts:
         print(f"# {' '.join([os.path.basename(sys.executable), *sys.argv])}")
