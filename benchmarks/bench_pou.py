@@ -36,8 +36,9 @@ The machine is shared: read the ratios, not the absolute times.
 
 Run: ``python benchmarks/bench_pou.py`` (``--sizes 10000 30000 100000``,
 ``--rows bumps fbm bunny franke``, ``--basis 400``, ``--fixed 50 100``;
-``--repeats 3`` times pou and scipy as the minimum of alternating runs,
-against the load of a shared machine, and prints their CPU seconds).
+``--repeats 3`` times pou (defaults and each ``--fixed`` size) and scipy
+as the minimum of alternating runs, against the load of a shared machine,
+and prints their CPU seconds).
 
 ``--profile ROW ...`` (``bunny``, ``bumps:10000``, ``franke:2000:0.05``):
 where the CPU time of ``fit`` + ``predict`` goes, on one thread
@@ -186,30 +187,41 @@ def run_scipy(X, y, Xt, ft, span2):
     return best[:3]
 
 
-def duel(X, y, Xt, s, repeats):
-    """Minimum over ``repeats`` alternating runs of pou and scipy (at ``s``): fit + predict."""
+def duel(X, y, Xt, s, repeats, fixed=()):
+    """Minimum over ``repeats`` alternating runs of pou and scipy (at ``s``): fit + predict.
+
+    ``fixed``: patch sizes of pou rows timed in the same alternation (their
+    wall times are returned too, by size).
+    """
     from scipy.interpolate import RBFInterpolator
 
     from skrbf import PartitionOfUnityTPSCV
 
-    tp, ts, cp, cs = [], [], [], []
+    makers = [("pou", {})] + [(f"pou size={k}", {"patch_size": k}) for k in fixed]
+    wall = {name: [] for name, _ in makers}
+    cpu = {name: [] for name, _ in makers}
+    ts, cs = [], []
     for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        PartitionOfUnityTPSCV().fit(X, y).predict(Xt)
-        tp.append(time.perf_counter() - t0)
-        cp.append(time.process_time() - c0)
+        for name, kw in makers:
+            t0, c0 = time.perf_counter(), time.process_time()
+            PartitionOfUnityTPSCV(**kw).fit(X, y).predict(Xt)
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.process_time() - c0)
         t0, c0 = time.perf_counter(), time.process_time()
         RBFInterpolator(X, y, kernel="thin_plate_spline", neighbors=50, smoothing=s)(Xt)
         ts.append(time.perf_counter() - t0)
         cs.append(time.process_time() - c0)
+    parts = [
+        f"{name} wall {min(wall[name]):.2f} s, CPU {min(cpu[name]):.2f} s" for name, _ in makers
+    ]
     print(
         f"  duel ({repeats} alternating runs, fit + predict of the held-out points): "
-        f"pou wall {min(tp):.2f} s, CPU {min(cp):.2f} s; "
-        f"scipy wall {min(ts):.2f} s, CPU {min(cs):.2f} s; "
-        f"CPU ratio scipy/pou {min(cs) / min(cp):.2f}",
+        + "; ".join(parts)
+        + f"; scipy wall {min(ts):.2f} s, CPU {min(cs):.2f} s; "
+        f"CPU ratio scipy/pou {min(cs) / min(cpu['pou']):.2f}",
         flush=True,
     )
-    return min(tp), min(ts)
+    return min(wall["pou"]), min(ts), {k: min(wall[f"pou size={k}"]) for k in fixed}
 
 
 def run_lowrank(X, y, Xt, ft, k):
@@ -397,17 +409,13 @@ def main(argv=None):
         out.append((data, n, "scipy neighbors=50", t, MAP["last"], e, ref, extra))
         if args.repeats > 1:
             s_best = float(extra.split("=")[1].split()[0])
-            tp, ts = duel(X, y, Xt, s_best, args.repeats)
+            tp, ts, tf = duel(X, y, Xt, s_best, args.repeats, args.fixed)
             ref = (tp,) + ref[1:]
-            out = [
-                (*r[:3], {0: tp, len(out) - 1: ts}.get(i, r[3]), *r[4:6], ref, r[7])
-                for i, r in enumerate(out)
-            ]
+            timed_rows = {0: tp, len(out) - 1: ts}
+            timed_rows.update({1 + i: tf[k] for i, k in enumerate(args.fixed)})
+            out = [(*r[:3], timed_rows.get(i, r[3]), *r[4:6], ref, r[7]) for i, r in enumerate(out)]
             note = f", time: min of {args.repeats} alternating runs"
-            out = [
-                r[:7] + (r[7] + (note if i in (0, len(out) - 1) else ""),)
-                for i, r in enumerate(out)
-            ]
+            out = [r[:7] + (r[7] + (note if i in timed_rows else ""),) for i, r in enumerate(out)]
         if lowrank and n <= args.lowrank_max:
             t, e, extra = run_lowrank(X, y, Xt, ft, args.basis)
             out.append((data, n, f"lowrank GCV k={args.basis}", t, MAP["last"], e, ref, extra))
