@@ -783,30 +783,40 @@ def _blend_weights(local, power=2.0):
 
 
 def _path_fits(local, degree, rhos):
-    """Fitted and exact LOO heights, each ``(P, k, R)``, of the neighborhoods in ``local``."""
+    """Fitted and exact LOO heights, each ``(P, k, R)``, of the neighborhoods in ``local``.
+
+    In blocks of ``SELECT_BLOCK`` neighborhoods on threads, each block's
+    problems made (:func:`~skrbf._core._multi.make_problems`) and decomposed
+    on its thread; a neighborhood with tangent-plane duplicates (grouped
+    locations) is solved afterwards, on the calling thread. Each problem is
+    made and decomposed on its own: the results do not depend on the blocks
+    or threads.
+    """
     P, k = local.shape[:2]
     fitted = np.empty((P, k, rhos.size))
     loo = np.empty((P, k, rhos.size))
-    problems = make_problems(local[:, :, :2], local[:, :, 2], degree)
-    trivial = [p for p in range(P) if problems[p][0].trivial]
 
     def work(start):
-        # a block of the stack (each problem decomposed on its own: the
-        # results do not depend on the blocks or threads)
-        rows = trivial[start : start + SELECT_BLOCK]
-        K = np.stack([problems[p][0].K for p in rows])
-        Pm = np.stack([problems[p][0].P for p in rows])
-        y = np.stack([problems[p][0].y for p in rows])
-        rho_n = rhos[None, :] / np.square([problems[p][1] for p in rows])[:, None]
-        pf = path_fit_criteria(decompose(K, Pm, y), y, rho_n)
-        fitted[rows] = pf.fitted[..., 0]
-        loo[rows] = pf.loo[..., 0]
+        block = local[start : start + SELECT_BLOCK]
+        problems = make_problems(block[:, :, :2], block[:, :, 2], degree)
+        trivial = [p for p, (data, _) in enumerate(problems) if data.trivial]
+        if trivial:
+            K = np.stack([problems[p][0].K for p in trivial])
+            Pm = np.stack([problems[p][0].P for p in trivial])
+            y = np.stack([problems[p][0].y for p in trivial])
+            rho_n = rhos[None, :] / np.square([problems[p][1] for p in trivial])[:, None]
+            pf = path_fit_criteria(decompose(K, Pm, y), y, rho_n)
+            rows = start + np.asarray(trivial)
+            fitted[rows] = pf.fitted[..., 0]
+            loo[rows] = pf.loo[..., 0]
+        plain = set(trivial)
+        return [(start + p, problems[p]) for p in range(len(problems)) if p not in plain]
 
     n_threads = default_n_threads()  # before the single-thread BLAS limit it follows
     with single_blas_thread():
-        run_chunks(work, list(range(0, len(trivial), SELECT_BLOCK)), n_threads)
-    for p in (p for p in range(P) if not problems[p][0].trivial):
-        data, scale = problems[p]  # tangent-plane duplicates: grouped locations
+        grouped = list(ordered_map(work, range(0, P, SELECT_BLOCK), n_threads))
+    for p, (data, scale) in itertools.chain.from_iterable(grouped):
+        # tangent-plane duplicates: grouped locations
         wg, yg = group_sums(data.group_of, data.w, data.y, data.K.shape[0])
         pf = path_fit_criteria(decompose(data.K, data.P, yg, np.sqrt(wg)), yg, rhos / scale**2)
         fitted[p] = pf.fitted[data.group_of, :, 0]
@@ -1015,8 +1025,14 @@ def _heights_at(local, coef, poly, degree, uv):
     ``local`` ``(q, k, 3)``, ``coef`` ``(q, k)``, ``poly`` ``(q, 6)`` and
     ``degree`` ``(q,)`` are those of the ``q`` neighborhoods.
     """
-    diff = uv[:, :, None, :] - local[:, None, :, :2]
-    phi = tps_from_sqdist((diff**2).sum(axis=-1))
+    # the squared distances coordinate by coordinate: the same sums as over
+    # a last axis of two, without the (q, g, k, 2) temporaries
+    du = uv[:, :, None, 0] - local[:, None, :, 0]
+    dv = uv[:, :, None, 1] - local[:, None, :, 1]
+    du *= du
+    dv *= dv
+    du += dv
+    phi = tps_from_sqdist(du, out=du)
     w = np.einsum("qgk,qk->qg", phi, coef)
     for deg in np.unique(degree):
         rows = degree == deg
@@ -1605,7 +1621,15 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         return self
 
     def _fit_points(self, points):
-        """:meth:`fit` but for the attributes only some fits make (``_OPTIONAL_ATTRIBUTES``)."""
+        """:meth:`fit` but for the attributes only some fits make (``_OPTIONAL_ATTRIBUTES``).
+
+        A clone that :func:`~._neighbor_sizes.fit_neighbor_sizes` marks
+        (``_defer_final``) stops before its last pass's fits: it gets
+        ``pass_scores_`` and a ``_finish_fit()`` that makes the fits and the
+        other attributes (the same as an undeferred fit).
+        """
+        defer = self.__dict__.pop("_defer_final", False)
+        self.__dict__.pop("_finish_fit", None)  # of an earlier deferred fit
         self._check_blend_settings()
         gate = self.blend in ("auto", "bands")  # both decide from blend=False's first pass
         if self.blend == "held_out":
@@ -1659,11 +1683,13 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                 refine = _refine_mode(self.refine, noise, spacing, blend)
             # PCA frames are reliable at low noise: then one pass
             final = it == max_passes - 1 or (auto and noise <= _AUTO_NOISE_TO_SPACING * spacing)
-            if not final and refine == "planes":
+            if final:  # its fits: finish() below
+                break
+            if refine == "planes":
                 heights = _plane_heights(frames, Xs, self.chunk_size)
-            elif not final and refine == "plane":
+            elif refine == "plane":
                 heights = _Heights(_own_plane(frames, Xs), None, None, None)
-            elif not final and refine == "subset":
+            elif refine == "subset":
                 heights = _subset_heights(frames, sel, Xs, self.chunk_size)
             else:
                 # a pass that only feeds the next pass's frames needs only the
@@ -1674,7 +1700,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                     Xs,
                     self.chunk_size,
                     blend=blend,
-                    full=final,
+                    full=False,
                     blend_power=sel.blend_power,
                 )
             self._log(
@@ -1682,61 +1708,79 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                 f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "
                 f"({time.perf_counter() - t0:.1f} s)"
             )
-            if final:
-                kept = _Pass(frame_points, frames, sel, heights)
-                break
             frame_points = heights.smoothed
             frames = sel = heights = None  # free this pass's arrays before the next
-
-        sel, frames = kept.selection, kept.frames
-        keep_curves = self.store_curves and sel.point_curves is not None
 
         def world(values):  # criteria back to world units
             return _to_world(values, unit, self.criterion)
 
-        heights = kept.heights
-        score = _outlier_scores(frames, heights.loo, heights.neighbor, self.chunk_size)
-        if np.array_equal(row_of, np.arange(row_of.size)):
+        def finish(frames=frames, sel=sel, frame_points=frame_points):
+            """The last pass's fits, then the fitted attributes."""
+            self.__dict__.pop("_finish_fit", None)
+            heights = _fit_heights(
+                frames, sel, Xs, self.chunk_size, blend=blend, blend_power=sel.blend_power
+            )
+            self._log(
+                f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
+                f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "
+                f"({time.perf_counter() - t0:.1f} s)"
+            )
+            kept = _Pass(frame_points, frames, sel, heights)
+            sel, frames = kept.selection, kept.frames
+            keep_curves = self.store_curves and sel.point_curves is not None
 
-            def rows(values):  # no duplicates: the arrays themselves, no copies
-                return values
+            heights = kept.heights
+            score = _outlier_scores(frames, heights.loo, heights.neighbor, self.chunk_size)
+            if np.array_equal(row_of, np.arange(row_of.size)):
 
-        else:
+                def rows(values):  # no duplicates: the arrays themselves, no copies
+                    return values
 
-            def rows(values):
-                return values[row_of]
+            else:
 
-        self.smoothed_points_ = rows(heights.smoothed * unit if unit != 1.0 else heights.smoothed)
-        self.normals_ = rows(heights.normals)
-        self.frame_normals_ = frames.basis[row_of, 2]
-        self.outlier_score_ = rows(score)
-        self.outlier_mask_ = self.outlier_score_ > self.outlier_threshold
-        self.rho_ = rows(sel.rho)
-        self.degree_ = rows(sel.degree)
-        self.rhos_ = rhos
-        self.selection_curves_ = {d: world(c) for d, c in sel.curves.items()}
-        self.training_curves_ = {d: c * unit for d, c in sel.training_curves.items()}
-        self.curves_ = world(sel.point_curves[row_of]) if keep_curves else None
-        self.pass_scores_ = world(scores)
-        self.n_passes_ = len(scores)
-        self.noise_estimate_ = noise * unit
-        self.blend_power_ = sel.blend_power if blend else powers[0]
-        self.refine_ = refine if len(scores) > 1 else "none"  # no pass before the last
-        self.blend_ = blend
-        self.n_neighbors_ = self.n_neighbors
-        self.gate_noise_estimate_ = noise * unit if gate else None
-        if self.blend == "bands":
-            self.blend_band_ = "high"
-        self.estimators_ = []
-        self.n_features_in_ = 3
-        # the per-point criterion curves (local selection) are only kept in curves_
-        self._pass = kept._replace(selection=sel._replace(point_curves=None))
-        self._unit = unit
-        self._data_points = Xd
-        self._data_scaled = Xs
-        self._row_of = row_of
-        self._first = first
-        return self
+                def rows(values):
+                    return values[row_of]
+
+            self.smoothed_points_ = rows(
+                heights.smoothed * unit if unit != 1.0 else heights.smoothed
+            )
+            self.normals_ = rows(heights.normals)
+            self.frame_normals_ = frames.basis[row_of, 2]
+            self.outlier_score_ = rows(score)
+            self.outlier_mask_ = self.outlier_score_ > self.outlier_threshold
+            self.rho_ = rows(sel.rho)
+            self.degree_ = rows(sel.degree)
+            self.rhos_ = rhos
+            self.selection_curves_ = {d: world(c) for d, c in sel.curves.items()}
+            self.training_curves_ = {d: c * unit for d, c in sel.training_curves.items()}
+            self.curves_ = world(sel.point_curves[row_of]) if keep_curves else None
+            self.pass_scores_ = world(scores)
+            self.n_passes_ = len(scores)
+            self.noise_estimate_ = noise * unit
+            self.blend_power_ = sel.blend_power if blend else powers[0]
+            self.refine_ = refine if len(scores) > 1 else "none"  # no pass before the last
+            self.blend_ = blend
+            self.n_neighbors_ = self.n_neighbors
+            self.gate_noise_estimate_ = noise * unit if gate else None
+            if self.blend == "bands":
+                self.blend_band_ = "high"
+            self.estimators_ = []
+            self.n_features_in_ = 3
+            # the per-point criterion curves (local selection) are only kept in curves_
+            self._pass = kept._replace(selection=sel._replace(point_curves=None))
+            self._fit_cache = None  # the fits of this pass, kept as _fits makes them
+            self._unit = unit
+            self._data_points = Xd
+            self._data_scaled = Xs
+            self._row_of = row_of
+            self._first = first
+            return self
+
+        if defer:  # fit_neighbor_sizes: the last pass's score first, its fits if kept
+            self.pass_scores_ = world(scores)
+            self._finish_fit = finish
+            return self
+        return finish()
 
     def _check_blend_settings(self):
         """The settings ``blend`` cannot serve (for ``True``, ``"auto"`` and ``"held_out"``).
@@ -1911,9 +1955,34 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
 
     # ------------------------------------------------------------ evaluate
     def _fits(self, rows):
-        """``(local, coef, poly)`` of the kept pass's fits of neighborhoods ``rows``."""
+        """``(local, coef, poly)`` of the kept pass's fits of neighborhoods ``rows``.
+
+        Each neighborhood is fitted (:func:`_refit`) when first asked for and
+        its ``(coef, poly)`` kept for later calls, as long as the pass holds
+        its neighbor indices (:class:`~._frames.Neighborhoods`: the fits
+        take about as much memory); the same values as fitting it again
+        (each problem is solved on its own). ``local`` is gathered anew.
+        """
         kept = self._pass
-        return _refit(kept.frames, kept.selection, self._data_scaled, rows)
+        rows = np.asarray(rows)
+        if kept.frames.neighborhoods.held is None:
+            return _refit(kept.frames, kept.selection, self._data_scaled, rows)
+        cache = self.__dict__.get("_fit_cache")
+        if cache is None or cache[0] is not kept.frames:  # none yet, or of an earlier fit
+            n, k = kept.frames.neighborhoods.held.shape
+            cache = (kept.frames, np.zeros(n, dtype=bool), np.empty((n, k)), np.empty((n, 6)))
+            self._fit_cache = cache
+        _, done, coef, poly = cache
+        todo = np.unique(rows[~done[rows]])
+        if todo.size:
+            local, coef[todo], poly[todo] = _refit(
+                kept.frames, kept.selection, self._data_scaled, todo
+            )
+            done[todo] = True
+            if todo.size == rows.size and np.array_equal(todo, rows):
+                return local, coef[rows], poly[rows]
+        _, local = local_rows(kept.frames, self._data_scaled, rows)
+        return local, coef[rows], poly[rows]
 
     def _height(self, i, uv):
         """Height fields of the kept pass's neighborhoods ``i`` (q,) at ``uv`` (q, g, 2)."""

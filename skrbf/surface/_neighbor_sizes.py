@@ -48,10 +48,16 @@ def fit_neighbor_sizes(smoother, X, sizes, *, keep_all=False):
     ``scores`` ``(len(sizes),)``, in the order of ``sizes``; with
     ``keep_all``, ``(best, scores, fits)``, ``fits`` every size's fitted
     clone in the order of ``sizes`` (otherwise only the best is kept).
+    Without ``keep_all`` the last pass's fits (which do not enter its
+    score) are made for the best size only: the other sizes stop after
+    their last choice of rho and degree, and the best is then finished,
+    the same fit as without stopping.
     """
     best, scores, fits = None, [], []
     for k in sizes:
-        fitted = clone(smoother).set_params(n_neighbors=k, neighbor_sizes=None).fit(X)
+        sub = clone(smoother).set_params(n_neighbors=k, neighbor_sizes=None)
+        sub._defer_final = not keep_all  # honored by a fit of passes (not a blend choice)
+        fitted = sub.fit(X)
         score = float(fitted.pass_scores_[-1])
         scores.append(score)
         smoother._log(f"n_neighbors={k}: criterion {score:.6g}")
@@ -61,4 +67,5 @@ def fit_neighbor_sizes(smoother, X, sizes, *, keep_all=False):
             best = (score, fitted)
     if keep_all:
         return best[1], np.asarray(scores), fits
-    return best[1], np.asarray(scores)
+    finish = getattr(best[1], "_finish_fit", None)
+    return (finish() if finish is not None else best[1]), np.asarray(scores)

@@ -37,6 +37,32 @@ def test_keeps_the_size_with_the_smallest_criterion(blend):
     assert chosen.n_neighbors == 50  # the parameter is left as given
 
 
+def test_only_the_kept_size_makes_its_last_fits(monkeypatch):
+    # the scores come before the last pass's fits: the other sizes stop there
+    from skrbf.surface import _local, _neighbor_sizes
+
+    _, noisy = _cloud()
+    calls = []
+    fit_heights = _local._fit_heights
+
+    def counted(frames, *args, **kwargs):
+        calls.append((frames.neighborhoods.k, kwargs.get("full", True)))
+        return fit_heights(frames, *args, **kwargs)
+
+    monkeypatch.setattr(_local, "_fit_heights", counted)
+    common = {"n_passes": 2, "refine": "fit", "n_select": 120, "random_state": 0}
+    chosen = LocalTPSSmoother(neighbor_sizes=[12, 25], **common).fit(noisy)
+    # each size's first pass (full=False), the kept size's last one only
+    assert calls == [(12, False), (25, False), (chosen.n_neighbors_, True)]
+    assert not hasattr(chosen, "_finish_fit")
+    # with keep_all every size is finished
+    calls.clear()
+    sub = LocalTPSSmoother(**common)
+    _, _, fits = _neighbor_sizes.fit_neighbor_sizes(sub, noisy, (12, 25), keep_all=True)
+    assert sorted(c for c in calls if c[1]) == [(12, True), (25, True)]
+    assert all(hasattr(f, "smoothed_points_") for f in fits)
+
+
 def test_neighbor_sizes_with_degree_average():
     _, noisy = _cloud(200)
     common = {"n_passes": 1, "n_select": 80, "random_state": 0, "degree": "average"}
