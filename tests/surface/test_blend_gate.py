@@ -31,7 +31,7 @@ def test_low_noise_blends_as_the_explicit_setting(low, same_fit):
     assert gated.blend_ is True
     assert gated.n_neighbors_ == 30
     # the gate's estimate is that of blend=False's first pass, below the threshold
-    plain = LocalTPSSmoother(n_select=300, n_passes=1, random_state=0).fit(low)
+    plain = LocalTPSSmoother(blend=False, n_select=300, n_passes=1, random_state=0).fit(low)
     assert gated.gate_noise_estimate_ == plain.noise_estimate_
     assert gated.gate_noise_estimate_ <= _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(low)
     explicit = LocalTPSSmoother(
@@ -47,7 +47,7 @@ def test_high_noise_is_blend_false(high, same_fit):
     assert gated.n_neighbors_ == 50
     assert gated.gate_noise_estimate_ > _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(high)
     assert gated.gate_noise_estimate_ == gated.noise_estimate_
-    plain = LocalTPSSmoother(n_select=300, random_state=0).fit(high)
+    plain = LocalTPSSmoother(blend=False, n_select=300, random_state=0).fit(high)
     assert plain.blend_ is False and plain.gate_noise_estimate_ is None
     same_fit(gated, plain)
     np.testing.assert_array_equal(gated.transform(high[:40]), plain.transform(high[:40]))

@@ -83,8 +83,8 @@ def test_totals_after_the_choice_are_those_of_build_frames(noisy):
 
 def test_without_blend_the_power_is_unused(noisy):
     params = dict(n_neighbors=15, n_select=100, random_state=0)
-    a = LocalTPSSmoother(**params).fit(noisy)
-    b = LocalTPSSmoother(blend_power=(1.0, 3.0), **params).fit(noisy)
+    a = LocalTPSSmoother(blend=False, **params).fit(noisy)
+    b = LocalTPSSmoother(blend=False, blend_power=(1.0, 3.0), **params).fit(noisy)
     np.testing.assert_array_equal(a.smoothed_points_, b.smoothed_points_)
     assert a.blend_power_ == 2.0 and b.blend_power_ == 1.0
 

@@ -35,12 +35,12 @@ def _spy(monkeypatch):
 def test_screened_choice_is_the_full_one(cap, monkeypatch):
     params = dict(n_neighbors=20, n_select=None, n_passes=1, random_state=0)
     kept = _spy(monkeypatch)
-    screened = LocalTPSSmoother(**params).fit(cap)
+    screened = LocalTPSSmoother(blend=False, **params).fit(cap)
     # the branch is taken: degree 2 scored on a quarter of the 900 only
     assert kept == [(225, (1, 2), (1,))]
     kept.clear()
     monkeypatch.setattr(_local, "_DEGREE_SCREEN_Z", np.inf)  # never drops a degree
-    full = LocalTPSSmoother(**params).fit(cap)
+    full = LocalTPSSmoother(blend=False, **params).fit(cap)
     assert kept == [(225, (1, 2), (1, 2))]
     np.testing.assert_array_equal(screened.smoothed_points_, full.smoothed_points_)
     np.testing.assert_array_equal(screened.rho_, full.rho_)

@@ -57,7 +57,9 @@ def sphere_noisy():
 @pytest.fixture(scope="module")
 def fitted_hf(hf_noisy):
     _, noisy = hf_noisy
-    sm = LocalTPSSmoother(n_neighbors=25, n_bootstraps=8, n_select=150, n_passes=1, random_state=0)
+    sm = LocalTPSSmoother(
+        n_neighbors=25, n_bootstraps=8, n_select=150, n_passes=1, random_state=0, blend=False
+    )
     return sm.fit(noisy), noisy
 
 
@@ -287,8 +289,8 @@ def test_auto_passes_follow_noise_estimate(noise, passes):
 def test_second_pass_fits_original_points(sphere_noisy):
     _, noisy = sphere_noisy
     kw = dict(n_neighbors=20, n_bootstraps=5, n_select=100, random_state=0)
-    first = LocalTPSSmoother(n_passes=1, **kw).fit(noisy)
-    sm = LocalTPSSmoother(n_passes=2, refine="fit", **kw).fit(noisy)
+    first = LocalTPSSmoother(blend=False, n_passes=1, **kw).fit(noisy)
+    sm = LocalTPSSmoother(blend=False, n_passes=2, refine="fit", **kw).fit(noisy)
     # the kept neighborhoods are those of the first pass's smoothed cloud ...
     expect = cKDTree(first.smoothed_points_).query(first.smoothed_points_, k=20)[1]
     np.testing.assert_array_equal(np.sort(sm.neighbors_, 1), np.sort(expect, 1))
@@ -435,7 +437,13 @@ def test_pooled_selection_matches_independent_loo():
     rhos = np.array([0.0, 1e-3, 1e-2, 0.03, 0.1, 0.3, 1.0, 3.0, 10.0, 100.0])
     mean, mean_train = _independent_pooled_loo(noisy, k, rhos)
     sm = LocalTPSSmoother(
-        n_neighbors=k, rhos=rhos, criterion="loo", n_select=None, n_passes=1, random_state=0
+        blend=False,
+        n_neighbors=k,
+        rhos=rhos,
+        criterion="loo",
+        n_select=None,
+        n_passes=1,
+        random_state=0,
     ).fit(noisy)
     for d in (1, 2):
         np.testing.assert_allclose(sm.selection_curves_[d], mean[d], rtol=1e-6)
@@ -516,9 +524,9 @@ def test_degree_average_is_the_mean_of_both_degrees():
     clean = np.column_stack([uv, 0.3 * np.sin(2 * uv[:, 0])])
     noisy = clean + rng.normal(scale=0.02, size=clean.shape)
     params = dict(n_neighbors=20, n_select=80, random_state=0)
-    avg = LocalTPSSmoother(degree="average", **params).fit(noisy)
-    one = LocalTPSSmoother(degree=1, **params).fit(noisy)
-    two = LocalTPSSmoother(degree=2, **params).fit(noisy)
+    avg = LocalTPSSmoother(blend=False, degree="average", **params).fit(noisy)
+    one = LocalTPSSmoother(blend=False, degree=1, **params).fit(noisy)
+    two = LocalTPSSmoother(blend=False, degree=2, **params).fit(noisy)
     np.testing.assert_array_equal(
         avg.smoothed_points_, 0.5 * (one.smoothed_points_ + two.smoothed_points_)
     )
@@ -648,6 +656,6 @@ def test_transform_of_cloud_equals_fit_transform_after_two_passes(sphere_noisy):
     # by the previous pass's smoothed cloud (tests/test_common.py's
     # check_transformer_general found the difference)
     _, noisy = sphere_noisy
-    sm = LocalTPSSmoother(n_neighbors=20, n_select=100, n_passes=2, random_state=0)
+    sm = LocalTPSSmoother(blend=False, n_neighbors=20, n_select=100, n_passes=2, random_state=0)
     out = sm.fit_transform(noisy)
     np.testing.assert_allclose(sm.transform(noisy), out, atol=1e-10)

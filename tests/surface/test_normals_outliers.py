@@ -24,7 +24,7 @@ def _angles(a, b):
 @pytest.fixture(scope="module")
 def sphere_fit():
     clean, noisy = _sphere(1500, 0.01, 0)
-    sm = LocalTPSSmoother(30, n_select=200, random_state=0).fit(noisy)
+    sm = LocalTPSSmoother(30, n_select=200, random_state=0, blend=False).fit(noisy)
     return clean, noisy, sm
 
 
@@ -250,8 +250,11 @@ def test_streamed_neighborhoods_equal_held(monkeypatch, params):
 
 
 def test_transform_refits_the_fits_of_fit():
-    # the fits are not kept: transform refits the neighborhoods it needs and
-    # gets the fitted cloud's own projections back
+    # fit keeps no fits: transform refits the neighborhoods it needs (and
+    # keeps them, _fits) and gets the fitted cloud's own projections back
     _, noisy = _sphere(400, 0.02, 3)
-    sm = LocalTPSSmoother(20, n_select=100, random_state=0).fit(noisy)
+    sm = LocalTPSSmoother(20, n_select=100, random_state=0, blend=False).fit(noisy)
+    assert sm._fit_cache is None
     np.testing.assert_allclose(sm.transform(noisy), sm.smoothed_points_, rtol=0, atol=1e-12)
+    # again from the kept fits: the same values
+    np.testing.assert_array_equal(sm.transform(noisy[::-1]), sm.transform(noisy)[::-1])

@@ -119,10 +119,10 @@ def test_auto_refine_follows_the_noise_estimate(noise, mode):
     # the default: blended planes where the noise is large against the spacing
     kw = {**KW, "n_neighbors": 40}
     noisy = _sphere(600, noise=noise, seed=2)
-    auto = LocalTPSSmoother(n_passes=2, **kw).fit(noisy)
+    auto = LocalTPSSmoother(blend=False, n_passes=2, **kw).fit(noisy)
     high = auto.noise_estimate_ > _local._PLANES_NOISE_TO_SPACING * _spacing(noisy)
     assert auto.refine_ == ("planes" if high else "subset") == mode
-    fixed = LocalTPSSmoother(n_passes=2, refine=mode, **kw).fit(noisy)
+    fixed = LocalTPSSmoother(blend=False, n_passes=2, refine=mode, **kw).fit(noisy)
     np.testing.assert_array_equal(auto.smoothed_points_, fixed.smoothed_points_)
     np.testing.assert_array_equal(auto.pass_scores_, fixed.pass_scores_)
     # blending keeps its blended fits below the threshold (its own noise estimate)
@@ -142,9 +142,9 @@ def test_given_refine_is_kept_whatever_the_noise(noise):
 @pytest.mark.parametrize("threshold, mode", [(0.0, "planes"), (np.inf, "subset")])
 def test_auto_refine_takes_either_mode(noisy, monkeypatch, threshold, mode):
     monkeypatch.setattr(_local, "_PLANES_NOISE_TO_SPACING", threshold)
-    auto = LocalTPSSmoother(n_passes=2, **KW).fit(noisy)
+    auto = LocalTPSSmoother(blend=False, n_passes=2, **KW).fit(noisy)
     assert auto.refine_ == mode
-    fixed = LocalTPSSmoother(n_passes=2, refine=mode, **KW).fit(noisy)
+    fixed = LocalTPSSmoother(blend=False, n_passes=2, refine=mode, **KW).fit(noisy)
     np.testing.assert_array_equal(auto.smoothed_points_, fixed.smoothed_points_)
     np.testing.assert_array_equal(auto.normals_, fixed.normals_)
 
@@ -243,13 +243,14 @@ def test_fit_refinement_never_stops_early(monkeypatch):
 
     monkeypatch.setattr(_local, "_select_pooled", spy)
     noisy = _sphere(300, noise=0.3, seed=2)
-    LocalTPSSmoother(n_passes=2, refine="fit", **KW).fit(noisy)
+    LocalTPSSmoother(blend=False, n_passes=2, refine="fit", **KW).fit(noisy)
     assert calls == [None, None]
     calls.clear()
-    LocalTPSSmoother(n_passes=2, refine="subset", **KW).fit(noisy)  # its choice is fitted
+    # subset: its choice is fitted
+    LocalTPSSmoother(blend=False, n_passes=2, refine="subset", **KW).fit(noisy)
     assert calls == [None, None]
     calls.clear()
-    LocalTPSSmoother(n_passes=3, refine="planes", **KW).fit(noisy)
+    LocalTPSSmoother(blend=False, n_passes=3, refine="planes", **KW).fit(noisy)
     assert calls[0] is not None and calls[1] is not None and calls[2] is None
 
 
@@ -329,10 +330,10 @@ def test_subset_heights_project_onto_the_covering_fits(noisy):
 
 
 def test_subset_refinement_in_the_smoother(noisy):
-    sm = LocalTPSSmoother(n_passes=2, refine="subset", **KW).fit(noisy)
+    sm = LocalTPSSmoother(blend=False, n_passes=2, refine="subset", **KW).fit(noisy)
     assert sm.refine_ == "subset" and sm.n_passes_ == 2
     frames = build_frames(noisy, noisy, 20)
-    one = LocalTPSSmoother(n_passes=1, **KW).fit(noisy)
+    one = LocalTPSSmoother(blend=False, n_passes=1, **KW).fit(noisy)
     sel = _local._Selection(one.rho_, one.degree_, 0.0, {}, {}, None)
     first = _local._subset_heights(frames, sel, noisy, 2000).smoothed
     expect = cKDTree(first).query(first, k=20)[1]

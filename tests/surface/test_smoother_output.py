@@ -84,9 +84,9 @@ def test_transform_checks_the_columns(noisy):
 @pytest.mark.parametrize("refine", ["auto", "fit", "subset", "planes", "plane"])
 def test_refine_is_none_with_one_pass(noisy, refine):
     # no pass before the last: no refinement was used, whatever the parameter
-    sm = LocalTPSSmoother(n_passes=1, refine=refine, **KW).fit(noisy)
+    sm = LocalTPSSmoother(blend=False, n_passes=1, refine=refine, **KW).fit(noisy)
     assert sm.n_passes_ == 1 and sm.refine_ == "none"
-    two = LocalTPSSmoother(n_passes=2, refine=refine, **KW).fit(noisy)
+    two = LocalTPSSmoother(blend=False, n_passes=2, refine=refine, **KW).fit(noisy)
     assert two.n_passes_ == 2
     assert two.refine_ == refine if refine != "auto" else two.refine_ in ("planes", "subset")
 
