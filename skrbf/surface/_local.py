@@ -460,6 +460,22 @@ def _select_local(frames, data_points, rhos, rng, settings):
     return _Selection(rhos[rho_idx], degree, score, curves, training, point_curves)
 
 
+class _FitMemo:
+    """The kept pass's fits that :meth:`LocalTPSSmoother._fits` has made.
+
+    ``done`` ``(n,)`` marks the neighborhoods whose ``coef`` ``(n, k)`` and
+    ``poly`` ``(n, 6)`` rows hold their fits (all ``None`` until the first
+    call). A fit's memo, not its state: filling it (in ``transform``)
+    changes no result, and the fitted smoother's attributes stay the same
+    objects.
+    """
+
+    __slots__ = ("coef", "done", "poly")
+
+    def __init__(self):
+        self.done = self.coef = self.poly = None
+
+
 def _fit_chunks(selection, chunk_size, rows=None):
     """The chunks of rows fitted together: ``chunk_size`` rows of one degree each.
 
@@ -1768,7 +1784,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             self.n_features_in_ = 3
             # the per-point criterion curves (local selection) are only kept in curves_
             self._pass = kept._replace(selection=sel._replace(point_curves=None))
-            self._fit_cache = None  # the fits of this pass, kept as _fits makes them
+            self._fit_memo = _FitMemo()  # the fits of this pass, kept as _fits makes them
             self._unit = unit
             self._data_points = Xd
             self._data_scaled = Xs
@@ -1958,31 +1974,34 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         """``(local, coef, poly)`` of the kept pass's fits of neighborhoods ``rows``.
 
         Each neighborhood is fitted (:func:`_refit`) when first asked for and
-        its ``(coef, poly)`` kept for later calls, as long as the pass holds
-        its neighbor indices (:class:`~._frames.Neighborhoods`: the fits
-        take about as much memory); the same values as fitting it again
-        (each problem is solved on its own). ``local`` is gathered anew.
+        its ``(coef, poly)`` kept in the fit's :class:`_FitMemo` for later
+        calls, as long as the pass holds its neighbor indices
+        (:class:`~._frames.Neighborhoods`: the fits take about as much
+        memory); the same values as fitting it again (each problem is
+        solved on its own). ``local`` is gathered anew.
         """
         kept = self._pass
         rows = np.asarray(rows)
-        if kept.frames.neighborhoods.held is None:
+        memo = self.__dict__.get("_fit_memo")
+        if memo is None or kept.frames.neighborhoods.held is None:
             return _refit(kept.frames, kept.selection, self._data_scaled, rows)
-        cache = self.__dict__.get("_fit_cache")
-        if cache is None or cache[0] is not kept.frames:  # none yet, or of an earlier fit
+        if memo.done is None:
             n, k = kept.frames.neighborhoods.held.shape
-            cache = (kept.frames, np.zeros(n, dtype=bool), np.empty((n, k)), np.empty((n, 6)))
-            self._fit_cache = cache
-        _, done, coef, poly = cache
-        todo = np.unique(rows[~done[rows]])
+            memo.done, memo.coef, memo.poly = (
+                np.zeros(n, dtype=bool),
+                np.empty((n, k)),
+                np.empty((n, 6)),
+            )
+        todo = np.unique(rows[~memo.done[rows]])
         if todo.size:
-            local, coef[todo], poly[todo] = _refit(
+            local, memo.coef[todo], memo.poly[todo] = _refit(
                 kept.frames, kept.selection, self._data_scaled, todo
             )
-            done[todo] = True
+            memo.done[todo] = True
             if todo.size == rows.size and np.array_equal(todo, rows):
-                return local, coef[rows], poly[rows]
+                return local, memo.coef[rows], memo.poly[rows]
         _, local = local_rows(kept.frames, self._data_scaled, rows)
-        return local, coef[rows], poly[rows]
+        return local, memo.coef[rows], memo.poly[rows]
 
     def _height(self, i, uv):
         """Height fields of the kept pass's neighborhoods ``i`` (q,) at ``uv`` (q, g, 2)."""

@@ -254,7 +254,7 @@ def test_transform_refits_the_fits_of_fit():
     # keeps them, _fits) and gets the fitted cloud's own projections back
     _, noisy = _sphere(400, 0.02, 3)
     sm = LocalTPSSmoother(20, n_select=100, random_state=0, blend=False).fit(noisy)
-    assert sm._fit_cache is None
+    assert sm._fit_memo.done is None
     np.testing.assert_allclose(sm.transform(noisy), sm.smoothed_points_, rtol=0, atol=1e-12)
     # again from the kept fits: the same values
     np.testing.assert_array_equal(sm.transform(noisy[::-1]), sm.transform(noisy)[::-1])
