@@ -14,6 +14,7 @@ The smoother is three units, each with a typed result:
 its fitted attributes from the kept pass at the end of ``fit``.
 """
 
+import contextlib
 import itertools
 import time
 from functools import partial
@@ -849,7 +850,11 @@ def _select_blended(frames, data_points, rhos, rng, settings):
     whole grid); the blended leave-one-out estimate is the weighted mean of
     these moves (as in :func:`_fit_heights`), and the criterion is the mean
     length of its difference from the point (world units). The training
-    curves are the same for the blended fit itself.
+    curves are the same for the blended fit itself. The fits go in chunks
+    of ``chunk_size``, one per thread task (with fewer chunks than threads,
+    :func:`_path_fits`' blocks on the threads), each chunk's sums made on
+    its thread and added in chunk order: the same bits for every thread
+    count.
     """
     nb = frames.neighborhoods
     n, k = frames.radius.size, nb.k
@@ -880,26 +885,45 @@ def _select_blended(frames, data_points, rhos, rng, settings):
     curves, training = {}, {}
     best = (np.inf, None, None, None)
     best_of = dict.fromkeys(powers, (np.inf, None, None))  # each power's (score, degree, rho)
+
+    def chunk_sums(start, deg):
+        # one chunk's path fits and its sums for every (power, fit or loo),
+        # on a worker thread (pure: the sums are added in chunk order below)
+        stop = min(start + settings.chunk_size, fits.size)
+        f = fits[start:stop]
+        h = hits[start:stop]
+        L = local[start:stop]
+        slots = slot[offsets[start] : offsets[stop]]
+        normals = np.broadcast_to(frames.basis[f, None, 2, :], (f.size, k, 3))[h]
+        sums = {}
+        for key, heights in zip(("fit", "loo"), _path_fits(L, deg, rhos), strict=True):
+            move = (heights - L[:, :, 2:3])[h]  # (hits, R)
+            along = move[:, None, :] * normals[:, :, None]
+            for p in powers:
+                scale = (frames.radius[f, None] * w[p][start:stop])[h]
+                sums[p, key] = BlendAccumulator.partial(slots, scale, along)
+        return stop, sums
+
+    n_threads = default_n_threads()  # before the single-thread BLAS limit it follows
     for deg in settings.degrees:
         moves = {
             (p, key): BlendAccumulator(eval_ids.size, (3, rhos.size))
             for p in powers
             for key in ("fit", "loo")
         }
-        for start in range(0, fits.size, settings.chunk_size):
-            stop = min(start + settings.chunk_size, fits.size)
-            f = fits[start:stop]
-            h = hits[start:stop]
-            L = local[start:stop]
-            slots = slot[offsets[start] : offsets[stop]]
-            normals = np.broadcast_to(frames.basis[f, None, 2, :], (f.size, k, 3))[h]
-            for key, heights in zip(("fit", "loo"), _path_fits(L, deg, rhos), strict=True):
-                move = (heights - L[:, :, 2:3])[h]  # (hits, R)
-                along = move[:, None, :] * normals[:, :, None]
-                for p in powers:
-                    scale = (frames.radius[f, None] * w[p][start:stop])[h]
-                    moves[p, key].add(slots, scale, along)
-            settings.log(f"blended LOO: {stop}/{fits.size} neighborhoods")
+        starts = range(0, fits.size, settings.chunk_size)
+        work = partial(chunk_sums, deg=deg)
+        if len(starts) < n_threads:  # fewer chunks than threads: _path_fits' blocks on them
+            tasks = map(work, starts)
+            limit = contextlib.nullcontext()
+        else:  # a chunk per task, one in flight per thread (each holds its path fits)
+            tasks = ordered_map(work, starts, n_threads, ahead=1)
+            limit = single_blas_thread()
+        with limit:
+            for stop, sums in tasks:
+                for key, part in sums.items():
+                    moves[key].add_partial(part)
+                settings.log(f"blended LOO: {stop}/{fits.size} neighborhoods")
         for p in powers:
             err = {
                 key: np.linalg.norm(moves[p, key].out / total[p][:, None, None], axis=1)
