@@ -13,6 +13,7 @@ __all__ = [
     "Frames",
     "Neighborhoods",
     "build_frames",
+    "frame_blend_totals",
     "local_frames",
     "local_rows",
     "neighborhoods",
@@ -338,6 +339,29 @@ def local_rows(frames, data_points, rows):
     idx = frames.neighborhoods.rows(rows)
     local = to_local(data_points, idx, frames.origin[rows], frames.basis[rows], frames.radius[rows])
     return idx, local
+
+
+def frame_blend_totals(frames, points, member_weights):
+    """The ``blend_total`` of ``build_frames(points, points, k, member_weights=...)``.
+
+    For ``frames`` built from ``points`` themselves (a first pass), the
+    weights of every chunk of :data:`FRAME_CHUNK` neighborhoods from the
+    PCA-centred coordinates, as :func:`build_frames` makes them (their
+    tangent-plane distances do not depend on the normals' orientation), and
+    summed in the same order: the same bits.
+    """
+    n = frames.radius.size
+    points_t = np.ascontiguousarray(points.T)
+    total = np.zeros(n)
+    for start in range(0, n, FRAME_CHUNK):
+        rows = np.arange(start, min(start + FRAME_CHUNK, n))
+        idx = frames.neighborhoods.rows(rows)
+        centered = points_t[:, idx] - frames.origin[rows].T[..., None]
+        b, r = frames.basis[rows], frames.radius[rows]
+        local = np.stack([_frame_coordinate(centered, b, r, a) for a in range(3)], axis=-1)
+        weights = member_weights(local)
+        total += np.bincount(idx.reshape(-1), weights=weights.reshape(-1), minlength=n)
+    return total
 
 
 def build_frames(frame_points, data_points, k, *, member_weights=None, hold=None, n_threads=None):

@@ -15,6 +15,7 @@ its fitted attributes from the kept pass at the end of ``fit``.
 """
 
 import contextlib
+import contextvars
 import itertools
 import time
 from functools import partial
@@ -65,7 +66,15 @@ from ._blend_power import (
     check_blend_powers,
     with_blend_totals,
 )
-from ._frames import FRAME_CHUNK, Frames, build_frames, local_rows, to_local, to_world
+from ._frames import (
+    FRAME_CHUNK,
+    Frames,
+    build_frames,
+    frame_blend_totals,
+    local_rows,
+    to_local,
+    to_world,
+)
 from ._held_out import HELD_OUT_FRACTION, fit_neighbor_sizes_held_out
 from ._neighbor_sizes import check_neighbor_sizes, fit_neighbor_sizes
 from ._size_choice import fit_neighbor_sizes_auto
@@ -199,6 +208,34 @@ class _Heights(NamedTuple):
     normals: np.ndarray | None
     loo: np.ndarray | None
     neighbor: np.ndarray | None
+
+
+#: The first pass's frames of a smoother whose fit hands over to other fits
+#: of the same points (``blend="auto"`` and ``"bands"``' branches), as
+#: ``(frame points, frames)``: a fit in the branch whose first pass has the
+#: same frame points and ``n_neighbors`` takes them (:func:`_first_frames`).
+_GATE_FRAMES = contextvars.ContextVar("_GATE_FRAMES", default=None)
+
+
+def _first_frames(points, k, member_weights):
+    """``build_frames(points, points, k, member_weights=member_weights)``.
+
+    Or, when :data:`_GATE_FRAMES` holds frames of the same points and ``k``
+    (a branch of ``blend="auto"``/``"bands"`` fitting the points the gate's
+    first pass framed), those frames with the blend totals of
+    ``member_weights`` (:func:`~._frames.frame_blend_totals`, the totals
+    ``build_frames`` gives): the same frames, one k-d tree query, PCA and
+    orientation fewer.
+    """
+    gate = _GATE_FRAMES.get()
+    if gate is not None:
+        gate_points, frames = gate
+        same = frames.neighborhoods.k == k and gate_points.shape == points.shape
+        if same and np.array_equal(gate_points, points):
+            if member_weights is None:
+                return frames
+            return frames._replace(blend_total=frame_blend_totals(frames, points, member_weights))
+    return build_frames(points, points, k, member_weights=member_weights)
 
 
 class _Pass(NamedTuple):
@@ -1695,12 +1732,11 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         spacing = mean_nn_distance(Xs)
         refine = None  # decided by the first pass
         for it in range(max_passes):
-            frames = build_frames(
-                frame_points,
-                Xs,
-                self.n_neighbors,
-                member_weights=partial(_blend_weights, power=powers[0]) if blend else None,
-            )
+            weights = partial(_blend_weights, power=powers[0]) if blend else None
+            if it == 0:
+                frames = _first_frames(Xs, self.n_neighbors, weights)
+            else:
+                frames = build_frames(frame_points, Xs, self.n_neighbors, member_weights=weights)
             stop = self._unused_choice(it, max_passes, refine, spacing)
             if gate and it == 0:
                 stop = _gate_stop(stop, spacing, self.criterion)
@@ -1714,12 +1750,18 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             scores.append(sel.score)
             if it == 0:
                 noise = _noise_estimate(sel.score, self.criterion)
-                if gate and noise <= _AUTO_NOISE_TO_SPACING * spacing:
-                    frames = sel = None  # the blended branch starts afresh
-                    return self._fit_blended_branch(X, noise * unit)
-                if self.blend == "bands" and noise <= _PLANES_NOISE_TO_SPACING * spacing:
-                    frames = sel = None  # blend="bands"' middle band starts afresh
-                    return self._fit_band(X, noise * unit, "middle")
+                low = gate and noise <= _AUTO_NOISE_TO_SPACING * spacing
+                middle = self.blend == "bands" and noise <= _PLANES_NOISE_TO_SPACING * spacing
+                if low or middle:
+                    # the branch starts afresh, but for these frames of the points
+                    token = _GATE_FRAMES.set((Xs, frames))
+                    frames = sel = None
+                    try:
+                        if low:
+                            return self._fit_blended_branch(X, noise * unit)
+                        return self._fit_band(X, noise * unit, "middle")
+                    finally:
+                        _GATE_FRAMES.reset(token)
                 refine = _refine_mode(self.refine, noise, spacing, blend)
             # PCA frames are reliable at low noise: then one pass
             final = it == max_passes - 1 or (auto and noise <= _AUTO_NOISE_TO_SPACING * spacing)

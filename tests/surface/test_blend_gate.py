@@ -2,6 +2,8 @@
 between the blended setting (``blend=True, blend_power="auto"``, 0.6 x
 ``n_neighbors``) and ``blend=False`` (issue 12)."""
 
+from functools import partial
+
 import numpy as np
 import pytest
 from sklearn.base import clone
@@ -108,3 +110,41 @@ def test_gate_on_a_quarter_of_the_sample(level, blended, same_fit):
         assert gated.gate_noise_estimate_ > limit
         explicit = LocalTPSSmoother(n_select=None, random_state=0).fit(points)
     same_fit(gated, explicit)
+
+
+def test_a_branch_takes_the_gates_frames_of_the_same_points(low, monkeypatch, same_fit):
+    # blend="bands"' low band fits 30 and 50 neighbors: the 50's first pass
+    # takes the gate's frames (the same points and k) with its blend totals
+    built = []
+    build_frames = _local.build_frames
+
+    def spy(frame_points, data_points, k, **kwargs):
+        built.append(k)
+        return build_frames(frame_points, data_points, k, **kwargs)
+
+    monkeypatch.setattr(_local, "build_frames", spy)
+    params = dict(n_select=300, n_passes=1, random_state=0)
+    bands = LocalTPSSmoother(blend="bands", **params).fit(low)
+    assert bands.blend_band_ == "low"
+    assert built == [50, 30]  # the gate's, then only the 30 neighbors'
+    built.clear()
+    explicit = LocalTPSSmoother(
+        blend=True, blend_power="auto", neighbor_sizes=(30, 50), **params
+    ).fit(low)
+    assert built == [30, 50]  # no gate: its own frames
+    same_fit(bands, explicit)
+    assert bands.neighbor_scores_ == explicit.neighbor_scores_
+    # the frames taken are those built, blend totals included
+    X = explicit._data_scaled
+    gate = build_frames(X, X, 50)
+    weights = partial(_local._blend_weights, power=2.0)
+    token = _local._GATE_FRAMES.set((X.copy(), gate))
+    try:
+        taken = _local._first_frames(X, 50, weights)
+        assert _local._first_frames(X[:-1], 50, weights).neighborhoods is not gate.neighborhoods
+    finally:
+        _local._GATE_FRAMES.reset(token)
+    fresh = build_frames(X, X, 50, member_weights=weights)
+    assert taken.neighborhoods is gate.neighborhoods
+    for name in ("origin", "basis", "radius", "nearest", "blend_total"):
+        np.testing.assert_array_equal(getattr(taken, name), getattr(fresh, name))
