@@ -87,13 +87,17 @@ def check_blend_powers(blend_power):
 def with_blend_totals(frames, data_points, weights):
     """``frames`` with ``blend_total`` the sums of ``weights(local)`` ``(p, k)``.
 
-    The same chunks and order of sums as :func:`~._frames.build_frames`
-    (the weights depend on the members' tangent-plane distances only, not
-    on the frames' orientation), so the totals are those that
-    ``build_frames(..., member_weights=weights)`` gives.
+    The totals that ``build_frames(..., member_weights=weights)`` gives, bit
+    for bit: for frames of ``data_points`` themselves (a first pass) from
+    the PCA-centred coordinates (:func:`~._frames.frame_blend_totals`),
+    otherwise from the data in the frames, in the same chunks and order of
+    sums (the weights depend on the members' tangent-plane distances only,
+    not on the frames' orientation).
     """
-    from ._frames import FRAME_CHUNK, local_rows
+    from ._frames import FRAME_CHUNK, frame_blend_totals, local_rows
 
+    if frames.neighborhoods.points is data_points:
+        return frames._replace(blend_total=frame_blend_totals(frames, data_points, weights))
     n = frames.radius.size
     total = np.zeros(n)
     for start in range(0, n, FRAME_CHUNK):

@@ -77,8 +77,23 @@ def test_totals_after_the_choice_are_those_of_build_frames(noisy):
     frames = build_frames(noisy, noisy, 15, member_weights=_blend_weights)
     again = with_blend_totals(frames, noisy, weights)
     ref = build_frames(noisy, noisy, 15, member_weights=weights)
-    np.testing.assert_allclose(again.blend_total, ref.blend_total, rtol=1e-13)
+    np.testing.assert_array_equal(again.blend_total, ref.blend_total)
     assert not np.allclose(again.blend_total, frames.blend_total)
+    # frames of other points (a later pass): the data in the frames
+    moved = noisy + 0.01 * np.sin(noisy)
+    frames = build_frames(moved, noisy, 15, member_weights=_blend_weights)
+    again = with_blend_totals(frames, noisy, weights)
+    ref = build_frames(moved, noisy, 15, member_weights=weights)
+    np.testing.assert_array_equal(again.blend_total, ref.blend_total)
+
+
+def test_auto_power_fits_as_the_chosen_power(noisy):
+    # the totals of the chosen power are those its own frames have
+    params = dict(n_neighbors=15, n_select=100, n_passes=1, blend=True, random_state=1)
+    auto = LocalTPSSmoother(blend_power="auto", **params).fit(noisy)
+    assert auto.blend_power_ == 0.5  # not the frames' first power (2)
+    chosen = LocalTPSSmoother(blend_power=auto.blend_power_, **params).fit(noisy)
+    np.testing.assert_array_equal(auto.smoothed_points_, chosen.smoothed_points_)
 
 
 def test_without_blend_the_power_is_unused(noisy):
