@@ -56,7 +56,6 @@ from ._core._patches import (
     patch_fits,
     patch_path,
     patch_solve,
-    patch_spectra,
     query_weights,
 )
 from ._core._path import rho_grid_from_spectrum
@@ -895,9 +894,12 @@ class PartitionOfUnityTPSCV(_PoUBase):
     rhos : array-like of float, int or None, default=None
         The grid (``>= 0``, units of ``X``). ``None`` or an int ``R``: 30
         (or ``R``) values, 0 and then log-spaced from a tenth of the
-        smallest to 100 times the largest eigenvalue of the projected kernel
-        matrices of up to 32 patches spread over the data (scale-free, as
-        :class:`ThinPlateSplineCV`'s).
+        smallest to 100 times the largest eigenvalue of the projected
+        weighted kernel matrices (``D K D`` with ``D`` the square roots of the
+        members' weights) of up to 32 patches spread over the data: scale-free
+        in ``X`` and in ``sample_weight``, as :class:`ThinPlateSplineCV`'s
+        (weights ``c * w`` give the grid, the chosen rhos, times ``c`` and the
+        same surface).
 """
         + _PATCH_SIZES
         + _SHARED_PARAMETERS
@@ -1058,32 +1060,32 @@ class PartitionOfUnityTPSCV(_PoUBase):
     def _first_grid(self, prep, patches):
         """The grid of a cover's first evaluation, and the decompositions it took.
 
-        The default grid comes from the spectra (unit weights) of the
-        :func:`_grid_patches`, the same whatever the evaluation points. With
-        unit weights they are the patches' full decompositions (those the
-        evaluation would make): the ones among its ``patches`` are returned,
-        as ``(indices, Spectral)`` blocks, for it to reuse (on small data
-        sets, or large patches, that is most of the grid's cost).
+        The default grid comes from the spectra of the :func:`_grid_patches`'
+        weighted systems (the members' weights, as
+        :class:`ThinPlateSplineCV`'s grid comes from the weighted all-data
+        spectrum: a uniform weight scale ``c`` scales the grid by ``c``), the
+        same whatever the evaluation points. They are the patches' full
+        decompositions (those the evaluation would make): the ones among its
+        ``patches`` are returned, as ``(indices, Spectral)`` blocks, for it
+        to reuse (on small data sets, or large patches, that is most of the
+        grid's cost).
         """
         user = self._user_grid()
         if user is not None:
             return user, []
         pick = _grid_patches(prep.Xl.shape[0])
-        if prep.dl is not None:  # weighted systems: the unit-weight spectra apart
-            return self._grid(prep, pick), []
         chunks = _chunks(pick, prep.per_task)
         tasks = (
-            (_task_decompose, (prep.Xl[idx], prep.yl[idx], None, self.degree)) for idx in chunks
+            (_task_decompose, (prep.Xl[idx], prep.yl[idx], _sub(prep.dl, idx), self.degree))
+            for idx in chunks
         )
         blocks = list(zip(chunks, _parallel(self.n_jobs, tasks), strict=True))
         grid = self._grid(prep, pick, np.concatenate([sp.ev for _, sp in blocks]))
         return grid, _rows(blocks, patches)
 
-    def _grid(self, prep, pick, ev=None):
+    def _grid(self, prep, pick, ev):
         """The default grid from the spectra ``ev`` (``(len(pick), n - m)``) of patches ``pick``."""
         n_rhos = DEFAULT_N_RHOS if self.rhos is None else int(self.rhos)
-        if ev is None:
-            ev = patch_spectra(prep.Xl[pick], self.degree)
         scale = prep.norm.scale * prep.frames.scale[pick]
         ev_user = np.stack([rho_to_user(e, s) for e, s in zip(ev, scale, strict=True)])
         if ev_user.size == 0:  # as many points as polynomial terms: nothing to smooth

@@ -674,6 +674,25 @@ def test_cv_default_grid_not_representable_is_a_clear_error(span):
         PartitionOfUnityTPSCV(patch_size=30).fit(X * span, y)
 
 
+@pytest.mark.parametrize("weighted", [False, True])
+@pytest.mark.parametrize("rho_selection", ["global", "per_patch"])
+def test_cv_default_grid_scales_with_a_uniform_weight_scale(weighted, rho_selection):
+    # As ThinPlateSplineCV's: the grid comes from the weighted spectra, so
+    # weights c * w give the grid and the chosen rhos times c and the same
+    # surface (the unit-weight spectra gave rho_ 0.051 at every scale).
+    X, y = _surface(800, seed=2)
+    w = np.random.default_rng(3).uniform(0.5, 2.0, 800) if weighted else np.ones(800)
+    kw = dict(patch_size=[60, 120], rho_selection=rho_selection)
+    ref = PartitionOfUnityTPSCV(**kw).fit(X, y, sample_weight=w)
+    for c in [1e-12, 1.0, 1e4]:
+        cv = PartitionOfUnityTPSCV(**kw).fit(X, y, sample_weight=c * w)
+        assert cv.patch_size_ == ref.patch_size_ and cv.best_index_ == ref.best_index_
+        assert_allclose(cv.rhos_, c * ref.rhos_, rtol=1e-10)
+        assert_allclose(cv.patch_rhos_, c * ref.patch_rhos_, rtol=1e-10)
+        assert_allclose(cv.rho_, c * ref.rho_, rtol=1e-10)
+        assert_allclose(cv.predict(X), ref.predict(X), rtol=0, atol=1e-12)
+
+
 # ------------------------------------- evidence-based choices (paired tests)
 def test_significantly_lower_is_a_paired_z_test():
     from skrbf._pou import SELECT_Z, significantly_lower
