@@ -249,7 +249,10 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         the chunks), and ``partial_fit`` streams batches.
     centers : array-like of shape (n_centers, n_features), default=None
         Fixed centres of the rank-reduced basis (``n_basis`` then defaults
-        to their number).
+        to their number). There may be more of them than samples (as for
+        :class:`ThinPlateSplineRegressor`): the directions of the basis that
+        the rows do not see are fully penalised, and the criteria are those
+        of the fits the regressor makes.
     discretize : int, "auto" or None, default=None
         Bin the points of the rank-reduced fit on a grid and evaluate the
         design once per occupied cell (see

@@ -195,6 +195,46 @@ def test_cv_with_all_points_equals_exact_cv(criterion):
     assert_rel(low.predict(X[:20]), cv.predict(X[:20]), 1e-8)
 
 
+@pytest.mark.parametrize(("n", "n_centres"), [(38, 40), (50, 150)])
+def test_cv_with_fewer_samples_than_centres_fits_as_the_regressor(n, n_centres):
+    # the directions the rows do not see are fully penalised (they were
+    # counted as unpenalised, and every criterion failed with REML's message)
+    X, y = data(n)
+    C = make_franke(n_centres, random_state=5)[0]
+    rhos = np.array([1e-3, 1e-2, 1e-1])
+    for criterion in ("gcv", "loo", "reml", "bootstrap_loo"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # never-out-of-bag points; conditioning
+            cv = ThinPlateSplineCV(
+                rhos, criterion=criterion, centers=C, n_bootstraps=5, random_state=0
+            ).fit(X, y)
+        assert np.isfinite(cv.best_error_)
+        for column in ("gcv", "loo_error", "reml", "training_error", "effective_dof"):
+            assert np.all(np.isfinite(cv.cv_results_[column])), column
+    for j, rho in enumerate(rhos):
+        # the hat matrix column by column: the regressor fitted to unit targets
+        reg = ThinPlateSplineRegressor(rho, centers=C).fit(X, np.eye(n))
+        H = reg.predict(X)
+        dof = np.trace(H)
+        assert_rel(cv.cv_results_["effective_dof"][j], dof, 1e-8)
+        rss = np.sum((y - H @ y) ** 2)
+        assert_rel(cv.cv_results_["gcv"][j], n * rss / (n - dof) ** 2, 1e-8)
+        assert_rel(cv.cv_results_["training_error"][j], rss / n, 1e-8)
+
+
+def test_cv_criterion_undefined_without_residual_rows_names_it():
+    X, y = data(3)
+    C = make_franke(40, random_state=5)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for criterion in ("reml", "gcv"):
+            with pytest.raises(ValueError, match=f"criterion '{criterion}' is undefined"):
+                ThinPlateSplineCV(criterion=criterion, centers=C).fit(X, y)
+        # REML is NaN there (3 rows, 3 polynomial terms), not an error of LOO
+        cv = ThinPlateSplineCV(criterion="loo", centers=C).fit(X, y)
+    assert np.all(np.isnan(cv.cv_results_["reml"]))
+
+
 def test_cv_rank_reduced_refine_and_reml_column():
     X, y = data(3000, seed=8)
     cv = ThinPlateSplineCV(n_basis=60, criterion="gcv", refine=True, random_state=0).fit(X, y)

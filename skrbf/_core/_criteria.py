@@ -301,10 +301,16 @@ def spectral_from_pencil(s, q):
     directions with ``s_j`` numerically zero are unpenalised (they join
     ``n_null``) and the others get ``ev_j = 1 / s_j``.
 
+    Directions the data do not see (fewer rows than basis functions) have
+    ``s_j = inf``: they are fully penalised (``ev_j = 0``, in neither
+    ``n_unpenalised`` nor the tolerance, which is relative to the largest
+    finite ``s_j``).
+
     Parameters
     ----------
     s : ndarray of shape (p_all,)
-        Penalty-to-data generalised eigenvalues (rounded negatives allowed).
+        Penalty-to-data generalised eigenvalues (rounded negatives allowed;
+        ``inf`` for a direction the data do not see).
     q : ndarray of shape (p_all, t)
         Rotated data.
 
@@ -322,10 +328,14 @@ def spectral_from_pencil(s, q):
     >>> ev, qp, n0 = spectral_from_pencil(np.array([0.0, 2.0, 4.0]), np.ones((3, 1)))
     >>> ev, n0
     (array([0.5 , 0.25]), 1)
+    >>> spectral_from_pencil(np.array([0.0, 2.0, np.inf]), np.ones((3, 1)))[::2]
+    (array([0.5, 0. ]), 1)
     """
     s = np.asarray(s, dtype=float)
     q = np.asarray(q, dtype=float)
-    zero = _zero_eigenvalues(s)
+    finite = np.isfinite(s)
+    zero = np.zeros(s.shape, dtype=bool)
+    zero[finite] = _zero_eigenvalues(s[finite])
     return 1.0 / s[~zero], q[~zero], int(np.count_nonzero(zero))
 
 

@@ -838,7 +838,13 @@ def rho_grid(pc, n_rhos=30):
 
 
 def reml_from_path(pc, rhos_n):
-    """REML (:func:`._criteria.reml_criterion`) per rho, averaged over targets."""
+    """REML (:func:`._criteria.reml_criterion`) per rho, averaged over targets.
+
+    NaN (undefined, as on the exact path) without more rows of positive
+    weight than unpenalised directions.
+    """
+    if pc.n <= pc.n_unpenalised:
+        return np.full(np.shape(rhos_n), np.nan)
     v = reml_criterion(pc.ev, pc.q, rhos_n, n_samples=pc.n, n_null=pc.n_unpenalised, r0=pc.r0)
     return v.mean(axis=-1)
 
