@@ -102,8 +102,9 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
     per-split mean that ``GridSearchCV`` would report. Candidates are ranked
     by ``criterion`` and the best one, already fitted on all data, is kept.
 
-    When the estimator is a :class:`~skrbf.ThinPlateSplineRegressor` and
-    only ``rho`` varies, the search takes the fast path of
+    When the estimator is an exact :class:`~skrbf.ThinPlateSplineRegressor`
+    (``n_basis``, ``centers`` and ``discretize`` unset) and only ``rho``
+    varies, the search takes the fast path of
     :class:`~skrbf.ThinPlateSplineCV` (one decomposition per bootstrap set
     for every rho) and gives the same numbers as its general path.
 
@@ -437,15 +438,20 @@ def _try_fast_path(search, X, y, sample_weight, candidates, splits):
     """Run a rho-only grid of a bare ThinPlateSplineRegressor on the rho path.
 
     Returns what the general path returns, ``(acc, full_preds, full_fit)``,
-    or ``None`` when the fast path does not apply (another estimator, other
-    parameters in the grid, or rho values the regressor would reject, which
-    the general path then reports). The bootstrap sets are fitted with the
+    or ``None`` when the fast path does not apply (another estimator, a
+    rank-reduced or binned regressor, other parameters in the grid, or rho
+    values the regressor would reject, which the general path then
+    reports). The bootstrap sets are fitted with the
     rho of each candidate itself (no size scaling), as the general path's
     clones are. The all-data system's :class:`ConditioningWarning` is
     issued once, as :class:`~skrbf.ThinPlateSplineCV` issues it.
     """
     est = search.estimator
     if type(est) is not ThinPlateSplineRegressor or not candidates:
+        return None
+    # The rho path below is the exact spline's: a rank-reduced or binned
+    # regressor is another model, fitted by the general path.
+    if any(getattr(est, name) is not None for name in ("n_basis", "centers", "discretize")):
         return None
     if any(set(c) != {"rho"} for c in candidates):
         return None

@@ -55,6 +55,38 @@ def test_search_sample_weight_equals_cv_and_general_path(monkeypatch):
 
 
 @pytest.mark.parametrize(
+    "params",
+    [
+        {"n_basis": 10, "random_state": 0},
+        {"centers": "grid"},
+        {"n_basis": 12, "discretize": 8, "random_state": 0},
+    ],
+    ids=["n_basis", "centers", "discretize"],
+)
+def test_rank_reduced_regressor_is_searched_as_itself(params, monkeypatch):
+    # The exact rho path does not apply to a rank-reduced or binned model: its
+    # errors are those of refitting the model itself (the general path).
+    X, y = make_franke(120, noise=0.05, random_state=0)
+    if params.get("centers") == "grid":
+        g = np.linspace(0.05, 0.95, 4)
+        params = {"centers": np.column_stack([a.ravel() for a in np.meshgrid(g, g)])}
+    grid = {"rho": [1e-4, 1e-2, 1.0]}
+    kw = {"n_bootstraps": 4, "random_state": 0}
+    search = BootstrapLOOSearchCV(ThinPlateSplineRegressor(**params), grid, **kw).fit(X, y)
+    monkeypatch.setattr(search_module, "_try_fast_path", lambda *a, **k: None)
+    general = BootstrapLOOSearchCV(ThinPlateSplineRegressor(**params), grid, **kw).fit(X, y)
+    assert not search.fast_path_
+    for key in ("training_error", "bootstrap_loo_error", "error_632plus", "split_mean_error"):
+        np.testing.assert_allclose(search.cv_results_[key], general.cv_results_[key], rtol=1e-12)
+    exact = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), grid, **kw).fit(X, y)
+    assert not np.allclose(
+        exact.cv_results_["training_error"], search.cv_results_["training_error"]
+    )
+    best = ThinPlateSplineRegressor(**params, rho=search.best_params_["rho"]).fit(X, y)
+    np.testing.assert_array_equal(search.predict(X), best.predict(X))
+
+
+@pytest.mark.parametrize(
     "make",
     [
         lambda: ThinPlateSplineCV(RHOS, n_bootstraps=3, refit=False, random_state=0),
