@@ -163,6 +163,23 @@ def _read_input(path):
         raise UserError(f"cannot read {path!r}: {exc.strerror or exc}") from None
 
 
+def _text_columns(path):
+    """Fields on the first data line of a text point cloud (``None`` for ``.ply``)."""
+    from skrbf.surface._io import _xyz_lines
+
+    if Path(path).suffix.lower() == ".ply":
+        return None
+    return len(next(_xyz_lines(path), (0, []))[1])
+
+
+def _same_file(a, b):
+    """Whether paths ``a`` and ``b`` name one file (``b`` need not exist)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return os.path.realpath(a) == os.path.realpath(b)
+
+
 _CONSTRAINT = re.compile(r"^The '(\w+)' parameter of \w+ must be (.*)\. Got (.*) instead\.$", re.S)
 
 
@@ -381,6 +398,19 @@ def _smooth_command(args, progress):
     points, properties = _read_input(args.input)
     to_ply = Path(args.output).suffix.lower() == ".ply"
     with_normals = to_ply if args.normals is None else args.normals
+    columns = _text_columns(args.input)
+    # x y z nx ny nz (what skrbf writes) with new normals: the old ones are replaced
+    if columns is not None and columns > 3 and not (columns == 6 and with_normals):
+        if _same_file(args.input, args.output):
+            raise UserError(
+                f"{args.input!r} has {columns} columns and only x y z are written back: "
+                f"smoothing it in place would lose the other {columns - 3}; write to another file"
+            )
+        progress.message(
+            f"skrbf: note: {args.input} has {columns} columns (first data line); only the first "
+            f"three (x y z) are read, the other {columns - 3} are not written to {args.output}",
+            sys.stderr,
+        )
     if with_normals:  # the new normals replace the input's (stale once the points move)
         properties = {k: v for k, v in properties.items() if k not in ("nx", "ny", "nz")}
     if properties and not to_ply:

@@ -459,3 +459,73 @@ def test_smooth_outlier_threshold(tmp_path, capsys):
     reference = LocalTPSSmoother(n_neighbors=20, outlier_threshold=2.0, random_state=0)
     reference.fit(noisy)
     assert np.loadtxt(dst).shape == ((~reference.outlier_mask_).sum(), 3)
+
+
+def _xyz_with_intensity(path, n=120, seed=5):
+    _, noisy = _noisy_height_field(n, seed=seed)
+    np.savetxt(path, np.column_stack([noisy, np.arange(n)]))  # x y z intensity
+    return noisy
+
+
+def test_smooth_xyz_extra_columns_are_named_not_silently_dropped(tmp_path, capsys):
+    src, dst = tmp_path / "scan.xyz", tmp_path / "out.xyz"
+    _xyz_with_intensity(src)
+    assert main(["smooth", str(src), str(dst), "--neighbors", "15"]) == 0
+    err = capsys.readouterr().err
+    assert err == (
+        f"skrbf: note: {src} has 4 columns (first data line); only the first three (x y z) "
+        f"are read, the other 1 are not written to {dst}\n"
+    )
+    assert np.loadtxt(dst).shape == (120, 3)
+
+
+@pytest.mark.parametrize("how", ["same path", "symlink"])
+def test_smooth_xyz_in_place_refuses_to_lose_columns(tmp_path, capsys, how):
+    src = tmp_path / "scan.xyz"
+    _xyz_with_intensity(src)
+    before = src.read_bytes()
+    dst = src
+    if how == "symlink":
+        dst = tmp_path / "link.xyz"
+        dst.symlink_to(src)
+    assert main(["smooth", str(src), str(dst), "--neighbors", "15"]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        f"skrbf: error: {str(src)!r} has 4 columns and only x y z are written back: smoothing "
+        "it in place would lose the other 1; write to another file\n"
+    )
+    assert src.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted({src.name, dst.name})
+
+
+def test_smooth_xyz_of_three_columns_in_place_says_nothing(tmp_path, capsys):
+    src = tmp_path / "scan.xyz"
+    _, noisy = _noisy_height_field(120, seed=5)
+    write_point_cloud(src, noisy)
+    assert main(["smooth", str(src), str(src), "--neighbors", "15"]) == 0
+    assert capsys.readouterr().err == ""
+    assert np.loadtxt(src).shape == (120, 3)
+
+
+def test_smooth_xyz_with_normals_in_place_replaces_them(tmp_path, capsys):
+    # x y z nx ny nz, as skrbf writes it: with --normals the old normals are
+    # replaced by the new ones (as a .ply input's nx, ny, nz are)
+    src = tmp_path / "scan.xyz"
+    _, noisy = _noisy_height_field(120, seed=5)
+    assert (
+        main(["smooth", str(_xyz(tmp_path, noisy)), str(src), "--neighbors", "15", "--normals"])
+        == 0
+    )
+    capsys.readouterr()
+    assert main(["smooth", str(src), str(src), "--neighbors", "15", "--normals"]) == 0
+    assert capsys.readouterr().err == ""
+    assert np.loadtxt(src).shape == (120, 6)
+    # without --normals the three columns would be lost: refused
+    assert main(["smooth", str(src), str(src), "--neighbors", "15"]) == 2
+    assert "has 6 columns" in capsys.readouterr().err
+
+
+def _xyz(folder, points):
+    path = folder / "plain.xyz"
+    write_point_cloud(path, points)
+    return path
