@@ -614,7 +614,7 @@ def test_every_attribute_in_every_mode(params):
         assert sm.curves_.shape == (n, 2, sm.rhos_.size)
     else:
         assert sm.curves_ is None
-    assert sm.neighbors_.shape == (n, 16)
+    assert sm.neighbors_.shape == (n, sm.n_neighbors_)
     assert isinstance(sm.n_passes_, int) and sm.pass_scores_.shape == (sm.n_passes_,)
     assert isinstance(sm.noise_estimate_, float) and sm.noise_estimate_ > 0
     assert len(sm.estimators_) in (0, 2)

@@ -50,7 +50,7 @@ def test_only_the_kept_size_makes_its_last_fits(monkeypatch):
         return fit_heights(frames, *args, **kwargs)
 
     monkeypatch.setattr(_local, "_fit_heights", counted)
-    common = {"n_passes": 2, "refine": "fit", "n_select": 120, "random_state": 0}
+    common = {"n_passes": 2, "refine": "fit", "n_select": 120, "random_state": 0, "blend": False}
     chosen = LocalTPSSmoother(neighbor_sizes=[12, 25], **common).fit(noisy)
     # each size's first pass (full=False), the kept size's last one only
     assert calls == [(12, False), (25, False), (chosen.n_neighbors_, True)]

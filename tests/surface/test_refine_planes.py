@@ -72,8 +72,8 @@ def test_one_pass_is_unchanged(noisy):
 
 
 def test_second_pass_uses_the_plane_smoothed_cloud(noisy):
-    fit = LocalTPSSmoother(n_passes=2, **KW).fit(noisy)
-    sm = LocalTPSSmoother(n_passes=2, refine="planes", **KW).fit(noisy)
+    fit = LocalTPSSmoother(n_passes=2, blend=False, **KW).fit(noisy)
+    sm = LocalTPSSmoother(n_passes=2, refine="planes", blend=False, **KW).fit(noisy)
     assert sm.n_passes_ == 2
     # the first pass is the same (frames, selection); only its smoothing differs
     assert sm.pass_scores_[0] == fit.pass_scores_[0]
@@ -103,8 +103,8 @@ def test_bad_refine_is_rejected(noisy):
 def test_planes_do_not_depend_on_blend_or_degree(noisy):
     # the first pass's plane smoothing uses only its frames: the second pass's
     # neighborhoods are the same for blended and single fits, and either degree
-    base = LocalTPSSmoother(n_passes=2, refine="planes", **KW).fit(noisy)
-    for extra in ({"blend": True}, {"degree": 1}):
+    base = LocalTPSSmoother(n_passes=2, refine="planes", blend=False, **KW).fit(noisy)
+    for extra in ({"blend": True}, {"degree": 1, "blend": False}):
         other = LocalTPSSmoother(n_passes=2, refine="planes", **KW, **extra).fit(noisy)
         np.testing.assert_array_equal(other.neighbors_, base.neighbors_)
         np.testing.assert_array_equal(other.frame_normals_, base.frame_normals_)
@@ -266,7 +266,7 @@ def test_own_plane_projects_each_point_onto_its_neighborhoods_plane(noisy):
 
 
 def test_second_pass_uses_the_own_plane_cloud(noisy):
-    sm = LocalTPSSmoother(n_passes=2, refine="plane", **KW).fit(noisy)
+    sm = LocalTPSSmoother(n_passes=2, refine="plane", blend=False, **KW).fit(noisy)
     assert sm.n_passes_ == 2 and sm.refine_ == "plane"
     first = _local._own_plane(build_frames(noisy, noisy, 20), noisy)
     expect = cKDTree(first).query(first, k=20)[1]

@@ -7,7 +7,7 @@ import pytest
 
 from skrbf.surface import LocalTPSSmoother
 
-PARAMS = dict(n_neighbors=20, n_select=100, n_passes=1, random_state=0)
+PARAMS = dict(n_neighbors=20, n_select=100, n_passes=1, random_state=0, blend=False)
 
 
 @pytest.fixture(scope="module")
