@@ -671,24 +671,23 @@ _PATCH_SIZE = """
 """
 
 _PATCH_SIZES = """
-    patch_size : "auto", int or list of int, default="auto"
-        Number of (distinct) training points each patch's exact spline is fitted
-        to (see :class:`PartitionOfUnityTPSRegressor`). A list gives candidates,
-        in increasing order: each is evaluated along its whole rho path on the
-        same evaluation points, and the pair ``(patch_size, rho)`` with the best
-        criterion is chosen. Larger patches approach the global spline on smooth
-        data (a size above the number of distinct points is the exact spline);
-        smaller ones follow finer detail at less cost. ``"auto"``: start with
-        100 points (at least 3 times the polynomial's terms); while the last
-        size improved the criterion, try the size at which a patch carries about
-        30 effective degrees of freedom (the blended fit's per-point dof at its
-        chosen rho, times the size), and after a larger size improved it at
-        least 1.6 times the last size; only if at least 25% larger, at most
-        ``sqrt(1e9 / G)`` points for ``G`` distinct locations (a bounded cost:
-        100 at ``G >= 10**5``) and 1000 (or every point: the exact spline), five
-        sizes at most; keep the best. Heavy smoothing (smooth data, much noise)
-        so gets larger patches where they are affordable, fine detail stays at
-        100.
+    patch_size : "auto", int or array-like of int, default="auto"
+        Number of (distinct) training points each patch's exact spline is fitted to
+        (see :class:`PartitionOfUnityTPSRegressor`). A list (tuple, 1-d array) gives
+        candidates, in increasing order: each is evaluated along its whole rho path
+        on the same evaluation points, and the pair ``(patch_size, rho)`` with the
+        best criterion is chosen. Larger patches approach the global spline on
+        smooth data (a size above the number of distinct points is the exact
+        spline); smaller ones follow finer detail at less cost. ``"auto"``: start
+        with 100 points (at least 3 times the polynomial's terms); while the last
+        size improved the criterion, try the size at which a patch carries about 30
+        effective degrees of freedom (the blended fit's per-point dof at its chosen
+        rho, times the size), and after a larger size improved it at least 1.6 times
+        the last size; only if at least 25% larger, at most ``sqrt(1e9 / G)`` points
+        for ``G`` distinct locations (a bounded cost: 100 at ``G >= 10**5``) and
+        1000 (or every point: the exact spline), five sizes at most; keep the best.
+        Heavy smoothing (smooth data, much noise) so gets larger patches where they
+        are affordable, fine detail stays at 100.
 """
 
 _SHARED_PARAMETERS = """
@@ -1142,7 +1141,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
         n_select = SELECT_START if auto_select else self.n_select
         preps, grids = {}, {}  # the cover and the grid of each size, made once
         prior = None
-        grow = self.patch_size == "auto"
+        grow = sizes == "auto"  # (not self.patch_size: an array would compare elementwise)
         while True:
             rows, best, locs, everything = self._search(
                 data, sizes, n_select, preps, grids, grow, mode, prior
@@ -1247,7 +1246,10 @@ class PartitionOfUnityTPSCV(_PoUBase):
             return "auto"
         if isinstance(sizes, Integral):
             return [int(sizes)]
-        sizes = list(sizes)
+        # Any array-like (list, tuple, 0-d or 1-d ndarray): its elements
+        # (numpy integers as Python ones); more dimensions are an error.
+        sizes = np.asarray(sizes, dtype=object)
+        sizes = sizes.reshape(-1).tolist() if sizes.ndim <= 1 else []
         if not sizes or not all(
             isinstance(p, Integral) and not isinstance(p, bool) and p >= 2 for p in sizes
         ):

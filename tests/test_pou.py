@@ -586,8 +586,21 @@ def test_patch_size_candidates():
     assert both.best_index_ == int(np.argmin(res["loo_error"]))
     assert both.patch_size_ == res["params"][both.best_index_]["patch_size"]
     assert both.best_error_ == res["loo_error"][both.best_index_]
-    with pytest.raises(ValueError, match='patch_size must be "auto", an int >= 2 or a non-empty'):
-        PartitionOfUnityTPSCV(patch_size=[]).fit(X, y)
+    # any array-like of candidates: a tuple or an ndarray is the list (an
+    # ndarray raised numpy's "truth value of an array is ambiguous")
+    for sizes in [(1000, 25), np.array([1000, 25]), np.array([25, 1000], dtype=np.int32)]:
+        other = PartitionOfUnityTPSCV(rhos, patch_size=sizes, n_select=None).fit(X, y)
+        assert other.patch_size_ == both.patch_size_ and other.rho_ == both.rho_
+        for col in ["param_patch_size", "param_rho", "loo_error", "gcv", "effective_dof"]:
+            assert_array_equal(other.cv_results_[col], res[col])
+        assert_array_equal(other.predict(X), both.predict(X))
+    assert_array_equal(
+        PartitionOfUnityTPSCV(rhos, patch_size=np.array(25)).fit(X, y).predict(X),
+        small.predict(X),
+    )
+    for bad in [[], np.array([]), np.array([[25, 50]]), np.array([25.0, 50.0]), [True, 50]]:
+        with pytest.raises(ValueError, match='patch_size must be "auto", an int >= 2 or a non-'):
+            PartitionOfUnityTPSCV(patch_size=bad).fit(X, y)
     with pytest.raises(ValueError, match="patch_size=2 is too small"):
         PartitionOfUnityTPSCV(patch_size=[2, 50]).fit(X, y)
 
