@@ -469,7 +469,7 @@ def _smooth_command(args, progress):
         raise UserError(f"cannot write {args.output!r}: {exc.strerror or exc}; {left}") from None
     moved = np.hypot.reduce(out - points, axis=1)  # no overflow of the squares at 1e200
     progress.message(
-        f"Smoothed {n_points} points from {args.input} with k = {args.neighbors}, "
+        f"Smoothed {n_points} points from {args.input} with k = {_used_neighbors(smoother, args)}, "
         f"{args.selection} {args.criterion} selection: degree "
         f"{_describe(smoother.degree_, 'degree')}, rho {_describe(smoother.rho_, 'rho')}, "
         f"{smoother.n_passes_} pass(es); mean displacement "
@@ -478,6 +478,15 @@ def _smooth_command(args, progress):
         sys.stdout,
     )
     return 0
+
+
+def _used_neighbors(smoother, args):
+    """The neighborhood size the smoothing used, and whether it blended, for the summary."""
+    used = smoother.n_neighbors_
+    said = f"{used}, blended" if smoother.blend_ else f"{used}"
+    if used != args.neighbors:
+        said += f" (chosen; --neighbors {args.neighbors})"
+    return said
 
 
 # --------------------------------------------------------------------- parser

@@ -529,3 +529,21 @@ def _xyz(folder, points):
     path = folder / "plain.xyz"
     write_point_cloud(path, points)
     return path
+
+
+@pytest.mark.parametrize("blend", ["no", "auto"])
+def test_smooth_summary_gives_the_neighborhood_size_used(tmp_path, capsys, blend):
+    from skrbf.surface import LocalTPSSmoother
+
+    src, dst = tmp_path / "scan.xyz", tmp_path / "out.xyz"
+    _, noisy = _noisy_height_field(150, seed=4)
+    write_point_cloud(src, noisy)
+    assert main(["smooth", str(src), str(dst), "--neighbors", "20", "--blend", blend]) == 0
+    out = capsys.readouterr().out
+    ref = LocalTPSSmoother(20, blend=blend == "auto" and "auto", random_state=0).fit(noisy)
+    said = f"{ref.n_neighbors_}, blended" if ref.blend_ else f"{ref.n_neighbors_}"
+    if ref.n_neighbors_ != 20:
+        said += " (chosen; --neighbors 20)"
+    assert f"Smoothed 150 points from {src} with k = {said}, pooled" in out
+    if blend == "auto":  # this cloud's noise is low: the blended branch, fewer neighbors
+        assert said == "12, blended (chosen; --neighbors 20)"
