@@ -51,11 +51,16 @@ def _demo_command(args, progress):
         raise UserError(f"argument --n-samples: {_one_line(exc)}") from None
     print(f"Noisy surface sin(2 pi x) cos(pi y): {args.n_samples} points, noise sd {args.noise}")
     print(f"{'rho':>10} {'training MAE':>14} {'true MAE':>10}")
+    true_errors = []
     for rho, reg in zip(rhos, fits, strict=True):
         train = np.abs(reg.predict(X) - y).mean()
-        true = np.abs(reg.predict(Xt) - yt).mean()
-        print(f"{rho:>10g} {train:>14.4f} {true:>10.4f}")
-    print("rho = 0 interpolates (zero training error); some rho > 0 is closest to the truth.")
+        true_errors.append(np.abs(reg.predict(Xt) - yt).mean())
+        print(f"{rho:>10g} {train:>14.4f} {true_errors[-1]:>10.4f}")
+    best = rhos[int(np.argmin(true_errors))]
+    print(
+        f"rho = 0 interpolates (zero training error); rho = {best:g} is closest to the truth"
+        + (" here." if best == 0 else ": smoothing helps.")
+    )
     return 0
 
 

@@ -35,13 +35,25 @@ def test_demo(capsys):
     true = [float(r[2]) for r in rows]
     assert train[0] == 0.0  # rho = 0 interpolates
     assert np.all(np.diff(train) >= 0)
-    # some rho > 0 is closer to the truth than interpolation
+    # some rho > 0 is closer to the truth than interpolation, and the last line says which
     assert min(true[1:]) < true[0]
+    best = rows[int(np.argmin(true))][0]
+    assert out.splitlines()[-1] == (
+        f"rho = 0 interpolates (zero training error); rho = {best} is closest to the truth: "
+        "smoothing helps."
+    )
 
 
 def test_demo_options(capsys):
     assert main(["demo", "--n-samples", "80", "--noise", "0.3", "--seed", "2"]) == 0
     assert "80 points, noise sd 0.3" in capsys.readouterr().out
+
+
+def test_demo_without_noise_says_interpolation_is_closest(capsys):
+    # the conclusion follows the table: without noise rho = 0 is the closest
+    assert main(["demo", "--n-samples", "100", "--noise", "0"]) == 0
+    out = capsys.readouterr().out
+    assert out.splitlines()[-1].endswith("rho = 0 is closest to the truth here.")
 
 
 def test_python_m_skrbf_demo():
