@@ -54,7 +54,9 @@ def distance_to_mesh(points, vertices, faces, *, n_candidates=8):
     The candidates for each point are the triangles incident to its
     ``n_candidates`` nearest mesh vertices; for points near a reasonably
     even mesh (the use here: a smoothed scan against its clean surface)
-    this finds the closest triangle.
+    this finds the closest triangle. A point none of whose candidate
+    vertices is in a triangle (vertices that no face uses) gets the
+    distance to its nearest vertex instead.
 
     Parameters
     ----------
@@ -75,8 +77,8 @@ def distance_to_mesh(points, vertices, faces, *, n_candidates=8):
     Raises
     ------
     ValueError
-        For arrays of the wrong shape, non-finite coordinates, face indices
-        that are not vertex rows, or ``n_candidates < 1``.
+        For arrays of the wrong shape, no faces, non-finite coordinates,
+        face indices that are not vertex rows, or ``n_candidates < 1``.
     TypeError
         If ``n_candidates`` is not an integer.
 
@@ -100,8 +102,10 @@ def distance_to_mesh(points, vertices, faces, *, n_candidates=8):
         raise ValueError("points and vertices must be finite (no NaN or infinity).")
     if F_given.ndim != 2 or F_given.shape[1] != 3:
         raise ValueError("faces must have shape (n_faces, 3).")
+    if F_given.shape[0] == 0:
+        raise ValueError("faces must hold at least one triangle (the distance is to a mesh).")
     F = F_given.astype(np.intp)
-    if F_given.size and (not np.array_equal(F, F_given) or F.min() < 0 or F.max() >= V.shape[0]):
+    if not np.array_equal(F, F_given) or F.min() < 0 or F.max() >= V.shape[0]:
         raise ValueError(
             f"faces must hold integer vertex indices in [0, {V.shape[0]}) (0-based rows "
             "of vertices)."

@@ -136,6 +136,7 @@ def test_bunny_noisy_distances(bunny):
         ([[0, 1, 5]], r"integer vertex indices in \[0, 3\)"),
         ([[0, 1, -1]], r"integer vertex indices in \[0, 3\)"),
         ([[0, 1, 1.5]], r"integer vertex indices in \[0, 3\)"),
+        (np.empty((0, 3), dtype=int), "at least one triangle"),
     ],
 )
 def test_bad_faces(faces, match):
