@@ -137,7 +137,7 @@ def _read_ply(path, name, return_properties):
     if bad.any():
         i, j = np.argwhere(bad)[0]
         raise ValueError(
-            f"{name!r}: vertex {i} has a non-finite {'xyz'[j]} ({pts[i, j]!r}); "
+            f"{name!r}: vertex {i} has a non-finite {'xyz'[j]} ({float(pts[i, j])!r}); "
             "points must be finite."
         )
     properties = {}

@@ -208,7 +208,9 @@ def test_bad_ply_files(tmp_path):
     nan = tmp_path / "nan.ply"
     el = np.array([(1.0, 2.0, 3.0), (1.0, np.nan, 3.0)], dtype=[(c, "f8") for c in "xyz"])
     plyfile.PlyData([plyfile.PlyElement.describe(el, "vertex")]).write(str(nan))
-    with pytest.raises(ValueError, match="vertex 1 has a non-finite y"):
+    with pytest.raises(
+        ValueError, match=r"vertex 1 has a non-finite y \(nan\); points must be finite"
+    ):
         read_point_cloud(nan)
 
 
