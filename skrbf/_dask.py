@@ -153,9 +153,10 @@ def _chunk_stats(x, y, w):
     out["n_pos"] = int(xp.shape[0])
     big = float(np.abs(xp).max()) if xp.size and out["finite_x"] else 0.0
     out["big"] = big
-    # every row, zero weights included: in memory they are kept and scored, so
-    # the criteria square their residuals too (check_target_magnitude)
-    out["big_y"] = float(np.abs(y).max()) if y.size and out["finite_y"] else 0.0
+    # the rows of positive weight (a zero weight removes the row, as in memory):
+    # the criteria square their residuals (check_target_magnitude)
+    yp = np.asarray(y)[pos]
+    out["big_y"] = float(np.abs(yp).max()) if yp.size and out["finite_y"] else 0.0
     # the column sums in units of this chunk's largest coordinate (no overflow)
     out["sum"] = (xp / big).sum(axis=0) if big > 0 else np.zeros(x.shape[1])
     # the box of the rows with positive weight (the grid of discretize)
@@ -256,6 +257,8 @@ def _chunk_row_losses(x, y, w, basis, shift, scale, pc, pf, loss, table):
     from ._core._fit import unique_rows
 
     x, y, w = _chunk_arrays(x, y, w)
+    pos = w > 0  # a zero weight removes the row: neither fitted nor scored
+    x, y, w = x[pos], y[pos], w[pos]
     source = lr.RowSource(basis, (x - shift) / scale, y, w)
     with single_blas_thread():
         fitted, q = lr.row_path(source, pc, pf, n_threads=1)
@@ -360,7 +363,7 @@ class RowPass:
     pencil, a :class:`~._core._lowrank.LowRankPath` and the loss runs one
     task per chunk on the workers (the fit and the hat diagonal at its rows
     for every rho) and returns ``(training_error (R,), loo_error (R,))``,
-    the means over all samples. Only the pencil, the path (``O(k R t)``)
+    the means over the samples of positive weight. Only the pencil, the path (``O(k R t)``)
     and the table of locations repeated across chunks go out; two
     ``(R,)`` sums per chunk come back.
     """
@@ -427,8 +430,8 @@ def lowrank_problem(
     travel, and the problem is built from them on the client as in memory
     (``rows`` must then be False).
 
-    With ``check_target`` the largest ``|y|`` over all rows (zero weights
-    included, as in memory) is checked as the criteria need it
+    With ``check_target`` the largest ``|y|`` over the rows of positive
+    weight (a zero weight removes the row, as in memory) is checked as the criteria need it
     (:func:`~._core._fit.check_target_magnitude`).
 
     Raises
@@ -505,7 +508,7 @@ def lowrank_problem(
     if not rows:
         return prob, y_1d
     table = _repeated_table([p for p in rep_parts if p[0].shape[0]])
-    return prob, y_1d, RowPass(blocks, basis, norm, table, int(X.shape[0]))
+    return prob, y_1d, RowPass(blocks, basis, norm, table, n_pos)
 
 
 def check_queries(estimator, X, attributes=None):

@@ -28,7 +28,13 @@ from ._core._rho_cv import (
 from ._core._spacing import mean_nn_distance
 from ._core._tolerances import RCOND_WARN
 from ._dask import any_dask
-from ._input import LOSS_CONSTRAINT, NumberInterval, check_rhos, prepare_fit_input
+from ._input import (
+    LOSS_CONSTRAINT,
+    NumberInterval,
+    check_rhos,
+    check_sample_weight,
+    prepare_fit_input,
+)
 from ._lowrank_fit import check_discretize
 from ._tps import ThinPlateSplineRegressor, conditioning_message
 from .exceptions import ConditioningWarning
@@ -400,7 +406,10 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             Targets.
         sample_weight : array-like of shape (n_samples,), default=None
             Non-negative weights used in every fit (errors are unweighted
-            means over points).
+            means over points). A zero weight removes the sample, as in
+            scikit-learn: it is neither fitted nor scored by any criterion
+            (the fit equals the one without it; a given ``cv`` loses it from
+            its sets, renumbered among the kept samples).
 
         Returns
         -------
@@ -426,9 +435,15 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
 
             # no merging of duplicates (O(N log N)): the factor does not need it
             Xv, yv, wv, y_1d = validate_lowrank_input(self, X, y, sample_weight)
+            positive = wv > 0
+            X_all, y_all = Xv, yv
+            if not positive.all():  # a zero weight removes the sample
+                Xv, yv, wv = Xv[positive], yv[positive], wv[positive]
         else:
-            inp = prepare_fit_input(self, X, y, sample_weight, keep_zero_weight=True)
+            inp = prepare_fit_input(self, X, y, sample_weight)  # zero weights removed
             Xv, yv, wv, y_1d = inp.X, inp.y, inp.w, inp.y_1d
+            positive = check_sample_weight(sample_weight, X) > 0  # validated: cheap
+            X_all, y_all = X, y
         check_target_magnitude(np.abs(yv).max())
         rhos = self._given_rhos()
         criterion = CRITERIA[self.criterion]
@@ -449,7 +464,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
                     Xv.shape[0], self.n_bootstraps, rng, accept=accept, degree=self.degree
                 )
             else:
-                splits = check_splits(self.cv, Xv, yv)
+                splits = _positive_splits(check_splits(self.cv, X_all, y_all), positive)
         refit = partial(_refit, self.degree, X=X, y=y, sample_weight=sample_weight)
         return self._search(path, rhos, splits, y_1d, lowrank, refit)
 
@@ -526,9 +541,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             raise ValueError(DISCRETIZE_STREAM.format(discretize=self.discretize))
         check_one_pass(self.criterion)
         X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight, reset=first)
-        # the largest |y| of every batch so far (all rows, zero weights included),
-        # as fit on their concatenation checks it
-        largest_y = max(0.0 if first else self._largest_y, float(np.abs(y2).max()))
+        # the largest |y| of every batch so far (rows of positive weight: a zero
+        # weight removes the row), as fit on their concatenation checks it
+        largest_y = max(0.0 if first else self._largest_y, float(np.abs(y2[w > 0]).max(initial=0)))
         check_target_magnitude(largest_y)
         if not first and (y2.shape[1] != prob.factor.f.shape[1] or y_1d != self._y_1d):
             raise ValueError(
@@ -879,6 +894,29 @@ def _refit(degree, rho, X, y, sample_weight, warned_rho):
         if not repeated:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return est
+
+
+def _positive_splits(splits, positive):
+    """``splits`` of all samples as splits of those with positive weight.
+
+    A zero weight removes the sample (as in scikit-learn): it leaves every
+    training and test set, and the indices are renumbered among the kept
+    samples. A split left without test samples is a ``ValueError`` naming it.
+    """
+    if positive.all():
+        return splits
+    new = np.cumsum(positive) - 1
+    out = []
+    for k, (train, test) in enumerate(splits):
+        train, test = new[train[positive[train]]], new[test[positive[test]]]
+        if test.size == 0 or train.size == 0:
+            what = "test" if test.size == 0 else "training"
+            raise ValueError(
+                f"cv: split {k} has no {what} sample with positive weight (a zero "
+                "weight removes the sample)."
+            )
+        out.append((train, test))
+    return out
 
 
 def _refine(evaluate, rhos, j, column, rho, best):

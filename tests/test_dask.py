@@ -469,9 +469,10 @@ def test_dask_discretize_equals_in_memory(client, t):
         pytest.param(1.0, 1e-200, id="only-zero-weight-row-is-not-tiny"),
     ],
 )
-def test_dask_target_magnitude_over_all_rows_as_in_memory(client, extreme, other):
-    # In memory the zero-weight rows are kept (and scored), so the largest
-    # |y| is taken over all rows; Dask must refuse or accept the same data.
+def test_dask_target_magnitude_over_positive_rows_as_in_memory(client, extreme, other):
+    # A zero weight removes the row (in memory as in scikit-learn), so the
+    # largest |y| is taken over the rows of positive weight; Dask must refuse
+    # or accept the same data.
     da = pytest.importorskip("dask.array")
     X, y, w = _lowrank_data(600, seed=5)
     y = other * y
@@ -479,13 +480,13 @@ def test_dask_target_magnitude_over_all_rows_as_in_memory(client, extreme, other
     y[7] = extreme  # the only row of this size has zero weight
     cv = ThinPlateSplineCV(criterion="gcv", n_basis=30, random_state=0)
     Xd, yd, wd = (da.from_array(a, chunks=200) for a in (X, y, w))
-    if extreme > 1.0:  # refused on both sides, with the same message
+    if other < 1.0:  # refused on both sides (the kept rows are tiny), same message
         with pytest.raises(ValueError, match=r"largest \|y\|") as mem:
             clone(cv).fit(X, y, sample_weight=w)
         with pytest.raises(ValueError, match=r"largest \|y\|") as lazy:
             _on_workers(client, lambda: clone(cv).fit(Xd, yd, sample_weight=wd))
         assert str(lazy.value) == str(mem.value)
-    else:  # accepted on both sides: the largest |y| over all rows is 1
+    else:  # accepted on both sides: the largest |y| of the kept rows is about 1
         ref = clone(cv).fit(X, y, sample_weight=w)
         got = _on_workers(client, lambda: clone(cv).fit(Xd, yd, sample_weight=wd))
         assert got.best_index_ == ref.best_index_

@@ -6,6 +6,8 @@ and per bootstrap split, N refits for leave-one-out, and GCV from a hat
 matrix built column by column from fits to unit vectors.
 """
 
+import warnings
+
 import numpy as np
 import pytest
 from sklearn.base import clone
@@ -16,6 +18,7 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 
 import skrbf.model_selection._search as search_module
 from skrbf import ThinPlateSplineCV, ThinPlateSplineRegressor, h_rho_grid
+from skrbf._tps_cv import CV_CRITERIA
 from skrbf.datasets import franke, make_franke
 from skrbf.model_selection import BootstrapLOOSearchCV, BootstrapLOOSplitter
 
@@ -372,19 +375,28 @@ def test_sample_weight_training_error_and_bootstrap_equal_weighted_refits():
     X, y = franke_data(40, seed=8)
     rng = np.random.default_rng(8)
     w = rng.uniform(0.5, 3.0, size=X.shape[0])
-    w[[3, 17]] = 0.0  # zero weight: the point is not fitted but still scored
+    w[[3, 17]] = 0.0  # zero weight: the point is removed (neither fitted nor scored)
     B = 6
     splits = splits_of(X.shape[0], B, 8)
     cv = ThinPlateSplineCV(RHOS, cv=splits, loss="squared").fit(X, y, sample_weight=w)
+    # the splits of the kept samples, renumbered among them
+    pos = w > 0
+    new = np.cumsum(pos) - 1
+    kept = [(new[tr[pos[tr]]], new[te[pos[te]]]) for tr, te in splits]
+    Xp, yp, wp = X[pos], y[pos], w[pos]
+    expected = {"training_error": [], "bootstrap_loo_error": [], "split_mean_error": []}
     for r, rho in enumerate(RHOS):
-        f = fit(X, y, rho, 1, w).predict(X)
-        expected_train = np.mean((y - f) ** 2)
-        assert_column(cv.cv_results_["training_error"][r], expected_train, name="train")
-        err1, split_mean = naive_bootstrap(X, y, rho, 1, "squared", splits, w, True)
-        assert_column(cv.cv_results_["bootstrap_loo_error"][r], err1, name="err1")
-        assert_column(cv.cv_results_["split_mean_error"][r], split_mean, name="split")
+        f = fit(Xp, yp, rho, 1, wp).predict(Xp)
+        expected["training_error"].append(np.mean((yp - f) ** 2))
+        err1, split_mean = naive_bootstrap(Xp, yp, rho, 1, "squared", kept, wp, True)
+        expected["bootstrap_loo_error"].append(err1)
+        expected["split_mean_error"].append(split_mean)
         dof = np.trace(naive_hat(X, rho, 1, w))
         assert_column(cv.cv_results_["effective_dof"][r], dof, name="dof")
+    # whole columns: the training error at rho = 0 is rounding noise on both
+    # sides, compared to the column's scale
+    for key, column in expected.items():
+        assert_column(cv.cv_results_[key], column, name=key)
     # the weights matter
     unweighted = ThinPlateSplineCV(RHOS, cv=splits, loss="squared").fit(X, y)
     assert not np.allclose(
@@ -394,6 +406,40 @@ def test_sample_weight_training_error_and_bootstrap_equal_weighted_refits():
     np.testing.assert_allclose(
         cv.predict(X), fit(X, y, cv.rho_, 1, w).predict(X), rtol=1e-10, atol=1e-12
     )
+
+
+@pytest.mark.parametrize("lowrank", [False, True])
+def test_zero_weight_removes_the_sample_for_every_criterion(lowrank):
+    # scikit-learn's convention (and the regressor's): a zero weight equals
+    # removing the sample; the CV scored such samples in every criterion
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(60, 2))
+    y = np.sin(3 * X[:, 0]) + X[:, 1] + 0.05 * rng.normal(size=60)
+    yb = y.copy()
+    yb[:5] = 100.0  # gross values that a scored zero-weight sample would show
+    w = np.ones(60)
+    w[:5] = 0.0
+    kw = dict(centers=X[5:35]) if lowrank else {}
+    for criterion in CV_CRITERIA:
+        params = dict(criterion=criterion, n_bootstraps=8, random_state=0, **kw)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # never out of bag
+            got = ThinPlateSplineCV(**params).fit(X, yb, sample_weight=w)
+            ref = ThinPlateSplineCV(**params).fit(X[5:], y[5:])
+        assert got.rho_ == ref.rho_ and got.best_error_ == ref.best_error_, criterion
+        for key, value in ref.cv_results_.items():
+            if key not in ("params", "param_rho"):
+                np.testing.assert_array_equal(got.cv_results_[key], value, err_msg=key)
+        np.testing.assert_array_equal(got.predict(X), ref.predict(X))
+
+
+def test_zero_weight_leaves_a_given_cv_split_without_test_samples():
+    X, y = franke_data(20, seed=3)
+    w = np.ones(20)
+    w[[0, 1]] = 0.0
+    splits = [(np.arange(2, 20), np.array([0, 1]))]
+    with pytest.raises(ValueError, match="cv: split 0 has no test sample with positive"):
+        ThinPlateSplineCV(RHOS, cv=splits).fit(X, y, sample_weight=w)
 
 
 def test_scale_rho_by_size_equals_refits_with_scaled_rho():

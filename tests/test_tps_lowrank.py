@@ -350,20 +350,30 @@ def test_cv_partial_fit_bad_input():
 
 def test_cv_partial_fit_checks_the_largest_target_of_all_batches_as_fit():
     # partial_fit after batches 1..j refuses or accepts what fit on their
-    # concatenation does: the largest |y| over every row so far, zero
-    # weights included (a tiny later batch is fine after a unit-sized one)
+    # concatenation does: the largest |y| over every row of positive weight
+    # so far (a zero weight removes the row; a tiny later batch is fine after
+    # a unit-sized one)
     X, y = data(600, seed=15)
     rhos = np.logspace(-7, -1, 13)
     params = dict(criterion="gcv", n_basis=30, random_state=0, rhos=rhos)
     w = np.ones(600)
     w[7] = 0.0
     huge = y.copy()
-    huge[7] = 1e200  # on a zero-weight row
+    huge[8] = 1e200
     with pytest.raises(ValueError, match=r"largest \|y\|") as mem:
         ThinPlateSplineCV(**params).fit(X, huge, sample_weight=w)
     with pytest.raises(ValueError, match=r"largest \|y\|") as stream:
         ThinPlateSplineCV(**params).partial_fit(X[:300], huge[:300], w[:300])
     assert str(stream.value) == str(mem.value)
+    huge = y.copy()
+    huge[7] = 1e200  # on the zero-weight row: removed, as without the row
+    keep = w > 0
+    ref = ThinPlateSplineCV(**params).fit(X[keep], y[keep])
+    got = ThinPlateSplineCV(**params).fit(X, huge, sample_weight=w)
+    np.testing.assert_array_equal(got.cv_results_["gcv"], ref.cv_results_["gcv"])
+    got = ThinPlateSplineCV(**params).partial_fit(X[:300], huge[:300], w[:300])
+    ref = ThinPlateSplineCV(**params).partial_fit(X[:300][keep[:300]], y[:300][keep[:300]])
+    np.testing.assert_array_equal(got.cv_results_["gcv"], ref.cv_results_["gcv"])
     tiny = y.copy()
     tiny[300:] *= 1e-200
     ref = ThinPlateSplineCV(**params).fit(X[:300], tiny[:300])
