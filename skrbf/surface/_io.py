@@ -1,5 +1,6 @@
 """Reading and writing point clouds: ``.xyz`` text and ``.ply``."""
 
+import re
 import warnings
 from collections.abc import Mapping
 from pathlib import Path
@@ -45,9 +46,10 @@ def _check_format(path):
 def read_point_cloud(path, return_properties=False):
     """Read the points of a ``.xyz``/``.txt`` or ``.ply`` file.
 
-    ``.xyz``: one point per line, the first three whitespace-separated
-    numbers are x, y, z (further columns, e.g. normals, are ignored; lines
-    starting with ``#`` are comments). ``.ply``: the ``x``, ``y``, ``z``
+    ``.xyz``: UTF-8 text (a byte-order mark is skipped), one point per
+    line, the first three whitespace-separated numbers (ASCII decimal, as
+    ``np.loadtxt`` reads them) are x, y, z (further columns, e.g. normals,
+    are ignored; lines starting with ``#`` are comments). ``.ply``: the ``x``, ``y``, ``z``
     properties of the ``vertex`` element (ASCII or binary; needs
     ``plyfile``); other elements (``face``, ``edge``, ...) are not read.
 
@@ -157,9 +159,21 @@ def _read_ply(path, name, return_properties):
     return pts, properties
 
 
+#: Text files are UTF-8; a byte-order mark at the start is skipped.
+_TEXT_ENCODING = "utf-8-sig"
+
+#: A number as ``np.loadtxt`` reads it: ASCII decimal digits, an optional
+#: exponent, or inf/nan (Python's ``float`` also takes ``1_0`` and non-ASCII
+#: digits, which ``loadtxt`` refuses).
+_NUMBER = re.compile(
+    r"[+-]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?|inf(?:inity)?|nan)",
+    re.IGNORECASE | re.ASCII,
+)
+
+
 def _xyz_lines(path):
     """``(line_number, fields)`` of the data lines of a text file."""
-    with open(path, encoding="utf-8", errors="strict") as f:
+    with open(path, encoding=_TEXT_ENCODING, errors="strict") as f:
         for no, line in enumerate(f, start=1):
             text = line.split("#", 1)[0].strip()
             if text:
@@ -176,12 +190,9 @@ def _locate_xyz_problem(path, name):
                     f"got {len(fields)} field(s)."
                 )
             for j, field in enumerate(fields[:3]):
-                try:
-                    value = float(field)
-                except ValueError:
-                    raise ValueError(
-                        f"{name!r}, line {no}: {'xyz'[j]} is {field!r}, not a number."
-                    ) from None
+                if _NUMBER.fullmatch(field) is None:
+                    raise ValueError(f"{name!r}, line {no}: {'xyz'[j]} is {field!r}, not a number.")
+                value = float(field)
                 if not np.isfinite(value):
                     raise ValueError(
                         f"{name!r}, line {no}: {'xyz'[j]} is {field!r}; points must be finite."
@@ -197,7 +208,9 @@ def _read_xyz(path, name):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", UserWarning)  # "input contained no data"
-            pts = np.loadtxt(path, comments="#", ndmin=2, usecols=(0, 1, 2), encoding="utf-8")
+            pts = np.loadtxt(
+                path, comments="#", ndmin=2, usecols=(0, 1, 2), encoding=_TEXT_ENCODING
+            )
     except ValueError:  # also UnicodeDecodeError: find the line and say what is wrong
         _locate_xyz_problem(path, name)
         raise  # pragma: no cover - the scan finds what loadtxt did not accept

@@ -165,14 +165,23 @@ def test_xyz_round_trip_is_bit_identical_at_utm_coordinates(tmp_path):
         ("1 2 3\n# c\n4 5\n", r"line 3: needs at least three numbers \(x y z\); got 2"),
         ("1 2 3\n4 nan 6\n", r"line 2: y is 'nan'; points must be finite"),
         ("1 2 3\n4 5 6\n-inf 1 1\n", r"line 3: x is '-inf'; points must be finite"),
+        # what float() takes and np.loadtxt does not: the same one-line message
+        ("1 2 3\n4 5 6\n1_0 1 1\n", r"line 3: x is '1_0', not a number"),
+        ("1 2 3\n4 \uff15 6\n", r"line 2: y is '\uff15', not a number"),
     ],
 )
 def test_bad_text_files_name_file_and_line(tmp_path, text, match):
     path = tmp_path / "empty.xyz"
-    path.write_text(text)
+    path.write_text(text, encoding="utf-8")
     with pytest.raises(ValueError, match=match) as exc:
         read_point_cloud(path)
     assert str(path) in str(exc.value)
+
+
+def test_utf8_byte_order_mark_is_skipped(tmp_path):
+    path = tmp_path / "bom.xyz"
+    path.write_bytes(b"\xef\xbb\xbf0.5 1 2\n3 4 5\n")
+    np.testing.assert_array_equal(read_point_cloud(path), [[0.5, 1, 2], [3, 4, 5]])
 
 
 def test_binary_garbage_as_xyz(tmp_path):
