@@ -418,10 +418,11 @@ def _select_pooled(frames, data_points, rhos, rng, settings, stop=None):
     first. Then ``stop(score) -> bool`` (or ``None``): if it holds for
     their choice's score, that choice is returned. Otherwise the other
     neighborhoods are scored for the degrees that :func:`_screened_degrees`
-    keeps (the curves of a dropped degree are those of the first part),
-    which gives the same choice as scoring every degree on all of them
-    unless a dropped degree would have won (each neighborhood's curve is
-    computed on its own).
+    keeps, and the choice is made among those on the whole sample (the
+    curves of a dropped degree are those of the first part and do not
+    compete), which gives the same choice as scoring every degree on all
+    of them unless a dropped degree would have won (each neighborhood's
+    curve is computed on its own).
     """
     radius = frames.radius
     n = radius.size
@@ -452,6 +453,10 @@ def _select_pooled(frames, data_points, rhos, rng, settings, stop=None):
             rows = done[deg]
             curves[deg] = mean = _mean_defined(crit[deg][rows] * scale[rows])
             training[deg] = (train[deg][rows] * radius[sample[rows], None]).mean(axis=0)
+            if deg not in degrees:
+                # dropped after the first part: its curve is of the first part
+                # only, not comparable with the full sample's; not chosen
+                continue
             j = best_index(mean, settings.criterion)
             if mean[j] < best[0]:
                 best = (float(mean[j]), deg, float(rhos[j]))
@@ -1209,9 +1214,12 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         ``criterion="bootstrap_loo"``), every fourth is scored first, and a
         degree worse there than the best one by more than 4 standard errors
         of the paired differences, at every rho, is not scored on the others
-        (it could win only if they disagreed with the first quarter by as
-        much; its curves in ``selection_curves_`` are then those of the
-        first quarter).
+        nor chosen (it could win only if they disagreed with the first
+        quarter by as much; its curves in ``selection_curves_`` are then
+        those of the first quarter). A criterion with an undefined (NaN)
+        value there keeps every degree: ``criterion="gcv"`` is undefined
+        at ``rho = 0``, which the default ``rhos`` hold, so with them GCV
+        scores every degree on the whole sample.
     n_passes : int or "auto", default="auto"
         Passes. Each pass after the first rebuilds the neighborhoods and
         frames on the previous pass's smoothed cloud (better normals) and

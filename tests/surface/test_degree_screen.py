@@ -82,3 +82,27 @@ def test_no_screening_for_small_samples_or_the_bootstrap(cap, monkeypatch):
         random_state=0,
     ).fit(cap)
     assert kept == []  # the bootstrap draws follow the order: one part
+
+
+def test_a_dropped_degree_is_never_chosen(monkeypatch):
+    # A quarter (every fourth point, the first part) from a quiet cap and the
+    # rest from a far, very noisy one: degree 2 is dropped on the first part,
+    # where its curve is lower than degree 1's on the whole sample; that
+    # first-part curve must not compete with the full-sample one
+    quiet = add_noise(make_surface_cloud("cap", 300, random_state=0).points, 1.0, random_state=1)
+    far = add_noise(make_surface_cloud("cap", 900, random_state=2).points, 8.0, random_state=3)
+    pts = np.empty((1200, 3))
+    pts[0::4] = quiet
+    pts[np.arange(1200) % 4 != 0] = far + [1e3, 0, 0]
+    params = dict(n_neighbors=20, n_select=None, n_passes=1, random_state=0, blend=False)
+    kept = _spy(monkeypatch)
+    screened = LocalTPSSmoother(**params).fit(pts)
+    assert kept == [(300, (1, 2), (1,))]
+    first_part = screened.selection_curves_[2]  # degree 2's, of the first part only
+    assert np.nanmin(first_part) < np.nanmin(screened.selection_curves_[1])
+    monkeypatch.setattr(_local, "_DEGREE_SCREEN_Z", np.inf)  # every degree on the whole sample
+    full = LocalTPSSmoother(**params).fit(pts)
+    assert np.all(full.degree_ == 1) and np.all(screened.degree_ == 1)
+    np.testing.assert_array_equal(screened.rho_, full.rho_)
+    np.testing.assert_array_equal(screened.smoothed_points_, full.smoothed_points_)
+    assert screened.pass_scores_[-1] == full.pass_scores_[-1]
