@@ -214,8 +214,14 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         records the setting.
     refine : bool, default=False
         After the grid, minimize the criterion over ``log(rho)`` between the
-        best grid point's neighbors (bounded Brent search). Only with
-        ``selection="min"``.
+        best grid point's neighbors among the grid's distinct values in
+        increasing order (bounded Brent search; the grid may be given in any
+        order). Past the ends of the grid: when the best is the smallest
+        positive rho (or ``rho = 0``), down to a thousandth of the smallest
+        positive rho; when it is the largest, up to ten times it. The
+        refined rho is kept only when its criterion is below the grid's
+        best. Needs two distinct rhos (a one-point grid is a
+        ``ValueError``), and ``selection="min"``.
     selection : {"min", "1se"}, default="min"
         How rho is read off the criterion curve. ``"min"``: the grid point
         with the smallest criterion. ``"1se"``: the "one standard error
@@ -591,7 +597,13 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         return self._search(path, self._given_rhos(), None, y_1d, True, None, stacklevel=5)
 
     def _check_selection(self):
-        """``ValueError`` for a ``selection`` the criterion cannot serve (before any work)."""
+        """``ValueError`` for a ``selection`` the criterion cannot serve (before any work).
+
+        Also for ``refine=True`` on a given grid without two distinct rhos.
+        """
+        rhos = self._given_rhos()
+        if self.refine and rhos is not None and np.unique(rhos).size < 2:
+            raise ValueError(REFINE_ONE_POINT.format(n=np.unique(rhos).size))
         if self.selection == "min":
             return
         if self.criterion not in ("bootstrap_loo", "loo"):
@@ -919,15 +931,56 @@ def _positive_splits(splits, positive):
     return out
 
 
+#: How far the refinement searches past the grid's ends (factors of the grid rho).
+REFINE_BELOW, REFINE_ABOVE = 1e-3, 10.0
+
+
+def refine_bounds(rhos, j):
+    """The interval ``(lo, hi)`` that ``refine=True`` searches around ``rhos[j]``.
+
+    The neighbours of ``rhos[j]`` among the distinct grid values in
+    increasing order (the grid may be given in any order). Below the
+    smallest positive value (no positive neighbour below, also when the best
+    is ``rho = 0``) the search goes down to ``REFINE_BELOW`` (a thousandth)
+    times the smallest positive grid value; above the largest, up to
+    ``REFINE_ABOVE`` (ten) times it. Needs two distinct values (a
+    ``ValueError`` otherwise).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf._tps_cv import refine_bounds
+    >>> rhos = np.array([1.0, 0.01, 1e-4])
+    >>> [float(b) for b in refine_bounds(rhos, 1)]  # 0.01: between 1e-4 and 1
+    [0.0001, 1.0]
+    >>> [float(b) for b in refine_bounds(rhos, 0)]  # the largest: up to 10x
+    [0.01, 10.0]
+    >>> [float(b) for b in refine_bounds(np.array([0.0, 0.1, 1.0]), 0)]  # rho = 0
+    [0.0001, 0.1]
+    """
+    grid = np.unique(rhos)  # sorted, distinct
+    if grid.size < 2:
+        raise ValueError(REFINE_ONE_POINT.format(n=grid.size))
+    i = int(np.searchsorted(grid, rhos[j]))
+    smallest = float(grid[grid > 0].min())  # two distinct values >= 0: one is positive
+    lo = float(grid[i - 1]) if i > 0 and grid[i - 1] > 0 else REFINE_BELOW * smallest
+    hi = float(grid[i + 1]) if i + 1 < grid.size else REFINE_ABOVE * float(grid[i])
+    return lo, hi
+
+
+#: ``refine=True`` on a grid without two distinct values.
+REFINE_ONE_POINT = (
+    "refine=True searches between the best grid rho's neighbours and needs at "
+    "least two distinct rhos; got {n}. Give a grid (or rhos=None) or refine=False."
+)
+
+
 def _refine(evaluate, rhos, j, column, rho, best):
-    """Bounded Brent search over ``log(rho)`` between the grid neighbors of ``rhos[j]``."""
-    positive = rhos > 0
-    lo = rhos[j - 1] if j > 0 and rhos[j - 1] > 0 else None
-    hi = rhos[j + 1] if j + 1 < rhos.size else None
-    if lo is None:
-        lo = (rhos[positive].min() if positive.any() else 1.0) * 1e-3
-    if hi is None:
-        hi = rhos[j] * 10.0 if rhos[j] > 0 else lo * 1e3
+    """Bounded Brent search over ``log(rho)`` in :func:`refine_bounds` of ``rhos[j]``.
+
+    The refined rho replaces the grid's only when its criterion is smaller.
+    """
+    lo, hi = refine_bounds(rhos, j)
     res = minimize_scalar(
         lambda t: float(evaluate(np.array([np.exp(t)])).errors[column][0]),
         bounds=(np.log(lo), np.log(hi)),

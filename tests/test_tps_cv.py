@@ -685,6 +685,43 @@ def test_user_grid_is_in_original_units():
 
 
 # ---------------------------------------------------------- refinement
+def test_refine_uses_sorted_neighbours_edges_and_needs_two_rhos(monkeypatch):
+    # the grid in any order: the neighbours in increasing order (a descending
+    # grid gave scipy's "lower bound exceeds the upper bound")
+    import skrbf._tps_cv as tps_cv
+
+    X, y = franke_data(45, seed=27)
+    seen = []
+    original = tps_cv.refine_bounds
+
+    def recording(rhos, j):
+        seen.append(original(rhos, j))
+        return seen[-1]
+
+    monkeypatch.setattr(tps_cv, "refine_bounds", recording)
+    kw = dict(criterion="gcv", refine=True)
+    up = ThinPlateSplineCV(np.array([1e-4, 1e-2, 1.0]), **kw).fit(X, y)
+    down = ThinPlateSplineCV(np.array([1.0, 1e-2, 1e-4]), **kw).fit(X, y)
+    assert up.rho_ == down.rho_ and up.best_error_ == down.best_error_
+    assert seen[0] == seen[1]
+    lo, hi = seen[0]
+    assert lo <= up.rho_ <= hi
+    grid = np.array([1e-4, 1e-2, 1.0])
+    j = int(np.searchsorted(grid, up.rhos_[up.best_index_]))
+    assert lo == (grid[j - 1] if j > 0 else 1e-3 * grid[0])
+    assert hi == (grid[j + 1] if j < 2 else 10 * grid[2])
+    # the edges: a thousandth of the smallest positive rho below (also from
+    # rho = 0), ten times the largest above
+    assert tps_cv.refine_bounds(np.array([0.5, 0.0, 2.0]), 1) == (0.5e-3, 0.5)
+    assert tps_cv.refine_bounds(np.array([0.5, 0.0, 2.0]), 0) == (0.5e-3, 2.0)
+    assert tps_cv.refine_bounds(np.array([0.5, 0.0, 2.0]), 2) == (0.5, 20.0)
+    # a one-point grid has no neighbours: refused before any work
+    for rhos in ([1.0], [0.3, 0.3]):
+        with pytest.raises(ValueError, match="at least two distinct rhos; got 1"):
+            ThinPlateSplineCV(rhos, refine=True).fit(X, y)
+    assert ThinPlateSplineCV([1.0]).fit(X, y).rho_ == 1.0  # without refine: fine
+
+
 @pytest.mark.parametrize("criterion", ["bootstrap_loo", "loo", "gcv"])
 def test_refine_is_no_worse_and_between_neighbours(criterion):
     X, y = franke_data(45, seed=27)
