@@ -42,6 +42,7 @@ from ._core._kernel import (
     ordered_map,
     single_blas_thread,
 )
+from ._core._memory import check_memory
 from ._core._patches import (
     LocalFrames,
     PatchFits,
@@ -52,6 +53,7 @@ from ._core._patches import (
     evaluate_patches,
     evaluation_subset,
     local_frames,
+    patch_block_bytes,
     patch_decompose,
     patch_fits,
     patch_path,
@@ -184,6 +186,43 @@ def _prepare(est, data, patch_size):
     n = cover.members.shape[1]
     per_task = max(1, _TASK_ENTRIES // (n * n))
     return _Prepared(inp, norm, cover, frames, Xl, yl, dl, W, per_task)
+
+
+def _check_patch_memory(est, prep, patch_size, n_rhos, solve=False):
+    """Raise a ``ValueError`` naming ``patch_size`` when the patch fits exceed the budget.
+
+    The blocks computed at once (one per worker: joblib's with ``n_jobs``
+    resolving to more than one, else skrbf's threads, as :func:`_parallel`
+    runs them; at most every block) times one block's peak
+    (:func:`~._core._patches.patch_block_bytes`: the decompositions along
+    ``n_rhos`` rhos, or ``solve``: Cholesky solves), against
+    :func:`~._core._memory.check_memory`'s budget, as the exact spline's.
+    """
+    P, n = prep.cover.members.shape
+    per = min(prep.per_task, P)
+    jobs = effective_n_jobs(est.n_jobs)
+    at_once = min(ceil(P / per), default_n_threads() if jobs == 1 else jobs)
+    m = n_polynomial_terms(prep.Xl.shape[2], est.degree)
+    block = patch_block_bytes(
+        per, n, m, prep.yl.shape[2], n_rhos, weighted=prep.dl is not None, solve=solve
+    )
+    G = prep.inp.centers.shape[0]
+    if P == 1:
+        layout = f"one patch of all {G} distinct points: the exact spline"
+    else:
+        layout = (
+            f"{P} patches of {n} of the {G} distinct points, {at_once} block(s) of "
+            f"{per} patch(es) at once"
+        )
+    check_memory(
+        at_once * block,
+        what=f"The partition-of-unity fit with patch_size={patch_size} ({layout})",
+        hint=(
+            "use a smaller patch_size"
+            + (", fewer parallel blocks (n_jobs, threadpoolctl)" if at_once > 1 else "")
+            + " or, for one global spline, ThinPlateSplineRegressor(n_basis=k)"
+        ),
+    )
 
 
 class _Evaluation(NamedTuple):
@@ -685,9 +724,10 @@ _PATCH_SIZES = """
         rho, times the size), and after a larger size improved it at least 1.6 times
         the last size; only if at least 25% larger, at most ``sqrt(1e9 / G)`` points
         for ``G`` distinct locations (a bounded cost: 100 at ``G >= 10**5``) and
-        1000 (or every point: the exact spline), five sizes at most; keep the best.
-        Heavy smoothing (smooth data, much noise) so gets larger patches where they
-        are affordable, fine detail stays at 100.
+        1000 (or every point: the exact spline), five sizes at most, none whose
+        patch fits exceed the memory budget (see ``fit``); keep the best. Heavy
+        smoothing (smooth data, much noise) so gets larger patches where they are
+        affordable, fine detail stays at 100.
 """
 
 _SHARED_PARAMETERS = """
@@ -852,12 +892,17 @@ class PartitionOfUnityTPSRegressor(_PoUBase):
         ------
         ValueError
             For bad input (as :class:`ThinPlateSplineRegressor`), a
-            ``patch_size`` not above the number of polynomial terms, or a
-            patch whose points do not determine the polynomial.
+            ``patch_size`` not above the number of polynomial terms, a
+            patch whose points do not determine the polynomial, or patch
+            fits beyond the memory budget (:ref:`memory_budget`, as the
+            exact spline's; one patch of every point is the exact spline),
+            before they are allocated.
         """
         data = _validate(self, X, y, sample_weight, [self.patch_size])
         prep = _prepare(self, data, self.patch_size)
-        P = prep.cover.members.shape[0]
+        P, n = prep.cover.members.shape
+        solve = self.rho > 0 and n > n_polynomial_terms(prep.Xl.shape[2], self.degree)
+        _check_patch_memory(self, prep, self.patch_size, 1, solve=solve)
         model = _fit_model(self, prep, np.full(P, float(self.rho)))
         self._set_common(prep, model)
         return self
@@ -1050,6 +1095,13 @@ class PartitionOfUnityTPSCV(_PoUBase):
         self.n_select = n_select
         self.n_jobs = n_jobs
 
+    def _n_grid(self):
+        """The number of rhos of the grid."""
+        user = self._user_grid()
+        if user is not None:
+            return user.size
+        return DEFAULT_N_RHOS if self.rhos is None else int(self.rhos)
+
     def _user_grid(self):
         """The grid given as an array (``None``: the default grid, from spectra)."""
         if self.rhos is not None and not isinstance(self.rhos, Integral):
@@ -1084,7 +1136,7 @@ class PartitionOfUnityTPSCV(_PoUBase):
 
     def _grid(self, prep, pick, ev):
         """The default grid from the spectra ``ev`` (``(len(pick), n - m)``) of patches ``pick``."""
-        n_rhos = DEFAULT_N_RHOS if self.rhos is None else int(self.rhos)
+        n_rhos = self._n_grid()
         scale = prep.norm.scale * prep.frames.scale[pick]
         ev_user = np.stack([rho_to_user(e, s) for e, s in zip(ev, scale, strict=True)])
         if ev_user.size == 0:  # as many points as polynomial terms: nothing to smooth
@@ -1122,8 +1174,10 @@ class PartitionOfUnityTPSCV(_PoUBase):
         ValueError
             For bad input, a bad grid, a ``patch_size`` not above the number
             of polynomial terms, a patch whose points do not determine the
-            polynomial, a criterion undefined on every grid rho (GCV on
-            the grid ``[0]``), or, for the criteria that square residuals
+            polynomial, a given ``patch_size`` whose patch fits exceed the
+            memory budget (:ref:`memory_budget`; ``"auto"`` does not try a
+            grown size beyond it), a criterion undefined on every grid rho
+            (GCV on the grid ``[0]``), or, for the criteria that square residuals
             (``"gcv"``, ``loss="squared"``), a largest ``|y|`` above about
             ``1e150`` or below about ``1e-150`` (they would over- or
             underflow; ``loss="absolute"`` works at any scale).
@@ -1221,7 +1275,14 @@ class PartitionOfUnityTPSCV(_PoUBase):
         while sizes:
             size = sizes.pop(0)
             if size not in preps:
-                preps[size] = _prepare(self, data, size)
+                prep = _prepare(self, data, size)
+                try:
+                    _check_patch_memory(self, prep, size, self._n_grid())
+                except ValueError:
+                    if not rows or not grow:
+                        raise
+                    break  # "auto": a grown size beyond the memory budget is not tried
+                preps[size] = prep
             prep = preps[size]
             if locs is None:
                 sub = None if per_patch else evaluation_subset(prep.cover, prep.W, n_select)

@@ -706,6 +706,46 @@ def test_cv_default_grid_scales_with_a_uniform_weight_scale(weighted, rho_select
         assert_allclose(cv.predict(X), ref.predict(X), rtol=0, atol=1e-12)
 
 
+def test_memory_budget_names_patch_size(monkeypatch):
+    # One patch of every point is the exact spline: the budget of
+    # ThinPlateSplineRegressor's, before anything is allocated (it fitted,
+    # with a 422 MiB peak, under a 50M budget).
+    monkeypatch.setenv("SKRBF_MEMORY_LIMIT", "50M")
+    X, y = _surface(3000, seed=6)
+    with pytest.raises(ValueError, match="3000 distinct points needs"):
+        ThinPlateSplineRegressor().fit(X, y)
+    one = r" \(one patch of all 3000 distinct points: the exact spline\) needs "
+    with pytest.raises(ValueError, match="3000" + one + r"343\.4 MiB .*use a smaller patch_size"):
+        PartitionOfUnityTPSRegressor(patch_size=3000).fit(X, y)
+    with pytest.raises(ValueError, match="5000" + one + r"137\.4 MiB"):  # rho > 0: Cholesky
+        PartitionOfUnityTPSRegressor(1e-3, patch_size=5000).fit(X, y)
+    with pytest.raises(ValueError, match="3000" + one + r"345\.4 MiB"):  # 30 rhos' paths
+        PartitionOfUnityTPSCV(patch_size=[100, 3000]).fit(X, y)
+    monkeypatch.setenv("SKRBF_MEMORY_LIMIT", "none")
+    PartitionOfUnityTPSRegressor(patch_size=3000).fit(X[:400], y[:400])
+
+
+def test_auto_patch_size_grows_within_the_memory_budget(monkeypatch):
+    # "auto" does not try a grown size beyond the budget (here 917 points:
+    # 32.7 MiB a patch; the first size's blocks of 52 patches of 100, 23.5
+    # MiB, fit): the fit of the sizes within it. One thread: one block at once.
+    X, y = _surface(1000, seed=5, noise=0.2)
+    with threadpoolctl.threadpool_limits(1):
+        free = PartitionOfUnityTPSCV().fit(X, y)
+        sizes = free.cv_results_["param_patch_size"]
+        assert list(dict.fromkeys(sizes)) == [100, 917]
+        monkeypatch.setenv("SKRBF_MEMORY_LIMIT", "30M")
+        capped = PartitionOfUnityTPSCV().fit(X, y)
+        big = r"patch_size=917 \(3 patches of 917 .* at once\) needs 32\.7 MiB"
+        with pytest.raises(ValueError, match=big):
+            PartitionOfUnityTPSCV(patch_size=[100, 917]).fit(X, y)
+    first = sizes == 100
+    assert list(capped.cv_results_["param_patch_size"]) == list(sizes[first])
+    assert_array_equal(capped.cv_results_["loo_error"], free.cv_results_["loo_error"][first])
+    assert capped.patch_size_ == free.patch_size_ == 100
+    assert_array_equal(capped.predict(X), free.predict(X))
+
+
 # ------------------------------------- evidence-based choices (paired tests)
 def test_significantly_lower_is_a_paired_z_test():
     from skrbf._pou import SELECT_Z, significantly_lower

@@ -74,6 +74,7 @@ __all__ = [
     "evaluation_subset",
     "kd_cells",
     "local_frames",
+    "patch_block_bytes",
     "patch_decompose",
     "patch_fits",
     "patch_kernels",
@@ -363,6 +364,32 @@ def _rcond(ev, rhos_n):
     with np.errstate(divide="ignore", invalid="ignore"):
         rc = np.where(top > 0, np.maximum(low, 0.0) / top, 0.0)
     return np.where(rc <= singular_tolerance(ev.shape[1]), 0.0, rc)
+
+
+def patch_block_bytes(n_patches, n, n_terms, n_targets=1, n_rhos=1, *, weighted=False, solve=False):
+    """Peak memory (bytes) of one stacked block of ``n_patches`` patches of ``n`` points.
+
+    The decomposition (:func:`patch_decompose`, :func:`patch_path`,
+    :func:`patch_fits`) holds 5 ``n x n`` matrices per patch at its peak
+    (the kernel, its projection, the eigenvectors and their lift; 6 with
+    weights: the weighted copy of the kernel), :func:`patch_solve`
+    (``solve=True``) 2; plus the path's fitted values, leave-one-out
+    predictions and splines, ``(n + n_terms) * n_rhos * n_targets`` each.
+    These are the peaks ``tracemalloc`` measures (4.99-5.04, 5.99-6.00 and
+    2.02-2.06 ``n**2`` doubles per patch at ``n`` = 300-1000, 1-4 patches).
+    The memory budget of a fit (:func:`~._memory.check_memory`) is this
+    times the blocks computed at once.
+
+    Examples
+    --------
+    >>> from skrbf._core._patches import patch_block_bytes
+    >>> round(patch_block_bytes(1, 3000, 3) / 2**20, 1)  # one patch of 3000 points (MiB)
+    343.4
+    >>> round(patch_block_bytes(1, 3000, 3, solve=True) / 2**20, 1)
+    137.4
+    """
+    matrices = 2 if solve else 6 if weighted else 5
+    return 8 * n_patches * (matrices * n * n + 3 * (n + n_terms) * n_rhos * n_targets)
 
 
 def patch_decompose(Xl, y, d, degree):
