@@ -113,8 +113,8 @@ def test_gate_on_a_quarter_of_the_sample(level, blended, same_fit):
 
 
 def test_a_branch_takes_the_gates_frames_of_the_same_points(low, monkeypatch, same_fit):
-    # blend="bands"' low band fits 30 and 50 neighbors: the 50's first pass
-    # takes the gate's frames (the same points and k) with its blend totals
+    # blend="bands"' low band fits round(0.6 k) and k neighbors: the k's first
+    # pass takes the gate's frames (the same points and k) with its blend totals
     built = []
     build_frames = _local.build_frames
 
@@ -123,28 +123,28 @@ def test_a_branch_takes_the_gates_frames_of_the_same_points(low, monkeypatch, sa
         return build_frames(frame_points, data_points, k, **kwargs)
 
     monkeypatch.setattr(_local, "build_frames", spy)
-    params = dict(n_select=300, n_passes=1, random_state=0)
+    params = dict(n_neighbors=20, n_select=150, n_passes=1, random_state=0)
     bands = LocalTPSSmoother(blend="bands", **params).fit(low)
     assert bands.blend_band_ == "low"
-    assert built == [50, 30]  # the gate's, then only the 30 neighbors'
+    assert built == [20, 12]  # the gate's, then only the 12 neighbors'
     built.clear()
     explicit = LocalTPSSmoother(
-        blend=True, blend_power="auto", neighbor_sizes=(30, 50), **params
+        blend=True, blend_power="auto", neighbor_sizes=(12, 20), **params
     ).fit(low)
-    assert built == [30, 50]  # no gate: its own frames
+    assert built == [12, 20]  # no gate: its own frames
     same_fit(bands, explicit)
     assert bands.neighbor_scores_ == explicit.neighbor_scores_
     # the frames taken are those built, blend totals included
     X = explicit._data_scaled
-    gate = build_frames(X, X, 50)
+    gate = build_frames(X, X, 20)
     weights = partial(_local._blend_weights, power=2.0)
     token = _local._GATE_FRAMES.set((X.copy(), gate))
     try:
-        taken = _local._first_frames(X, 50, weights)
-        assert _local._first_frames(X[:-1], 50, weights).neighborhoods is not gate.neighborhoods
+        taken = _local._first_frames(X, 20, weights)
+        assert _local._first_frames(X[:-1], 20, weights).neighborhoods is not gate.neighborhoods
     finally:
         _local._GATE_FRAMES.reset(token)
-    fresh = build_frames(X, X, 50, member_weights=weights)
+    fresh = build_frames(X, X, 20, member_weights=weights)
     assert taken.neighborhoods is gate.neighborhoods
     for name in ("origin", "basis", "radius", "nearest", "blend_total"):
         np.testing.assert_array_equal(getattr(taken, name), getattr(fresh, name))
