@@ -192,6 +192,61 @@ DISCRETIZE_ONE_PASS = (
 #: The criteria of a discretized fit in memory (exact leave-one-out leaves a
 #: cell out with all its rows) and on dask arrays (one pass).
 DISCRETIZE_CRITERIA = ("gcv", "reml", "loo")
+#: The parameters a ``partial_fit`` stream is built with (basis, polynomial,
+#: the centres' draw): changing one between batches is a ``ValueError``.
+STREAM_PARAMS = ("degree", "n_basis", "centers", "discretize", "random_state")
+
+
+def _frozen(name, value):
+    """A parameter's value as a stream remembers it (arrays copied)."""
+    if name == "centers" and value is not None:
+        return np.array(value, dtype=float, copy=True)
+    return value
+
+
+def _same(name, old, new):
+    if name == "centers" and (old is None or new is None):
+        return old is None and new is None
+    if name == "centers":
+        try:
+            new = np.asarray(new, dtype=float)
+        except (TypeError, ValueError):
+            return False
+        return old.shape == new.shape and bool(np.array_equal(old, new))
+    if name == "random_state" and not (new is None or isinstance(new, Integral)):
+        return old is new  # a generator instance: the same object
+    return bool(old == new)
+
+
+def _shown(name, value):
+    if value is None:
+        return "None"
+    return f"an array of shape {np.shape(value)}" if name == "centers" else repr(value)
+
+
+def stream_params(estimator):
+    """The :data:`STREAM_PARAMS` of ``estimator`` at its first ``partial_fit``."""
+    return {n: _frozen(n, getattr(estimator, n)) for n in STREAM_PARAMS}
+
+
+def check_stream_params(estimator, saved):
+    """``ValueError`` naming a :data:`STREAM_PARAMS` entry changed since ``saved``.
+
+    The stream's basis, polynomial part and data factor were built with the
+    first call's values; a later ``partial_fit`` cannot honour new ones.
+    """
+    for name in STREAM_PARAMS:
+        value = getattr(estimator, name)
+        if not _same(name, saved[name], value):
+            raise ValueError(
+                f"{name} changed since the first partial_fit of this stream (from "
+                f"{_shown(name, saved[name])} to {_shown(name, value)}); the basis "
+                "and the data factor were built with the first value. Call fit on all "
+                "the data, or start a new stream: partial_fit on a fresh estimator "
+                "(sklearn.base.clone) or after fit."
+            )
+
+
 DISCRETIZE_STREAM = (
     "partial_fit does not support discretize={discretize!r}: the grid and the cell "
     "sites (weighted centroids) are defined by all the data, which partial_fit never "

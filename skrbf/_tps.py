@@ -363,7 +363,13 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         when given, otherwise ``n_basis`` centers chosen from the first
         batch (make it representative); its normalization is kept. Needs
         ``n_basis`` or ``centers``. ``k_check_`` reads the last batch.
-        Calling :meth:`fit` starts afresh.
+        ``rho`` may change between batches (each call refits at the current
+        ``rho``); the parameters the stream is built with (``degree``,
+        ``n_basis``, ``centers``, ``discretize``, ``random_state``) may not:
+        changing one is a ``ValueError`` naming it. Calling :meth:`fit`
+        discards the stream, and a ``partial_fit`` after ``fit`` starts a
+        new stream with the next batch (the data given to ``fit`` are not
+        part of it).
 
         Parameters
         ----------
@@ -378,10 +384,19 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         -------
         self : ThinPlateSplineRegressor
             The estimator, fitted to every batch so far.
+
+        Raises
+        ------
+        ValueError
+            For bad input (as :meth:`fit`), a batch whose features or
+            targets differ from the first batch's, ``discretize``, or a
+            parameter of the stream changed since its first batch.
         """
         from ._lowrank_fit import (
             DISCRETIZE_STREAM,
+            check_stream_params,
             prepare_lowrank,
+            stream_params,
             stream_update,
             validate_lowrank_input,
         )
@@ -390,6 +405,8 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         first = prob is None
         if first:
             self._validate_params()
+        else:
+            check_stream_params(self, self._stream_params)
         if self.discretize is not None:
             raise ValueError(DISCRETIZE_STREAM.format(discretize=self.discretize))
         X, y2, w, y_1d = validate_lowrank_input(self, X, y, sample_weight, reset=first)
@@ -408,6 +425,8 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         rho_n = float(rho_to_normalized(self.rho, prob.norm.scale))
         self._set_lowrank(prob, rho_n, y_1d, stacklevel=4)
         self._stream = prob._replace(source=None)  # keep the factor, not the batch
+        if first:
+            self._stream_params = stream_params(self)
         return self
 
     def _set_lowrank(self, prob, rho_n, y_1d, *, stacklevel=5):

@@ -489,7 +489,14 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         ``criterion="gcv"`` or ``"reml"``: exact leave-one-out, the training
         error and the bootstrap criteria need the data again, so their
         columns of ``cv_results_`` are NaN (and choosing by them is a
-        ``ValueError``). Calling :meth:`fit` starts afresh.
+        ``ValueError``). The search's own parameters (``rhos``,
+        ``criterion`` among the two, ``loss``, ``refine``) may change between
+        batches (each call searches again); the parameters the stream is
+        built with (``degree``, ``n_basis``, ``centers``, ``discretize``,
+        ``random_state``) may not: changing one is a ``ValueError`` naming
+        it. Calling :meth:`fit` discards the stream, and a ``partial_fit``
+        after ``fit`` starts a new stream with the next batch (the data
+        given to ``fit`` are not part of it).
 
         Parameters
         ----------
@@ -509,8 +516,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         ------
         ValueError
             For a criterion that needs the data again, bad input (as
-            :meth:`fit`), or a batch whose features or targets differ from
-            the first batch's.
+            :meth:`fit`), a batch whose features or targets differ from
+            the first batch's, or a parameter of the stream changed since
+            its first batch.
 
         Examples
         --------
@@ -534,7 +542,9 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             DISCRETIZE_STREAM,
             LowRankRhoPath,
             check_one_pass,
+            check_stream_params,
             prepare_lowrank,
+            stream_params,
             stream_update,
             validate_lowrank_input,
         )
@@ -543,6 +553,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         first = prob is None
         if first:
             self._validate_params()
+        else:
+            check_stream_params(self, self._stream_params)
         if self.discretize is not None:
             raise ValueError(DISCRETIZE_STREAM.format(discretize=self.discretize))
         check_one_pass(self.criterion)
@@ -569,6 +581,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         )  # fmt: skip
         self._search(path, self._given_rhos(), None, y_1d, True, None, stacklevel=3)
         self._stream = prob._replace(source=None)  # keep the factor, not the batch
+        if first:
+            self._stream_params = stream_params(self)
         self._y_1d = y_1d
         self._largest_y = largest_y
         return self

@@ -311,6 +311,54 @@ def test_cv_partial_fit_equals_fit_with_the_same_centres(criterion, t):
     assert_rel(b.predict(X[:20]), a.predict(X[:20]), 1e-6)
 
 
+@pytest.mark.parametrize("cls", [ThinPlateSplineRegressor, ThinPlateSplineCV])
+def test_partial_fit_refuses_a_changed_stream_parameter(cls):
+    # set_params(degree=2, n_basis=60) between batches was ignored silently
+    X, y = data(600, seed=3)
+    base = dict(n_basis=30, random_state=0)
+    base.update(rho=1e-3) if cls is ThinPlateSplineRegressor else base.update(criterion="gcv")
+    C = X[:40]
+    changes = [
+        ("degree", dict(degree=2)),
+        ("n_basis", dict(n_basis=60)),
+        ("centers", dict(centers=C)),
+        ("random_state", dict(random_state=1)),
+        ("discretize", dict(discretize=10)),
+    ]
+    for name, change in changes:
+        est = cls(**base).partial_fit(X[:300], y[:300])
+        before = est.predict(X[:20])
+        est.set_params(**change)
+        with pytest.raises(ValueError, match=f"^{name} changed since the first partial_fit"):
+            est.partial_fit(X[300:], y[300:])
+        np.testing.assert_array_equal(est.predict(X[:20]), before)  # the stream is kept
+        first = cls(**base).get_params()
+        est.set_params(**{k: first[k] for k in change})  # back: the stream goes on
+        est.partial_fit(X[300:], y[300:])
+        ref = cls(**base).partial_fit(X[:300], y[:300]).partial_fit(X[300:], y[300:])
+        np.testing.assert_array_equal(est.predict(X[:20]), ref.predict(X[:20]))
+    # given centres: a changed array (same shape) is refused, an equal copy is not
+    est = cls(**dict(base, centers=C)).partial_fit(X[:300], y[:300])
+    est.set_params(centers=C.copy())
+    est.partial_fit(X[300:400], y[300:400])
+    est.set_params(centers=C + 1e-9)
+    with pytest.raises(ValueError, match=r"^centers changed .*array of shape \(40, 2\)"):
+        est.partial_fit(X[400:], y[400:])
+    # partial_fit after fit starts a new stream: the fit's data are not in it
+    est = cls(**base).fit(X, y).partial_fit(X[:300], y[:300])
+    fresh = cls(**base).partial_fit(X[:300], y[:300])
+    np.testing.assert_array_equal(est.predict(X[:20]), fresh.predict(X[:20]))
+    est.set_params(degree=2).fit(X[:300], y[:300])  # fit after a change: fine
+
+
+def test_partial_fit_rho_may_change_between_batches():
+    X, y = data(600, seed=3)
+    reg = ThinPlateSplineRegressor(1e-3, centers=X[:30])
+    reg.partial_fit(X[:300], y[:300]).set_params(rho=1e-1).partial_fit(X[300:], y[300:])
+    ref = ThinPlateSplineRegressor(1e-1, centers=X[:30]).fit(X, y)
+    assert_rel(reg.predict(X[:50]), ref.predict(X[:50]), 1e-8)
+
+
 def test_cv_partial_fit_chooses_centres_from_the_first_batch():
     X, y = data(2000, seed=12)
     cv = ThinPlateSplineCV(criterion="gcv", n_basis=40, random_state=0)
