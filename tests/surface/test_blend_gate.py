@@ -108,7 +108,7 @@ def test_gate_on_a_quarter_of_the_sample(level, blended, same_fit):
         ).fit(points)
     else:
         assert gated.gate_noise_estimate_ > limit
-        explicit = LocalTPSSmoother(n_select=None, random_state=0).fit(points)
+        explicit = LocalTPSSmoother(blend=False, n_select=None, random_state=0).fit(points)
     same_fit(gated, explicit)
 
 
