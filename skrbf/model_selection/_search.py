@@ -7,6 +7,7 @@ from numbers import Integral
 import numpy as np
 from sklearn.base import BaseEstimator, MetaEstimatorMixin, _fit_context, clone
 from sklearn.model_selection import ParameterGrid
+from sklearn.utils import _safe_indexing
 from sklearn.utils._param_validation import HasMethods, StrOptions, make_constraint
 from sklearn.utils.metaestimators import available_if
 from sklearn.utils.parallel import Parallel, delayed
@@ -30,6 +31,7 @@ from .._core._rho_cv import (
 )
 from .._input import LOSS_CONSTRAINT, NumberInterval, check_sample_weight, prepare_fit_input
 from .._tps import ThinPlateSplineRegressor
+from .._tps_cv import _positive_splits as positive_splits
 from .._tps_cv import refit_available, warn_ill_conditioned
 from ..exceptions import ConditioningWarning
 from ._split import BootstrapLOOSplitter, check_bootstrap_splits
@@ -67,6 +69,13 @@ def check_search_weights(sample_weight, X):
     any ``X``. Only its length is used.
     """
     return check_sample_weight(sample_weight, X)
+
+
+def _expand(values, kept, fill):
+    """Rows of the kept samples back among all samples, ``fill`` for the others."""
+    out = np.full((kept.size,) + values.shape[1:], fill, dtype=values.dtype)
+    out[kept] = values
+    return out
 
 
 def results_table(candidates, summary, split_errors):
@@ -278,7 +287,11 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
             Passed to every fit of the estimator (its training-set part for
             a bootstrap fit); the errors are unweighted means over points,
             as in :class:`~skrbf.ThinPlateSplineCV`. The estimator's ``fit``
-            must accept ``sample_weight``.
+            must accept ``sample_weight``. A zero weight removes the sample
+            (scikit-learn's convention): the bootstrap sets are drawn from
+            the others, a given ``cv``'s splits are restricted to them (a
+            split left without test samples is a ``ValueError``), and
+            ``point_errors_`` / ``point_counts_`` are NaN / 0 for it.
 
         Returns
         -------
@@ -300,9 +313,21 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
                 "one, e.g. {'rho': [0.0, 1e-3]}."
             )
         check_param_grid_names(self.estimator, candidates)
+        positive = None
         if sample_weight is not None:
             sample_weight = check_search_weights(sample_weight, X)
-        splits = self._splits(X, y, candidates)
+            positive = sample_weight > 0
+        if positive is None or positive.all():
+            splits = self._splits(X, y, candidates)
+        else:  # a zero weight removes the sample (scikit-learn's convention)
+            if self.cv is None:  # the bootstrap sets drawn from the kept samples
+                splits = None
+            else:  # the given splits, each restricted to the kept samples
+                splits = positive_splits(check_bootstrap_splits(self.cv, X, y), positive)
+            X, y = _safe_indexing(X, positive), _safe_indexing(y, positive)
+            sample_weight = sample_weight[positive]
+            if splits is None:
+                splits = self._splits(X, y, candidates)
         y_arr = np.asarray(y)
         if self.verbose > 0:
             print(
@@ -334,8 +359,12 @@ class BootstrapLOOSearchCV(MetaEstimatorMixin, BaseEstimator):
         self.best_error_ = float(results[column][best])
         self.best_score_ = -self.best_error_
         self.n_splits_ = len(splits)
-        self.point_errors_ = acc.point_errors()
-        self.point_counts_ = acc.counts.copy()
+        point_errors, point_counts = acc.point_errors(), acc.counts.copy()
+        if positive is not None and not positive.all():  # removed samples: never out of bag
+            point_errors = _expand(point_errors, positive, np.nan)
+            point_counts = _expand(point_counts, positive, 0)
+        self.point_errors_ = point_errors
+        self.point_counts_ = point_counts
         if best_estimator is not None:
             self.best_estimator_ = best_estimator
         elif "best_estimator_" in vars(self):

@@ -43,9 +43,13 @@ def test_search_sample_weight_equals_cv_and_general_path(monkeypatch):
     general = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, **kw)
     general.fit(X, y, sample_weight=w)
     assert fast.fast_path_ and not general.fast_path_
+    # (rho = 0 interpolates every kept point, the zero-weight one being removed:
+    # its training error is rounding, 1e-14 of y's unit, hence the atol)
     for key in ("training_error", "bootstrap_loo_error", "error_632plus", "split_mean_error"):
-        np.testing.assert_allclose(fast.cv_results_[key], general.cv_results_[key], rtol=1e-9)
-        np.testing.assert_allclose(fast.cv_results_[key], cv.cv_results_[key], rtol=1e-9)
+        for other in (general, cv):
+            np.testing.assert_allclose(
+                fast.cv_results_[key], other.cv_results_[key], rtol=1e-9, atol=1e-12
+            )
     unweighted = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), {"rho": RHOS}, **kw).fit(X, y)
     assert not np.allclose(
         unweighted.cv_results_["training_error"][1:], fast.cv_results_["training_error"][1:]
@@ -348,3 +352,57 @@ def test_empty_param_grid_is_a_clear_error():
     X, y = data(20)
     with pytest.raises(ValueError, match="param_grid has no candidates"):
         BootstrapLOOSearchCV(ThinPlateSplineRegressor(), []).fit(X, y)
+
+
+def _zero_weight_data():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(size=(60, 2))
+    y = np.sin(3 * X[:, 0]) + X[:, 1] + 0.05 * rng.normal(size=60)
+    w = rng.uniform(0.5, 2.0, size=60)
+    keep = np.ones(60, dtype=bool)
+    keep[[0, 7, 30]] = False
+    yb = y.copy()
+    yb[~keep] = 100.0  # a zero weight removes the sample: its value must not matter
+    w[~keep] = 0.0
+    return X, yb, w, keep
+
+
+@pytest.mark.parametrize("grid", [{"rho": RHOS}, {"rho": RHOS[1:3], "degree": [1, 2]}])
+@pytest.mark.filterwarnings("ignore:.*in every bootstrap set:UserWarning")
+def test_search_zero_weight_removes_the_sample(grid):
+    X, y, w, keep = _zero_weight_data()
+    kw = {"n_bootstraps": 6, "random_state": 3}
+    a = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), grid, **kw).fit(X, y, sample_weight=w)
+    b = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), grid, **kw)
+    b.fit(X[keep], y[keep], sample_weight=w[keep])
+    assert a.fast_path_ == b.fast_path_ == ("degree" not in grid)
+    for key in ("training_error", "bootstrap_loo_error", "error_632plus", "split_mean_error"):
+        np.testing.assert_array_equal(a.cv_results_[key], b.cv_results_[key])
+    assert a.best_params_ == b.best_params_
+    np.testing.assert_array_equal(a.predict(X), b.predict(X))
+    np.testing.assert_array_equal(a.point_counts_[keep], b.point_counts_)
+    np.testing.assert_array_equal(a.point_errors_[keep], b.point_errors_)
+    assert (a.point_counts_[~keep] == 0).all() and np.isnan(a.point_errors_[~keep]).all()
+
+
+def test_search_zero_weight_restricts_given_splits():
+    X, y, w, keep = _zero_weight_data()
+    rng = np.random.default_rng(1)
+    splits = []
+    for _ in range(4):
+        train = np.unique(rng.integers(0, 60, size=60))
+        splits.append((train, np.setdiff1d(np.arange(60), train)))
+    renumber = np.cumsum(keep) - 1
+    kept_splits = [(renumber[tr[keep[tr]]], renumber[te[keep[te]]]) for tr, te in splits]
+    grid = {"rho": RHOS}
+    a = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), grid, cv=splits).fit(X, y, sample_weight=w)
+    b = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), grid, cv=kept_splits)
+    b.fit(X[keep], y[keep], sample_weight=w[keep])
+    for key in ("bootstrap_loo_error", "split_mean_error"):
+        np.testing.assert_array_equal(a.cv_results_[key], b.cv_results_[key])
+    # a split whose test samples all have zero weight is refused, named
+    test = np.flatnonzero(~keep)
+    bad = [*splits, (np.setdiff1d(np.arange(60), test), test)]
+    search = BootstrapLOOSearchCV(ThinPlateSplineRegressor(), grid, cv=bad)
+    with pytest.raises(ValueError, match="cv: split 4 has no test sample with positive weight"):
+        search.fit(X, y, sample_weight=w)
