@@ -162,21 +162,30 @@ def _validate(est, X, y, sample_weight, patch_sizes):
     return _Data(inp, norm, Xg)
 
 
-def _prepare(est, data, patch_size):
-    """The cover of ``patch_size`` and each patch's local problem."""
+def _prepare(est, data, patch_size, undetermined=False):
+    """The cover of ``patch_size`` and each patch's local problem.
+
+    A patch whose points do not determine the polynomial is a ``ValueError``,
+    or, with ``undetermined=True``, gives ``None``.
+    """
     inp, norm, Xg = data
     cover = build_cover(Xg, patch_size, float(est.overlap), est.weight)
     Xm = np.take(Xg, cover.members, axis=0)
     frames = local_frames(Xm)
     Xl = (Xm - frames.shift[:, None, :]) / frames.scale[:, None, None]
     bad = check_patches_unisolvent(Xl, est.degree)
+    if bad >= 0 and undetermined:
+        return None
     if bad >= 0:
         raise ValueError(
             f"The {patch_size} points of patch {bad} (around "
             f"{norm.shift + norm.scale * cover.centers[bad]}) do not determine a "
             f"polynomial of degree {est.degree}: they lie (numerically) on a line or "
-            "plane of lower dimension. Increase patch_size"
-            + (" or use degree=1." if est.degree == 2 else ".")
+            "plane of lower dimension (as on survey lines, where a patch must reach "
+            "beyond its own line). Increase patch_size"
+            + (", use degree=1" if est.degree == 2 else "")
+            + ' or use PartitionOfUnityTPSCV(patch_size="auto"), which grows the patches '
+            "until each determines the polynomial."
         )
     G = inp.centers.shape[0]
     W, _ = normalize_weights(cover.members, cover.weights, G)
@@ -718,8 +727,10 @@ _PATCH_SIZES = """
         best criterion is chosen. Larger patches approach the global spline on
         smooth data (a size above the number of distinct points is the exact
         spline); smaller ones follow finer detail at less cost. ``"auto"``: start
-        with 100 points (at least 3 times the polynomial's terms); while the last
-        size improved the criterion, try the size at which a patch carries about 30
+        with 100 points (at least 3 times the polynomial's terms), grown 1.6 times
+        at a time (up to every point) while some patch does not determine the
+        polynomial (points on lines: survey lines, scan lines); while the last size
+        improved the criterion, try the size at which a patch carries about 30
         effective degrees of freedom (the blended fit's per-point dof at its chosen
         rho, times the size), and after a larger size improved it at least 1.6 times
         the last size; only if at least 25% larger, at most ``sqrt(1e9 / G)`` points
@@ -1275,7 +1286,15 @@ class PartitionOfUnityTPSCV(_PoUBase):
         while sizes:
             size = sizes.pop(0)
             if size not in preps:
-                prep = _prepare(self, data, size)
+                # "auto": a first size some patch of which does not determine
+                # the polynomial grows (AUTO_GROWTH times, at most every
+                # point: the exact spline); a grown one is not tried.
+                prep = _prepare(self, data, size, undetermined=grow)
+                if prep is None and not rows:
+                    sizes = [min(ceil(AUTO_GROWTH * size), G)]
+                    continue
+                if prep is None:
+                    break
                 try:
                     _check_patch_memory(self, prep, size, self._n_grid())
                 except ValueError:

@@ -746,6 +746,25 @@ def test_auto_patch_size_grows_within_the_memory_budget(monkeypatch):
     assert_array_equal(capped.predict(X), free.predict(X))
 
 
+def test_auto_patch_size_grows_past_survey_lines():
+    # 8 lines 1 apart, 120 points 0.01 apart along each: 100 (and fewer)
+    # nearest points lie on one line. A given size says what to do; "auto"
+    # grows its first size (100 -> 160, AUTO_GROWTH) until every patch
+    # determines the polynomial (it raised "Increase patch_size").
+    L, n = 8, 120
+    X = np.column_stack([np.tile(np.arange(n) * 0.01, L), np.repeat(np.arange(L) * 1.0, n)])
+    y = np.sin(2 * X[:, 0]) + np.cos(0.5 * X[:, 1])
+    y = y + 0.05 * np.random.default_rng(7).standard_normal(y.size)
+    with pytest.raises(ValueError, match=r'100 points .* line.*patch_size="auto"\), which grows'):
+        PartitionOfUnityTPSRegressor(patch_size=100).fit(X, y)
+    cv = PartitionOfUnityTPSCV().fit(X, y)
+    sizes = cv.cv_results_["param_patch_size"]
+    assert sizes[0] == 160 and cv.patch_size_ >= 160
+    first = PartitionOfUnityTPSCV(patch_size=160).fit(X, y)
+    for col in ["param_rho", "loo_error", "gcv", "effective_dof"]:
+        assert_array_equal(cv.cv_results_[col][sizes == 160], first.cv_results_[col])
+
+
 # ------------------------------------- evidence-based choices (paired tests)
 def test_significantly_lower_is_a_paired_z_test():
     from skrbf._pou import SELECT_Z, significantly_lower
