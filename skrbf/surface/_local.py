@@ -664,6 +664,7 @@ def _fit_heights(
     *,
     blend=False,
     full=True,
+    normals=True,
     n_threads=None,
     blend_power=2.0,
 ):
@@ -677,7 +678,9 @@ def _fit_heights(
     go ``chunk_size`` neighborhoods at a time (in tasks of at most
     ``_FIT_TASK``) and only their per-point results are kept.
     ``full=False`` computes only what the next pass needs, the smoothed
-    points. The tasks run on ``n_threads`` threads (``None``:
+    points; ``normals=False`` (with ``full``) all but the normals (no
+    gradients: what the outlier scores need; the other results are the
+    same bits). The tasks run on ``n_threads`` threads (``None``:
     :func:`~skrbf._core._kernel.default_n_threads`); what several chunks
     add to (blended moves, normals) is added chunk by chunk in chunk order,
     so the results do not depend on the threads.
@@ -685,7 +688,8 @@ def _fit_heights(
     n = frames.radius.size
     smoothed = data_points.copy() if blend else np.empty((n, 3))
     loo = np.empty(n) if full else None
-    normal_sum = np.zeros((n, 3)) if full else None
+    gradients = full and normals
+    normal_sum = np.zeros((n, 3)) if gradients else None
     neighbor = np.empty(n) if full else None
     by_nearest = _rows_by_nearest(frames.nearest) if full else None
     acc = BlendAccumulator(n, (3,)) if blend else None
@@ -700,11 +704,11 @@ def _fit_heights(
             selection.rho[part],
             deg,
             return_loo=full,
-            return_gradient=full,
+            return_gradient=gradients,
             n_threads=1,
         )
         fitted = out[0]
-        moves = normals = None
+        moves = task_normals = None
         if blend:
             W = _blend_weights(L, blend_power) / frames.blend_total[idx]
             move = (fitted - L[:, :, 2]) * frames.radius[part, None]  # (c, k)
@@ -716,12 +720,13 @@ def _fit_heights(
                 center[:, None, :], frames.origin[part], frames.basis[part], frames.radius[part]
             )[:, 0, :]
         if full:
-            _, lam, a, e, grad = out
+            _, lam, a, e = out[:4]
             loo[part] = e * frames.radius[part]
-            normals = (idx, _gradient_normals(frames.basis[part], grad))  # (p, k, 3)
+            if gradients:
+                task_normals = (idx, _gradient_normals(frames.basis[part], out[4]))  # (p, k, 3)
             # each point has one nearest neighbor: the rows written are the chunk's own
             _neighbor_residuals(frames, data_points, part, L, lam, a, deg, by_nearest, neighbor)
-        return c, (moves, normals)
+        return c, (moves, task_normals)
 
     n_threads = default_n_threads() if n_threads is None else n_threads
     with single_blas_thread():
@@ -729,21 +734,21 @@ def _fit_heights(
         for parts in _by_chunk(ordered_map(work, tasks, n_threads)):
             # the chunk's tasks together: the sums of the whole chunk at once
             moves = _joined(m for m, _ in parts)
-            normals = _joined(nm for _, nm in parts)
+            chunk_normals = _joined(nm for _, nm in parts)
             if moves is not None:
                 acc.add(*moves)
-            if normals is not None:
-                idx, member_normals = normals
+            if chunk_normals is not None:
+                idx, member_normals = chunk_normals
                 for c in range(3):
                     normal_sum[:, c] += np.bincount(
                         idx.reshape(-1), weights=member_normals[..., c].reshape(-1), minlength=n
                     )
     if blend:
         smoothed += acc.out
-    normals = None
-    if full:
-        normals = normal_sum / np.linalg.norm(normal_sum, axis=1, keepdims=True)
-    return _Heights(smoothed, normals, loo, neighbor)
+    unit_normals = None
+    if gradients:
+        unit_normals = normal_sum / np.linalg.norm(normal_sum, axis=1, keepdims=True)
+    return _Heights(smoothed, unit_normals, loo, neighbor)
 
 
 def _plane_heights(frames, data_points, chunk_size, *, n_threads=None):

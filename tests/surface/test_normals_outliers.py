@@ -7,7 +7,7 @@ import pytest
 from skrbf._core._derivatives import stacked_gradient
 from skrbf._core._kernel import polynomial_powers
 from skrbf._core._multi import stacked_fits
-from skrbf.surface import LocalTPSSmoother
+from skrbf.surface import LocalTPSSmoother, _local
 
 
 def _sphere(n, noise, seed):
@@ -258,3 +258,14 @@ def test_transform_refits_the_fits_of_fit():
     np.testing.assert_allclose(sm.transform(noisy), sm.smoothed_points_, rtol=0, atol=1e-12)
     # again from the kept fits: the same values
     np.testing.assert_array_equal(sm.transform(noisy[::-1]), sm.transform(noisy)[::-1])
+
+
+def test_fits_without_normals_give_the_same_residuals(sphere_fit):
+    # what the outlier scores need, without the gradients: the same bits
+    _, _, sm = sphere_fit
+    frames, sel, X = sm._pass.frames, sm._pass.selection, sm._data_scaled
+    full = _local._fit_heights(frames, sel, X, 500)
+    lean = _local._fit_heights(frames, sel, X, 500, normals=False)
+    assert lean.normals is None and full.normals is not None
+    for name in ("smoothed", "loo", "neighbor"):
+        np.testing.assert_array_equal(getattr(lean, name), getattr(full, name))
