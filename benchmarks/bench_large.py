@@ -890,6 +890,28 @@ def _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states):
         print(f"#   skrbf {c.upper()}: {spread(errs)}", flush=True)
 
 
+def paired_standard_error(diff, data_seeds, states):
+    """Per-data-set means of paired differences and the standard error of their mean.
+
+    ``diff`` holds ``data_seeds * states`` differences, data set by data set.
+    The states of one data set share its data (their differences are not
+    independent), so the standard error is over the ``data_seeds`` means,
+    ``std(ddof=1) / sqrt(data_seeds)`` (NaN for one data set), not over all
+    pairs.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> diff = np.array([1.0, 3.0, 5.0, 7.0])  # two data sets x two states
+    >>> means, se = paired_standard_error(diff, 2, 2)
+    >>> means.tolist(), float(se)
+    ([2.0, 6.0], 2.0)
+    """
+    per_data = np.asarray(diff, dtype=float).reshape(data_seeds, states).mean(axis=1)
+    se = per_data.std(ddof=1) / np.sqrt(data_seeds) if data_seeds > 1 else float("nan")
+    return per_data, se
+
+
 def _versus_data_seeds(peer, n, G, truth, k, bins, criteria, params, states, data_seeds):
     """True RMSE over ``data_seeds`` data sets x ``states`` random_state (not timed).
 
@@ -899,8 +921,9 @@ def _versus_data_seeds(peer, n, G, truth, k, bins, criteria, params, states, dat
     (:func:`franke_data` with seeds 0 .. data_seeds-1) vary too: for each
     data set and seed, verde at its oracle damping (chosen with the truth)
     and skrbf with rho by each criterion; then the means, ranges and the
-    mean paired difference skrbf - verde with its standard error (negative:
-    skrbf more accurate).
+    mean paired difference skrbf - verde (negative: skrbf more accurate)
+    with its standard error over the data sets (the mean over the seeds of
+    each data set first: the seeds of one data set are not independent).
     """
     from skrbf import ThinPlateSplineCV
 
@@ -929,10 +952,13 @@ def _versus_data_seeds(peer, n, G, truth, k, bins, criteria, params, states, dat
     for c, v in errs.items():
         e = np.array(v)
         diff = e - peer_e
-        se = diff.std(ddof=1) / np.sqrt(diff.size) if diff.size > 1 else float("nan")
+        per_data, se = paired_standard_error(diff, data_seeds, states)
+        better = f"{int((diff < 0).sum())} of {diff.size} pairs"
+        better_data = f"{int((per_data < 0).sum())} of {data_seeds} data sets"
         print(f"#   skrbf {c.upper()}: mean {e.mean():.5f} [{e.min():.5f}, {e.max():.5f}]; "
-              f"paired skrbf - peer {diff.mean():+.5f} (standard error {se:.5f}), "
-              f"skrbf better in {int((diff < 0).sum())} of {diff.size}")  # fmt: skip
+              f"paired skrbf - peer {diff.mean():+.5f} (standard error {se:.5f} over the "
+              f"{data_seeds} data sets' means), skrbf better in {better}, "
+              f"{better_data}")  # fmt: skip
 
 
 def _mirror_centres(Xs, n_centres, rng):

@@ -307,7 +307,8 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         Number of bootstrap sets used (0 when none).
     point_errors_ : ndarray of shape (n_samples, n_rhos)
         Mean out-of-bag loss of each point for each rho (when bootstrap
-        fits were made).
+        fits were made); the samples of positive weight only, in their
+        order (a zero weight removes the sample).
     effective_dof_ : float
         ``trace(H)`` of the all-data fit at ``rho_`` (as fields reports it).
     noise_std_ : float or ndarray of shape (n_targets,)
