@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from skrbf.cli import main
-from skrbf.surface import read_point_cloud, write_point_cloud
+from skrbf.surface import LocalTPSSmoother, read_point_cloud, write_point_cloud
 
 
 def cli_env():
@@ -176,7 +176,8 @@ def test_smooth_xyz_to_ply(tmp_path, capsys):
     out = capsys.readouterr().out
     smoothed = read_point_cloud(dst)
     assert smoothed.shape == (300, 3)
-    assert f"Smoothed 300 points from {src} with k = 15" in out
+    ref = LocalTPSSmoother(n_neighbors=15, n_bootstraps=5, random_state=0).fit(noisy)
+    assert f"Smoothed 300 points from {src} with k = {_k_said(ref, 15)}, pooled" in out
     assert f"wrote {dst}" in out
     # the reported displacement is that of the written points
     moved = np.linalg.norm(smoothed - read_point_cloud(src), axis=1)
@@ -543,6 +544,14 @@ def _xyz(folder, points):
     return path
 
 
+def _k_said(smoother, asked):
+    """The summary's neighborhood size for a fitted smoother and the asked --neighbors."""
+    said = f"{smoother.n_neighbors_}, blended" if smoother.blend_ else f"{smoother.n_neighbors_}"
+    if smoother.n_neighbors_ != asked:
+        said += f" (chosen; --neighbors {asked})"
+    return said
+
+
 @pytest.mark.parametrize("blend", ["no", "auto"])
 def test_smooth_summary_gives_the_neighborhood_size_used(tmp_path, capsys, blend):
     from skrbf.surface import LocalTPSSmoother
@@ -553,9 +562,7 @@ def test_smooth_summary_gives_the_neighborhood_size_used(tmp_path, capsys, blend
     assert main(["smooth", str(src), str(dst), "--neighbors", "20", "--blend", blend]) == 0
     out = capsys.readouterr().out
     ref = LocalTPSSmoother(20, blend=blend == "auto" and "auto", random_state=0).fit(noisy)
-    said = f"{ref.n_neighbors_}, blended" if ref.blend_ else f"{ref.n_neighbors_}"
-    if ref.n_neighbors_ != 20:
-        said += " (chosen; --neighbors 20)"
+    said = _k_said(ref, 20)
     assert f"Smoothed 150 points from {src} with k = {said}, pooled" in out
     if blend == "auto":  # this cloud's noise is low: the blended branch, fewer neighbors
         assert said == "12, blended (chosen; --neighbors 20)"
