@@ -5,8 +5,9 @@ h, the clean bunny's mean nearest-neighbor distance): the mean distance of
 the smoothed points to the clean mesh surface as a ratio to the noisy
 input's (lower is better), and the wall time, for
 
-- skrbf's LocalTPSSmoother with (degree, rho) chosen automatically (no
-  ground truth), for each criterion, and with ``degree="average"``;
+- skrbf's LocalTPSSmoother with ``blend=False`` (the default before
+  ``blend="bands"``) and (degree, rho) chosen automatically (no ground
+  truth), for each criterion, and with ``degree="average"``;
 - CGAL's ``jet_smooth_point_set`` with k = 50 (if the ``cgal`` package is
   installed);
 - a local plane (PCA) projection with k = 50;
@@ -22,10 +23,10 @@ input's (lower is better), and the wall time, for
   first pass's noise estimate chooses ``blend30_auto``'s setting at most
   0.75 spacings, the default above); ``blend_held_out``: ``blend="held_out"``
   (the same two settings, the one nearer 10% held-out points kept);
-  ``blend_bands``: ``blend="bands"`` (at most 0.75 spacings of estimated
-  noise ``blend=True, blend_power="auto"`` with 30 or 50 neighbours by the
-  blended criterion, up to 1.1 spacings ``blend="held_out"``'s choice,
-  above ``blend=False``).
+  ``blend_bands``: ``blend="bands"``, the default (at most 0.75 spacings
+  of estimated noise ``blend=True, blend_power="auto"`` with 30 or 50
+  neighbours by the blended criterion, up to 1.1 spacings
+  ``blend="held_out"``'s choice, above ``blend=False``).
 
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]
 [--methods auto_bootstrap_loo,auto_loo,average,fixed,blend,jet,plane]``
@@ -119,17 +120,19 @@ def main(argv=None):
     V, F = bunny.vertices, bunny.faces
     levels = [float(v) for v in args.levels.split(",")]
     methods = {
-        f"skrbf auto ({c})": (lambda P, c=c: LocalTPSSmoother(50, criterion=c, random_state=0))
+        f"skrbf auto ({c})": (
+            lambda P, c=c: LocalTPSSmoother(50, criterion=c, blend=False, random_state=0)
+        )
         for c in args.criteria.split(",")
         if f"auto_{c}" in chosen
     }
     if "average" in chosen:
         methods["skrbf degree='average' (loo)"] = lambda P: LocalTPSSmoother(
-            50, degree="average", random_state=0
+            50, degree="average", blend=False, random_state=0
         )
     if "fixed" in chosen:
         methods["skrbf fixed degree 2, rho 3"] = lambda P: LocalTPSSmoother(
-            50, rhos=[3.0], degree=2, criterion="loo", n_passes=1, random_state=0
+            50, rhos=[3.0], degree=2, criterion="loo", n_passes=1, blend=False, random_state=0
         )
     if "blend" in chosen:
         methods["skrbf blend=True (loo)"] = lambda P: LocalTPSSmoother(

@@ -8,7 +8,9 @@ vertex-distance ratio and wall time of each, with what the variant chose.
 
 Variants (``--variants``, comma-separated):
 
-- ``default``: ``LocalTPSSmoother(random_state=0)``;
+- ``default``: ``LocalTPSSmoother(blend=False, random_state=0)``, the
+  default before ``blend="bands"`` (the default since: the ``bands``
+  variant);
 - ``blend``: ``blend=True`` (partition-of-unity blending of every local fit
   over its members, rho and degree chosen by the blended output's exact
   leave-one-out error);

@@ -1260,7 +1260,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     store_curves : bool, default=False
         Keep the per-point criterion curves of ``"local"`` selection in
         ``curves_``.
-    blend : bool, "auto", "held_out" or "bands", default=False
+    blend : bool, "auto", "held_out" or "bands", default="bands"
         Instead of projecting each point onto its own fit, evaluate every
         local fit at all of its members and combine the estimates of each
         point with partition-of-unity weights (``(1 - q**2)**2``, ``q`` the
@@ -1295,17 +1295,26 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         fitted to all points; ``blend_``, ``n_neighbors_`` and ``blend_scores_`` say which
         and why. Costs the two fits to 90% and the chosen one. Not with
         ``neighbor_sizes`` nor ``degree="average"``.
-        ``"bands"`` (new in this version) uses each of these where it was
-        measured to be right, by the noise estimate of ``blend=False``'s
-        first pass (as ``"auto"``) over the mean nearest-neighbor distance:
-        at most 0.75, ``blend=True, blend_power="auto"`` with
+        ``"bands"`` (the default since this version; ``blend=False``
+        before) uses each of these where it was measured to be right, by
+        the noise estimate of ``blend=False``'s first pass (as ``"auto"``)
+        over the mean nearest-neighbor distance: at most 0.75,
+        ``blend=True, blend_power="auto"`` with
         ``neighbor_sizes=(round(0.6 * n_neighbors), n_neighbors)`` (the
         size with the smaller blended criterion); above 0.75 and at most
         1.1 (the threshold of ``refine="auto"``), ``"held_out"``'s choice;
         above 1.1, ``blend=False``. ``blend_band_`` says which
         (:mod:`skrbf.surface._blend_bands`). Costs a fit per size in the
-        low band and ``"held_out"``'s three in the middle one. Not with
-        ``neighbor_sizes`` nor ``degree="average"``.
+        low band and ``"held_out"``'s three in the middle one (about four
+        times ``blend=False``'s CPU time there; the same in the high band).
+        With settings that no blended smoothing serves (``neighbor_sizes``,
+        ``degree="average"``, ``selection="local"``, a criterion other
+        than ``"loo"``, or ``degree=2`` with fewer than 16 neighbors, which
+        ``"auto"`` and ``"held_out"`` refuse) it smooths as
+        ``blend=False``, without ``blend_band_``. It is the most accurate
+        of the four on the benchmark clouds (surface-distance ratio), but
+        at 0.5 to 1 noise spacings its outlier mask detects fewer outliers
+        than ``blend=False``'s (:ref:`surface_benchmark`).
     blend_power : float, array-like of float or "auto", default=2.0
         With ``blend``, the partition-of-unity weights are ``(1 -
         q**2)**p`` (``p`` positive): smaller powers weigh the fits that hold
@@ -1461,8 +1470,9 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         otherwise. In the blended branch ``noise_estimate_`` is the blended
         smoother's own.
     blend_band_ : {"low", "middle", "high"}
-        Only with ``blend="bands"``: the band of ``gate_noise_estimate_``
-        that decided the smoothing (see ``blend``).
+        Only with ``blend="bands"`` (the default) where it can blend: the
+        band of ``gate_noise_estimate_`` that decided the smoothing (see
+        ``blend``).
     blend_scores_ : dict of bool to float
         Only with ``blend="held_out"`` (and ``"bands"`` in its middle
         band): the held-out error of the
@@ -1546,7 +1556,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         refine="auto",
         scale_rho_by_size=True,
         store_curves=False,
-        blend=False,
+        blend="bands",
         blend_power=2.0,
         neighbor_sizes=None,
         neighbor_selection="criterion",
@@ -1721,6 +1731,10 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         defer = self.__dict__.pop("_defer_final", False)
         self.__dict__.pop("_finish_fit", None)  # of an earlier deferred fit
         self._check_blend_settings()
+        if self.blend == "bands" and not self._bands_can_blend():
+            # settings no blended smoothing serves: the default smooths as blend=False
+            self._adopt(clone(self).set_params(blend=False).fit(points))
+            return self
         gate = self.blend in ("auto", "bands")  # both decide from blend=False's first pass
         if self.blend == "held_out":
             return self._fit_blend_held_out(self._check_points(points, fitting=True))
@@ -1880,12 +1894,14 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     def _check_blend_settings(self):
         """The settings ``blend`` cannot serve (for ``True``, ``"auto"`` and ``"held_out"``).
 
-        The two that choose between ``blend=True`` and ``False`` do not take
+        The modes that choose between ``blend=True`` and ``False`` do not take
         ``neighbor_sizes`` nor ``degree="average"``, and their blended
         candidate's :func:`_auto_blend_neighbors` must suit ``degree=2``;
         blending needs ``selection="pooled"`` and ``criterion="loo"``.
+        ``blend="bands"`` (the default) is not checked: with these settings
+        it smooths as ``blend=False`` (:meth:`_bands_can_blend`).
         """
-        if self.blend is False:
+        if self.blend is False or self.blend == "bands":
             return
         choosing = isinstance(self.blend, str)
         if choosing and (self.neighbor_sizes is not None or self.degree == "average"):
@@ -1910,6 +1926,14 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                 "error: it needs selection='pooled' and criterion='loo'; got "
                 f"selection={self.selection!r}, criterion={self.criterion!r}."
             )
+
+    def _bands_can_blend(self):
+        """Whether ``blend="bands"`` can blend with these settings (those of ``"auto"``)."""
+        try:
+            clone(self).set_params(blend="auto")._check_blend_settings()
+        except ValueError:
+            return False
+        return True
 
     def _adopt(self, fitted):
         """Take the fitted attributes of ``fitted``, a fitted clone, as this smoother's own."""
@@ -2095,7 +2119,8 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         Each point is expressed in the frame of its nearest point of the
         fitted cloud and moved along that frame's normal onto its height
         field, so ``transform`` of the fitted points gives
-        ``smoothed_points_`` (without ``blend``).
+        ``smoothed_points_`` where the kept smoothing does not blend
+        (``blend_`` false).
 
         Parameters
         ----------

@@ -37,7 +37,7 @@ def test_band_sizes():
 def test_low_band_is_the_blended_size_choice(low, low_fit, same_fit):
     sm = low_fit
     assert sm.blend_band_ == "low" and sm.blend_ is True
-    plain = LocalTPSSmoother(30, n_select=200, n_passes=1, random_state=0).fit(low)
+    plain = LocalTPSSmoother(30, n_select=200, n_passes=1, random_state=0, blend=False).fit(low)
     assert sm.gate_noise_estimate_ == plain.noise_estimate_
     assert sm.gate_noise_estimate_ <= _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(low)
     explicit = LocalTPSSmoother(
@@ -75,7 +75,7 @@ def test_high_band_is_blend_false(monkeypatch, low, same_fit):
     monkeypatch.setattr(_local, "_PLANES_NOISE_TO_SPACING", 0.0)
     sm = _bands().fit(low)
     assert sm.blend_band_ == "high" and sm.blend_ is False
-    plain = LocalTPSSmoother(30, n_select=200, random_state=0).fit(low)
+    plain = LocalTPSSmoother(30, n_select=200, random_state=0, blend=False).fit(low)
     same_fit(sm, plain)
     assert sm.gate_noise_estimate_ == plain.pass_scores_[0] * np.sqrt(np.pi / 2)
     np.testing.assert_array_equal(sm.transform(low[:20]), plain.transform(low[:20]))
@@ -86,6 +86,29 @@ def test_a_refit_in_another_mode_drops_the_band(low, low_fit):
     assert hasattr(sm, "blend_band_")
     sm.set_params(blend=False).fit(low)
     assert not hasattr(sm, "blend_band_") and not hasattr(sm, "neighbor_scores_")
+
+
+@pytest.mark.parametrize(
+    "params",
+    [
+        {"selection": "local"},
+        {"criterion": "gcv"},
+        {"degree": "average"},
+        {"neighbor_sizes": (20, 30)},
+        {"degree": 2, "n_neighbors": 15},
+    ],
+)
+def test_settings_no_blend_serves_smooth_as_blend_false(low, params, same_fit):
+    # the default takes every setting: where blend="auto" and "held_out" refuse,
+    # it is blend=False
+    small = low[:300]
+    extra = {"n_neighbors": 20, "n_select": 100, "random_state": 0, **params}
+    sm = LocalTPSSmoother(**extra).fit(small)
+    assert sm.get_params()["blend"] == "bands"
+    plain = LocalTPSSmoother(blend=False, **extra).fit(small)
+    same_fit(sm, plain)
+    assert sm.blend_ is False and sm.gate_noise_estimate_ is None
+    assert not hasattr(sm, "blend_band_")
 
 
 def test_fit_band_names_a_bad_band(low):

@@ -149,9 +149,10 @@ def test_normals_and_outliers_on_both_branches(request, which):
         ({"degree": 2, "n_neighbors": 15}, "n_neighbors >= 16"),
     ],
 )
-@pytest.mark.parametrize("blend", ["held_out", "auto", "bands"])
+@pytest.mark.parametrize("blend", ["held_out", "auto"])
 def test_unsupported_settings_are_named(cap, params, match, blend):
-    # the modes that choose between blend=False and True refuse alike
+    # the modes that choose between blend=False and True refuse alike (the
+    # default, blend="bands", smooths as blend=False instead: test_blend_bands)
     with pytest.raises(ValueError, match=match):
         LocalTPSSmoother(blend=blend, **params).fit(cap[1])
 
