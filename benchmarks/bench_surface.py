@@ -24,8 +24,9 @@ input's (lower is better), and the wall time, for
   0.75 spacings, the default above); ``blend_held_out``: ``blend="held_out"``
   (the same two settings, the one nearer 10% held-out points kept);
   ``blend_bands``: ``blend="bands"``, the default (at most 0.75 spacings
-  of estimated noise ``blend=True, blend_power="auto"`` with 30 or 50
-  neighbours by the blended criterion, up to 1.1 spacings
+  of estimated noise ``blend=True, blend_power="auto"`` with 30, 50 or
+  (when 50 beat 30) 100 neighbours by the blended criterion, up to 1.1
+  spacings
   ``blend="held_out"``'s choice, above ``blend=False``).
 
 Run: ``python benchmarks/bench_surface.py [--levels 0.25,0.5,1,2]

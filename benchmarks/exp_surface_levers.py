@@ -42,7 +42,8 @@ Variants (``--variants``, comma-separated):
 - ``bands``: ``LocalTPSSmoother(blend="bands")``: the first pass of
   ``blend=False`` estimates the noise; at most 0.75 point spacings,
   ``blend=True, blend_power="auto"`` with 30 or 50 neighbors (the smaller
-  blended criterion), above it and at most 1.1 spacings
+  blended criterion; when 50, also 100, kept if smaller still), above it
+  and at most 1.1 spacings
   ``blend="held_out"``'s choice, above ``blend=False``; printed: the band,
   the gate's noise estimate over the spacing, the sizes' criteria or the
   held-out errors, the CPU seconds;

@@ -1301,12 +1301,16 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         over the mean nearest-neighbor distance: at most 0.75,
         ``blend=True, blend_power="auto"`` with
         ``neighbor_sizes=(round(0.6 * n_neighbors), n_neighbors)`` (the
-        size with the smaller blended criterion); above 0.75 and at most
+        size with the smaller blended criterion; when that is
+        ``n_neighbors``, ``2 * n_neighbors`` is fitted too and kept if its
+        criterion is smaller still); above 0.75 and at most
         1.1 (the threshold of ``refine="auto"``), ``"held_out"``'s choice;
         above 1.1, ``blend=False``. ``blend_band_`` says which
         (:mod:`skrbf.surface._blend_bands`). Costs a fit per size in the
-        low band and ``"held_out"``'s three in the middle one (about four
-        times ``blend=False``'s CPU time there; the same in the high band).
+        low band (the doubled size about four times the cost of
+        ``n_neighbors``) and ``"held_out"``'s three in the middle one
+        (about four times ``blend=False``'s CPU time; the same in the high
+        band).
         With settings that no blended smoothing serves (``neighbor_sizes``,
         ``degree="average"``, ``selection="local"``, a criterion other
         than ``"loo"``, or ``degree=2`` with fewer than 16 neighbors, which

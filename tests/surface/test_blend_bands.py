@@ -8,8 +8,8 @@ import pytest
 
 from skrbf._core._spacing import mean_nn_distance
 from skrbf.datasets import add_noise, make_surface_cloud
-from skrbf.surface import LocalTPSSmoother, _local
-from skrbf.surface._blend_bands import band_sizes, fit_band
+from skrbf.surface import LocalTPSSmoother, _blend_bands, _local
+from skrbf.surface._blend_bands import band_sizes, fit_band, grown_size
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +19,8 @@ def low():
 
 
 def _bands(**params):
-    return LocalTPSSmoother(blend="bands", n_neighbors=30, n_select=200, random_state=0, **params)
+    settings = {"n_neighbors": 30, "n_select": 200, "random_state": 0, **params}
+    return LocalTPSSmoother(blend="bands", **settings)
 
 
 @pytest.fixture(scope="module")
@@ -32,28 +33,54 @@ def test_band_sizes():
     assert band_sizes(30) == (18, 30)
     assert band_sizes(5) == (4, 5)
     assert band_sizes(4) == (4,)
+    assert grown_size(50) == 100
+
+
+def _explicit(sizes, X, same_fit, sm, n_select=200):
+    """``sm`` is the fit of ``blend=True, blend_power="auto"`` with ``neighbor_sizes=sizes``."""
+    explicit = LocalTPSSmoother(
+        30, blend=True, blend_power="auto", neighbor_sizes=sizes, n_select=n_select, random_state=0
+    ).fit(X)
+    same_fit(sm, explicit)
+    assert sm.neighbor_scores_ == explicit.neighbor_scores_
+    assert sm.n_neighbors_ == explicit.n_neighbors_
+    # the size with the smallest blended criterion
+    assert sm.n_neighbors_ == min(sm.neighbor_scores_, key=sm.neighbor_scores_.get)
+    assert sm.blend_band_ == "low" and sm.blend_ is True
+    assert not hasattr(sm, "blend_scores_")
 
 
 def test_low_band_is_the_blended_size_choice(low, low_fit, same_fit):
+    # 30 neighbors beat 18 on this sphere, so 60 were tried too, and kept
     sm = low_fit
-    assert sm.blend_band_ == "low" and sm.blend_ is True
     plain = LocalTPSSmoother(30, n_select=200, n_passes=1, random_state=0, blend=False).fit(low)
     assert sm.gate_noise_estimate_ == plain.noise_estimate_
     assert sm.gate_noise_estimate_ <= _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(low)
-    explicit = LocalTPSSmoother(
-        30,
-        blend=True,
-        blend_power="auto",
-        neighbor_sizes=(18, 30),
-        n_select=200,
-        random_state=0,
-    ).fit(low)
-    same_fit(sm, explicit)
-    assert sm.neighbor_scores_ == explicit.neighbor_scores_
-    assert set(sm.neighbor_scores_) == {18, 30}
-    # the size with the smaller blended criterion
-    assert sm.n_neighbors_ == min(sm.neighbor_scores_, key=sm.neighbor_scores_.get)
-    assert not hasattr(sm, "blend_scores_")
+    assert set(sm.neighbor_scores_) == {18, 30, 60} and sm.n_neighbors_ == 60
+    _explicit((18, 30, 60), low, same_fit, sm)
+
+
+@pytest.mark.parametrize(
+    ("kind", "tried", "kept"), [("torus", (18, 30, 60), 30), ("cap", (18, 30), 18)]
+)
+def test_the_grown_size_only_after_n_neighbors_won(kind, tried, kept, same_fit):
+    # the torus: 30 beat 18, 60 tried and lost (the fit is that of the two
+    # sizes); the cap: 18 won, 60 not tried
+    X = add_noise(make_surface_cloud(kind, 600, random_state=0).points, 0.25, random_state=1)
+    sm = _bands(n_select=100).fit(X)
+    assert tuple(sm.neighbor_scores_) == tried and sm.n_neighbors_ == kept
+    scores = dict(sm.neighbor_scores_)
+    assert scores.pop(60, np.inf) > scores[30]
+    sm.neighbor_scores_ = scores  # 60's set aside: the explicit fit compares 18 and 30
+    _explicit((18, 30), X, same_fit, sm, n_select=100)
+
+
+def test_no_grown_size_beyond_the_distinct_points(monkeypatch, low):
+    # 30 beat 18 on the sphere (above), but a grown size above its 600
+    # distinct points is not tried
+    monkeypatch.setattr(_blend_bands, "grown_size", lambda k: 601)
+    sm = _bands().fit(np.repeat(low, 2, axis=0))
+    assert tuple(sm.neighbor_scores_) == (18, 30) and sm.n_neighbors_ == 30
 
 
 def test_middle_band_is_blend_held_out(monkeypatch, low, same_fit):

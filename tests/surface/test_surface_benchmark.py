@@ -124,9 +124,9 @@ def test_lever_experiment_variants():
 
 
 def test_bands_variant_prints_the_band_and_its_scores():
-    # a 1,000-point torus at 0.25 h: the low band, the two sizes' criteria
+    # an 800-point torus at 0.25 h: the low band, the two sizes' criteria
     lines = []
-    levers.run_variant(_torus(level=0.25), "bands", [], {"n_select": 200}, out=_collect(lines))
+    levers.run_variant(_torus(800, level=0.25), "bands", [], {"n_select": 200}, out=_collect(lines))
     (line,) = lines
     assert line.split()[3] == "bands"
     assert "band low (30: " in line and " 50: " in line
