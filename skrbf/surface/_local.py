@@ -1129,6 +1129,17 @@ def _heights_at(local, coef, poly, degree, uv):
 
 
 # --------------------------------------------------------------- estimator
+def _first_pass_outliers(frames, selection, data_points, chunk_size):
+    """Outlier scores of the unblended fits of ``selection`` (``blend="bands"``' first pass).
+
+    The blended sizes the low and middle bands may keep, ``round(0.6 *
+    n_neighbors)`` neighbors, let an outlier pull its own fits more (and
+    score lower) than the ``n_neighbors`` of the first pass.
+    """
+    heights = _fit_heights(frames, selection, data_points, chunk_size, blend=False)
+    return _outlier_scores(frames, heights.loo, heights.neighbor, chunk_size)
+
+
 def _gate_stop(stop, spacing, criterion):
     """``blend="auto"``'s first-pass ``stop`` (:func:`_select_pooled`).
 
@@ -1315,10 +1326,10 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         ``degree="average"``, ``selection="local"``, a criterion other
         than ``"loo"``, or ``degree=2`` with fewer than 16 neighbors, which
         ``"auto"`` and ``"held_out"`` refuse) it smooths as
-        ``blend=False``, without ``blend_band_``. It is the most accurate
-        of the four on the benchmark clouds (surface-distance ratio), but
-        at 0.5 to 1 noise spacings its outlier mask detects fewer outliers
-        than ``blend=False``'s (:ref:`surface_benchmark`).
+        ``blend=False``, without ``blend_band_``. In the low and middle
+        bands ``outlier_score_`` is that of the first pass's unblended fits
+        (see there). It is the most accurate of the four on the benchmark
+        clouds (surface-distance ratio; :ref:`surface_benchmark`).
     blend_power : float, array-like of float or "auto", default=2.0
         With ``blend``, the partition-of-unity weights are ``(1 -
         q**2)**p`` (``p`` positive): smaller powers weigh the fits that hold
@@ -1400,7 +1411,10 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         residual in its own fit (along its frame normal), and its height
         over the fit of its nearest neighbor (whose frame a far outlier
         does not tilt). Statistical outlier removal keeps the points whose
-        score is small.
+        score is small. With ``blend="bands"`` (the default) in its low and
+        middle bands, the scores are computed from the unblended fits of
+        the first pass with ``n_neighbors`` neighbors, whatever the
+        smoothing chose (its smaller blended fits let an outlier pull them).
     outlier_mask_ : ndarray of bool, of shape (n_points,)
         ``outlier_score_ > outlier_threshold``. ``fit_transform`` still
         returns every row: drop outliers with
@@ -1784,13 +1798,21 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                 low = gate and noise <= _AUTO_NOISE_TO_SPACING * spacing
                 middle = self.blend == "bands" and noise <= _PLANES_NOISE_TO_SPACING * spacing
                 if low or middle:
+                    bands = self.blend == "bands"
+                    # blend="bands": the outlier scores of this pass's unblended fits
+                    outliers = (
+                        _first_pass_outliers(frames, sel, Xs, self.chunk_size)[row_of]
+                        if bands
+                        else None
+                    )
                     # the branch starts afresh, but for these frames of the points
                     token = _GATE_FRAMES.set((Xs, frames))
                     frames = sel = None
                     try:
-                        if low:
-                            return self._fit_blended_branch(X, noise * unit)
-                        return self._fit_band(X, noise * unit, "middle")
+                        if bands:
+                            band = "low" if low else "middle"
+                            return self._fit_band(X, noise * unit, band, outliers)
+                        return self._fit_blended_branch(X, noise * unit)
                     finally:
                         _GATE_FRAMES.reset(token)
                 refine = _refine_mode(self.refine, noise, spacing, blend)
@@ -1952,8 +1974,6 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         the same result as that smoother) fitted to ``X``; its fitted
         attributes become this smoother's.
         """
-        if self.blend == "bands":
-            return self._fit_band(X, gate_noise, "low")
         k = _auto_blend_neighbors(self.n_neighbors)
         self._log(f"noise estimate {gate_noise:.4g} at most the threshold: blend with k={k}")
         sub = clone(self).set_params(blend=True, n_neighbors=k, blend_power=_AUTO_BLEND_POWER)
@@ -1961,11 +1981,17 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         self.gate_noise_estimate_ = gate_noise
         return self
 
-    def _fit_band(self, X, gate_noise, band):
-        """``blend="bands"`` in its low or middle band (:func:`~._blend_bands.fit_band`)."""
+    def _fit_band(self, X, gate_noise, band, outliers):
+        """``blend="bands"`` in its low or middle band (:func:`~._blend_bands.fit_band`).
+
+        ``outliers``: the outlier scores of the first pass's unblended fits
+        (per row of ``X``), kept as ``outlier_score_``.
+        """
         self._log(f"noise estimate {gate_noise:.4g}: blend='bands' in its {band} band")
         fitted, scores = fit_band(self, X, band)
         self._adopt(fitted)
+        self.outlier_score_ = outliers
+        self.outlier_mask_ = outliers > self.outlier_threshold
         if band == "middle":
             self.blend_scores_ = scores
         self.gate_noise_estimate_ = gate_noise

@@ -36,12 +36,26 @@ def test_band_sizes():
     assert grown_size(50) == 100
 
 
+def _first_pass(X, n_select=200):
+    """The first pass of ``blend="bands"``: ``blend=False`` with one pass."""
+    return LocalTPSSmoother(30, n_select=n_select, n_passes=1, random_state=0, blend=False).fit(X)
+
+
+def _same_but_outliers(same_fit, sm, other, first_pass):
+    """``sm`` made ``other``'s fit, but its outlier scores are ``first_pass``'s."""
+    moved = copy.copy(sm)
+    moved.outlier_score_, moved.outlier_mask_ = other.outlier_score_, other.outlier_mask_
+    same_fit(moved, other)
+    np.testing.assert_array_equal(sm.outlier_score_, first_pass.outlier_score_)
+    np.testing.assert_array_equal(sm.outlier_mask_, first_pass.outlier_mask_)
+
+
 def _explicit(sizes, X, same_fit, sm, n_select=200):
     """``sm`` is the fit of ``blend=True, blend_power="auto"`` with ``neighbor_sizes=sizes``."""
     explicit = LocalTPSSmoother(
         30, blend=True, blend_power="auto", neighbor_sizes=sizes, n_select=n_select, random_state=0
     ).fit(X)
-    same_fit(sm, explicit)
+    _same_but_outliers(same_fit, sm, explicit, _first_pass(X, n_select))
     assert sm.neighbor_scores_ == explicit.neighbor_scores_
     assert sm.n_neighbors_ == explicit.n_neighbors_
     # the size with the smallest blended criterion
@@ -53,7 +67,7 @@ def _explicit(sizes, X, same_fit, sm, n_select=200):
 def test_low_band_is_the_blended_size_choice(low, low_fit, same_fit):
     # 30 neighbors beat 18 on this sphere, so 60 were tried too, and kept
     sm = low_fit
-    plain = LocalTPSSmoother(30, n_select=200, n_passes=1, random_state=0, blend=False).fit(low)
+    plain = _first_pass(low)
     assert sm.gate_noise_estimate_ == plain.noise_estimate_
     assert sm.gate_noise_estimate_ <= _local._AUTO_NOISE_TO_SPACING * mean_nn_distance(low)
     assert set(sm.neighbor_scores_) == {18, 30, 60} and sm.n_neighbors_ == 60
@@ -91,7 +105,7 @@ def test_middle_band_is_blend_held_out(monkeypatch, low, same_fit):
     assert sm.gate_noise_estimate_ <= _local._PLANES_NOISE_TO_SPACING * mean_nn_distance(low)
     held = LocalTPSSmoother(blend="held_out", n_neighbors=30, n_select=200, random_state=0)
     held.fit(low)
-    same_fit(sm, held)
+    _same_but_outliers(same_fit, sm, held, _first_pass(low))
     assert sm.blend_scores_ == held.blend_scores_
     assert sm.blend_ == (held.blend_scores_[True] < held.blend_scores_[False])
     assert not hasattr(sm, "neighbor_scores_")
