@@ -6,10 +6,13 @@ optional packages are installed.
 """
 
 import sys
+from functools import partial
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from skrbf.surface import LocalTPSSmoother
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
 if not (BENCHMARKS / "_surface_peers.py").is_file():  # an installed package without benchmarks
@@ -74,7 +77,9 @@ def _collect(lines):
     return out
 
 
-def test_run_without_peers_then_the_saved_output_gives_the_table():
+def test_run_without_peers_then_the_saved_output_gives_the_table(monkeypatch):
+    # the runner, not the smoothing: its skrbf rows by the (faster) unblended smoother
+    monkeypatch.setattr(sp, "LocalTPSSmoother", partial(LocalTPSSmoother, blend=False))
     assert sp.available("surely_not_an_installed_module_xyz") is None
     assert sp.available("numpy") == np.__version__
     lines = []
