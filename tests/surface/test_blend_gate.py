@@ -10,7 +10,7 @@ from sklearn.base import clone
 
 from skrbf._core._spacing import mean_nn_distance
 from skrbf.datasets import add_noise, make_surface_cloud
-from skrbf.surface import LocalTPSSmoother, _local
+from skrbf.surface import LocalTPSSmoother, _blend_bands, _local
 
 
 def _sphere(level, n=600):
@@ -123,6 +123,7 @@ def test_a_branch_takes_the_gates_frames_of_the_same_points(low, monkeypatch, sa
         return build_frames(frame_points, data_points, k, **kwargs)
 
     monkeypatch.setattr(_local, "build_frames", spy)
+    monkeypatch.setattr(_blend_bands, "grown_size", lambda k: 10**9)  # only 12 and 20
     params = dict(n_neighbors=20, n_select=150, n_passes=1, random_state=0)
     bands = LocalTPSSmoother(blend="bands", **params).fit(low)
     assert bands.blend_band_ == "low"
@@ -132,7 +133,11 @@ def test_a_branch_takes_the_gates_frames_of_the_same_points(low, monkeypatch, sa
         blend=True, blend_power="auto", neighbor_sizes=(12, 20), **params
     ).fit(low)
     assert built == [12, 20]  # no gate: its own frames
-    same_fit(bands, explicit)
+    # the same fit, but for the outlier scores (bands': the gate's unblended fits)
+    moved = clone(bands)
+    moved.__dict__.update(vars(bands))
+    moved.outlier_score_, moved.outlier_mask_ = explicit.outlier_score_, explicit.outlier_mask_
+    same_fit(moved, explicit)
     assert bands.neighbor_scores_ == explicit.neighbor_scores_
     # the frames taken are those built, blend totals included
     X = explicit._data_scaled
