@@ -1136,7 +1136,7 @@ def _first_pass_outliers(frames, selection, data_points, chunk_size):
     n_neighbors)`` neighbors, let an outlier pull its own fits more (and
     score lower) than the ``n_neighbors`` of the first pass.
     """
-    heights = _fit_heights(frames, selection, data_points, chunk_size, blend=False)
+    heights = _fit_heights(frames, selection, data_points, chunk_size, blend=False, normals=False)
     return _outlier_scores(frames, heights.loo, heights.neighbor, chunk_size)
 
 
