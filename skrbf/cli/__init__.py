@@ -654,8 +654,9 @@ def _build_parser():
         help="yes: combine every local fit's estimates at all its points with "
         "partition-of-unity weights; no: project each point on its own fit; or one of "
         "LocalTPSSmoother's blend modes, which decide between the two from the data (auto: "
-        "the estimated noise, held_out: held-out points; checked by the smoother, so the "
-        "CLI offers every mode it has) (default: the smoother's default)",
+        "the estimated noise, held_out: held-out points, bands: by the noise, each where "
+        "it was measured best; checked by the smoother, so the CLI offers every mode it "
+        "has) (default: the smoother's default, bands)",
     )
     smooth.add_argument(
         "--normals",

@@ -160,3 +160,13 @@ def test_help_exits_zero(capsys):
         main(["paper", "--help"])
     assert exc.value.code == 0
     assert "--bootstraps B" in capsys.readouterr().out
+
+
+def test_smooth_help_names_the_smoothers_defaults():
+    # the help states the smoother's defaults in words: they must be its own
+    from skrbf.surface import LocalTPSSmoother
+
+    _, commands = _subcommands()
+    blend = next(a for a in commands["smooth"]._actions if a.dest == "blend")
+    assert blend.default is None  # not passed on: the smoother's own default applies
+    assert f"(default: the smoother's default, {LocalTPSSmoother().blend})" in blend.help
