@@ -12,7 +12,7 @@ from sklearn.utils._param_validation import HasMethods, StrOptions
 from sklearn.utils.metaestimators import available_if
 from sklearn.utils.validation import check_is_fitted
 
-from ._core._bootstrap import check_splits, draw_bootstrap, warn_never_out_of_bag
+from ._core._bootstrap import check_splits, draw_bootstrap, positive_splits, warn_never_out_of_bag
 from ._core._criteria import effective_dof, noise_variance, pure_error, weighted_rss
 from ._core._fit import check_target_magnitude, unrepresentable_grid_error
 from ._core._path import polynomial_accept
@@ -471,7 +471,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
                     Xv.shape[0], self.n_bootstraps, rng, accept=accept, degree=self.degree
                 )
             else:
-                splits = _positive_splits(check_splits(self.cv, X_all, y_all), positive)
+                splits = positive_splits(check_splits(self.cv, X_all, y_all), positive)
         refit = partial(_refit, self.degree, X=X, y=y, sample_weight=sample_weight)
         return self._search(path, rhos, splits, y_1d, lowrank, refit)
 
@@ -921,29 +921,6 @@ def _refit(degree, rho, X, y, sample_weight, warned_rho):
         if not repeated:
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     return est
-
-
-def _positive_splits(splits, positive):
-    """``splits`` of all samples as splits of those with positive weight.
-
-    A zero weight removes the sample (as in scikit-learn): it leaves every
-    training and test set, and the indices are renumbered among the kept
-    samples. A split left without test samples is a ``ValueError`` naming it.
-    """
-    if positive.all():
-        return splits
-    new = np.cumsum(positive) - 1
-    out = []
-    for k, (train, test) in enumerate(splits):
-        train, test = new[train[positive[train]]], new[test[positive[test]]]
-        if test.size == 0 or train.size == 0:
-            what = "test" if test.size == 0 else "training"
-            raise ValueError(
-                f"cv: split {k} has no {what} sample with positive weight (a zero "
-                "weight removes the sample)."
-            )
-        out.append((train, test))
-    return out
 
 
 #: How far the refinement searches past the grid's ends (factors of the grid rho).

@@ -23,6 +23,7 @@ __all__ = [
     "losses_per_column",
     "no_information_error",
     "pointwise_loss",
+    "positive_splits",
     "resolve_loss",
     "summarize",
     "warn_never_out_of_bag",
@@ -365,4 +366,37 @@ def losses_per_column(loss, y, F):
     for r in range(F.shape[1]):
         yt, fr = (y[:, 0], F[:, r, 0]) if y.shape[1] == 1 else (y, F[:, r, :])
         out[:, r] = pointwise_loss(loss, yt, fr)
+    return out
+
+
+def positive_splits(splits, positive):
+    """``splits`` of all samples as splits of those with positive weight.
+
+    A zero weight removes the sample (as in scikit-learn): it leaves every
+    training and test set, and the indices are renumbered among the kept
+    samples. A split left without test samples is a ``ValueError`` naming it.
+    The one definition for :class:`~skrbf.ThinPlateSplineCV` and
+    :class:`~skrbf.model_selection.BootstrapLOOSearchCV`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from skrbf._core._bootstrap import positive_splits
+    >>> positive = np.array([True, False, True, True])
+    >>> positive_splits([(np.array([0, 1, 1]), np.array([2, 3]))], positive)
+    [(array([0]), array([1, 2]))]
+    """
+    if positive.all():
+        return splits
+    new = np.cumsum(positive) - 1
+    out = []
+    for k, (train, test) in enumerate(splits):
+        train, test = new[train[positive[train]]], new[test[positive[test]]]
+        if test.size == 0 or train.size == 0:
+            what = "test" if test.size == 0 else "training"
+            raise ValueError(
+                f"cv: split {k} has no {what} sample with positive weight (a zero "
+                "weight removes the sample)."
+            )
+        out.append((train, test))
     return out

@@ -17,6 +17,7 @@ from .._core._bootstrap import (
     OOBAccumulator,
     no_information_error,
     pointwise_loss,
+    positive_splits,
     summarize,
     warn_never_out_of_bag,
 )
@@ -31,7 +32,6 @@ from .._core._rho_cv import (
 )
 from .._input import LOSS_CONSTRAINT, NumberInterval, check_sample_weight, prepare_fit_input
 from .._tps import ThinPlateSplineRegressor
-from .._tps_cv import _positive_splits as positive_splits
 from .._tps_cv import refit_available, warn_ill_conditioned
 from ..exceptions import ConditioningWarning
 from ._split import BootstrapLOOSplitter, check_bootstrap_splits
