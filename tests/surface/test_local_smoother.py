@@ -251,7 +251,7 @@ def _mean_spacing(points):
 
 def test_passes_consistent(sphere_noisy):
     _, noisy = sphere_noisy
-    kw = dict(n_neighbors=20, n_bootstraps=5, n_select=100, random_state=7)
+    kw = dict(n_neighbors=20, n_bootstraps=5, n_select=100, random_state=7, blend=False)
     one = LocalTPSSmoother(n_passes=1, **kw).fit(noisy)
     two = LocalTPSSmoother(n_passes=2, **kw).fit(noisy)
     three = LocalTPSSmoother(n_passes=3, **kw).fit(noisy)

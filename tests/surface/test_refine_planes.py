@@ -136,7 +136,8 @@ def test_given_refine_is_kept_whatever_the_noise(noise):
     # below and above the planes' threshold (the noises of the "auto" test)
     noisy = _sphere(600, noise=noise, seed=2)
     for given in ("fit", "planes", "plane", "subset"):
-        assert LocalTPSSmoother(n_passes=2, refine=given, **KW).fit(noisy).refine_ == given
+        sm = LocalTPSSmoother(blend=False, n_passes=2, refine=given, **KW).fit(noisy)
+        assert sm.refine_ == given
 
 
 @pytest.mark.parametrize("threshold, mode", [(0.0, "planes"), (np.inf, "subset")])
