@@ -16,6 +16,7 @@ written (files are written atomically: a failed write leaves the old file);
 
 import argparse
 import contextlib
+import math
 import os
 import re
 import sys
@@ -100,12 +101,20 @@ def _noise_levels(text):
     levels = []
     for part in text.split(","):
         try:
-            levels.append(float(part))
+            value = float(part)
         except ValueError:
             raise argparse.ArgumentTypeError(
                 f"must be comma-separated numbers (e.g. 0,0.5,1); {part.strip()!r} is not a number"
             ) from None
+        if math.isinf(value) and part.strip().lstrip("+-").lower() not in _INF_WORDS:
+            raise argparse.ArgumentTypeError(
+                f"{part.strip()!r} is too large for a float (it would be read as infinity)"
+            )
+        levels.append(value)
     return tuple(levels)
+
+
+_INF_WORDS = ("inf", "infinity")
 
 
 # ---------------------------------------------------------------- file checks

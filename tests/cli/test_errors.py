@@ -110,6 +110,10 @@ PAPER_ERRORS = [
     (["paper", "{d}/p", "--noise", ""], "'' is not a number"),
     (["paper", "{d}/p", "--noise=-1"], "--noise=-1 must be finite and >= 0"),
     (["paper", "{d}/p", "--noise", "0,inf"], "--noise=0,inf must be finite and >= 0"),
+    (
+        ["paper", "{d}/p", "--noise", "0,1e400"],
+        "argument --noise: '1e400' is too large for a float (it would be read as infinity)",
+    ),
     (["paper", "{d}/p", "--noise", "0,0.0"], "--noise=0,0 must be distinct"),
     (["paper", "{d}/p", "--noise", "1e300"], "--noise=1e+300 must be at most 1e+150"),
     (["paper", "{d}/p", "--seed", "-1"], "--seed: must be an integer from 0 to 4294967295"),
