@@ -726,6 +726,29 @@ def _peer_fit(kind, X, y, G, param, forces=None):
     return _peer_model(kind, X, y, param, forces).predict(G)
 
 
+def _print_ratios_against(runs, ref_name, digits, minima):
+    """One line per skrbf row: ``ref_name``'s medians over the row's (fit, fit + predict).
+
+    ``runs[name]`` holds rows of (fit cpu, fit wall, fit + predict cpu,
+    fit + predict wall); nothing is printed when ``ref_name`` did not run.
+    With ``minima`` the CPU ratio of the minima is given too.
+    """
+    if not runs.get(ref_name):
+        return
+    ref = np.array(runs[ref_name])
+    for name, vals in runs.items():
+        if not name.startswith("skrbf"):
+            continue
+        v = np.array(vals)
+        parts = []
+        for what, c, w in (("fit", 0, 1), ("fit + predict", 2, 3)):
+            cpu = f"{what} {np.median(ref[:, c]) / np.median(v[:, c]):.{digits}f}x cpu"
+            if minima:
+                cpu += f" ({ref[:, c].min() / v[:, c].min():.{digits}f}x by minima)"
+            parts.append(f"{cpu}, {np.median(ref[:, w]) / np.median(v[:, w]):.{digits}f}x wall")
+        print(f"# {name} against {ref_name} (medians): " + "; ".join(parts))
+
+
 def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3, data_seeds=0):
     """skrbf against scipy or verde in ONE process, runs alternating.
 
@@ -829,32 +852,8 @@ def versus_table(n, peer, k, bins, criteria, repeats, states=0, cv_repeats=3, da
         print(f"{name:<29} {cols[0]}   {cols[1]}  {v[0, 4]:10.5f}")
     print(f"# x cpu / x min / x s: {label}'s median CPU / minimum CPU / median wall seconds")
     print("#   over this row's (above 1: this row is faster)")
-    if runs.get(ONE_THREAD_LABEL):
-        one = np.array(runs[ONE_THREAD_LABEL])
-        for name, vals in runs.items():
-            if not name.startswith("skrbf"):
-                continue
-            v = np.array(vals)
-            parts = [
-                f"{what} {np.median(one[:, c]) / np.median(v[:, c]):.2f}x cpu "
-                f"({one[:, c].min() / v[:, c].min():.2f}x by minima), "
-                f"{np.median(one[:, w]) / np.median(v[:, w]):.2f}x wall"
-                for what, c, w in (("fit", 0, 1), ("fit + predict", 2, 3))
-            ]
-            print(f"# {name} against {ONE_THREAD_LABEL} (medians): " + "; ".join(parts))
-    cv_name = "verde SplineCV 200 forces"
-    if runs.get(cv_name):
-        cvv = np.array(runs[cv_name])
-        for name, vals in runs.items():
-            if not name.startswith("skrbf"):
-                continue
-            v = np.array(vals)
-            parts = [
-                f"{what} {np.median(cvv[:, c]) / np.median(v[:, c]):.0f}x cpu, "
-                f"{np.median(cvv[:, w]) / np.median(v[:, w]):.0f}x wall"
-                for what, c, w in (("fit", 0, 1), ("fit + predict", 2, 3))
-            ]
-            print(f"# {name} against {cv_name} (medians): " + "; ".join(parts))
+    _print_ratios_against(runs, ONE_THREAD_LABEL, digits=2, minima=True)
+    _print_ratios_against(runs, "verde SplineCV 200 forces", digits=0, minima=False)
     print(f"# load average at end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
     if states:
         _versus_states(peer, X, y, G, truth, k, bins, criteria, params, states)
