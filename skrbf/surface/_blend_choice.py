@@ -104,6 +104,7 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION, candidates=N
         # the degree allow
         kk = min(n_kept, max(fewest, round(k * (1.0 - fraction))))
         sub = clone(smoother).set_params(**{**params, "n_neighbors": kk})
+        sub._keep_fits = True  # its fits kept for held_out_lengths: not made twice
         lengths[blend], covered = held_out_lengths(sub.fit(Xd[~held]), Xd[held], direction)
         both &= covered
     if not both.any():

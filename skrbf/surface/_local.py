@@ -667,6 +667,7 @@ def _fit_heights(
     normals=True,
     n_threads=None,
     blend_power=2.0,
+    memo=None,
 ):
     """Every point's height field at its ``(degree, rho)``; the smoothed points.
 
@@ -683,9 +684,17 @@ def _fit_heights(
     same bits). The tasks run on ``n_threads`` threads (``None``:
     :func:`~skrbf._core._kernel.default_n_threads`); what several chunks
     add to (blended moves, normals) is added chunk by chunk in chunk order,
-    so the results do not depend on the threads.
+    so the results do not depend on the threads. ``memo`` (with ``full``):
+    a :class:`_FitMemo` of these frames that gets every fit's ``(coef,
+    poly)``, so that :meth:`LocalTPSSmoother._fits` need not fit them again
+    (:func:`_refit`'s values to rounding: here each system is solved
+    together with its leave-one-out column).
     """
     n = frames.radius.size
+    if memo is not None:
+        memo.done = np.ones(n, dtype=bool)
+        memo.coef = np.empty((n, frames.neighborhoods.k))
+        memo.poly = np.zeros((n, 6))
     smoothed = data_points.copy() if blend else np.empty((n, 3))
     loo = np.empty(n) if full else None
     gradients = full and normals
@@ -722,6 +731,8 @@ def _fit_heights(
         if full:
             _, lam, a, e = out[:4]
             loo[part] = e * frames.radius[part]
+            if memo is not None:  # each row written by its own task
+                memo.coef[part], memo.poly[part, : a.shape[1]] = lam, a
             if gradients:
                 task_normals = (idx, _gradient_normals(frames.basis[part], out[4]))  # (p, k, 3)
             # each point has one nearest neighbor: the rows written are the chunk's own
@@ -1747,6 +1758,8 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         other attributes (the same as an undeferred fit).
         """
         defer = self.__dict__.pop("_defer_final", False)
+        # a clone whose fits blend_held_out_lengths evaluates at held-out points
+        keep_fits = self.__dict__.pop("_keep_fits", False)
         self.__dict__.pop("_finish_fit", None)  # of an earlier deferred fit
         self._check_blend_settings()
         if self.blend == "bands" and not self._bands_can_blend():
@@ -1852,8 +1865,16 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         def finish(frames=frames, sel=sel, frame_points=frame_points):
             """The last pass's fits, then the fitted attributes."""
             self.__dict__.pop("_finish_fit", None)
+            # the fits kept (as _fits makes them) while the pass holds its neighbor indices
+            memo = _FitMemo()
             heights = _fit_heights(
-                frames, sel, Xs, self.chunk_size, blend=blend, blend_power=sel.blend_power
+                frames,
+                sel,
+                Xs,
+                self.chunk_size,
+                blend=blend,
+                blend_power=sel.blend_power,
+                memo=memo if keep_fits and frames.neighborhoods.held is not None else None,
             )
             self._log(
                 f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
@@ -1903,7 +1924,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
             self.n_features_in_ = 3
             # the per-point criterion curves (local selection) are only kept in curves_
             self._pass = kept._replace(selection=sel._replace(point_curves=None))
-            self._fit_memo = _FitMemo()  # the fits of this pass, kept as _fits makes them
+            self._fit_memo = memo
             self._unit = unit
             self._data_points = Xd
             self._data_scaled = Xs

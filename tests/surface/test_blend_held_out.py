@@ -90,6 +90,37 @@ def test_scores_are_the_held_out_rms_of_each_candidate(cap):
         assert fitted.blend_scores_[blend] == pytest.approx(expected[blend], rel=1e-12)
 
 
+def test_the_candidates_fits_are_kept_from_their_fits(cap, monkeypatch):
+    # the held-out points are measured on the fits the candidates' last
+    # passes made (kept, _keep_fits), not on fits made again (_refit); the
+    # same fits to rounding (the LOO column and gradients solved with them)
+    _, X = cap
+    from skrbf.surface import _local
+
+    held = held_out_split(X.shape[0], 0.1, 0)
+    for blend, k in ((False, 45), (True, 27)):
+        sub = LocalTPSSmoother(k, blend=blend, n_select=200, random_state=0)
+        sub._keep_fits = True
+        sub.fit(X[~held])
+        memo, kept = sub._fit_memo, sub._pass
+        assert memo.done.all()
+        rows = np.arange(memo.done.size)
+        _, coef, poly = _local._refit(kept.frames, kept.selection, sub._data_scaled, rows)
+        np.testing.assert_allclose(memo.coef, coef, rtol=1e-12, atol=1e-13)
+        np.testing.assert_allclose(memo.poly, poly, rtol=1e-12, atol=1e-13)
+        unkept = LocalTPSSmoother(k, blend=blend, n_select=200, random_state=0).fit(X[~held])
+        np.testing.assert_array_equal(unkept.smoothed_points_, sub.smoothed_points_)
+        assert unkept._fit_memo.done is None
+
+    def refit(*args):
+        raise AssertionError("a candidate's fits were made again")
+
+    monkeypatch.setattr(_local, "_refit", refit)
+    smoother = LocalTPSSmoother(blend="held_out", n_select=200, random_state=0)
+    lengths, both = blend_held_out_lengths(smoother, X)
+    assert both.any() and set(lengths) == {False, True}
+
+
 def test_clipping_keeps_gross_outliers_from_deciding():
     # b is nearer at 99 of 100 points; one gross outlier, farther from b's surface,
     # decides the plain rms the other way, not the clipped one
