@@ -22,13 +22,15 @@ candidate with the smaller root-mean-square distance over the points that
 both cover (each distance clipped at ``CLIP`` robust standard deviations,
 so that gross outliers among the held-out points do not decide) is fitted
 to all points and kept. No ground truth enters; the
-cost is the two fits to the kept points and the chosen one to all.
+cost is the two fits to the kept points (side by side, one thread each,
+when there are two threads) and the chosen one to all.
 """
 
 import numpy as np
 from sklearn.base import clone
 
 from .._core._fit import normalize
+from .._core._kernel import ordered_map
 from ._held_out import (
     HELD_OUT_FRACTION,
     held_out_lengths,
@@ -98,14 +100,21 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION, candidates=N
     lengths, both = {}, np.ones(int(held.sum()), dtype=bool)
     if candidates is None:
         candidates = blend_candidates(smoother)
-    for blend, params in candidates.items():
+
+    def work(item):
+        blend, params = item
         k = params.get("n_neighbors", smoother.n_neighbors)
         # the same extent at the kept density, within what the kept points and
         # the degree allow
         kk = min(n_kept, max(fewest, round(k * (1.0 - fraction))))
         sub = clone(smoother).set_params(**{**params, "n_neighbors": kk})
         sub._keep_fits = True  # its fits kept for held_out_lengths: not made twice
-        lengths[blend], covered = held_out_lengths(sub.fit(Xd[~held]), Xd[held], direction)
+        return blend, held_out_lengths(sub.fit(Xd[~held]), Xd[held], direction)
+
+    # the candidates side by side, one thread each (each fit then on one
+    # thread, BLAS too: ordered_map); the same fits on any number of threads
+    for blend, (values, covered) in ordered_map(work, list(candidates.items())):
+        lengths[blend] = values
         both &= covered
     if not both.any():
         raise ValueError("no held-out point lies within a fitted patch of both candidates.")

@@ -121,6 +121,21 @@ def test_the_candidates_fits_are_kept_from_their_fits(cap, monkeypatch):
     assert both.any() and set(lengths) == {False, True}
 
 
+def test_the_candidates_side_by_side_measure_what_one_thread_does(cap):
+    # the two candidates are fitted on threads of their own (ordered_map):
+    # the same held-out distances, bit for bit, as one after the other
+    from threadpoolctl import threadpool_limits
+
+    _, X = cap
+    smoother = LocalTPSSmoother(blend="held_out", n_select=200, random_state=0)
+    lengths, both = blend_held_out_lengths(smoother, X)
+    with threadpool_limits(1):  # one thread: the candidates in turn
+        alone, both_alone = blend_held_out_lengths(smoother, X)
+    np.testing.assert_array_equal(both, both_alone)
+    for blend in (False, True):
+        np.testing.assert_array_equal(lengths[blend], alone[blend])
+
+
 def test_clipping_keeps_gross_outliers_from_deciding():
     # b is nearer at 99 of 100 points; one gross outlier, farther from b's surface,
     # decides the plain rms the other way, not the clipped one
