@@ -612,7 +612,7 @@ def _build_parser():
         type=int,
         default=50,
         metavar="K",
-        help="neighborhood size k, at least 4 (default: 50)",
+        help="neighborhood size k, at least 5 (default: 50)",
     )
     smooth.add_argument(
         "--degree",

@@ -73,7 +73,7 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION, candidates=N
     ``round(fraction * n)`` distinct points of ``X`` are held out (drawn
     from ``smoother.random_state``); each candidate of
     :func:`blend_candidates`, with ``round(0.9 k)`` neighbors (at most the
-    kept points, at least 4, or 10 for ``degree=2``), is fitted to the
+    kept points, at least 5, or 10 for ``degree=2``), is fitted to the
     others, and ``lengths`` ``(m,)`` are the held-out points' distances
     to the blended surface of its fits along the reference directions
     (:func:`~._held_out.held_out_lengths`, world units); ``both`` ``(m,)``:
@@ -81,12 +81,12 @@ def blend_held_out_lengths(smoother, X, fraction=HELD_OUT_FRACTION, candidates=N
     ``{key: params}`` to compare the same way (``None``: those of
     :func:`blend_candidates`).
     """
-    from ._local import _DEGREE2_MIN_NEIGHBORS, _distinct_points
+    from ._local import _DEGREE2_MIN_NEIGHBORS, MIN_NEIGHBORS, _distinct_points
 
     Xd = _distinct_points(X)[0]
     held = held_out_split(Xd.shape[0], fraction, smoother.random_state)
     n_kept = Xd.shape[0] - int(held.sum())
-    fewest = _DEGREE2_MIN_NEIGHBORS if smoother.degree == 2 else 4
+    fewest = _DEGREE2_MIN_NEIGHBORS if smoother.degree == 2 else MIN_NEIGHBORS
     if n_kept < fewest:
         raise ValueError(
             f"blend='held_out' holds out {held.sum()} of the {Xd.shape[0]} distinct points; "

@@ -263,7 +263,7 @@ def held_out_scores(smoother, X, sizes, fraction=0.1):
     :func:`held_out_error` along :func:`reference_directions` (the same
     held-out points and directions for every size).
     """
-    from ._local import _distinct_points
+    from ._local import MIN_NEIGHBORS, _distinct_points
 
     Xd = _distinct_points(X)[0]
     held = held_out_split(Xd.shape[0], fraction, smoother.random_state)
@@ -273,7 +273,7 @@ def held_out_scores(smoother, X, sizes, fraction=0.1):
     direction = reference_directions(Xn[~held], Xn[held], max(sizes))
     scores = []
     for k in sizes:
-        kk = max(4, round(k * (1.0 - fraction)))
+        kk = max(MIN_NEIGHBORS, round(k * (1.0 - fraction)))
         sub = clone(smoother).set_params(n_neighbors=kk, neighbor_sizes=None)
         score = held_out_error(sub.fit(Xd[~held]), Xd[held], direction)
         scores.append(score)

@@ -93,13 +93,17 @@ _PLANES_NOISE_TO_SPACING = 1.1
 #: this fraction of ``n_neighbors`` (30 of the default 50): each point's
 #: blended estimate combines fits reaching up to twice their radius from it.
 _AUTO_BLEND_NEIGHBOR_FRACTION = 0.6
+#: The fewest neighbors a local fit may have: leaving one of them out must
+#: leave more points than a plane's 3 coefficients, else every criterion is
+#: the same at every rho (the plane through the rest) and rho is arbitrary.
+MIN_NEIGHBORS = 5
 #: ... with the blending weights' power chosen by ``blend_power="auto"``.
 _AUTO_BLEND_POWER = "auto"
 
 
 def _auto_blend_neighbors(n_neighbors):
-    """The neighborhood size of ``blend="auto"``'s blended branch (at least 4)."""
-    return max(4, int(np.rint(_AUTO_BLEND_NEIGHBOR_FRACTION * n_neighbors)))
+    """The neighborhood size of ``blend="auto"``'s blended branch (at least ``MIN_NEIGHBORS``)."""
+    return max(MIN_NEIGHBORS, int(np.rint(_AUTO_BLEND_NEIGHBOR_FRACTION * n_neighbors)))
 
 
 #: Default rho grid, in units of the neighborhood radius squared.
@@ -1211,7 +1215,9 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     Parameters
     ----------
     n_neighbors : int, default=50
-        Neighborhood size ``k`` (the paper's 50), at least 4.
+        Neighborhood size ``k`` (the paper's 50), at least 5 (with 4,
+        leaving a point out leaves the 3 a plane interpolates, so every
+        criterion would be flat in rho).
     rhos : array-like of float or None, default=None
         Candidate smoothing parameters, in units of the squared
         neighborhood radius; ``None`` means 0 and 22 values from 1e-3 to
@@ -1545,7 +1551,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
     """
 
     _parameter_constraints: dict = {
-        "n_neighbors": [Interval(Integral, 4, None, closed="left")],
+        "n_neighbors": [Interval(Integral, MIN_NEIGHBORS, None, closed="left")],
         "rhos": [None, "array-like"],
         "degree": [StrOptions({"auto", "average"}), Interval(Integral, 1, 2, closed="both")],
         "selection": [StrOptions({"pooled", "local"})],

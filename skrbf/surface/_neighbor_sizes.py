@@ -30,9 +30,13 @@ def check_neighbor_sizes(sizes, n_points):
     for v in values:
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, Integral):
             raise TypeError(f"neighbor_sizes must hold integers; got {v!r} in {sizes!r}.")
+    from ._local import MIN_NEIGHBORS
+
     out = tuple(sorted({int(v) for v in values}))
-    if out[0] < 4:
-        raise ValueError(f"neighbor_sizes must be at least 4; got {out[0]} in {sizes!r}.")
+    if out[0] < MIN_NEIGHBORS:
+        raise ValueError(
+            f"neighbor_sizes must be at least {MIN_NEIGHBORS}; got {out[0]} in {sizes!r}."
+        )
     if out[-1] > n_points:
         raise ValueError(
             f"neighbor_sizes={sizes!r} holds {out[-1]}, more than the {n_points} points."

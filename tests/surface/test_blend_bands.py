@@ -31,8 +31,8 @@ def low_fit(low):
 def test_band_sizes():
     assert band_sizes(50) == (30, 50)
     assert band_sizes(30) == (18, 30)
-    assert band_sizes(5) == (4, 5)
-    assert band_sizes(4) == (4,)
+    assert band_sizes(9) == (5, 9)
+    assert band_sizes(5) == (5,)  # round(0.6 * k) is raised to the fewest neighbors, 5
     assert grown_size(50) == 100
 
 

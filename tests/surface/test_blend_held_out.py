@@ -225,6 +225,6 @@ def test_held_out_with_as_many_neighbors_as_points():
     sm = LocalTPSSmoother(blend="held_out", n_neighbors=15, degree=1, n_passes=1, random_state=0)
     assert sm.fit(noisy).smoothed_points_.shape == (15, 3)
     # too few kept points for any fit: said in the user's terms
-    tiny = noisy[:4]
-    with pytest.raises(ValueError, match="blend='held_out' holds out 1 of the 4 distinct points"):
-        LocalTPSSmoother(blend="held_out", n_neighbors=4, degree=1, n_passes=1).fit(tiny)
+    tiny = noisy[:5]
+    with pytest.raises(ValueError, match="blend='held_out' holds out 1 of the 5 distinct points"):
+        LocalTPSSmoother(blend="held_out", n_neighbors=5, degree=1, n_passes=1).fit(tiny)

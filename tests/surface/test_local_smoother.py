@@ -659,3 +659,15 @@ def test_transform_of_cloud_equals_fit_transform_after_two_passes(sphere_noisy):
     sm = LocalTPSSmoother(blend=False, n_neighbors=20, n_select=100, n_passes=2, random_state=0)
     out = sm.fit_transform(noisy)
     np.testing.assert_allclose(sm.transform(noisy), out, atol=1e-10)
+
+
+def test_four_neighbors_are_refused_five_give_a_criterion_that_varies():
+    # with 4 neighbors, leaving one out leaves the 3 points a plane
+    # interpolates: every criterion is flat in rho, so rho would be arbitrary
+    rng = np.random.default_rng(0)
+    v = rng.normal(size=(300, 3))
+    cloud = v / np.linalg.norm(v, axis=1)[:, None] + 0.02 * rng.normal(size=(300, 3))
+    with pytest.raises(ValueError, match=r"'n_neighbors' parameter .* range \[5, inf\)"):
+        LocalTPSSmoother(4).fit(cloud)
+    sm = LocalTPSSmoother(5, degree=1, n_passes=1, blend=False, random_state=0).fit(cloud)
+    assert np.ptp(sm.selection_curves_[1]) > 1e-6 * np.abs(sm.selection_curves_[1]).max()

@@ -83,7 +83,7 @@ def test_fewer_points_than_n_neighbors_is_fine_when_sizes_fit():
     ("sizes", "error", "match"),
     [
         ([], ValueError, "at least one"),
-        ([3, 10], ValueError, "at least 4"),
+        ([4, 10], ValueError, "at least 5"),
         ([10, 2.5], TypeError, "integers"),
         ([True], TypeError, "integers"),
         ([10, 500], ValueError, "more than the 300 points"),
