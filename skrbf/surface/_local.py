@@ -1795,6 +1795,14 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
         scores = []
         spacing = mean_nn_distance(Xs)
         refine = None  # decided by the first pass
+
+        def log_pass(it, sel):
+            self._log(
+                f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
+                f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "
+                f"({time.perf_counter() - t0:.1f} s)"
+            )
+
         for it in range(max_passes):
             weights = partial(_blend_weights, power=powers[0]) if blend else None
             if it == 0:
@@ -1857,11 +1865,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                     full=False,
                     blend_power=sel.blend_power,
                 )
-            self._log(
-                f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
-                f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "
-                f"({time.perf_counter() - t0:.1f} s)"
-            )
+            log_pass(it, sel)
             frame_points = heights.smoothed
             frames = sel = heights = None  # free this pass's arrays before the next
 
@@ -1882,11 +1886,7 @@ class LocalTPSSmoother(OneToOneFeatureMixin, TransformerMixin, BaseEstimator):
                 blend_power=sel.blend_power,
                 memo=memo if keep_fits and frames.neighborhoods.held is not None else None,
             )
-            self._log(
-                f"pass {it + 1}: degree {np.unique(sel.degree)}, rho median "
-                f"{np.median(sel.rho):g}, criterion {sel.score:.4g} "
-                f"({time.perf_counter() - t0:.1f} s)"
-            )
+            log_pass(it, sel)
             kept = _Pass(frame_points, frames, sel, heights)
             sel, frames = kept.selection, kept.frames
             keep_curves = self.store_curves and sel.point_curves is not None
