@@ -255,6 +255,23 @@ DISCRETIZE_STREAM = (
 )
 
 
+def is_rank_reduced(estimator):
+    """Whether ``estimator``'s parameters ask for the rank-reduced spline.
+
+    ``n_basis`` or ``centers`` set (on :class:`~skrbf.ThinPlateSplineRegressor`
+    and :class:`~skrbf.ThinPlateSplineCV`); otherwise the exact spline, one
+    basis function per distinct point.
+
+    Examples
+    --------
+    >>> from skrbf import ThinPlateSplineRegressor as R
+    >>> from skrbf._lowrank_fit import is_rank_reduced
+    >>> is_rank_reduced(R()), is_rank_reduced(R(n_basis=50)), is_rank_reduced(R(centers=[[0, 0]]))
+    (False, True, True)
+    """
+    return estimator.n_basis is not None or estimator.centers is not None
+
+
 def check_discretize(discretize, n_basis, centers, criterion=None, *, dask=False):
     """``ValueError`` when ``discretize`` cannot serve this fit; returns it.
 

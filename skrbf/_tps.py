@@ -307,7 +307,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
         TypeError
             For sparse input.
         """
-        from ._lowrank_fit import check_discretize
+        from ._lowrank_fit import check_discretize, is_rank_reduced
 
         self.__dict__.pop("_stream", None)  # partial_fit starts afresh after fit
         check_discretize(self.discretize, self.n_basis, self.centers)
@@ -320,7 +320,7 @@ class ThinPlateSplineRegressor(RegressorMixin, BaseEstimator):
             return self._set_lowrank(
                 prob, float(rho_to_normalized(self.rho, prob.norm.scale)), y_1d
             )
-        if self.n_basis is not None or self.centers is not None:
+        if is_rank_reduced(self):
             return self._fit_lowrank(X, y, sample_weight)
         inp = prepare_fit_input(self, X, y, sample_weight)
         fitted = self._fit_centers(inp.centers, inp.y_centers, inp.w_centers)

@@ -35,7 +35,7 @@ from ._input import (
     check_sample_weight,
     prepare_fit_input,
 )
-from ._lowrank_fit import check_discretize
+from ._lowrank_fit import check_discretize, is_rank_reduced
 from ._tps import ThinPlateSplineRegressor, conditioning_message
 from .exceptions import ConditioningWarning
 
@@ -436,7 +436,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
         check_discretize(self.discretize, self.n_basis, self.centers, self.criterion, dask=dask)
         if dask:
             return self._fit_dask(X, y, sample_weight)
-        lowrank = self.n_basis is not None or self.centers is not None
+        lowrank = is_rank_reduced(self)
         if lowrank:  # the rank-reduced path (issue 9): same interface
             from ._lowrank_fit import LowRankRhoPath, validate_lowrank_input
 
@@ -628,7 +628,7 @@ class ThinPlateSplineCV(RegressorMixin, BaseEstimator):
             )
         if self.refine:
             raise ValueError("refine=True needs selection='min' (it refines the minimum).")
-        if self.criterion == "loo" and (self.n_basis is not None or self.centers is not None):
+        if self.criterion == "loo" and is_rank_reduced(self):
             raise ValueError(
                 "selection='1se' with criterion='loo' needs the per-point leave-one-out "
                 "losses, which the rank-reduced path does not hold (it streams their "

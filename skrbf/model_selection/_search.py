@@ -31,6 +31,7 @@ from .._core._rho_cv import (
     rank_errors,
 )
 from .._input import LOSS_CONSTRAINT, NumberInterval, check_sample_weight, prepare_fit_input
+from .._lowrank_fit import is_rank_reduced
 from .._tps import ThinPlateSplineRegressor
 from .._tps_cv import refit_available, warn_ill_conditioned
 from ..exceptions import ConditioningWarning
@@ -479,8 +480,9 @@ def _try_fast_path(search, X, y, sample_weight, candidates, splits):
     if type(est) is not ThinPlateSplineRegressor or not candidates:
         return None
     # The rho path below is the exact spline's: a rank-reduced or binned
-    # regressor is another model, fitted by the general path.
-    if any(getattr(est, name) is not None for name in ("n_basis", "centers", "discretize")):
+    # regressor is another model (or, binned without n_basis, an error its
+    # own fit reports), left to the general path.
+    if is_rank_reduced(est) or est.discretize is not None:
         return None
     if any(set(c) != {"rho"} for c in candidates):
         return None
