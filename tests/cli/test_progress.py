@@ -165,8 +165,11 @@ def test_help_exits_zero(capsys):
 def test_smooth_help_names_the_smoothers_defaults():
     # the help states the smoother's defaults in words: they must be its own
     from skrbf.surface import LocalTPSSmoother
+    from skrbf.surface._local import MIN_NEIGHBORS
 
     _, commands = _subcommands()
     blend = next(a for a in commands["smooth"]._actions if a.dest == "blend")
     assert blend.default is None  # not passed on: the smoother's own default applies
     assert f"(default: the smoother's default, {LocalTPSSmoother().blend})" in blend.help
+    neighbors = next(a for a in commands["smooth"]._actions if a.dest == "neighbors")
+    assert f"at least {MIN_NEIGHBORS} " in neighbors.help
