@@ -31,7 +31,6 @@ distance (the two thresholds the smoother already has:
 - ``"high"`` (above 1.1): ``blend=False``, whose first pass that was.
 """
 
-import numpy as np
 from sklearn.base import clone
 
 __all__ = ["BANDS", "band_sizes", "fit_band", "grown_size"]
@@ -82,7 +81,7 @@ def fit_band(smoother, X, band):
     ``blend="held_out"`` (middle) give the same fit.
     """
     from ._blend_choice import fit_blend_held_out
-    from ._local import _AUTO_BLEND_POWER
+    from ._local import _AUTO_BLEND_POWER, _distinct_points
 
     if band == "low":
         sub = clone(smoother).set_params(
@@ -94,7 +93,7 @@ def fit_band(smoother, X, band):
         fitted = sub.fit(X)
         scores = dict(fitted.neighbor_scores_)
         k, big = int(smoother.n_neighbors), grown_size(smoother.n_neighbors)
-        if fitted.n_neighbors_ != k or np.unique(X, axis=0).shape[0] < big:
+        if fitted.n_neighbors_ != k or _distinct_points(X)[0].shape[0] < big:
             return fitted, scores
         grown = clone(sub).set_params(n_neighbors=big, neighbor_sizes=None).fit(X)
         scores[big] = float(grown.pass_scores_[-1])
