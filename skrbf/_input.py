@@ -98,8 +98,7 @@ class FitInput(NamedTuple):
     Attributes
     ----------
     X : ndarray of shape (n_samples, n_features)
-        The samples (float64, finite); without the zero-weight samples unless
-        ``keep_zero_weight=True``.
+        The samples (float64, finite), without the zero-weight samples.
     y : ndarray of shape (n_samples, n_targets)
         Targets, always 2-D.
     w : ndarray of shape (n_samples,)
@@ -159,7 +158,7 @@ def _numeric_y(y):
     return out
 
 
-def prepare_fit_input(estimator, X, y, sample_weight, *, keep_zero_weight=False):
+def prepare_fit_input(estimator, X, y, sample_weight):
     """Validate ``(X, y, sample_weight)`` and merge duplicate locations.
 
     Runs scikit-learn's ``validate_data`` (float64, finite, 2-D ``X``,
@@ -176,11 +175,6 @@ def prepare_fit_input(estimator, X, y, sample_weight, *, keep_zero_weight=False)
         metadata on it).
     X, y, sample_weight
         As given to ``fit``.
-    keep_zero_weight : bool, default=False
-        Keep zero-weight samples in ``X``, ``y``, ``w`` and ``group_of`` (a
-        location whose samples all have zero weight gets ``w_centers == 0``);
-        for estimators that evaluate errors at such points. At least one
-        weight must still be positive.
 
     Returns
     -------
@@ -213,7 +207,7 @@ def prepare_fit_input(estimator, X, y, sample_weight, *, keep_zero_weight=False)
     y_1d = y.ndim == 1
     y2 = y.reshape(-1, 1) if y_1d else y
     positive = w > 0
-    if not keep_zero_weight and not positive.all():
+    if not positive.all():  # a zero weight removes the sample
         X, y2, w = X[positive], y2[positive], w[positive]
     centers, group_of = unique_rows(X)
     distinct = centers.shape[0] == X.shape[0]

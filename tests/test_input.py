@@ -22,14 +22,12 @@ def test_prepare_fit_input_drops_zero_weights_and_merges_duplicates():
     assert not inp.trivial
 
 
-def test_prepare_fit_input_keeps_zero_weights_on_request():
+def test_prepare_fit_input_removes_zero_weights():
     X = [[0, 0], [1, 0], [0, 1], [2, 2]]
-    inp = prepare_fit_input(
-        ThinPlateSplineRegressor(), X, [1.0, 2, 3, 4], [1.0, 1, 1, 0], keep_zero_weight=True
-    )
-    assert inp.X.shape == (4, 2)
-    np.testing.assert_allclose(inp.w_centers, [1, 1, 1, 0])
-    np.testing.assert_allclose(inp.y_centers[:, 0], [1, 2, 3, 4])
+    inp = prepare_fit_input(ThinPlateSplineRegressor(), X, [1.0, 2, 3, 4], [1.0, 1, 1, 0])
+    np.testing.assert_array_equal(inp.X, [[0, 0], [1, 0], [0, 1]])
+    np.testing.assert_allclose(inp.w_centers, [1, 1, 1])
+    np.testing.assert_allclose(inp.y_centers[:, 0], [1, 2, 3])
 
 
 def test_prepare_fit_input_trivial_when_distinct_and_unit_weights():
@@ -38,15 +36,10 @@ def test_prepare_fit_input_trivial_when_distinct_and_unit_weights():
     np.testing.assert_array_equal(inp.group_of, [0, 1, 2])
 
 
-@pytest.mark.parametrize("keep", [False, True])
-def test_all_zero_weights_one_message(keep):
+def test_all_zero_weights_one_message():
     with pytest.raises(ValueError, match=ZERO_WEIGHT_MESSAGE):
         prepare_fit_input(
-            ThinPlateSplineRegressor(),
-            [[0, 0], [1, 0], [0, 1]],
-            [1, 2, 3],
-            [0, 0, 0],
-            keep_zero_weight=keep,
+            ThinPlateSplineRegressor(), [[0, 0], [1, 0], [0, 1]], [1, 2, 3], [0, 0, 0]
         )
 
 

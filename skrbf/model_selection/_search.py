@@ -492,7 +492,7 @@ def _try_fast_path(search, X, y, sample_weight, candidates, splits):
     if not all(any(c.is_satisfied_by(r) for c in accepts) and np.isfinite(r) for r in rhos):
         return None
     # The regressor's own input preparation (on a throwaway clone).
-    inp = prepare_fit_input(clone(est), X, y, sample_weight, keep_zero_weight=True)
+    inp = prepare_fit_input(clone(est), X, y, sample_weight)
     path = RhoPath(inp.X, inp.y, inp.w, est.degree, locations=inp.centers, group_of=inp.group_of)
     res = path.evaluate(
         np.asarray(rhos, dtype=float),
